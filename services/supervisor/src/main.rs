@@ -1,0 +1,4 @@
+//! The rfs-swarm supervisor.
+fn main() {
+    println!("rfs-swarm supervisor");
+}

@@ -1,0 +1,284 @@
+//! Linear agent dynamics discretised with a zero-order hold: the 2-D double integrator and
+//! Clohessy-Wiltshire relative motion.
+//!
+//! Every agent (and every mixture component) shares one `(A, B)` pair, so the swarm's dynamics are
+//! block diagonal: algorithms apply the per-agent matrices component by component.
+
+use crate::error::{Result, RfsError};
+use nalgebra::DMatrix;
+
+/// A discrete linear time-invariant agent model `x' = A x + B u`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearModel {
+    /// Human-readable model name.
+    pub name: String,
+    /// Time step of the discretisation, s.
+    pub dt: f64,
+    /// Discrete state matrix, `nx x nx`.
+    pub a: DMatrix<f64>,
+    /// Discrete input matrix, `nx x nu`.
+    pub b: DMatrix<f64>,
+    /// Indices of the position coordinates within the state.
+    pub position_indices: Vec<usize>,
+    /// Indices of the velocity coordinates within the state.
+    pub velocity_indices: Vec<usize>,
+}
+
+impl LinearModel {
+    /// State dimension.
+    pub fn nx(&self) -> usize {
+        self.a.nrows()
+    }
+    /// Control dimension.
+    pub fn nu(&self) -> usize {
+        self.b.ncols()
+    }
+
+    /// `x' = A x + B u` for one agent, written into `out`.
+    pub fn step_into(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
+        let (nx, nu) = (self.nx(), self.nu());
+        for r in 0..nx {
+            let mut s = 0.0;
+            for c in 0..nx {
+                s += self.a[(r, c)] * x[c];
+            }
+            for c in 0..nu {
+                s += self.b[(r, c)] * u[c];
+            }
+            out[r] = s;
+        }
+    }
+
+    /// `x' = A x + B u` for one agent.
+    pub fn step(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.nx()];
+        self.step_into(x, u, &mut out);
+        out
+    }
+
+    /// Covariance propagation `P' = A P A^T + Sigma` (row-major slices).
+    pub fn propagate_cov(&self, p: &[f64], sigma: &[f64]) -> Vec<f64> {
+        let n = self.nx();
+        let pm = DMatrix::from_row_slice(n, n, p);
+        let sm = DMatrix::from_row_slice(n, n, sigma);
+        let out = &self.a * pm * self.a.transpose() + sm;
+        let mut v = vec![0.0; n * n];
+        for r in 0..n {
+            for c in 0..n {
+                // Symmetrise: round-off must not make a covariance fail the symmetry check later.
+                v[r * n + c] = 0.5 * (out[(r, c)] + out[(c, r)]);
+            }
+        }
+        v
+    }
+}
+
+/// Zero-order-hold discretisation of `x_dot = A_c x + B_c u` over `dt`, through the exact matrix
+/// exponential of the augmented matrix `[[A_c, B_c], [0, 0]] dt`.
+pub fn zoh(ac: &DMatrix<f64>, bc: &DMatrix<f64>, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    let (n, m) = (ac.nrows(), bc.ncols());
+    if ac.ncols() != n {
+        return Err(RfsError::dimension("A_c columns", n, ac.ncols()));
+    }
+    if bc.nrows() != n {
+        return Err(RfsError::dimension("B_c rows", n, bc.nrows()));
+    }
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(RfsError::invalid(
+            "dt",
+            format!("{dt} is not a positive number"),
+        ));
+    }
+    let mut aug = DMatrix::zeros(n + m, n + m);
+    aug.view_mut((0, 0), (n, n)).copy_from(&(ac * dt));
+    aug.view_mut((0, n), (n, m)).copy_from(&(bc * dt));
+    let e = aug.exp();
+    Ok((
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, m)).into_owned(),
+    ))
+}
+
+/// Continuous 2-D double integrator, state `[x, y, vx, vy]`, control `[ax, ay]`.
+pub fn double_integrator_continuous() -> (DMatrix<f64>, DMatrix<f64>) {
+    let mut ac = DMatrix::zeros(4, 4);
+    ac[(0, 2)] = 1.0;
+    ac[(1, 3)] = 1.0;
+    let mut bc = DMatrix::zeros(4, 2);
+    bc[(2, 0)] = 1.0;
+    bc[(3, 1)] = 1.0;
+    (ac, bc)
+}
+
+/// The discrete 2-D double integrator (the paper's acceleration model).
+pub fn double_integrator(dt: f64) -> Result<LinearModel> {
+    let (ac, bc) = double_integrator_continuous();
+    let (a, b) = zoh(&ac, &bc, dt)?;
+    Ok(LinearModel {
+        name: "double_integrator".into(),
+        dt,
+        a,
+        b,
+        position_indices: vec![0, 1],
+        velocity_indices: vec![2, 3],
+    })
+}
+
+/// Continuous Clohessy-Wiltshire model, state `[x, y, z, vx, vy, vz]` (LVLH), control `[ax, ay, az]`.
+pub fn clohessy_wiltshire_continuous(n: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let mut ac = DMatrix::zeros(6, 6);
+    for i in 0..3 {
+        ac[(i, i + 3)] = 1.0;
+    }
+    ac[(3, 0)] = 3.0 * n * n;
+    ac[(3, 4)] = 2.0 * n;
+    ac[(4, 3)] = -2.0 * n;
+    ac[(5, 2)] = -n * n;
+    let mut bc = DMatrix::zeros(6, 3);
+    for i in 0..3 {
+        bc[(i + 3, i)] = 1.0;
+    }
+    (ac, bc)
+}
+
+/// The discrete Clohessy-Wiltshire model with mean motion `n` (rad/s).
+pub fn clohessy_wiltshire(n: f64, dt: f64) -> Result<LinearModel> {
+    if !(n.is_finite() && n > 0.0) {
+        return Err(RfsError::invalid(
+            "mean motion n",
+            format!("{n} is not a positive number"),
+        ));
+    }
+    let (ac, bc) = clohessy_wiltshire_continuous(n);
+    let (a, b) = zoh(&ac, &bc, dt)?;
+    Ok(LinearModel {
+        name: "clohessy_wiltshire".into(),
+        dt,
+        a,
+        b,
+        position_indices: vec![0, 1, 2],
+        velocity_indices: vec![3, 4, 5],
+    })
+}
+
+/// Mean motion of a circular orbit, `n = sqrt(mu / a^3)`.
+pub fn mean_motion(mu: f64, radius: f64) -> Result<f64> {
+    if !(mu > 0.0 && radius > 0.0 && mu.is_finite() && radius.is_finite()) {
+        return Err(RfsError::invalid(
+            "mean motion",
+            "mu and the orbit radius must be positive",
+        ));
+    }
+    Ok((mu / radius.powi(3)).sqrt())
+}
+
+/// The closed-form Clohessy-Wiltshire state-transition matrix over `t` (for tests and checks).
+pub fn cw_state_transition(n: f64, t: f64) -> DMatrix<f64> {
+    let (s, c) = (n * t).sin_cos();
+    #[rustfmt::skip]
+    let m = [
+        4.0 - 3.0 * c,        0.0, 0.0,   s / n,                   2.0 * (1.0 - c) / n,           0.0,
+        6.0 * (s - n * t),    1.0, 0.0,   -2.0 * (1.0 - c) / n,    (4.0 * s - 3.0 * n * t) / n,   0.0,
+        0.0,                  0.0, c,     0.0,                     0.0,                           s / n,
+        3.0 * n * s,          0.0, 0.0,   c,                       2.0 * s,                       0.0,
+        -6.0 * n * (1.0 - c), 0.0, 0.0,   -2.0 * s,                4.0 * c - 3.0,                 0.0,
+        0.0,                  0.0, -n * s, 0.0,                    0.0,                           c,
+    ];
+    DMatrix::from_row_slice(6, 6, &m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn max_abs(m: &DMatrix<f64>) -> f64 {
+        m.iter().fold(0.0_f64, |a, v| a.max(v.abs()))
+    }
+
+    #[test]
+    fn double_integrator_matches_closed_form() {
+        for dt in [0.008, 0.5, 3.0] {
+            let m = double_integrator(dt).unwrap();
+            let mut a = DMatrix::identity(4, 4);
+            a[(0, 2)] = dt;
+            a[(1, 3)] = dt;
+            let mut b = DMatrix::zeros(4, 2);
+            b[(0, 0)] = 0.5 * dt * dt;
+            b[(1, 1)] = 0.5 * dt * dt;
+            b[(2, 0)] = dt;
+            b[(3, 1)] = dt;
+            assert!(max_abs(&(&m.a - a)) < 1e-13, "A at dt {dt}");
+            assert!(max_abs(&(&m.b - b)) < 1e-13, "B at dt {dt}");
+        }
+    }
+
+    #[test]
+    fn cw_matches_closed_form_transition() {
+        let n = 0.00110678;
+        for dt in [1.0, 30.0, 600.0] {
+            let m = clohessy_wiltshire(n, dt).unwrap();
+            let phi = cw_state_transition(n, dt);
+            assert!(
+                max_abs(&(&m.a - &phi)) < 1e-10,
+                "A at dt {dt}: {}",
+                max_abs(&(&m.a - &phi))
+            );
+            // B = integral_0^dt Phi(s) B_c ds: the velocity columns of Phi integrated, by Simpson's rule.
+            let k = 2000;
+            let h = dt / k as f64;
+            let mut bint = DMatrix::zeros(6, 3);
+            for j in 0..=k {
+                let w = if j == 0 || j == k {
+                    1.0
+                } else if j % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
+                let p = cw_state_transition(n, dt - j as f64 * h);
+                bint += p.columns(3, 3) * (w * h / 3.0);
+            }
+            let rel = max_abs(&(&m.b - &bint)) / max_abs(&bint);
+            assert!(rel < 1e-10, "B at dt {dt}: rel err {rel}");
+        }
+    }
+
+    #[test]
+    fn cw_drift_free_orbit_stays_bounded() {
+        // x0 with vy = -2 n x is the drift-free CW condition: y does not run away over an orbit.
+        let n = 0.00113;
+        let m = clohessy_wiltshire(n, 30.0).unwrap();
+        let mut x = vec![1.0, 0.0, 0.0, 0.0, -2.0 * n, 0.0];
+        let steps = (2.0 * std::f64::consts::PI / n / 30.0).round() as usize;
+        for _ in 0..steps {
+            x = m.step(&x, &[0.0; 3]);
+        }
+        assert!(x[1].abs() < 0.1, "along-track drift {}", x[1]);
+        assert!((x[0] - 1.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn mean_motion_of_leo() {
+        let n = mean_motion(3.986004418e14, 6_778_137.0).unwrap();
+        assert!((n - 0.00113).abs() < 1e-5, "{n}");
+        assert!(mean_motion(-1.0, 1.0).is_err());
+    }
+
+    #[test]
+    fn covariance_propagation() {
+        let m = double_integrator(1.0).unwrap();
+        let p: Vec<f64> = DMatrix::<f64>::identity(4, 4).iter().copied().collect();
+        let q = vec![0.0; 16];
+        let p1 = m.propagate_cov(&p, &q);
+        // Position variance grows by dt^2 * velocity variance.
+        assert!((p1[0] - 2.0).abs() < 1e-14);
+        assert!((p1[2] - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn zoh_rejects_bad_input() {
+        let (ac, bc) = double_integrator_continuous();
+        assert!(zoh(&ac, &bc, 0.0).is_err());
+        assert!(zoh(&ac, &DMatrix::zeros(3, 2), 1.0).is_err());
+    }
+}
