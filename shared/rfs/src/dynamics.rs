@@ -124,6 +124,26 @@ pub fn double_integrator(dt: f64) -> Result<LinearModel> {
     })
 }
 
+/// The discrete 2-D constant-velocity model of Vo & Ma's tracking demo, state `[x, vx, y, vy]`,
+/// control `[ax, ay]` (white-acceleration input).
+pub fn constant_velocity(dt: f64) -> Result<LinearModel> {
+    let mut ac = DMatrix::zeros(4, 4);
+    ac[(0, 1)] = 1.0;
+    ac[(2, 3)] = 1.0;
+    let mut bc = DMatrix::zeros(4, 2);
+    bc[(1, 0)] = 1.0;
+    bc[(3, 1)] = 1.0;
+    let (a, b) = zoh(&ac, &bc, dt)?;
+    Ok(LinearModel {
+        name: "constant_velocity".into(),
+        dt,
+        a,
+        b,
+        position_indices: vec![0, 2],
+        velocity_indices: vec![1, 3],
+    })
+}
+
 /// Continuous Clohessy-Wiltshire model, state `[x, y, z, vx, vy, vz]` (LVLH), control `[ax, ay, az]`.
 pub fn clohessy_wiltshire_continuous(n: f64) -> (DMatrix<f64>, DMatrix<f64>) {
     let mut ac = DMatrix::zeros(6, 6);

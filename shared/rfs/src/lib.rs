@@ -21,6 +21,8 @@ pub mod metrics;
 pub mod mixture;
 pub mod phd;
 pub mod rng;
+pub mod run;
+pub mod scenario;
 
 pub use error::{Result, RfsError};
 pub use mixture::Mixture;

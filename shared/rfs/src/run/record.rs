@@ -1,0 +1,111 @@
+//! Per-tick records: what both the in-process loop and the pipeline produce, and what the run
+//! directory and the digest are made of.
+
+use sha2::{Digest, Sha256};
+
+/// One true agent at one tick.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentRecord {
+    /// Stable agent id.
+    pub id: u64,
+    /// Full state at the tick.
+    pub x: Vec<f64>,
+    /// Control applied from this tick to the next.
+    pub u: Vec<f64>,
+}
+
+/// Everything recorded for one tick.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TickRecord {
+    /// Tick index.
+    pub k: u64,
+    /// Time, s (`k * dt`).
+    pub t: f64,
+    /// Distance between the (estimated) swarm and the desired mixture at this tick.
+    pub cost: f64,
+    /// Control effort `sum_i u_i^T R u_i` over the estimated components.
+    pub control_effort: f64,
+    /// Euclidean norm of the stacked controls.
+    pub control_norm: f64,
+    /// True agents alive at this tick.
+    pub agents: Vec<AgentRecord>,
+    /// Expected cardinality of the estimate (sum of weights).
+    pub expected_count: f64,
+    /// Extracted estimates (full state each).
+    pub estimates: Vec<Vec<f64>>,
+    /// OSPA between the true and the estimated positions (NaN when not tracking).
+    pub ospa: f64,
+    /// Solver iterations of the controller at this tick.
+    pub iterations: u64,
+    /// Wall time of the control step, ms (not part of the digest).
+    pub control_ms: f64,
+    /// Wall time of the filter step, ms (not part of the digest).
+    pub filter_ms: f64,
+}
+
+/// A running SHA-256 over the tick records' bit patterns, in tick order.
+#[derive(Debug, Clone, Default)]
+pub struct RunDigest {
+    hasher: Sha256,
+}
+
+impl RunDigest {
+    /// Adds one tick. Timings are excluded: the digest is a function of the numbers only.
+    pub fn update(&mut self, r: &TickRecord) {
+        let h = &mut self.hasher;
+        h.update(r.k.to_le_bytes());
+        for v in [r.t, r.cost, r.control_effort, r.control_norm, r.expected_count, r.ospa] {
+            h.update(v.to_bits().to_le_bytes());
+        }
+        h.update(r.iterations.to_le_bytes());
+        h.update((r.agents.len() as u64).to_le_bytes());
+        for a in &r.agents {
+            h.update(a.id.to_le_bytes());
+            a.x.iter().chain(&a.u).for_each(|v| h.update(v.to_bits().to_le_bytes()));
+        }
+        h.update((r.estimates.len() as u64).to_le_bytes());
+        for e in &r.estimates {
+            e.iter().for_each(|v| h.update(v.to_bits().to_le_bytes()));
+        }
+    }
+
+    /// The hex digest so far.
+    pub fn hex(&self) -> String {
+        let out = self.hasher.clone().finalize();
+        out.iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn digest_sees_every_bit_but_not_timings() {
+        let r = TickRecord {
+            k: 3,
+            t: 0.1,
+            agents: vec![AgentRecord {
+                id: 1,
+                x: vec![1.0, 2.0],
+                u: vec![0.5],
+            }],
+            ..Default::default()
+        };
+        let hex = |r: &TickRecord| {
+            let mut d = RunDigest::default();
+            d.update(r);
+            d.hex()
+        };
+        let base = hex(&r);
+        let mut t = r.clone();
+        t.control_ms = 99.0;
+        assert_eq!(hex(&t), base);
+        let mut t = r.clone();
+        t.agents[0].x[1] = f64::from_bits(2.0f64.to_bits() + 1);
+        assert_ne!(hex(&t), base);
+        let mut t = r;
+        t.agents[0].id = 2;
+        assert_ne!(hex(&t), base);
+    }
+}

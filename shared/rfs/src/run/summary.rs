@@ -1,0 +1,78 @@
+//! End-of-run figures: final errors to the targets, settling times, timing statistics.
+
+/// Per-axis and Euclidean distance from `p` to the nearest of `targets`.
+pub fn nearest_target_error(p: &[f64], targets: &[Vec<f64>]) -> (Vec<f64>, f64) {
+    let mut best = (vec![f64::NAN; p.len()], f64::INFINITY);
+    for t in targets {
+        let axis: Vec<f64> = p.iter().zip(t).map(|(a, b)| (a - b).abs()).collect();
+        let e = axis.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if e < best.1 {
+            best = (axis, e);
+        }
+    }
+    best
+}
+
+/// Settling time of a sampled signal with the usual 2 % band: the first time after which every
+/// sample stays within 2 % of the total change `|x_final - x_0|` of the final value. `None` when that
+/// time falls in the last 10 % of the run (a signal still moving at the end, such as a ramp or a
+/// diverging component, is not settled) or the signal is constant.
+pub fn settling_time(times: &[f64], values: &[f64], band_fraction: f64) -> Option<f64> {
+    let n = values.len();
+    if n < 2 {
+        return None;
+    }
+    let (x0, xf) = (values[0], values[n - 1]);
+    let band = band_fraction * (xf - x0).abs();
+    if band == 0.0 {
+        return None;
+    }
+    let mut first_in = n - 1;
+    for i in (0..n).rev() {
+        if (values[i] - xf).abs() <= band {
+            first_in = i;
+        } else {
+            break;
+        }
+    }
+    let (t0, tf) = (times[0], times[n - 1]);
+    (times[first_in] < t0 + 0.9 * (tf - t0)).then(|| times[first_in])
+}
+
+/// Median and 99th percentile (nearest rank) of `v`; zeros for an empty slice.
+pub fn median_p99(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let rank = |q: f64| s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
+    let n = s.len();
+    let median = if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) };
+    (median, rank(0.99))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settling_of_a_first_order_response() {
+        // x(t) = 1 - exp(-t/tau): settles to 2 % at about 4 tau.
+        let tau = 0.05;
+        let t: Vec<f64> = (0..=400).map(|k| k as f64 * 0.001).collect();
+        let x: Vec<f64> = t.iter().map(|t| 1.0 - (-t / tau).exp()).collect();
+        let ts = settling_time(&t, &x, 0.02).unwrap();
+        assert!((ts - 0.196).abs() < 0.005, "{ts}");
+        // A ramp never settles.
+        assert_eq!(settling_time(&t, &t, 0.02), None);
+    }
+
+    #[test]
+    fn nearest_and_percentiles() {
+        let (axis, e) = nearest_target_error(&[1.1, 0.9], &[vec![5.0, 5.0], vec![1.0, 1.0]]);
+        assert!((axis[0] - 0.1).abs() < 1e-12 && (e - 0.02f64.sqrt()).abs() < 1e-12);
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(median_p99(&v), (50.5, 99.0));
+    }
+}

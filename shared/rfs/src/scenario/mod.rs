@@ -1,0 +1,658 @@
+//! Scenario files: the TOML schema (documented in `config/README.md`), `--set` overrides and validation.
+//!
+//! Parsing happens in two steps: serde reads the TOML into the raw `*Spec` structs (unknown keys are
+//! errors, reported with their dotted path), then [`Scenario::from_spec`] checks meaning (dimensions,
+//! SPD covariances, ranges) and builds the algorithm inputs. Every error names the file and the key.
+
+pub mod overrides;
+pub mod patterns;
+
+use crate::dynamics::{self, LinearModel};
+use crate::error::{Result, RfsError};
+use crate::mixture::Mixture;
+use crate::rng::{Stream, TickRng};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A covariance written as a scalar (times identity), a diagonal, or a full matrix (rows).
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(untagged, expecting = "a number (times identity), a list of numbers (diagonal) or a list of rows (full matrix)")]
+pub enum CovSpec {
+    /// `s I`.
+    Scalar(f64),
+    /// `diag(v)`.
+    Diagonal(Vec<f64>),
+    /// Full matrix, row by row.
+    Full(Vec<Vec<f64>>),
+}
+
+impl CovSpec {
+    /// The row-major `d x d` matrix, or a message on a size mismatch.
+    pub fn to_matrix(&self, d: usize) -> std::result::Result<Vec<f64>, String> {
+        let mut m = vec![0.0; d * d];
+        match self {
+            CovSpec::Scalar(s) => (0..d).for_each(|i| m[i * d + i] = *s),
+            CovSpec::Diagonal(v) => {
+                if v.len() != d {
+                    return Err(format!("diagonal has {} entries, expected {d}", v.len()));
+                }
+                (0..d).for_each(|i| m[i * d + i] = v[i]);
+            }
+            CovSpec::Full(rows) => {
+                if rows.len() != d || rows.iter().any(|r| r.len() != d) {
+                    return Err(format!("matrix is not {d} x {d}"));
+                }
+                for (i, r) in rows.iter().enumerate() {
+                    m[i * d..(i + 1) * d].copy_from_slice(r);
+                }
+            }
+        }
+        Ok(m)
+    }
+}
+
+/// `[model]`: the agent dynamics.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ModelSpec {
+    /// 2-D double integrator, state `[x, y, vx, vy]`, control `[ax, ay]`.
+    DoubleIntegrator,
+    /// Clohessy-Wiltshire, state `[x, y, z, vx, vy, vz]`, control `[ax, ay, az]`; give `mean_motion`
+    /// (rad/s) or `mu` (m^3/s^2) and `orbit_radius` (m).
+    ClohessyWiltshire {
+        /// Mean motion n, rad/s.
+        mean_motion: Option<f64>,
+        /// Gravitational parameter, m^3/s^2.
+        mu: Option<f64>,
+        /// Orbit radius, m.
+        orbit_radius: Option<f64>,
+    },
+    /// 2-D constant velocity, state `[x, vx, y, vy]` (Vo & Ma's tracking model), control `[ax, ay]`.
+    ConstantVelocity,
+}
+
+/// One explicitly listed initial component.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ComponentSpec {
+    /// Full-state mean.
+    pub mean: Vec<f64>,
+    /// Full-state covariance (defaults to `initial.cov`).
+    pub cov: Option<CovSpec>,
+    /// Weight (defaults to 1: one agent).
+    pub weight: Option<f64>,
+}
+
+/// Random initial agents: positions uniform in a box, velocities zero or drift-free.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RandomInitSpec {
+    /// Number of agents.
+    pub count: usize,
+    /// Each position coordinate uniform in `[lo, hi]` (m); with `planar` the last axis of a 3-D
+    /// model is 0.
+    pub position_box: [f64; 2],
+    /// Keep z = 0 in 3-D models.
+    #[serde(default)]
+    pub planar: bool,
+    /// Clohessy-Wiltshire drift-free velocity `vy = -2 n x` (otherwise velocities are zero).
+    #[serde(default)]
+    pub drift_free: bool,
+}
+
+/// `[initial]`: the initial swarm.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Default full-state covariance of every component.
+    pub cov: CovSpec,
+    /// Listed components.
+    #[serde(default)]
+    pub components: Vec<ComponentSpec>,
+    /// Random agents appended after the listed ones.
+    pub random: Option<RandomInitSpec>,
+}
+
+/// `[desired]`: the desired mixture over the positions, static or rotating.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DesiredSpec {
+    /// Position-space covariance of every desired component.
+    pub cov: CovSpec,
+    /// Weight of every desired component.
+    #[serde(default = "one")]
+    pub weight: f64,
+    /// Listed target points (position dimension each).
+    #[serde(default)]
+    pub points: Vec<Vec<f64>>,
+    /// A named pattern appended to the points: `"star77"` (the authors' filled pentagram).
+    pub pattern: Option<String>,
+    /// Scale of the pattern (star77: 10 is the authors' size, about 20 m across).
+    #[serde(default = "ten")]
+    pub pattern_scale: f64,
+    /// Counter-clockwise rotation rate about the z axis (rad/s): p(t) = Rot_z(rate t) p(0).
+    #[serde(default)]
+    pub rotation_rate: f64,
+}
+
+/// `[distance]`: the distance between the swarm and the desired mixture.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DistanceSection {
+    /// `"l2"`, `"l2q"` (L2^2 + quadratic log term) or `"cs"` (Cauchy-Schwarz).
+    pub kind: String,
+    /// Weight of the swarm's self term J_ff (default 1).
+    #[serde(default = "one")]
+    pub self_weight: f64,
+    /// Weight of the cross term: the cost has `- 2 cross_weight J_fg` (default: `self_weight`).
+    pub cross_weight: Option<f64>,
+    /// Weight of the log term `- alpha sum w w ln N` (l2q only).
+    #[serde(default)]
+    pub alpha: f64,
+    /// Include the desired self term J_gg (constant in the controls) in reported values.
+    #[serde(default)]
+    pub include_desired_self: bool,
+}
+
+/// `[controller]`: the controller and its options. Unused options of the other kind are rejected.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSection {
+    /// `"qn_mpc"` or `"ilqr"`.
+    pub kind: String,
+    /// Control weight: `u^T R u` per component; scalar (times I), diagonal or full.
+    pub r: CovSpec,
+    /// Prediction horizon in steps (qn_mpc, ilqr receding). Default 1 for qn_mpc.
+    pub horizon: Option<usize>,
+    /// iLQR: `"whole"` (the paper's Cases: one solve over the whole run) or `"receding"`.
+    pub mode: Option<String>,
+    /// qn_mpc / ilqr receding: `"zero"` (the authors) or `"shift"` (previous plan shifted).
+    pub warm_start: Option<String>,
+    /// Iteration limit per solve.
+    pub max_iter: Option<usize>,
+    /// Relative cost-change tolerance.
+    pub tol_rel: Option<f64>,
+    /// Gradient-norm tolerance (relative to the gradient at the start of the solve).
+    pub tol_grad: Option<f64>,
+    /// L-BFGS memory (qn_mpc).
+    pub memory: Option<usize>,
+    /// iLQR initial Levenberg-Marquardt parameter.
+    pub mu0: Option<f64>,
+    /// iLQR smallest non-zero mu.
+    pub mu_min: Option<f64>,
+    /// iLQR mu growth factor (Tassa's delta0).
+    pub delta0: Option<f64>,
+    /// iLQR acceptance threshold on actual / expected reduction.
+    pub c1: Option<f64>,
+    /// iLQR cost Hessian: `"dense"` (exact) or `"blocks"` (per-component diagonal blocks).
+    pub hessian: Option<String>,
+    /// Propagate component covariances `P' = A P A^T + Sigma` in the controller's prediction
+    /// (default false: the authors keep the position covariance fixed).
+    #[serde(default)]
+    pub propagate_covariance: bool,
+    /// Initialisation: `"zero"` or `"assignment"` (optimal assignment of agents to targets, then
+    /// tracking; for the 77-agent star).
+    pub init: Option<String>,
+}
+
+/// `[plant]`: the true agents beyond the initial ones: noise, births and deaths.
+#[derive(Debug, Clone, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    /// Process-noise covariance on the full state (per step).
+    pub process_noise: Option<CovSpec>,
+    /// Scheduled births.
+    #[serde(default)]
+    pub births: Vec<BirthSpec>,
+    /// Scheduled deaths.
+    #[serde(default)]
+    pub deaths: Vec<DeathSpec>,
+}
+
+/// A scheduled birth of `count` agents at tick `k` near `position`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BirthSpec {
+    /// Tick of the birth.
+    pub k: u64,
+    /// Number of agents born.
+    #[serde(default = "one_usize")]
+    pub count: usize,
+    /// Full-state mean of the newborn agents.
+    pub mean: Vec<f64>,
+    /// Spread of the newborn agents' states (default: 0).
+    pub cov: Option<CovSpec>,
+}
+
+/// A scheduled death of `count` agents at tick `k` (the lowest ids alive, or the listed ids).
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DeathSpec {
+    /// Tick of the death.
+    pub k: u64,
+    /// Agent ids that die (alternative to `count`).
+    #[serde(default)]
+    pub ids: Vec<u64>,
+    /// Number of agents that die, chosen by the plant's random stream.
+    #[serde(default)]
+    pub count: usize,
+}
+
+/// `[sensor]`: detections, noise and clutter.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSection {
+    /// Probability of detection.
+    pub p_detect: f64,
+    /// Measurement-noise covariance (measurement space = positions).
+    pub noise: CovSpec,
+    /// Mean number of clutter points per scan.
+    #[serde(default)]
+    pub clutter_rate: f64,
+    /// Surveillance region: `[[lo, hi], ...]` per measurement axis.
+    pub region: Vec<[f64; 2]>,
+}
+
+/// `[filter]`: the GM-PHD filter.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FilterSection {
+    /// `"phd"` (GM-PHD) or `"perfect"` (truth as a mixture, weight 1 per agent).
+    pub kind: String,
+    /// Probability of survival.
+    pub p_survive: Option<f64>,
+    /// Process noise assumed by the filter (full state).
+    pub process_noise: Option<CovSpec>,
+    /// Birth intensity components.
+    #[serde(default)]
+    pub births: Vec<ComponentSpec>,
+    /// Pruning threshold T.
+    pub prune_threshold: Option<f64>,
+    /// Merging threshold U (squared Mahalanobis).
+    pub merge_threshold: Option<f64>,
+    /// Largest number of components kept.
+    pub max_components: Option<usize>,
+    /// Chi-square gate (squared Mahalanobis), if any.
+    pub gate: Option<f64>,
+    /// Extraction weight threshold (default 0.5).
+    pub extract_threshold: Option<f64>,
+}
+
+/// The whole scenario file.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    /// Scenario name (defaults to the file stem).
+    pub name: Option<String>,
+    /// Free text.
+    pub description: Option<String>,
+    /// Seed of every random stream.
+    #[serde(default)]
+    pub seed: u64,
+    /// Time step, s.
+    pub dt: f64,
+    /// Number of control ticks.
+    pub steps: usize,
+    /// Agent dynamics.
+    pub model: ModelSpec,
+    /// Initial swarm.
+    pub initial: InitialSpec,
+    /// Desired mixture.
+    pub desired: DesiredSpec,
+    /// Distance.
+    pub distance: DistanceSection,
+    /// Controller.
+    pub controller: ControllerSection,
+    /// True agents' noise, births and deaths.
+    pub plant: Option<PlantSection>,
+    /// Sensor.
+    pub sensor: Option<SensorSection>,
+    /// Filter.
+    pub filter: Option<FilterSection>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn ten() -> f64 {
+    10.0
+}
+fn one_usize() -> usize {
+    1
+}
+
+/// A loaded, validated scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// Where it came from (for messages).
+    pub file: String,
+    /// Scenario name.
+    pub name: String,
+    /// The raw (override-applied) spec, as parsed.
+    pub spec: ScenarioSpec,
+    /// The discrete agent model.
+    pub model: LinearModel,
+    /// Initial components over the full state.
+    pub initial: Mixture,
+    /// Desired target points at t = 0 (position dimension each).
+    pub targets: Vec<Vec<f64>>,
+    /// Desired covariance over positions (row-major).
+    pub desired_cov: Vec<f64>,
+    /// Control weight R (row-major nu x nu).
+    pub r: Vec<f64>,
+}
+
+impl Scenario {
+    /// Reads `path`, applies `overrides` (`key=value`, dotted keys) and validates.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Self> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| RfsError::Io {
+            path: file.clone(),
+            problem: e.to_string(),
+        })?;
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned());
+        Self::parse(&file, &text, overrides, stem)
+    }
+
+    /// Parses scenario text (`file` names it in errors).
+    pub fn parse(file: &str, text: &str, overrides: &[String], default_name: Option<String>) -> Result<Self> {
+        let err = |key: &str, problem: String| RfsError::Scenario {
+            file: file.to_string(),
+            key: key.to_string(),
+            problem,
+        };
+        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            err(&location(text, e.span()), e.message().to_string())
+        })?;
+        for o in overrides {
+            let (key, value) = overrides::parse_assignment(o).map_err(|p| err("--set", p))?;
+            overrides::apply(&mut table, &key, value).map_err(|p| err(&key, p))?;
+        }
+        let spec: ScenarioSpec = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner().to_string();
+            // The TOML deserialiser appends "in `key`" lines: the key is already named.
+            let first = inner.lines().next().unwrap_or_default().to_string();
+            err(if path == "." { "(top level)" } else { &path }, first)
+        })?;
+        Self::from_spec(file, spec, default_name)
+    }
+
+    /// Validates a parsed spec and builds the algorithm inputs.
+    pub fn from_spec(file: &str, spec: ScenarioSpec, default_name: Option<String>) -> Result<Self> {
+        let err = |key: &str, problem: String| RfsError::Scenario {
+            file: file.to_string(),
+            key: key.to_string(),
+            problem,
+        };
+        let wrap = |key: &str, e: RfsError| err(key, e.to_string());
+        if !(spec.dt.is_finite() && spec.dt > 0.0) {
+            return Err(err("dt", format!("{} is not a positive number of seconds", spec.dt)));
+        }
+        if spec.steps == 0 {
+            return Err(err("steps", "must be at least 1".into()));
+        }
+        let model = build_model(&spec.model, spec.dt).map_err(|e| wrap("model", e))?;
+        let (nx, np) = (model.nx(), model.position_indices.len());
+
+        // Initial components.
+        let default_cov = spec
+            .initial
+            .cov
+            .to_matrix(nx)
+            .map_err(|p| err("initial.cov", p))?;
+        let mut initial = Mixture::new(nx).map_err(|e| wrap("initial", e))?;
+        for (i, c) in spec.initial.components.iter().enumerate() {
+            let key = format!("initial.components[{i}]");
+            if c.mean.len() != nx {
+                return Err(err(
+                    &format!("{key}.mean"),
+                    format!("has {} entries, the {} model has {nx} states", c.mean.len(), model.name),
+                ));
+            }
+            let cov = match &c.cov {
+                Some(cs) => cs.to_matrix(nx).map_err(|p| err(&format!("{key}.cov"), p))?,
+                None => default_cov.clone(),
+            };
+            initial
+                .push(c.weight.unwrap_or(1.0), &c.mean, &cov)
+                .map_err(|e| wrap(&key, e))?;
+        }
+        if let Some(r) = &spec.initial.random {
+            let mut rng = TickRng::new(spec.seed, Stream::Init, 0);
+            let n_motion = match &spec.model {
+                ModelSpec::ClohessyWiltshire { .. } => cw_mean_motion(&spec.model).map_err(|e| wrap("model", e))?,
+                _ => 0.0,
+            };
+            if !(r.position_box[0] < r.position_box[1]) {
+                return Err(err("initial.random.position_box", "needs lo < hi".into()));
+            }
+            for _ in 0..r.count {
+                let mut x = vec![0.0; nx];
+                for (a, &pi) in model.position_indices.iter().enumerate() {
+                    let planar_axis = r.planar && a == 2;
+                    x[pi] = if planar_axis {
+                        0.0
+                    } else {
+                        rng.uniform_in(r.position_box[0], r.position_box[1])
+                    };
+                }
+                if r.drift_free && n_motion > 0.0 {
+                    x[model.velocity_indices[1]] = -2.0 * n_motion * x[model.position_indices[0]];
+                }
+                initial.push(1.0, &x, &default_cov).map_err(|e| wrap("initial.random", e))?;
+            }
+        }
+        if initial.is_empty() {
+            return Err(err("initial", "no components: list initial.components or give initial.random".into()));
+        }
+        check_position_block(&initial, &model).map_err(|e| wrap("initial.cov", e))?;
+
+        // Desired mixture.
+        let mut targets: Vec<Vec<f64>> = Vec::new();
+        for (i, p) in spec.desired.points.iter().enumerate() {
+            if p.len() != np {
+                return Err(err(
+                    &format!("desired.points[{i}]"),
+                    format!("has {} coordinates, the model has {np} position axes", p.len()),
+                ));
+            }
+            crate::error::ensure_finite("point", p).map_err(|e| wrap(&format!("desired.points[{i}]"), e))?;
+            targets.push(p.clone());
+        }
+        if let Some(pat) = &spec.desired.pattern {
+            match pat.as_str() {
+                "star77" => {
+                    for [x, y] in patterns::star77(spec.desired.pattern_scale) {
+                        let mut p = vec![0.0; np];
+                        p[0] = x;
+                        p[1] = y;
+                        targets.push(p);
+                    }
+                }
+                other => return Err(err("desired.pattern", format!("unknown pattern `{other}` (known: star77)"))),
+            }
+        }
+        if targets.is_empty() {
+            return Err(err("desired", "no target points: give desired.points or desired.pattern".into()));
+        }
+        let desired_cov = spec.desired.cov.to_matrix(np).map_err(|p| err("desired.cov", p))?;
+        crate::gaussian::cholesky("desired covariance", &desired_cov, np).map_err(|e| wrap("desired.cov", e))?;
+        if !(spec.desired.weight.is_finite() && spec.desired.weight > 0.0) {
+            return Err(err("desired.weight", "must be a positive number".into()));
+        }
+        if !spec.desired.rotation_rate.is_finite() {
+            return Err(err("desired.rotation_rate", "is not finite".into()));
+        }
+
+        // Distance and controller: names and ranges (options are mapped by the controller stage).
+        match spec.distance.kind.as_str() {
+            "l2" | "l2q" | "cs" => {}
+            other => return Err(err("distance.kind", format!("unknown distance `{other}` (l2, l2q, cs)"))),
+        }
+        for (k, v) in [("distance.self_weight", spec.distance.self_weight), ("distance.alpha", spec.distance.alpha)] {
+            if !v.is_finite() || v < 0.0 {
+                return Err(err(k, format!("{v} is not a finite non-negative number")));
+            }
+        }
+        let nu = model.nu();
+        let r = spec.controller.r.to_matrix(nu).map_err(|p| err("controller.r", p))?;
+        crate::gaussian::cholesky("control weight R", &r, nu).map_err(|e| wrap("controller.r", e))?;
+        match spec.controller.kind.as_str() {
+            "qn_mpc" | "ilqr" => {}
+            other => return Err(err("controller.kind", format!("unknown controller `{other}` (qn_mpc, ilqr)"))),
+        }
+        let name = spec.name.clone().or(default_name).unwrap_or_else(|| "scenario".into());
+        Ok(Self {
+            file: file.to_string(),
+            name,
+            spec,
+            model,
+            initial,
+            targets,
+            desired_cov,
+            r,
+        })
+    }
+
+    /// Target points at time `t` (rotated counter-clockwise about z by `rotation_rate * t`).
+    pub fn targets_at(&self, t: f64) -> Vec<Vec<f64>> {
+        let th = self.spec.desired.rotation_rate * t;
+        if th == 0.0 {
+            return self.targets.clone();
+        }
+        let (s, c) = th.sin_cos();
+        self.targets
+            .iter()
+            .map(|p| {
+                let mut q = p.clone();
+                q[0] = c * p[0] - s * p[1];
+                q[1] = s * p[0] + c * p[1];
+                q
+            })
+            .collect()
+    }
+
+    /// The desired mixture over positions at time `t`.
+    pub fn desired_at(&self, t: f64) -> Mixture {
+        let np = self.model.position_indices.len();
+        let pts = self.targets_at(t);
+        let means: Vec<f64> = pts.iter().flatten().copied().collect();
+        let weights = vec![self.spec.desired.weight; pts.len()];
+        Mixture::with_shared_cov(np, &weights, &means, &self.desired_cov)
+            .expect("desired mixture validated at load")
+    }
+}
+
+/// Mean motion of a Clohessy-Wiltshire model spec.
+pub fn cw_mean_motion(spec: &ModelSpec) -> Result<f64> {
+    match spec {
+        ModelSpec::ClohessyWiltshire {
+            mean_motion,
+            mu,
+            orbit_radius,
+        } => match (mean_motion, mu, orbit_radius) {
+            (Some(n), None, None) => Ok(*n),
+            (None, Some(mu), Some(a)) => dynamics::mean_motion(*mu, *a),
+            _ => Err(RfsError::invalid(
+                "clohessy_wiltshire",
+                "give either mean_motion, or both mu and orbit_radius",
+            )),
+        },
+        _ => Err(RfsError::invalid("model", "not a Clohessy-Wiltshire model")),
+    }
+}
+
+/// Builds the discrete model of a spec.
+pub fn build_model(spec: &ModelSpec, dt: f64) -> Result<LinearModel> {
+    match spec {
+        ModelSpec::DoubleIntegrator => dynamics::double_integrator(dt),
+        ModelSpec::ClohessyWiltshire { .. } => dynamics::clohessy_wiltshire(cw_mean_motion(spec)?, dt),
+        ModelSpec::ConstantVelocity => dynamics::constant_velocity(dt),
+    }
+}
+
+fn check_position_block(m: &Mixture, model: &LinearModel) -> Result<()> {
+    // Every full-state covariance was checked SPD on push; its position block is then SPD too.
+    m.marginal(&model.position_indices).map(|_| ())
+}
+
+/// "line L, column C" of a byte span, for TOML syntax errors.
+fn location(text: &str, span: Option<std::ops::Range<usize>>) -> String {
+    match span {
+        Some(r) => {
+            let before = &text[..r.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            format!("line {line}, column {col}")
+        }
+        None => "(syntax)".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CASE: &str = r#"
+dt = 0.008
+steps = 50
+[model]
+kind = "double_integrator"
+[initial]
+cov = 0.25
+components = [ { mean = [3.0, 3.0, 2.0, 2.0] }, { mean = [-3.0, 3.0, -2.0, 2.0] } ]
+[desired]
+cov = 0.25
+points = [[1.0, 1.0], [-1.0, 1.0]]
+[distance]
+kind = "l2q"
+self_weight = 600.0
+alpha = 1.0
+[controller]
+kind = "qn_mpc"
+r = 8e-7
+"#;
+
+    fn parse(extra: &[&str]) -> Result<Scenario> {
+        let o: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+        Scenario::parse("t.toml", CASE, &o, Some("t".into()))
+    }
+
+    #[test]
+    fn parses_and_builds() {
+        let s = parse(&[]).unwrap();
+        assert_eq!(s.initial.len(), 2);
+        assert_eq!(s.targets.len(), 2);
+        assert_eq!(s.model.nx(), 4);
+        assert_eq!(s.name, "t");
+        let d = s.desired_at(0.0);
+        assert_eq!(d.dim(), 2);
+    }
+
+    #[test]
+    fn errors_name_file_key_and_problem() {
+        let msg = |o: &[&str]| parse(o).unwrap_err().to_string();
+        let m = msg(&["controller.bogus=1"]);
+        assert!(m.starts_with("t.toml: controller") && m.contains("bogus"), "{m}");
+        let m = msg(&["initial.components.0.mean=[1.0, 2.0]"]);
+        assert!(m.contains("initial.components[0].mean") && m.contains("4 states"), "{m}");
+        let m = msg(&["initial.cov=[[1.0, 2.0, 0.0, 0.0], [2.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]"]);
+        assert!(m.contains("initial.components[0]") && m.contains("positive definite"), "{m}");
+        let m = msg(&["dt=-1"]);
+        assert!(m.contains("t.toml: dt"), "{m}");
+        let m = msg(&["model.kind=warp_drive"]);
+        assert!(m.contains("model"), "{m}");
+        let m = msg(&["desired.points.1=[1.0]"]);
+        assert!(m.contains("desired.points[1]"), "{m}");
+        let e = Scenario::parse("bad.toml", "dt = [", &[], None).unwrap_err().to_string();
+        assert!(e.starts_with("bad.toml: line 1"), "{e}");
+    }
+
+    #[test]
+    fn rotation_is_counter_clockwise_and_not_accumulated() {
+        let s = parse(&["desired.rotation_rate=1.0"]).unwrap();
+        let p = s.targets_at(std::f64::consts::FRAC_PI_2);
+        assert!((p[0][0] + 1.0).abs() < 1e-12 && (p[0][1] - 1.0).abs() < 1e-12, "{p:?}");
+    }
+}
