@@ -1,4 +1,136 @@
-//! The rfs-swarm supervisor.
-fn main() {
-    println!("rfs-swarm supervisor");
+//! The rfs-swarm supervisor: runs scenarios, tracks recorded scans, simulates scans, plots runs.
+
+mod plot;
+mod table;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use rfs::scenario::Scenario;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(name = "supervisor", version, about = "rfs-swarm: random-finite-set swarm estimation and control")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario and write its run directory.
+    Run {
+        /// Scenario TOML file (see config/README.md).
+        scenario: PathBuf,
+        /// Run directory to write (replaced if it holds a previous run).
+        #[arg(long)]
+        out: PathBuf,
+        /// Run the loop in this process instead of the multi-process pipeline.
+        #[arg(long)]
+        in_process: bool,
+        /// Override a scenario value: dotted key = TOML value (repeatable), e.g. --set controller.kind=ilqr.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Write PNG and SVG figures of a run directory to DIR/figures/.
+    Plot {
+        /// Run directory.
+        dir: PathBuf,
+    },
+}
+
+fn init_tracing(quiet: bool) {
+    let default = if quiet { "warn" } else { "info" };
+    let filter = tracing_subscriber::EnvFilter::try_from_env("RFS_LOG").unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+}
+
+/// Progress: a bar on a terminal, a tracing line every few seconds otherwise; nothing when quiet.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    quiet: bool,
+    started: Instant,
+    last_log: Instant,
+}
+
+impl Progress {
+    fn new(quiet: bool, total: u64) -> Self {
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let b = indicatif::ProgressBar::new(total + 1);
+            b.set_style(
+                indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] tick {pos}/{len} ({per_sec}, eta {eta})")
+                    .expect("static template")
+                    .progress_chars("=> "),
+            );
+            b.enable_steady_tick(Duration::from_millis(200));
+            b
+        });
+        let now = Instant::now();
+        Self { bar, quiet, started: now, last_log: now }
+    }
+
+    fn tick(&mut self, k: u64, steps: u64) {
+        if let Some(b) = &self.bar {
+            b.set_position(k + 1);
+        } else if !self.quiet && self.last_log.elapsed() > Duration::from_secs(2) {
+            self.last_log = Instant::now();
+            let rate = (k + 1) as f64 / self.started.elapsed().as_secs_f64();
+            tracing::info!("tick {}/{} ({rate:.1} ticks/s)", k + 1, steps + 1);
+        }
+    }
+
+    fn done(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let quiet = matches!(cli.cmd, Cmd::Run { quiet: true, .. });
+    init_tracing(quiet);
+    match real_main(cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn real_main(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Run { scenario, out, in_process, set, quiet } => {
+            let s = Scenario::load(&scenario, &set)?;
+            if !in_process {
+                tracing::warn!("the multi-process pipeline is not built yet: running the loop in this process");
+            }
+            tracing::info!("running {} ({} ticks of {} s) into {}", s.name, s.spec.steps, s.spec.dt, out.display());
+            let mut progress = Progress::new(quiet, s.spec.steps as u64);
+            let outcome = rfs::run::run_in_process(&s, &out, &mut |k, n| progress.tick(k, n))?;
+            progress.done();
+            let f = &outcome.summary["final"];
+            tracing::info!(
+                "done in {:.2} s: {} agents, final distance {}, digest {}",
+                outcome.summary["timing"]["wall_s"].as_f64().unwrap_or(f64::NAN),
+                f["agents"],
+                f["distance"],
+                &outcome.digest[..16]
+            );
+            println!("{}", out.display());
+            Ok(())
+        }
+        Cmd::Plot { dir } => {
+            let files = plot::plot_run(&dir).with_context(|| format!("plotting {}", dir.display()))?;
+            for f in files {
+                println!("{}", f.display());
+            }
+            Ok(())
+        }
+    }
 }

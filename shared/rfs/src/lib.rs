@@ -13,6 +13,7 @@
 
 pub mod control;
 pub mod cost;
+pub mod desired;
 pub mod distance;
 pub mod dynamics;
 pub mod error;
@@ -23,6 +24,7 @@ pub mod phd;
 pub mod rng;
 pub mod run;
 pub mod scenario;
+pub mod stages;
 
 pub use error::{Result, RfsError};
 pub use mixture::Mixture;

@@ -1,8 +1,10 @@
 //! Running a scenario: per-tick records, the digest, the run directory, end-of-run figures.
 
+pub mod closed_loop;
 pub mod record;
 pub mod summary;
 pub mod writer;
 
 pub use record::{AgentRecord, RunDigest, TickRecord};
 pub use writer::RunWriter;
+pub use closed_loop::{RunOutcome, run_in_process};

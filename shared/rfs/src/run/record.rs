@@ -33,6 +33,9 @@ pub struct TickRecord {
     pub expected_count: f64,
     /// Extracted estimates (full state each).
     pub estimates: Vec<Vec<f64>>,
+    /// Desired target points at this tick (positions; not part of the digest: they follow from the
+    /// scenario).
+    pub targets: Vec<Vec<f64>>,
     /// OSPA between the true and the estimated positions (NaN when not tracking).
     pub ospa: f64,
     /// Solver iterations of the controller at this tick.

@@ -2,7 +2,8 @@
 //! [`RunWriter::finish`], so a failed or interrupted run never leaves a partial or corrupted directory.
 //!
 //! Files: `summary.json`, `ticks.csv` (one row per tick), `agents.csv` (per tick and true agent),
-//! `estimates.csv` (per tick and extracted estimate), `timing.csv` (per-tick wall times; the only file
+//! `estimates.csv` (per tick and extracted estimate), `targets.csv` (per tick and target point),
+//! `timing.csv` (per-tick wall times; the only file
 //! that differs between two runs of one scenario) and `scenario.toml` (the scenario as run, with
 //! overrides applied).
 
@@ -20,6 +21,7 @@ pub struct RunWriter {
     agents: BufWriter<File>,
     estimates: BufWriter<File>,
     timing: BufWriter<File>,
+    targets: BufWriter<File>,
     /// Ids tracked by position columns in ticks.csv (the initial agents).
     column_ids: Vec<u64>,
     axes: Vec<&'static str>,
@@ -80,6 +82,7 @@ impl RunWriter {
             agents: open("agents.csv")?,
             estimates: open("estimates.csv")?,
             timing: open("timing.csv")?,
+            targets: open("targets.csv")?,
             tmp,
             column_ids: column_ids.to_vec(),
             axes,
@@ -99,9 +102,9 @@ impl RunWriter {
             }
         }
         writeln!(self.ticks, "{h}")?;
-        let np = position_indices.len();
         let state: Vec<String> = (0..self.nx).map(|i| format!("x{i}")).collect();
-        let _ = np;
+        let axes: Vec<String> = (0..position_indices.len()).map(|i| format!("p{i}")).collect();
+        writeln!(self.targets, "k,t,index,{}", axes.join(","))?;
         writeln!(self.agents, "k,t,id,alive,{},{}", state.join(","), "u0,u1,u2")?;
         writeln!(self.estimates, "k,t,index,{}", state.join(","))?;
         writeln!(self.timing, "k,control_ms,filter_ms")?;
@@ -147,6 +150,10 @@ impl RunWriter {
             let x: Vec<String> = e.iter().map(|v| v.to_string()).collect();
             writeln!(self.estimates, "{},{},{},{}", r.k, r.t, i, x.join(","))?;
         }
+        for (i, p) in r.targets.iter().enumerate() {
+            let x: Vec<String> = p.iter().map(|v| v.to_string()).collect();
+            writeln!(self.targets, "{},{},{},{}", r.k, r.t, i, x.join(","))?;
+        }
         writeln!(self.timing, "{},{},{}", r.k, r.control_ms, r.filter_ms)?;
         Ok(())
     }
@@ -159,6 +166,7 @@ impl RunWriter {
         flush(&mut self.agents)?;
         flush(&mut self.estimates)?;
         flush(&mut self.timing)?;
+        flush(&mut self.targets)?;
         let text = serde_json::to_string_pretty(summary).map_err(|e| io_err(&tmp, e))?;
         fs::write(tmp.join("summary.json"), text + "\n").map_err(|e| io_err(&tmp, e))?;
         if self.out.exists() {

@@ -515,32 +515,14 @@ impl Scenario {
         })
     }
 
-    /// Target points at time `t` (rotated counter-clockwise about z by `rotation_rate * t`).
-    pub fn targets_at(&self, t: f64) -> Vec<Vec<f64>> {
-        let th = self.spec.desired.rotation_rate * t;
-        if th == 0.0 {
-            return self.targets.clone();
+    /// The desired mixture (targets, covariance, weight, rotation).
+    pub fn desired(&self) -> crate::desired::Desired {
+        crate::desired::Desired {
+            points: self.targets.clone(),
+            cov: self.desired_cov.clone(),
+            weight: self.spec.desired.weight,
+            rate: self.spec.desired.rotation_rate,
         }
-        let (s, c) = th.sin_cos();
-        self.targets
-            .iter()
-            .map(|p| {
-                let mut q = p.clone();
-                q[0] = c * p[0] - s * p[1];
-                q[1] = s * p[0] + c * p[1];
-                q
-            })
-            .collect()
-    }
-
-    /// The desired mixture over positions at time `t`.
-    pub fn desired_at(&self, t: f64) -> Mixture {
-        let np = self.model.position_indices.len();
-        let pts = self.targets_at(t);
-        let means: Vec<f64> = pts.iter().flatten().copied().collect();
-        let weights = vec![self.spec.desired.weight; pts.len()];
-        Mixture::with_shared_cov(np, &weights, &means, &self.desired_cov)
-            .expect("desired mixture validated at load")
     }
 }
 
@@ -626,7 +608,7 @@ r = 8e-7
         assert_eq!(s.targets.len(), 2);
         assert_eq!(s.model.nx(), 4);
         assert_eq!(s.name, "t");
-        let d = s.desired_at(0.0);
+        let d = s.desired().mixture_at(0.0);
         assert_eq!(d.dim(), 2);
     }
 
@@ -652,7 +634,7 @@ r = 8e-7
     #[test]
     fn rotation_is_counter_clockwise_and_not_accumulated() {
         let s = parse(&["desired.rotation_rate=1.0"]).unwrap();
-        let p = s.targets_at(std::f64::consts::FRAC_PI_2);
+        let p = s.desired().points_at(std::f64::consts::FRAC_PI_2);
         assert!((p[0][0] + 1.0).abs() < 1e-12 && (p[0][1] - 1.0).abs() < 1e-12, "{p:?}");
     }
 }

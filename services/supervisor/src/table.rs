@@ -1,0 +1,50 @@
+//! A minimal reader for the run directory's CSV files (plain numbers, no quoting).
+
+use anyhow::{Context, Result, bail};
+use std::path::Path;
+
+/// A CSV file as named numeric columns.
+pub struct Table {
+    /// Column names.
+    pub header: Vec<String>,
+    /// Rows; empty cells are NaN.
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Table {
+    /// Reads `path`.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut lines = text.lines();
+        let header: Vec<String> = lines
+            .next()
+            .with_context(|| format!("{}: empty file", path.display()))?
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let mut rows = Vec::new();
+        for (i, l) in lines.enumerate() {
+            let row: Vec<f64> = l
+                .split(',')
+                .map(|c| if c.is_empty() { Ok(f64::NAN) } else { c.parse::<f64>() })
+                .collect::<std::result::Result<_, _>>()
+                .with_context(|| format!("{}: line {}: not a number", path.display(), i + 2))?;
+            if row.len() != header.len() {
+                bail!("{}: line {}: {} cells, header has {}", path.display(), i + 2, row.len(), header.len());
+            }
+            rows.push(row);
+        }
+        Ok(Self { header, rows })
+    }
+
+    /// Index of column `name`.
+    pub fn col(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+
+    /// Column `name` as a vector.
+    pub fn column(&self, name: &str) -> Result<Vec<f64>> {
+        let c = self.col(name).with_context(|| format!("no column `{name}`"))?;
+        Ok(self.rows.iter().map(|r| r[c]).collect())
+    }
+}

@@ -1,0 +1,285 @@
+//! The closed loop in one process: plant -> sensor -> estimator -> controller, tick by tick.
+//!
+//! The pipeline runs exactly these stages in separate processes; both feed the same [`TickRecord`]s
+//! to the same writer and digest.
+
+use super::record::{AgentRecord, RunDigest, TickRecord};
+use super::summary::{median_p99, nearest_target_error, settling_time};
+use super::writer::RunWriter;
+use crate::error::{Result, RfsError};
+use crate::scenario::Scenario;
+use crate::stages::plant::{Birth, Death, PlantConfig};
+use crate::stages::{ControllerStage, Estimator, Plant, SensorConfig, assign_controls};
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Instant;
+
+/// The four stages of a scenario.
+pub struct Stages {
+    /// True agents.
+    pub plant: Plant,
+    /// Sensor, when the scenario has one.
+    pub sensor: Option<SensorConfig>,
+    /// Perfect information or the GM-PHD filter.
+    pub estimator: Estimator,
+    /// QN-MPC or iLQR.
+    pub controller: ControllerStage,
+}
+
+fn lower_cholesky(what: &str, m: &[f64], d: usize) -> Result<Vec<f64>> {
+    let c = crate::gaussian::cholesky(what, m, d)?;
+    let l = c.l();
+    let mut out = vec![0.0; d * d];
+    for r in 0..d {
+        for k in 0..=r {
+            out[r * d + k] = l[(r, k)];
+        }
+    }
+    Ok(out)
+}
+
+/// Builds the stages of a scenario.
+pub fn build_stages(s: &Scenario) -> Result<Stages> {
+    let nx = s.model.nx();
+    let bad = |key: &str, e: RfsError| RfsError::Scenario { file: s.file.clone(), key: key.into(), problem: e.to_string() };
+    let plant_spec = s.spec.plant.clone().unwrap_or_default();
+    let noise_chol = match &plant_spec.process_noise {
+        Some(c) => {
+            let m = c.to_matrix(nx).map_err(|p| bad("plant.process_noise", RfsError::invalid("covariance", p)))?;
+            if m.iter().all(|v| *v == 0.0) { vec![] } else { lower_cholesky("process noise", &m, nx).map_err(|e| bad("plant.process_noise", e))? }
+        }
+        None => vec![],
+    };
+    let mut births = Vec::new();
+    for (i, b) in plant_spec.births.iter().enumerate() {
+        let key = format!("plant.births[{i}]");
+        if b.mean.len() != nx {
+            return Err(bad(&key, RfsError::dimension("mean", nx, b.mean.len())));
+        }
+        let spread_chol = match &b.cov {
+            Some(c) => {
+                let m = c.to_matrix(nx).map_err(|p| bad(&key, RfsError::invalid("cov", p)))?;
+                lower_cholesky("birth spread", &m, nx).map_err(|e| bad(&key, e))?
+            }
+            None => vec![],
+        };
+        births.push(Birth { k: b.k, count: b.count, mean: b.mean.clone(), spread_chol });
+    }
+    let deaths = plant_spec.deaths.iter().map(|d| Death { k: d.k, ids: d.ids.clone(), count: d.count }).collect();
+    let initial: Vec<Vec<f64>> = (0..s.initial.len()).map(|i| s.initial.mean(i).to_vec()).collect();
+    let plant = Plant::new(PlantConfig { model: s.model.clone(), noise_chol, births, deaths, seed: s.spec.seed }, &initial)?;
+    let sensor = match &s.spec.sensor {
+        Some(sn) => {
+            let nz = s.model.position_indices.len();
+            let noise = sn.noise.to_matrix(nz).map_err(|p| bad("sensor.noise", RfsError::invalid("covariance", p)))?;
+            if sn.region.len() != nz {
+                return Err(bad("sensor.region", RfsError::dimension("region axes", nz, sn.region.len())));
+            }
+            if !(0.0..=1.0).contains(&sn.p_detect) {
+                return Err(bad("sensor.p_detect", RfsError::invalid("probability", "must be in [0, 1]")));
+            }
+            Some(SensorConfig {
+                measured: s.model.position_indices.clone(),
+                p_detect: sn.p_detect,
+                noise_chol: lower_cholesky("measurement noise", &noise, nz).map_err(|e| bad("sensor.noise", e))?,
+                clutter_rate: sn.clutter_rate,
+                region: sn.region.clone(),
+                seed: s.spec.seed,
+            })
+        }
+        None => None,
+    };
+    let default_cov = s.spec.initial.cov.to_matrix(nx).map_err(|p| bad("initial.cov", RfsError::invalid("covariance", p)))?;
+    let estimator = match s.spec.filter.as_ref().map(|f| f.kind.as_str()) {
+        None | Some("perfect") => Estimator::Perfect { cov: default_cov, nx },
+        Some(other) => return Err(bad("filter.kind", RfsError::invalid("filter", format!("unknown `{other}`")))),
+    };
+    let controller = ControllerStage::from_scenario(s)?;
+    Ok(Stages { plant, sensor, estimator, controller })
+}
+
+/// What a finished run reports.
+pub struct RunOutcome {
+    /// The summary written to summary.json.
+    pub summary: Value,
+    /// The digest over every tick.
+    pub digest: String,
+}
+
+/// Accumulates tick records into the writer, the digest and the end-of-run figures.
+pub struct RunRecorder {
+    writer: RunWriter,
+    digest: RunDigest,
+    position_indices: Vec<usize>,
+    /// id -> (times, positions) for settling times.
+    histories: BTreeMap<u64, (Vec<f64>, Vec<Vec<f64>>)>,
+    control_ms: Vec<f64>,
+    filter_ms: Vec<f64>,
+    last: Option<TickRecord>,
+    ticks: u64,
+}
+
+impl RunRecorder {
+    /// Starts recording a run of `s` into `out`.
+    pub fn new(s: &Scenario, out: &Path, initial_ids: &[u64]) -> Result<Self> {
+        let toml = toml::to_string(&s.spec).map_err(|e| RfsError::invalid("scenario", e.to_string()))?;
+        let writer = RunWriter::create(out, initial_ids, &s.model.position_indices, s.model.nx(), &toml)?;
+        Ok(Self {
+            writer,
+            digest: RunDigest::default(),
+            position_indices: s.model.position_indices.clone(),
+            histories: BTreeMap::new(),
+            control_ms: vec![],
+            filter_ms: vec![],
+            last: None,
+            ticks: 0,
+        })
+    }
+
+    /// Records one tick.
+    pub fn record(&mut self, r: TickRecord) -> Result<()> {
+        self.digest.update(&r);
+        self.writer.write_tick(&r, &self.position_indices)?;
+        for a in &r.agents {
+            let h = self.histories.entry(a.id).or_default();
+            h.0.push(r.t);
+            h.1.push(self.position_indices.iter().map(|&i| a.x[i]).collect());
+        }
+        if r.iterations > 0 || r.control_ms > 0.0 {
+            self.control_ms.push(r.control_ms);
+        }
+        self.filter_ms.push(r.filter_ms);
+        self.ticks = self.ticks.max(r.k);
+        self.last = Some(r);
+        Ok(())
+    }
+
+    /// Writes summary.json and publishes the run directory.
+    pub fn finish(self, s: &Scenario, mode: &str, wall_s: f64, extra: Value) -> Result<RunOutcome> {
+        let last = self.last.clone().ok_or_else(|| RfsError::invalid("run", "no tick was recorded"))?;
+        let targets = last.targets.clone();
+        let positions: Vec<Vec<f64>> = last.agents.iter().map(|a| self.position_indices.iter().map(|&i| a.x[i]).collect()).collect();
+        let mut err_axis = Vec::new();
+        let mut err_euclid = Vec::new();
+        for p in &positions {
+            let (a, e) = nearest_target_error(p, &targets);
+            err_axis.push(a);
+            err_euclid.push(e);
+        }
+        let settling: Vec<Value> = last
+            .agents
+            .iter()
+            .map(|a| {
+                let (t, p) = &self.histories[&a.id];
+                let per_axis: Vec<Option<f64>> = (0..self.position_indices.len())
+                    .map(|ax| settling_time(t, &p.iter().map(|q| q[ax]).collect::<Vec<_>>(), 0.02))
+                    .collect();
+                if per_axis.iter().any(Option::is_none) {
+                    Value::Null
+                } else {
+                    json!(per_axis.iter().map(|v| v.unwrap_or(0.0) - t[0]).fold(0.0, f64::max))
+                }
+            })
+            .collect();
+        let (cm, cp) = median_p99(&self.control_ms);
+        let (fm, fp) = median_p99(&self.filter_ms);
+        let digest = self.digest.hex();
+        let mut summary = json!({
+            "scenario": s.name,
+            "file": s.file,
+            "mode": mode,
+            "ticks": s.spec.steps,
+            "dt": s.spec.dt,
+            "seed": s.spec.seed,
+            "model": { "name": s.model.name, "position_indices": s.model.position_indices },
+            "final": {
+                "t": last.t,
+                "agents": last.agents.len(),
+                "ids": last.agents.iter().map(|a| a.id).collect::<Vec<_>>(),
+                "positions": positions,
+                "targets": targets,
+                "error_axis": err_axis,
+                "error_euclid": err_euclid,
+                "settling_time_s": settling,
+                "distance": last.cost,
+            },
+            "timing": {
+                "control_step_ms": { "median": cm, "p99": cp },
+                "filter_step_ms": { "median": fm, "p99": fp },
+                "wall_s": wall_s,
+            },
+            "digest": digest,
+        });
+        merge(&mut summary, extra);
+        self.writer.finish(&summary)?;
+        Ok(RunOutcome { summary, digest })
+    }
+}
+
+fn merge(a: &mut Value, b: Value) {
+    match (a, b) {
+        (Value::Object(a), Value::Object(b)) => {
+            for (k, v) in b {
+                merge(a.entry(k).or_insert(Value::Null), v);
+            }
+        }
+        (a, b) => *a = b,
+    }
+}
+
+/// Runs scenario `s` in one process into the run directory `out`. `on_tick(k, steps)` is called
+/// after every tick (progress display).
+pub fn run_in_process(s: &Scenario, out: &Path, on_tick: &mut dyn FnMut(u64, u64)) -> Result<RunOutcome> {
+    let wall = Instant::now();
+    let mut st = build_stages(s)?;
+    let ids: Vec<u64> = st.plant.agents().iter().map(|a| a.id).collect();
+    let mut rec = RunRecorder::new(s, out, &ids)?;
+    let steps = s.spec.steps as u64;
+    let nu = s.model.nu();
+    let pos_idx = s.model.position_indices.clone();
+    let mut prev_controls: Vec<f64> = Vec::new();
+    for k in 0..=steps {
+        let truth = st.plant.agents().to_vec();
+        let scan = match &st.sensor {
+            Some(sn) => sn.scan(k, &truth),
+            None => vec![],
+        };
+        let t0 = Instant::now();
+        let est = st.estimator.step(k, &truth, &scan, &prev_controls)?;
+        let filter_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let t1 = Instant::now();
+        let (ctrl, solved) = if k < steps {
+            (st.controller.step(k, &est.mixture)?, true)
+        } else {
+            let d = st.controller.distance_at(k, &est.mixture)?;
+            let zero = vec![0.0; est.mixture.len() * nu];
+            (crate::stages::ControlStep { controls: zero, distance: d, effort: 0.0, iterations: 0, objective: f64::NAN }, false)
+        };
+        let control_ms = if solved { t1.elapsed().as_secs_f64() * 1e3 } else { 0.0 };
+        let comp_pos: Vec<Vec<f64>> = (0..est.mixture.len()).map(|i| pos_idx.iter().map(|&j| est.mixture.mean(i)[j]).collect()).collect();
+        let agent_u = assign_controls(&truth, &comp_pos, &ctrl.controls, nu, &pos_idx);
+        let record = TickRecord {
+            k,
+            t: k as f64 * s.spec.dt,
+            cost: ctrl.distance,
+            control_effort: ctrl.effort,
+            control_norm: ctrl.controls.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            agents: truth.iter().zip(&agent_u).map(|(a, u)| AgentRecord { id: a.id, x: a.x.clone(), u: u.clone() }).collect(),
+            expected_count: est.expected_count,
+            estimates: est.points.clone(),
+            targets: st.controller.desired().points_at(k as f64 * s.spec.dt),
+            ospa: f64::NAN,
+            iterations: ctrl.iterations,
+            control_ms,
+            filter_ms,
+        };
+        rec.record(record)?;
+        if k < steps {
+            st.plant.step(k, &agent_u)?;
+        }
+        prev_controls = ctrl.controls;
+        on_tick(k, steps);
+    }
+    rec.finish(s, "in-process", wall.elapsed().as_secs_f64(), json!({}))
+}

@@ -1,0 +1,302 @@
+//! The controller stage: QN-MPC or iLQR on the estimated mixture, one control per component.
+//!
+//! At tick `k` the stage builds the finite-horizon problem from the estimated component means (the
+//! initial state), their weights and position covariances, and one distance cost per horizon step
+//! against the desired mixture at that step's time (the cost of step `j` is evaluated at
+//! `t_{k+j+1}`). Modes:
+//! - QN-MPC (receding horizon `Tp`, control horizon 1), from zero controls or from the previous plan
+//!   shifted by one step;
+//! - iLQR `whole`: one solve over the remaining run at the first tick (or whenever the number of
+//!   components changes), then `u_k = u*_k + K_k (x_k - x*_k)` from that plan;
+//! - iLQR `receding`: a solve over `horizon` steps at every tick, warm-started from the shifted plan.
+
+use crate::control::{ControlProblem, HessianMode, Ilqr, IlqrOptions, QnMpc, QnMpcOptions, Solution, WarmStart};
+use crate::cost::PositionCost;
+use crate::desired::Desired;
+use crate::distance::{DistanceCost, DistanceKind, DistanceSpec};
+use crate::dynamics::LinearModel;
+use crate::error::{Result, RfsError};
+use crate::mixture::Mixture;
+
+/// How the stage plans.
+#[derive(Debug, Clone)]
+pub enum Policy {
+    /// Quasi-Newton MPC.
+    QnMpc {
+        /// The solver.
+        solver: QnMpc,
+        /// Prediction horizon, steps.
+        horizon: usize,
+        /// Warm-start from the previous plan shifted by one step.
+        shift: bool,
+    },
+    /// iLQR over the whole remaining run.
+    IlqrWhole {
+        /// The solver.
+        solver: Ilqr,
+    },
+    /// iLQR over a receding horizon.
+    IlqrReceding {
+        /// The solver.
+        solver: Ilqr,
+        /// Prediction horizon, steps.
+        horizon: usize,
+    },
+}
+
+/// What the stage remembers between ticks (snapshot/restore holds exactly this).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ControllerState {
+    /// The plan in force and the tick it was made at.
+    pub plan: Option<(u64, Solution)>,
+}
+
+/// One tick's output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlStep {
+    /// One control per component, stacked (`n * nu`).
+    pub controls: Vec<f64>,
+    /// Distance between the estimated and the desired mixture at this tick.
+    pub distance: f64,
+    /// Control effort `sum_i u_i^T R u_i`.
+    pub effort: f64,
+    /// Solver iterations spent at this tick (0 when an earlier plan was followed).
+    pub iterations: u64,
+    /// Total cost of the solve at this tick (NaN when no solve).
+    pub objective: f64,
+}
+
+/// The controller stage.
+#[derive(Debug, Clone)]
+pub struct ControllerStage {
+    model: LinearModel,
+    r: Vec<f64>,
+    spec: DistanceSpec,
+    desired: Desired,
+    dt: f64,
+    steps: u64,
+    policy: Policy,
+    state: ControllerState,
+}
+
+/// Builds the distance spec of a scenario's `[distance]` section.
+pub fn distance_spec(s: &crate::scenario::DistanceSection) -> Result<DistanceSpec> {
+    let kind = match s.kind.as_str() {
+        "l2" => DistanceKind::L2,
+        "l2q" => DistanceKind::L2Quadratic,
+        "cs" => DistanceKind::CauchySchwarz,
+        other => return Err(RfsError::invalid("distance.kind", format!("unknown `{other}`"))),
+    };
+    Ok(DistanceSpec {
+        kind,
+        self_weight: s.self_weight,
+        cross_weight: s.cross_weight.unwrap_or(s.self_weight),
+        desired_weight: s.self_weight,
+        alpha: if kind == DistanceKind::L2Quadratic { s.alpha } else { 0.0 },
+        include_desired_self: s.include_desired_self,
+    })
+}
+
+impl ControllerStage {
+    /// The stage of a scenario.
+    pub fn from_scenario(s: &crate::scenario::Scenario) -> Result<Self> {
+        let c = &s.spec.controller;
+        let bad = |k: &str, p: String| RfsError::Scenario { file: s.file.clone(), key: format!("controller.{k}"), problem: p };
+        let policy = match c.kind.as_str() {
+            "qn_mpc" => {
+                let mut o = QnMpcOptions::default();
+                if let Some(v) = c.max_iter {
+                    o.lbfgs.max_iter = v;
+                }
+                if let Some(v) = c.tol_rel {
+                    o.lbfgs.tol_cost_rel = v;
+                }
+                if let Some(v) = c.tol_grad {
+                    o.lbfgs.tol_grad_rel = v;
+                }
+                if let Some(v) = c.memory {
+                    o.lbfgs.memory = v;
+                }
+                o.warm_start = match c.warm_start.as_deref().unwrap_or("zero") {
+                    "zero" => WarmStart::Zero,
+                    "shift" => WarmStart::Shift,
+                    other => return Err(bad("warm_start", format!("unknown `{other}` (zero, shift)"))),
+                };
+                for (k, set) in [("mode", c.mode.is_some()), ("mu0", c.mu0.is_some()), ("hessian", c.hessian.is_some())] {
+                    if set {
+                        return Err(bad(k, "is an iLQR option; this controller is qn_mpc".into()));
+                    }
+                }
+                let horizon = c.horizon.unwrap_or(1);
+                if horizon == 0 {
+                    return Err(bad("horizon", "must be at least 1".into()));
+                }
+                o.horizon = horizon;
+                let shift = o.warm_start == WarmStart::Shift;
+                Policy::QnMpc { solver: QnMpc::new(o).map_err(|e| bad("kind", e.to_string()))?, horizon, shift }
+            }
+            "ilqr" => {
+                let mut o = IlqrOptions::default();
+                if let Some(v) = c.mu0 {
+                    o.mu0 = v;
+                }
+                if let Some(v) = c.mu_min {
+                    o.mu_min = v;
+                }
+                if let Some(v) = c.delta0 {
+                    o.delta0 = v;
+                }
+                if let Some(v) = c.c1 {
+                    o.c1 = v;
+                }
+                if let Some(v) = c.max_iter {
+                    o.max_iter = v;
+                }
+                if let Some(v) = c.tol_rel {
+                    o.tol_cost_rel = v;
+                }
+                if let Some(v) = c.tol_grad {
+                    o.tol_grad_rel = v;
+                }
+                o.hessian = match c.hessian.as_deref().unwrap_or("blocks") {
+                    "dense" => HessianMode::Dense,
+                    "blocks" => HessianMode::Blocks,
+                    other => return Err(bad("hessian", format!("unknown `{other}` (dense, blocks)"))),
+                };
+                if c.memory.is_some() {
+                    return Err(bad("memory", "is a qn_mpc option; this controller is ilqr".into()));
+                }
+                let solver = Ilqr::new(o).map_err(|e| bad("kind", e.to_string()))?;
+                match c.mode.as_deref().unwrap_or("whole") {
+                    "whole" => Policy::IlqrWhole { solver },
+                    "receding" => {
+                        let horizon = c.horizon.ok_or_else(|| bad("horizon", "receding iLQR needs a horizon".into()))?;
+                        if horizon == 0 {
+                            return Err(bad("horizon", "must be at least 1".into()));
+                        }
+                        Policy::IlqrReceding { solver, horizon }
+                    }
+                    other => return Err(bad("mode", format!("unknown `{other}` (whole, receding)"))),
+                }
+            }
+            other => return Err(bad("kind", format!("unknown `{other}` (qn_mpc, ilqr)"))),
+        };
+        Ok(Self {
+            model: s.model.clone(),
+            r: s.r.clone(),
+            spec: distance_spec(&s.spec.distance).map_err(|e| bad("distance", e.to_string()))?,
+            desired: s.desired(),
+            dt: s.spec.dt,
+            steps: s.spec.steps as u64,
+            policy,
+            state: ControllerState::default(),
+        })
+    }
+
+    /// The desired mixture.
+    pub fn desired(&self) -> &Desired {
+        &self.desired
+    }
+
+    /// The distance of `est` (full state) to the desired mixture at tick `k`.
+    pub fn distance_at(&self, k: u64, est: &Mixture) -> Result<f64> {
+        let pos = est.marginal(&self.model.position_indices)?;
+        if pos.is_empty() {
+            return Ok(f64::NAN);
+        }
+        let cost = DistanceCost::new(&self.spec, &pos, &self.desired.mixture_at(k as f64 * self.dt))?;
+        Ok(cost.value(pos.means()))
+    }
+
+    /// The controls at tick `k` for the estimated mixture `est` (full state).
+    pub fn step(&mut self, k: u64, est: &Mixture) -> Result<ControlStep> {
+        let (nx, nu) = (self.model.nx(), self.model.nu());
+        let n = est.len();
+        let distance = self.distance_at(k, est)?;
+        if n == 0 {
+            self.state.plan = None;
+            return Ok(ControlStep { controls: vec![], distance, effort: 0.0, iterations: 0, objective: f64::NAN });
+        }
+        let pos = est.marginal(&self.model.position_indices)?;
+        let x0 = est.means();
+        let remaining = self.steps.saturating_sub(k).max(1) as usize;
+        let horizon = match &self.policy {
+            Policy::QnMpc { horizon, .. } | Policy::IlqrReceding { horizon, .. } => *horizon,
+            Policy::IlqrWhole { .. } => remaining,
+        };
+        // Follow the whole-horizon plan when it fits this tick.
+        if let (Policy::IlqrWhole { .. }, Some((k0, sol))) = (&self.policy, &self.state.plan) {
+            let j = (k - k0) as usize;
+            if sol.dims.n == n && j < sol.dims.t {
+                let mut u = sol.controls(j).to_vec();
+                if let Some(g) = &sol.gains {
+                    let dx: Vec<f64> = x0.iter().zip(sol.state(j)).map(|(a, b)| a - b).collect();
+                    g.apply(j, &dx, &mut u);
+                }
+                let effort = self.effort(&u);
+                return Ok(ControlStep { controls: u, distance, effort, iterations: 0, objective: f64::NAN });
+            }
+        }
+        let costs: Vec<DistanceCost> = (0..horizon)
+            .map(|j| DistanceCost::new(&self.spec, &pos, &self.desired.mixture_at((k + j as u64 + 1) as f64 * self.dt)))
+            .collect::<Result<_>>()?;
+        let cost_refs: Vec<&dyn PositionCost> = costs.iter().map(|c| c as &dyn PositionCost).collect();
+        let problem = ControlProblem::new(&self.model, x0, &self.r, &cost_refs)?;
+        let warm = self.warm_start(k, n, horizon, nu);
+        let sol = match &mut self.policy {
+            Policy::QnMpc { solver, .. } => solver.solve(&problem, warm.as_deref())?,
+            Policy::IlqrWhole { solver } | Policy::IlqrReceding { solver, .. } => solver.solve(&problem, warm.as_deref())?,
+        };
+        let _ = nx;
+        let u = sol.first_controls().to_vec();
+        let effort = self.effort(&u);
+        let step = ControlStep {
+            controls: u,
+            distance,
+            effort,
+            iterations: sol.diagnostics.iterations as u64,
+            objective: sol.cost,
+        };
+        self.state.plan = Some((k, sol));
+        Ok(step)
+    }
+
+    /// The previous plan shifted to start at tick `k` (zero-padded), when warm starts apply.
+    fn warm_start(&self, k: u64, n: usize, horizon: usize, nu: usize) -> Option<Vec<f64>> {
+        let shift = match &self.policy {
+            Policy::QnMpc { shift, .. } => *shift,
+            Policy::IlqrReceding { .. } => true,
+            Policy::IlqrWhole { .. } => false,
+        };
+        let (k0, sol) = self.state.plan.as_ref()?;
+        if !shift || sol.dims.n != n {
+            return None;
+        }
+        let skip = (k - k0) as usize;
+        let m = n * nu;
+        let mut plan = vec![0.0; horizon * m];
+        for j in 0..horizon {
+            if j + skip < sol.dims.t {
+                plan[j * m..(j + 1) * m].copy_from_slice(sol.controls(j + skip));
+            }
+        }
+        Some(plan)
+    }
+
+    fn effort(&self, u: &[f64]) -> f64 {
+        let nu = self.model.nu();
+        u.chunks(nu)
+            .map(|ui| (0..nu).map(|a| (0..nu).map(|b| ui[a] * self.r[a * nu + b] * ui[b]).sum::<f64>()).sum::<f64>())
+            .sum()
+    }
+
+    /// The state to restore after a crash.
+    pub fn snapshot(&self) -> ControllerState {
+        self.state.clone()
+    }
+
+    /// Restores a snapshot.
+    pub fn restore(&mut self, s: ControllerState) {
+        self.state = s;
+    }
+}

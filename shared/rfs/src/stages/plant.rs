@@ -1,0 +1,218 @@
+//! The plant: the true agents. It applies the controls it is given, adds process noise, and carries
+//! out the scenario's scheduled births and deaths. Explicit state, one `step` per tick, no clock.
+
+use crate::dynamics::LinearModel;
+use crate::error::{Result, RfsError};
+use crate::rng::{Stream, TickRng};
+
+/// One true agent.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Agent {
+    /// Stable id (initial agents are 0..n, newborns count on from there).
+    pub id: u64,
+    /// Full state.
+    pub x: Vec<f64>,
+}
+
+/// A scheduled birth: `count` agents at tick `k` drawn from N(mean, L L^T).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Birth {
+    /// Tick at which the agents exist for the first time.
+    pub k: u64,
+    /// Number of agents.
+    pub count: usize,
+    /// Mean state.
+    pub mean: Vec<f64>,
+    /// Lower Cholesky factor of the spread (row-major), or empty for none.
+    pub spread_chol: Vec<f64>,
+}
+
+/// A scheduled death at tick `k`: the listed ids, plus `count` more chosen at random.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Death {
+    /// Tick from which the agents are gone.
+    pub k: u64,
+    /// Ids that die.
+    pub ids: Vec<u64>,
+    /// Further agents that die, chosen by the plant's random stream.
+    pub count: usize,
+}
+
+/// Fixed parameters of the plant.
+#[derive(Debug, Clone)]
+pub struct PlantConfig {
+    /// Agent dynamics.
+    pub model: LinearModel,
+    /// Lower Cholesky factor of the process noise (row-major nx x nx), or empty for none.
+    pub noise_chol: Vec<f64>,
+    /// Scheduled births.
+    pub births: Vec<Birth>,
+    /// Scheduled deaths.
+    pub deaths: Vec<Death>,
+    /// Scenario seed.
+    pub seed: u64,
+}
+
+/// The plant's mutable state: everything a snapshot must hold.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantState {
+    /// Tick of `agents`.
+    pub k: u64,
+    /// Agents alive at tick `k`, in id order.
+    pub agents: Vec<Agent>,
+    /// Next id to hand out.
+    pub next_id: u64,
+}
+
+/// The true swarm.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    cfg: PlantConfig,
+    state: PlantState,
+}
+
+impl Plant {
+    /// A plant at tick 0 with the given initial states (ids 0..n), after the births and deaths
+    /// scheduled at tick 0.
+    pub fn new(cfg: PlantConfig, initial: &[Vec<f64>]) -> Result<Self> {
+        let nx = cfg.model.nx();
+        for (i, x) in initial.iter().enumerate() {
+            if x.len() != nx {
+                return Err(RfsError::dimension(format!("initial agent {i}"), nx, x.len()));
+            }
+        }
+        let agents = initial
+            .iter()
+            .enumerate()
+            .map(|(i, x)| Agent { id: i as u64, x: x.clone() })
+            .collect();
+        let mut p = Self {
+            cfg,
+            state: PlantState { k: 0, agents, next_id: initial.len() as u64 },
+        };
+        p.apply_schedule(0);
+        Ok(p)
+    }
+
+    /// Agents alive now, in id order.
+    pub fn agents(&self) -> &[Agent] {
+        &self.state.agents
+    }
+
+    /// Current tick.
+    pub fn tick(&self) -> u64 {
+        self.state.k
+    }
+
+    /// The model.
+    pub fn model(&self) -> &LinearModel {
+        &self.cfg.model
+    }
+
+    /// Advances from tick `k` to `k + 1`: `x' = A x + B u + w` for every agent with its control
+    /// (`controls[i]` for `agents()[i]`), then the births and deaths scheduled at `k + 1`.
+    pub fn step(&mut self, k: u64, controls: &[Vec<f64>]) -> Result<()> {
+        if k != self.state.k {
+            return Err(RfsError::invalid("plant step", format!("asked for tick {k}, the plant is at tick {}", self.state.k)));
+        }
+        if controls.len() != self.state.agents.len() {
+            return Err(RfsError::dimension("plant controls", self.state.agents.len(), controls.len()));
+        }
+        let model = &self.cfg.model;
+        let (nx, nu) = (model.nx(), model.nu());
+        let mut rng = TickRng::new(self.cfg.seed, Stream::Plant, k);
+        let mut next = vec![0.0; nx];
+        let mut w = vec![0.0; nx];
+        for (a, u) in self.state.agents.iter_mut().zip(controls) {
+            if u.len() != nu || u.iter().any(|v| !v.is_finite()) {
+                return Err(RfsError::invalid("plant controls", format!("control of agent {} is not {nu} finite numbers", a.id)));
+            }
+            model.step_into(&a.x, u, &mut next);
+            if !self.cfg.noise_chol.is_empty() {
+                rng.correlated_normal(&self.cfg.noise_chol, &mut w);
+                next.iter_mut().zip(&w).for_each(|(x, n)| *x += n);
+            }
+            a.x.copy_from_slice(&next);
+        }
+        self.state.k = k + 1;
+        self.apply_schedule(k + 1);
+        Ok(())
+    }
+
+    fn apply_schedule(&mut self, k: u64) {
+        let mut rng = TickRng::new(self.cfg.seed ^ 0x5eed, Stream::Plant, k);
+        for d in self.cfg.deaths.iter().filter(|d| d.k == k) {
+            self.state.agents.retain(|a| !d.ids.contains(&a.id));
+            for _ in 0..d.count.min(self.state.agents.len()) {
+                let i = (rng.next_u64() % self.state.agents.len() as u64) as usize;
+                self.state.agents.remove(i);
+            }
+        }
+        let nx = self.cfg.model.nx();
+        for b in self.cfg.births.iter().filter(|b| b.k == k) {
+            for _ in 0..b.count {
+                let mut x = b.mean.clone();
+                if !b.spread_chol.is_empty() {
+                    let mut w = vec![0.0; nx];
+                    rng.correlated_normal(&b.spread_chol, &mut w);
+                    x.iter_mut().zip(&w).for_each(|(x, n)| *x += n);
+                }
+                self.state.agents.push(Agent { id: self.state.next_id, x });
+                self.state.next_id += 1;
+            }
+        }
+    }
+
+    /// The state to restore after a crash.
+    pub fn snapshot(&self) -> PlantState {
+        self.state.clone()
+    }
+
+    /// Restores a snapshot.
+    pub fn restore(&mut self, s: PlantState) {
+        self.state = s;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::double_integrator;
+
+    fn plant(births: Vec<Birth>, deaths: Vec<Death>, noise: bool) -> Plant {
+        let model = double_integrator(0.1).unwrap();
+        let noise_chol = if noise { (0..16).map(|i| if i % 5 == 0 { 0.1 } else { 0.0 }).collect() } else { vec![] };
+        let cfg = PlantConfig { model, noise_chol, births, deaths, seed: 9 };
+        Plant::new(cfg, &[vec![0.0, 0.0, 1.0, 0.0], vec![5.0, 0.0, 0.0, 0.0]]).unwrap()
+    }
+
+    #[test]
+    fn applies_controls_and_schedule() {
+        let b = Birth { k: 2, count: 3, mean: vec![1.0, 1.0, 0.0, 0.0], spread_chol: vec![] };
+        let d = Death { k: 3, ids: vec![0], count: 1 };
+        let mut p = plant(vec![b], vec![d], false);
+        p.step(0, &[vec![0.0, 0.0], vec![1.0, 0.0]]).unwrap();
+        assert!((p.agents()[0].x[0] - 0.1).abs() < 1e-15);
+        assert!((p.agents()[1].x[2] - 0.1).abs() < 1e-15);
+        assert!(p.step(5, &[]).is_err(), "wrong tick");
+        p.step(1, &[vec![0.0, 0.0], vec![0.0, 0.0]]).unwrap();
+        assert_eq!(p.agents().len(), 5);
+        assert_eq!(p.agents()[4].id, 4);
+        let zero = vec![vec![0.0, 0.0]; 5];
+        p.step(2, &zero).unwrap();
+        assert_eq!(p.agents().len(), 3);
+        assert!(p.agents().iter().all(|a| a.id != 0));
+    }
+
+    #[test]
+    fn snapshot_restore_redoes_a_tick_exactly() {
+        let mut p = plant(vec![], vec![], true);
+        let u = vec![vec![0.5, 0.0], vec![0.0, 0.5]];
+        let snap = p.snapshot();
+        p.step(0, &u).unwrap();
+        let once = p.agents().to_vec();
+        p.restore(snap);
+        p.step(0, &u).unwrap();
+        assert_eq!(p.agents(), &once[..]);
+    }
+}
