@@ -1,0 +1,718 @@
+//! iLQR / DDP for linear dynamics (the paper's Appendix A, after Tassa, Erez & Todorov 2012).
+//!
+//! With `f_xx = 0` the per-step expansion is `Q_x = A^T V_x'`, `Q_u = (R + R^T) u + B^T V_x'`,
+//! `Q_xx = A^T V_xx' A`, `Q_uu = R + R^T + B^T V_xx' B`, `Q_ux = B^T V_xx' A`; the cost of step `k`
+//! lives at `x_{k+1}`, so it enters the value function as `V_{k+1} += D_k(x_{k+1})` (a terminal cost at
+//! `x_T` for the last step). The state-regularised Levenberg-Marquardt variant uses
+//! `Q~_uu = Q_uu + mu B^T B` and `Q~_ux = Q_ux + mu B^T A` (that is `mu I` added to `V_xx'`) for the
+//! gains `K = -Q~_uu^-1 Q~_ux`, `k = -Q~_uu^-1 Q_u` (Cholesky; the backward pass restarts with a larger
+//! `mu` when it fails), and the regularisation-consistent value update with the unregularised terms:
+//! `dV = k^T Q_u + 0.5 k^T Q_uu k`, `V_x = Q_x + K^T Q_uu k + K^T Q_u + Q_ux^T k`,
+//! `V_xx = Q_xx + K^T Q_uu K + K^T Q_ux + Q_ux^T K`. The forward pass
+//! `u^ = u + alpha k + K (x^ - x)` backtracks over `alphas` and accepts when
+//! `z = (J - J^) / (-(alpha dV_1 + alpha^2 dV_2)) > c1`.
+//!
+//! The dynamics are block diagonal, so `A` and `B` are applied component by component in both
+//! Hessian modes: [`HessianMode::Dense`] couples all components through the exact Hessian of `D`
+//! (matrices of size `n nx`); [`HessianMode::Blocks`] keeps only the per-component diagonal blocks,
+//! so the backward pass splits into `n` problems of size `nx`, while `Q_x`, `Q_u` (and so the gradient
+//! that drives the step) stay exact.
+
+use super::linalg::{cholesky_in_place, cholesky_solve_in_place, dot, norm_inf};
+use super::problem::{
+    ControlProblem, Diagnostics, Dims, Evaluator, FeedbackGains, Solution, StopReason, check_plan,
+};
+use crate::error::{Result, RfsError};
+use serde::{Deserialize, Serialize};
+
+/// Which Hessian of the position cost enters `l_xx`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum HessianMode {
+    /// The exact dense Hessian: one coupled backward pass of size `n nx`.
+    Dense,
+    /// The per-component diagonal blocks: `n` independent backward passes of size `nx`.
+    Blocks,
+}
+
+/// Options of [`Ilqr`]. The defaults are the authors' (Tassa's schedule with factor 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IlqrOptions {
+    /// Initial Levenberg-Marquardt parameter.
+    pub mu0: f64,
+    /// Smallest non-zero `mu`; below it `mu` is set to 0.
+    pub mu_min: f64,
+    /// Largest `mu`; beyond it the solver stops ([`StopReason::RegularisationLimit`]).
+    pub mu_max: f64,
+    /// Factor of Tassa's schedule.
+    pub delta0: f64,
+    /// Line-search steps, tried in order.
+    pub alphas: Vec<f64>,
+    /// Acceptance threshold on the actual / expected reduction ratio.
+    pub c1: f64,
+    /// Maximum iterations (backward + forward passes, rejected ones included).
+    pub max_iter: usize,
+    /// Relative cost tolerance: stop when an accepted step (or the predicted full step) changes the
+    /// cost by less than `tol_cost_rel * |J|` while the regularisation is small (see [`Ilqr`]).
+    pub tol_cost_rel: f64,
+    /// Stop when the exact gradient satisfies `|g|_inf <= tol_grad_rel * |g_0|_inf`.
+    pub tol_grad_rel: f64,
+    /// Hessian of the position cost in `l_xx`.
+    pub hessian: HessianMode,
+    /// Recompute the gains at the returned plan when the last backward pass was at an older one.
+    pub refresh_gains: bool,
+}
+
+/// `10^linspace(0, -3, 11)`: the authors' line-search steps.
+pub fn default_alphas() -> Vec<f64> {
+    (0..11).map(|i| 10f64.powf(-0.3 * i as f64)).collect()
+}
+
+impl Default for IlqrOptions {
+    fn default() -> Self {
+        Self {
+            mu0: 1.0,
+            mu_min: 1e-6,
+            mu_max: 1e12,
+            delta0: 2.0,
+            alphas: default_alphas(),
+            c1: 1e-4,
+            max_iter: 100,
+            tol_cost_rel: 1e-9,
+            tol_grad_rel: 1e-7,
+            hessian: HessianMode::Dense,
+            refresh_gains: true,
+        }
+    }
+}
+
+impl IlqrOptions {
+    /// Checks the ranges of the options.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !(self.mu0.is_finite() && self.mu0 >= 0.0) {
+            return Err(RfsError::invalid("iLQR mu0", "must be finite and >= 0"));
+        }
+        if !pos(self.mu_min)
+            || self.mu_max.partial_cmp(&self.mu_min) != Some(std::cmp::Ordering::Greater)
+        {
+            return Err(RfsError::invalid(
+                "iLQR mu_min / mu_max",
+                "need 0 < mu_min < mu_max",
+            ));
+        }
+        if !(self.delta0.is_finite() && self.delta0 > 1.0) {
+            return Err(RfsError::invalid("iLQR delta0", "must be > 1"));
+        }
+        if self.alphas.is_empty() || self.alphas.iter().any(|&a| !pos(a)) {
+            return Err(RfsError::invalid(
+                "iLQR alphas",
+                "need at least one positive finite step",
+            ));
+        }
+        if !self.c1.is_finite() || !(0.0..1.0).contains(&self.c1) {
+            return Err(RfsError::invalid("iLQR c1", "must be in [0, 1)"));
+        }
+        if !(self.tol_cost_rel >= 0.0 && self.tol_grad_rel >= 0.0) {
+            return Err(RfsError::invalid("iLQR tolerances", "must be >= 0"));
+        }
+        Ok(())
+    }
+}
+
+/// Buffers of the solver, sized on first use and reused.
+#[derive(Debug, Clone, Default)]
+struct Work {
+    ev: Evaluator,
+    /// Nominal and trial plans and states.
+    u: Vec<f64>,
+    x: Vec<f64>,
+    u_new: Vec<f64>,
+    x_new: Vec<f64>,
+    step_cost: Vec<f64>,
+    /// Position gradients (T * n * d) and Hessians (T * groups * (g d)^2) of D_k at x_{k+1}.
+    grads: Vec<f64>,
+    hess: Vec<f64>,
+    /// Value function (n nx and groups * (g nx)^2).
+    vx: Vec<f64>,
+    vxx: Vec<f64>,
+    /// Per-group scratch.
+    qx: Vec<f64>,
+    qu: Vec<f64>,
+    quu: Vec<f64>,
+    lreg: Vec<f64>,
+    qux: Vec<f64>,
+    quxr: Vec<f64>,
+    qxx: Vec<f64>,
+    w: Vec<f64>,
+    y: Vec<f64>,
+    gm: Vec<f64>,
+    h: Vec<f64>,
+    /// B^T B and B^T A of one component.
+    btb: Vec<f64>,
+    bta: Vec<f64>,
+    /// Feedforward (T * n nu) and gains.
+    kff: Vec<f64>,
+    gains: Option<FeedbackGains>,
+    grad: Vec<f64>,
+    lam: Vec<f64>,
+    lam2: Vec<f64>,
+    dx: Vec<f64>,
+}
+
+/// The iLQR solver with its reusable workspace.
+///
+/// Convergence (all scale-aware): the exact gradient below `tol_grad_rel` times the initial one; or,
+/// while the regularisation is small (`mu |B^T B|_max <= |R + R^T|_max`, so that steps are not merely
+/// short because `mu` is large), an accepted cost decrease or the predicted decrease of a full step
+/// below `tol_cost_rel * |J|`.
+#[derive(Debug, Clone, Default)]
+pub struct Ilqr {
+    /// Options.
+    pub options: IlqrOptions,
+    work: Work,
+}
+
+/// Tassa's schedule: increase.
+fn mu_increase(mu: &mut f64, delta: &mut f64, o: &IlqrOptions) {
+    *delta = (*delta * o.delta0).max(o.delta0);
+    *mu = (*mu * *delta).max(o.mu_min);
+}
+
+/// Tassa's schedule: decrease (to 0 below `mu_min`).
+fn mu_decrease(mu: &mut f64, delta: &mut f64, o: &IlqrOptions) {
+    *delta = (*delta / o.delta0).min(1.0 / o.delta0);
+    *mu *= *delta;
+    if *mu < o.mu_min {
+        *mu = 0.0;
+    }
+}
+
+impl Ilqr {
+    /// A solver with validated options.
+    pub fn new(options: IlqrOptions) -> Result<Self> {
+        options.validate()?;
+        Ok(Self {
+            options,
+            work: Work::default(),
+        })
+    }
+
+    /// Solves `problem` from `init` (a plan, `T * n * nu`; zeros when `None`).
+    pub fn solve(&mut self, problem: &ControlProblem, init: Option<&[f64]>) -> Result<Solution> {
+        self.options.validate()?;
+        let o = self.options.clone();
+        let w = &mut self.work;
+        let dims = w.ev.prepare(problem)?;
+        let Dims { n, nx, nu, d, t } = dims;
+        let group = match o.hessian {
+            HessianMode::Dense => n.max(1),
+            HessianMode::Blocks => 1,
+        };
+        if let Some(u0) = init {
+            check_plan(&dims, u0)?;
+        }
+        if n == 0 {
+            return Ok(Solution {
+                dims,
+                plan: Vec::new(),
+                states: Vec::new(),
+                gains: Some(FeedbackGains::zeros(dims, group)),
+                cost: 0.0,
+                diagnostics: Diagnostics {
+                    iterations: 0,
+                    evaluations: 0,
+                    cost_history: vec![0.0],
+                    converged: true,
+                    grad_norm: 0.0,
+                    mu: Some(o.mu0),
+                    cholesky_restarts: 0,
+                    reason: StopReason::Empty,
+                },
+            });
+        }
+        w.size(dims, group);
+        match init {
+            Some(u0) => w.u.copy_from_slice(u0),
+            None => w.u.iter_mut().for_each(|v| *v = 0.0),
+        }
+        // Regularisation scale: mu |B^T B| against |R + R^T|.
+        let reg_small = |mu: f64, w: &Work| mu * norm_inf(&w.btb) <= norm_inf(&w.ev.r2);
+
+        // Nominal rollout (value only, forward summation, like every later rollout).
+        let mut cost = w.forward(problem, 0.0, false);
+        std::mem::swap(&mut w.u, &mut w.u_new);
+        std::mem::swap(&mut w.x, &mut w.x_new);
+        if !cost.is_finite() {
+            return Err(RfsError::NotFinite {
+                what: "iLQR initial cost".into(),
+            });
+        }
+        let mut evaluations = 1;
+        w.derivatives(problem, group);
+        let g0 = w.gradient();
+        let mut gnorm = g0;
+        let mut history = vec![cost];
+        let (mut mu, mut delta) = (o.mu0, 1.0);
+        let mut restarts = 0;
+        let mut iterations = 0;
+        let mut gains_current = false;
+        let mut reason = StopReason::MaxIterations;
+        if g0 == 0.0 {
+            reason = StopReason::Gradient;
+        }
+        while reason == StopReason::MaxIterations && iterations < o.max_iter {
+            iterations += 1;
+            // Backward pass, restarted with a larger mu while Q~_uu is not positive definite.
+            let (dv1, dv2) = loop {
+                match w.backward(dims, group, mu) {
+                    Some(dv) => break dv,
+                    None => {
+                        restarts += 1;
+                        mu_increase(&mut mu, &mut delta, &o);
+                        if mu > o.mu_max {
+                            break (f64::NAN, f64::NAN);
+                        }
+                    }
+                }
+            };
+            if dv1.is_nan() {
+                reason = StopReason::RegularisationLimit;
+                break;
+            }
+            gains_current = true;
+            let scale = cost.abs();
+            let expected_full = -(dv1 + dv2);
+            if reg_small(mu, w) && expected_full <= o.tol_cost_rel * scale {
+                reason = StopReason::ExpectedReduction;
+                break;
+            }
+            // Forward pass with backtracking.
+            let mut accepted = None;
+            for &alpha in &o.alphas {
+                let c = w.forward(problem, alpha, true);
+                evaluations += 1;
+                let expected = -(alpha * dv1 + alpha * alpha * dv2);
+                let z = (cost - c) / expected;
+                if c.is_finite() && expected > 0.0 && z > o.c1 {
+                    accepted = Some(c);
+                    break;
+                }
+            }
+            match accepted {
+                Some(c) => {
+                    std::mem::swap(&mut w.u, &mut w.u_new);
+                    std::mem::swap(&mut w.x, &mut w.x_new);
+                    let dj = cost - c;
+                    let small = reg_small(mu, w);
+                    let scale = cost.abs().max(c.abs());
+                    cost = c;
+                    history.push(c);
+                    gains_current = false;
+                    w.derivatives(problem, group);
+                    gnorm = w.gradient();
+                    mu_decrease(&mut mu, &mut delta, &o);
+                    if gnorm <= o.tol_grad_rel * g0 {
+                        reason = StopReason::Gradient;
+                    } else if small && dj <= o.tol_cost_rel * scale {
+                        reason = StopReason::CostChange;
+                    }
+                }
+                None => {
+                    mu_increase(&mut mu, &mut delta, &o);
+                    if mu > o.mu_max {
+                        reason = StopReason::RegularisationLimit;
+                    }
+                }
+            }
+        }
+        if o.refresh_gains && !gains_current {
+            // Gains at the returned plan (a backward pass with the final mu, raised if needed).
+            let mut m = mu;
+            let mut dl = delta;
+            while w.backward(dims, group, m).is_none() {
+                restarts += 1;
+                mu_increase(&mut m, &mut dl, &o);
+                if m > o.mu_max {
+                    break;
+                }
+            }
+        }
+        let mut gains = w.gains.clone().expect("sized");
+        if !gains.k.iter().all(|v| v.is_finite()) {
+            gains.k.iter_mut().for_each(|v| *v = 0.0);
+        }
+        Ok(Solution {
+            dims,
+            plan: w.u.clone(),
+            states: w.x.clone(),
+            gains: Some(gains),
+            cost,
+            diagnostics: Diagnostics {
+                iterations,
+                evaluations,
+                cost_history: history,
+                converged: reason.is_converged(),
+                grad_norm: gnorm,
+                mu: Some(mu),
+                cholesky_restarts: restarts,
+                reason,
+            },
+        })
+        .inspect(|_| debug_assert_eq!(d, dims.d))
+        .inspect(|s| debug_assert_eq!(s.plan.len(), t * n * nu))
+        .inspect(|s| debug_assert_eq!(s.states.len(), (t + 1) * n * nx))
+    }
+}
+
+impl Work {
+    fn size(&mut self, dims: Dims, group: usize) {
+        let Dims { n, nx, nu, d, t } = dims;
+        let (gn, gm, gp) = (group * nx, group * nu, group * d);
+        let groups = n / group;
+        let (s, m) = (n * nx, n * nu);
+        self.u.resize(t * m, 0.0);
+        self.u_new.resize(t * m, 0.0);
+        self.x.resize((t + 1) * s, 0.0);
+        self.x_new.resize((t + 1) * s, 0.0);
+        self.step_cost.resize(t, 0.0);
+        self.grads.resize(t * n * d, 0.0);
+        self.hess.resize(t * groups * gp * gp, 0.0);
+        self.vx.resize(s, 0.0);
+        self.vxx.resize(groups * gn * gn, 0.0);
+        self.qx.resize(gn, 0.0);
+        self.qu.resize(gm, 0.0);
+        self.quu.resize(gm * gm, 0.0);
+        self.lreg.resize(gm * gm, 0.0);
+        self.qux.resize(gm * gn, 0.0);
+        self.quxr.resize(gm * gn, 0.0);
+        self.qxx.resize(gn * gn, 0.0);
+        self.w.resize(gn * gm, 0.0);
+        self.y.resize(gn * gn, 0.0);
+        self.gm.resize(gm * gn, 0.0);
+        self.h.resize(gm, 0.0);
+        self.kff.resize(t * m, 0.0);
+        self.grad.resize(t * m, 0.0);
+        self.lam.resize(s, 0.0);
+        self.lam2.resize(s, 0.0);
+        self.dx.resize(s, 0.0);
+        match &mut self.gains {
+            Some(g) if g.dims == dims && g.group == group => {}
+            slot => *slot = Some(FeedbackGains::zeros(dims, group)),
+        }
+        let (a, b) = (&self.ev.a, &self.ev.b);
+        self.btb.clear();
+        for c in 0..nu {
+            for e in 0..nu {
+                self.btb
+                    .push((0..nx).map(|r| b[r * nu + c] * b[r * nu + e]).sum());
+            }
+        }
+        self.bta.clear();
+        for c in 0..nu {
+            for e in 0..nx {
+                self.bta
+                    .push((0..nx).map(|r| b[r * nu + c] * a[r * nx + e]).sum());
+            }
+        }
+    }
+
+    /// Rolls out `u^ = u + alpha k + K (x^ - x)` (with `feedback`; else the nominal plan `u`) into
+    /// `u_new`, `x_new`; returns the total cost (infinite when not finite).
+    fn forward(&mut self, p: &ControlProblem, alpha: f64, feedback: bool) -> f64 {
+        let dims = self.ev.dims.expect("prepared");
+        let Dims { n, nx, nu, t, .. } = dims;
+        let (s, m) = (n * nx, n * nu);
+        self.x_new[..s].copy_from_slice(p.x0);
+        let gains = self.gains.as_ref().expect("sized");
+        for k in 0..t {
+            let un = &mut self.u_new[k * m..(k + 1) * m];
+            un.copy_from_slice(&self.u[k * m..(k + 1) * m]);
+            if feedback {
+                for (v, kf) in un.iter_mut().zip(&self.kff[k * m..(k + 1) * m]) {
+                    *v += alpha * kf;
+                }
+                for i in 0..s {
+                    self.dx[i] = self.x_new[k * s + i] - self.x[k * s + i];
+                }
+                gains.apply(k, &self.dx, un);
+            }
+            let (head, tail) = self.x_new.split_at_mut((k + 1) * s);
+            self.ev.step(&head[k * s..], un, &mut tail[..s]);
+            Evaluator::gather(&self.ev.pidx, nx, &tail[..s], &mut self.ev.pos);
+            self.step_cost[k] = self.ev.control_cost(un) + p.costs[k].value(&self.ev.pos);
+        }
+        let c: f64 = self.step_cost.iter().sum();
+        if c.is_finite() { c } else { f64::INFINITY }
+    }
+
+    /// Gradients and Hessians of every `D_k` at the nominal `x_{k+1}`.
+    fn derivatives(&mut self, p: &ControlProblem, group: usize) {
+        let Dims { n, nx, d, t, .. } = self.ev.dims.expect("prepared");
+        let s = n * nx;
+        let hs = (n / group) * (group * d) * (group * d);
+        for k in 0..t {
+            Evaluator::gather(
+                &self.ev.pidx,
+                nx,
+                &self.x[(k + 1) * s..(k + 2) * s],
+                &mut self.ev.pos,
+            );
+            let g = &mut self.grads[k * n * d..(k + 1) * n * d];
+            p.costs[k].value_grad(&self.ev.pos, g);
+            let h = &mut self.hess[k * hs..(k + 1) * hs];
+            if group == 1 {
+                p.costs[k].hess_blocks(&self.ev.pos, h);
+            } else {
+                p.costs[k].hess_dense(&self.ev.pos, h);
+            }
+        }
+    }
+
+    /// The exact open-loop gradient of J at the nominal plan (adjoint, from the stored position
+    /// gradients) into `grad`; returns its infinity norm.
+    fn gradient(&mut self) -> f64 {
+        let Dims { n, nx, nu, d, t } = self.ev.dims.expect("prepared");
+        let m = n * nu;
+        let ev = &self.ev;
+        self.lam.iter_mut().for_each(|v| *v = 0.0);
+        for k in (0..t).rev() {
+            for i in 0..n {
+                for (a, &pi) in ev.pidx.iter().enumerate() {
+                    self.lam[i * nx + pi] += self.grads[k * n * d + i * d + a];
+                }
+            }
+            for i in 0..n {
+                let li = &self.lam[i * nx..(i + 1) * nx];
+                let ui = &self.u[k * m + i * nu..k * m + (i + 1) * nu];
+                for c in 0..nu {
+                    let mut g = 0.0;
+                    for e in 0..nu {
+                        g += ev.r2[c * nu + e] * ui[e];
+                    }
+                    for (r, l) in li.iter().enumerate() {
+                        g += ev.b[r * nu + c] * l;
+                    }
+                    self.grad[k * m + i * nu + c] = g;
+                }
+                for c in 0..nx {
+                    self.lam2[i * nx + c] = li
+                        .iter()
+                        .enumerate()
+                        .map(|(r, l)| ev.a[r * nx + c] * l)
+                        .sum();
+                }
+            }
+            std::mem::swap(&mut self.lam, &mut self.lam2);
+        }
+        norm_inf(&self.grad)
+    }
+
+    /// Adds `l_x`, `l_xx` of `D_k` (at `x_{k+1}`) to the value function.
+    fn add_cost_terms(&mut self, dims: Dims, group: usize, k: usize) {
+        let Dims { n, nx, d, .. } = dims;
+        let (gn, gp) = (group * nx, group * d);
+        let pidx = &self.ev.pidx;
+        for i in 0..n {
+            for (a, &pa) in pidx.iter().enumerate() {
+                self.vx[i * nx + pa] += self.grads[k * n * d + i * d + a];
+            }
+        }
+        let groups = n / group;
+        let hs = groups * gp * gp;
+        for grp in 0..groups {
+            let h = &self.hess[k * hs + grp * gp * gp..k * hs + (grp + 1) * gp * gp];
+            let v = &mut self.vxx[grp * gn * gn..(grp + 1) * gn * gn];
+            for ii in 0..group {
+                for (a, &pa) in pidx.iter().enumerate() {
+                    let row = (ii * nx + pa) * gn;
+                    let hrow = (ii * d + a) * gp;
+                    for jj in 0..group {
+                        for (b, &pb) in pidx.iter().enumerate() {
+                            v[row + jj * nx + pb] += h[hrow + jj * d + b];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// One backward pass with regularisation `mu`; `None` when some `Q~_uu` is not positive definite.
+    /// Returns `(dV_1, dV_2) = (sum k^T Q_u, sum 0.5 k^T Q_uu k)`.
+    fn backward(&mut self, dims: Dims, group: usize, mu: f64) -> Option<(f64, f64)> {
+        let Dims { n, nx, nu, t, .. } = dims;
+        let (gn, gmu) = (group * nx, group * nu);
+        let groups = n / group;
+        let m = n * nu;
+        self.vx.iter_mut().for_each(|v| *v = 0.0);
+        self.vxx.iter_mut().for_each(|v| *v = 0.0);
+        self.add_cost_terms(dims, group, t - 1);
+        let (mut dv1, mut dv2) = (0.0, 0.0);
+        let mut gains = self.gains.take().expect("sized");
+        let per_step = gains.per_step();
+        let mut ok = true;
+        'steps: for k in (0..t).rev() {
+            for grp in 0..groups {
+                let (a, b, r2) = (&self.ev.a, &self.ev.b, &self.ev.r2);
+                let vx = &mut self.vx[grp * gn..(grp + 1) * gn];
+                let vxx = &mut self.vxx[grp * gn * gn..(grp + 1) * gn * gn];
+                // W = V_xx' B and Y = V_xx' A, block by block (block-diagonal A, B).
+                for r in 0..gn {
+                    let vr = &vxx[r * gn..(r + 1) * gn];
+                    for jj in 0..group {
+                        let vb = &vr[jj * nx..(jj + 1) * nx];
+                        for c in 0..nu {
+                            let mut s = 0.0;
+                            for (q, vq) in vb.iter().enumerate() {
+                                s += vq * b[q * nu + c];
+                            }
+                            self.w[r * gmu + jj * nu + c] = s;
+                        }
+                        for c in 0..nx {
+                            let mut s = 0.0;
+                            for (q, vq) in vb.iter().enumerate() {
+                                s += vq * a[q * nx + c];
+                            }
+                            self.y[r * gn + jj * nx + c] = s;
+                        }
+                    }
+                }
+                let uk = &self.u[k * m + grp * gmu..k * m + (grp + 1) * gmu];
+                for ii in 0..group {
+                    let vi = &vx[ii * nx..(ii + 1) * nx];
+                    for c in 0..nu {
+                        let mut s = 0.0;
+                        for e in 0..nu {
+                            s += r2[c * nu + e] * uk[ii * nu + e];
+                        }
+                        for (q, vq) in vi.iter().enumerate() {
+                            s += b[q * nu + c] * vq;
+                        }
+                        self.qu[ii * nu + c] = s;
+                    }
+                    for c in 0..nx {
+                        let mut s = 0.0;
+                        for (q, vq) in vi.iter().enumerate() {
+                            s += a[q * nx + c] * vq;
+                        }
+                        self.qx[ii * nx + c] = s;
+                    }
+                    // Rows of Q_uu, Q_ux (B^T times rows of W, Y) and Q_xx (A^T times rows of Y).
+                    for c in 0..nu {
+                        let row = ii * nu + c;
+                        for col in 0..gmu {
+                            let mut s = 0.0;
+                            for q in 0..nx {
+                                s += b[q * nu + c] * self.w[(ii * nx + q) * gmu + col];
+                            }
+                            self.quu[row * gmu + col] = s;
+                        }
+                        for col in 0..gn {
+                            let mut s = 0.0;
+                            for q in 0..nx {
+                                s += b[q * nu + c] * self.y[(ii * nx + q) * gn + col];
+                            }
+                            self.qux[row * gn + col] = s;
+                        }
+                        for e in 0..nu {
+                            self.quu[row * gmu + ii * nu + e] += r2[c * nu + e];
+                        }
+                    }
+                    for c in 0..nx {
+                        let row = ii * nx + c;
+                        for col in 0..gn {
+                            let mut s = 0.0;
+                            for q in 0..nx {
+                                s += a[q * nx + c] * self.y[(ii * nx + q) * gn + col];
+                            }
+                            self.qxx[row * gn + col] = s;
+                        }
+                    }
+                }
+                // Symmetrise Q_uu against round-off, then regularise: mu B^T B, mu B^T A on the
+                // diagonal blocks.
+                for r in 0..gmu {
+                    for c in 0..r {
+                        let v = 0.5 * (self.quu[r * gmu + c] + self.quu[c * gmu + r]);
+                        self.quu[r * gmu + c] = v;
+                        self.quu[c * gmu + r] = v;
+                    }
+                }
+                self.lreg.copy_from_slice(&self.quu);
+                self.quxr.copy_from_slice(&self.qux);
+                if mu != 0.0 {
+                    for ii in 0..group {
+                        for c in 0..nu {
+                            let row = ii * nu + c;
+                            for e in 0..nu {
+                                self.lreg[row * gmu + ii * nu + e] += mu * self.btb[c * nu + e];
+                            }
+                            for e in 0..nx {
+                                self.quxr[row * gn + ii * nx + e] += mu * self.bta[c * nx + e];
+                            }
+                        }
+                    }
+                }
+                if !cholesky_in_place(&mut self.lreg, gmu) {
+                    ok = false;
+                    break 'steps;
+                }
+                // K = -Q~_uu^-1 Q~_ux, k = -Q~_uu^-1 Q_u.
+                let kblk = &mut gains.k
+                    [k * per_step + grp * gmu * gn..k * per_step + (grp + 1) * gmu * gn];
+                kblk.copy_from_slice(&self.quxr);
+                cholesky_solve_in_place(&self.lreg, gmu, kblk, gn);
+                kblk.iter_mut().for_each(|v| *v = -*v);
+                let kf = &mut self.kff[k * m + grp * gmu..k * m + (grp + 1) * gmu];
+                kf.copy_from_slice(&self.qu);
+                cholesky_solve_in_place(&self.lreg, gmu, kf, 1);
+                kf.iter_mut().for_each(|v| *v = -*v);
+                // h = Q_uu k + Q_u, G = Q_uu K + Q_ux.
+                for r in 0..gmu {
+                    let qr = &self.quu[r * gmu..(r + 1) * gmu];
+                    self.h[r] = dot(qr, kf) + self.qu[r];
+                    for col in 0..gn {
+                        let mut s = self.qux[r * gn + col];
+                        for (c, qrc) in qr.iter().enumerate() {
+                            s += qrc * kblk[c * gn + col];
+                        }
+                        self.gm[r * gn + col] = s;
+                    }
+                }
+                dv1 += dot(kf, &self.qu);
+                dv2 += 0.5 * (dot(kf, &self.h) - dot(kf, &self.qu));
+                // V_x = Q_x + K^T h + Q_ux^T k; V_xx = Q_xx + K^T G + Q_ux^T K (symmetrised).
+                for r in 0..gn {
+                    let mut s = self.qx[r];
+                    for c in 0..gmu {
+                        s += kblk[c * gn + r] * self.h[c] + self.qux[c * gn + r] * kf[c];
+                    }
+                    vx[r] = s;
+                }
+                for r in 0..gn {
+                    for col in 0..gn {
+                        let mut s = self.qxx[r * gn + col];
+                        for c in 0..gmu {
+                            s += kblk[c * gn + r] * self.gm[c * gn + col]
+                                + self.qux[c * gn + r] * kblk[c * gn + col];
+                        }
+                        self.y[r * gn + col] = s;
+                    }
+                }
+                for r in 0..gn {
+                    for col in 0..gn {
+                        vxx[r * gn + col] = 0.5 * (self.y[r * gn + col] + self.y[col * gn + r]);
+                    }
+                }
+            }
+            if k >= 1 {
+                self.add_cost_terms(dims, group, k - 1);
+            }
+        }
+        self.gains = Some(gains);
+        if ok && dv1.is_finite() && dv2.is_finite() {
+            Some((dv1, dv2))
+        } else {
+            None
+        }
+    }
+}

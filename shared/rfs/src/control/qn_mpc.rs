@@ -1,0 +1,188 @@
+//! Quasi-Newton MPC: at every tick, L-BFGS on `J` over a prediction horizon `Tp` (the authors: `Tp = 1`,
+//! from zero controls), exact gradients by the adjoint; the first control is applied.
+
+use super::lbfgs::{LbfgsOptions, LbfgsWorkspace, minimize};
+use super::problem::{ControlProblem, Diagnostics, Dims, Evaluator, Solution, check_plan};
+use super::tick::{ControllerState, StepOutput, TickController, shifted_plan};
+use crate::error::{Result, RfsError};
+use serde::{Deserialize, Serialize};
+
+/// Initial plan of each tick's optimisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WarmStart {
+    /// Zero controls (the authors' `fminunc` from zeros).
+    Zero,
+    /// The previous tick's plan shifted by the ticks elapsed, zero-padded (zeros when the component
+    /// count changed).
+    Shift,
+}
+
+/// Options of [`QnMpc`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QnMpcOptions {
+    /// Prediction horizon `Tp` (capped by the steps the caller provides).
+    pub horizon: usize,
+    /// Initial plan of each tick.
+    pub warm_start: WarmStart,
+    /// L-BFGS options (memory, iterations, relative tolerances, Wolfe constants).
+    pub lbfgs: LbfgsOptions,
+    /// Precondition the first L-BFGS step with `(R + R^T)^-1` per control coordinate (recommended:
+    /// it puts the first trial step on the scale of the controls, 1e-3 or 1e4 alike).
+    pub precondition: bool,
+}
+
+impl Default for QnMpcOptions {
+    fn default() -> Self {
+        Self {
+            horizon: 1,
+            warm_start: WarmStart::Zero,
+            lbfgs: LbfgsOptions::default(),
+            precondition: true,
+        }
+    }
+}
+
+impl QnMpcOptions {
+    /// Checks the ranges of the options.
+    pub fn validate(&self) -> Result<()> {
+        if self.horizon == 0 {
+            return Err(RfsError::invalid("QN-MPC horizon", "must be at least 1"));
+        }
+        let l = &self.lbfgs;
+        if l.memory == 0 || l.max_iter == 0 || l.max_linesearch == 0 {
+            return Err(RfsError::invalid(
+                "QN-MPC L-BFGS",
+                "memory, max_iter and max_linesearch must be positive",
+            ));
+        }
+        if !(0.0 < l.c1 && l.c1 < l.c2 && l.c2 < 1.0) {
+            return Err(RfsError::invalid("QN-MPC L-BFGS", "need 0 < c1 < c2 < 1"));
+        }
+        if !(l.tol_grad_rel >= 0.0 && l.tol_grad_abs >= 0.0 && l.tol_cost_rel >= 0.0) {
+            return Err(RfsError::invalid(
+                "QN-MPC L-BFGS tolerances",
+                "must be >= 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Quasi-Newton MPC, stateful for the tick-by-tick caller (the state is the last plan, for
+/// [`WarmStart::Shift`]), with reusable buffers.
+#[derive(Debug, Clone, Default)]
+pub struct QnMpc {
+    /// Options.
+    pub options: QnMpcOptions,
+    state: ControllerState,
+    ev: Evaluator,
+    ws: LbfgsWorkspace,
+    h0: Vec<f64>,
+}
+
+impl QnMpc {
+    /// A controller with validated options.
+    pub fn new(options: QnMpcOptions) -> Result<Self> {
+        options.validate()?;
+        Ok(Self {
+            options,
+            ..Default::default()
+        })
+    }
+
+    /// Minimises `J` over the whole of `problem` (no truncation) from `init` (zeros when `None`).
+    pub fn solve(&mut self, problem: &ControlProblem, init: Option<&[f64]>) -> Result<Solution> {
+        self.options.validate()?;
+        let dims = self.ev.prepare(problem)?;
+        let mut u = vec![0.0; dims.plan_len()];
+        if let Some(u0) = init {
+            check_plan(&dims, u0)?;
+            u.copy_from_slice(u0);
+        }
+        let Dims { nu, .. } = dims;
+        self.h0.clear();
+        if self.options.precondition {
+            for _ in 0..dims.t * dims.n {
+                for c in 0..nu {
+                    self.h0.push(1.0 / self.ev.r2[c * nu + c]);
+                }
+            }
+        }
+        let ev = &mut self.ev;
+        let mut obj = |x: &[f64], g: &mut [f64]| ev.cost_grad(problem, x, g);
+        let h0 = self.options.precondition.then_some(&self.h0[..]);
+        let rep = if dims.plan_len() == 0 {
+            None
+        } else {
+            Some(minimize(
+                &mut obj,
+                &mut u,
+                h0,
+                &self.options.lbfgs,
+                &mut self.ws,
+            ))
+        };
+        self.ev.rollout(problem.x0, &u);
+        let states = self.ev.xs.clone();
+        let diagnostics = match rep {
+            Some(r) => Diagnostics {
+                iterations: r.iterations,
+                evaluations: r.evaluations,
+                cost_history: r.history,
+                converged: r.reason.is_converged(),
+                grad_norm: r.grad_norm,
+                mu: None,
+                cholesky_restarts: 0,
+                reason: r.reason,
+            },
+            None => Diagnostics {
+                iterations: 0,
+                evaluations: 0,
+                cost_history: vec![0.0],
+                converged: true,
+                grad_norm: 0.0,
+                mu: None,
+                cholesky_restarts: 0,
+                reason: super::problem::StopReason::Empty,
+            },
+        };
+        Ok(Solution {
+            dims,
+            plan: u,
+            states,
+            gains: None,
+            cost: *diagnostics.cost_history.last().unwrap_or(&0.0),
+            diagnostics,
+        })
+    }
+}
+
+impl TickController for QnMpc {
+    fn control(&mut self, tick: u64, problem: &ControlProblem) -> Result<StepOutput> {
+        let p = problem.truncated(self.options.horizon);
+        let dims = p.validate()?;
+        let init = match self.options.warm_start {
+            WarmStart::Zero => None,
+            WarmStart::Shift => shifted_plan(&self.state, tick, &dims),
+        };
+        let sol = self.solve(&p, init.as_deref())?;
+        let out = StepOutput::from_solution(&sol, true);
+        self.state = ControllerState {
+            last_tick: Some(tick),
+            dims: Some(dims),
+            plan_start: tick,
+            plan: sol.plan,
+            states: sol.states,
+            gains: None,
+        };
+        Ok(out)
+    }
+
+    fn snapshot(&self) -> ControllerState {
+        self.state.clone()
+    }
+
+    fn restore(&mut self, state: ControllerState) {
+        self.state = state;
+    }
+}
