@@ -35,7 +35,8 @@ pub struct LbfgsOptions {
     pub tol_grad_rel: f64,
     /// Stop when `|g|_inf <= tol_grad_abs` (0 disables).
     pub tol_grad_abs: f64,
-    /// Stop when `f_prev - f <= tol_cost_rel * max(|f_prev|, |f|)`.
+    /// Stop when `f_prev - f <= tol_cost_rel * max(|f_prev|, |f|)`, or when the predicted decrease
+    /// `-g^T d` of the quasi-Newton step is below `tol_cost_rel * |f|`.
     pub tol_cost_rel: f64,
     /// Sufficient-decrease constant of the Wolfe conditions.
     pub c1: f64,
@@ -421,6 +422,18 @@ pub fn minimize<O: Objective + ?Sized>(
                     StopReason::LineSearchFailed,
                 );
             }
+        }
+        // The predicted decrease of the (quasi-)Newton step is below the cost tolerance: no line
+        // search can resolve it against round-off in f.
+        if stored > 0 && -dphi <= opts.tol_cost_rel * f.abs() {
+            return report(
+                f,
+                iterations,
+                evaluations,
+                gnorm,
+                history,
+                StopReason::ExpectedReduction,
+            );
         }
         let alpha0 = if stored == 0 && h0_diag.is_none() && iterations == 1 {
             1.0 / norm_inf(&ws.d).max(f64::MIN_POSITIVE)
