@@ -716,3 +716,57 @@ impl Work {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cost::{PositionCost, QuadraticCost};
+    use crate::dynamics::double_integrator;
+
+    /// On a linear-quadratic problem with mu = 0 the quadratic model of DDP is exact, so the
+    /// predicted reduction `-(alpha dV_1 + alpha^2 dV_2)` equals the actual one for every alpha.
+    #[test]
+    fn expected_reduction_is_exact_on_lq() {
+        let model = double_integrator(0.1).unwrap();
+        let c: Vec<QuadraticCost> = (0..5)
+            .map(|k| QuadraticCost {
+                dim: 2,
+                centres: vec![1.0 + k as f64, -0.5, 0.3, 2.0 - k as f64 * 0.2],
+                w: vec![2.0, 0.3, 0.3, 1.0],
+            })
+            .collect();
+        let costs: Vec<&dyn PositionCost> = c.iter().map(|c| c as &dyn PositionCost).collect();
+        let x0 = [0.1, 0.2, -0.3, 0.4, -1.0, 0.5, 0.2, 0.0];
+        let r = [0.05, 0.01, 0.01, 0.04];
+        let p = ControlProblem::new(&model, &x0, &r, &costs).unwrap();
+        for (hessian, group) in [(HessianMode::Dense, 2), (HessianMode::Blocks, 1)] {
+            let mut s = Ilqr::new(IlqrOptions {
+                hessian,
+                ..Default::default()
+            })
+            .unwrap();
+            let w = &mut s.work;
+            let dims = w.ev.prepare(&p).unwrap();
+            w.size(dims, group);
+            // A non-zero nominal plan.
+            for (i, v) in w.u.iter_mut().enumerate() {
+                *v = (i as f64 * 0.7).sin();
+            }
+            let j0 = w.forward(&p, 0.0, false);
+            std::mem::swap(&mut w.u, &mut w.u_new);
+            std::mem::swap(&mut w.x, &mut w.x_new);
+            w.derivatives(&p, group);
+            let (dv1, dv2) = w.backward(dims, group, 0.0).unwrap();
+            assert!(dv1 < 0.0 && dv2 > 0.0);
+            for alpha in [1.0, 0.5, 0.1] {
+                let j = w.forward(&p, alpha, true);
+                let expected = -(alpha * dv1 + alpha * alpha * dv2);
+                let actual = j0 - j;
+                assert!(
+                    (expected - actual).abs() <= 1e-9 * j0.abs(),
+                    "{hessian:?} alpha {alpha}: expected {expected}, actual {actual}"
+                );
+            }
+        }
+    }
+}
