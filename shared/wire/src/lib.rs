@@ -1,1 +1,62 @@
-//! Wire types (being written).
+//! # wire: the rfs-swarm inter-process wire over iceoryx2 0.10
+//!
+//! - [`payload`]: `#[repr(C)]` payload types with versioned iceoryx2 type names.
+//! - [`convert`]: `rfs::Mixture` <-> payload, written in place, validated on receive.
+//! - [`service`]: run ids, the in-code iceoryx2 [`Config`](iceoryx2::config::Config) per run,
+//!   service names, QoS and the one set of functions that opens every service.
+//! - [`sync`]: blocking waits ([`Waiter`]), the start-up [`barrier`], dead nodes and clean-up.
+//!
+//! ## A stage process
+//! ```no_run
+//! use std::time::Duration;
+//! use wire::*;
+//! # fn main() -> Result<()> {
+//! let run = RunId::from_env()?.expect("RFS_WIRE_RUN is set by the supervisor");
+//! let cfg = run.config()?;
+//! let node = create_node(&cfg, "filter")?;
+//! let ch = RunChannels::open(&node, run, OpenMode::OpenOrCreate)?;
+//! let steps = ch.step.receiver(ReaderKind::Pipeline)?;
+//! let done = ch.done.sender()?;
+//! let out = ch.mixture.sender(1024)?; // shared memory sized for 1024 components
+//! let waiter = Waiter::new()?;
+//! let step_wait = waiter.attach(steps.listener(), steps.name())?;
+//! let mixture = rfs::Mixture::new(6).unwrap();
+//! loop {
+//!     match step_wait.wait(Duration::from_secs(30))? {
+//!         Wake::Ready(_) => {}
+//!         Wake::TimedOut => continue,
+//!         Wake::Interrupted | Wake::Terminated => break,
+//!     }
+//!     while let Some(cmd) = steps.try_recv()? {
+//!         match check_step(steps.name(), &cmd, &Expect::any_tick(run.0))? {
+//!             StepKind::Shutdown => return Ok(()),
+//!             _ => {
+//!                 out.publish_mixture(run, cmd.tick, 0, &mixture)?;
+//!                 done.send(&DoneReport::new(run.0, cmd.tick, StageId::Filter, DoneStatus::Ok))?;
+//!             }
+//!         }
+//!     }
+//! }
+//! # Ok(())
+//! # }
+//! ```
+
+pub mod convert;
+pub mod error;
+pub mod payload;
+pub mod service;
+pub mod sync;
+
+pub use convert::{
+    Expect, check_done, check_stamp, check_step, component_of, mixture_header, read_mixture,
+    read_mixture_into, read_mixture_strict, validate,
+};
+pub use error::{Result, WireError};
+pub use payload::*;
+pub use service::*;
+pub use sync::*;
+
+/// Sets iceoryx2's log level from `IOX2_LOG_LEVEL`, or to `default` when unset.
+pub fn init_iceoryx_log(default: iceoryx2::prelude::LogLevel) {
+    iceoryx2::prelude::set_log_level_from_env_or(default);
+}
