@@ -14,10 +14,6 @@ use super::pairs::PairSrc;
 /// `4e-16` relative.
 pub const Q_CUT: f64 = 80.0;
 
-/// Log-domain cut-off for Cauchy-Schwarz cross terms: a term more than `e^-40` below the row's
-/// largest term is skipped.
-const LN_CUT: f64 = 0.5 * Q_CUT;
-
 /// Destination of Hessian contributions: nothing, per-component diagonal blocks (`n` row-major
 /// `D x D` blocks) or the dense row-major `(n D) x (n D)` matrix.
 pub(crate) enum Hess<'a> {
@@ -99,16 +95,17 @@ fn ff_pair<const D: usize, P: PairSrc<D>>(
     i: usize,
     k: usize,
     coef: f64,
+    q_cut: f64,
     sum: &mut f64,
     grad: &mut Option<&mut [[f64; D]]>,
     hess: &mut Hess,
 ) {
     let (delta, d2) = diff(&s.x[i], &s.x[k]);
-    if p.beyond(i, k, d2, Q_CUT) {
+    if p.beyond(i, k, d2, q_cut) {
         return;
     }
     let (q, lnc, w) = p.whiten(i, k, &delta, d2);
-    if q > Q_CUT {
+    if q > q_cut {
         return;
     }
     let t = s.w[i] * s.w[k] * (lnc - 0.5 * q).exp();
@@ -140,6 +137,7 @@ pub(crate) fn ff_pass<const D: usize, P: PairSrc<D>>(
     p: &P,
     s: &Side<D>,
     coef: f64,
+    q_cut: f64,
     mut grad: Option<&mut [[f64; D]]>,
     hess: &mut Hess,
     grid: Option<&Grid>,
@@ -151,7 +149,7 @@ pub(crate) fn ff_pass<const D: usize, P: PairSrc<D>>(
             for i in 0..n {
                 gr.for_each_near(&s.x[i], |k| {
                     if k > i {
-                        ff_pair(p, s, i, k, coef, &mut sum, &mut grad, hess);
+                        ff_pair(p, s, i, k, coef, q_cut, &mut sum, &mut grad, hess);
                     }
                 });
             }
@@ -159,7 +157,7 @@ pub(crate) fn ff_pass<const D: usize, P: PairSrc<D>>(
         None => {
             for i in 0..n {
                 for k in i + 1..n {
-                    ff_pair(p, s, i, k, coef, &mut sum, &mut grad, hess);
+                    ff_pair(p, s, i, k, coef, q_cut, &mut sum, &mut grad, hess);
                 }
             }
         }
@@ -182,13 +180,14 @@ fn fg_pair<const D: usize, P: PairSrc<D>, const MODE: u8>(
     j: usize,
     coef: f64,
     coef_log: f64,
+    q_cut: f64,
     acc: &mut (f64, f64),
     gi: &mut [f64; D],
     want_grad: bool,
     hess: &mut Hess,
 ) {
     let (delta, d2) = diff(&f.x[i], &g.x[j]);
-    if MODE == PLAIN && p.beyond(i, j, d2, Q_CUT) {
+    if MODE == PLAIN && p.beyond(i, j, d2, q_cut) {
         return;
     }
     let (q, lnc, w) = p.whiten(i, j, &delta, d2);
@@ -202,7 +201,7 @@ fn fg_pair<const D: usize, P: PairSrc<D>, const MODE: u8>(
             }
         }
     }
-    if q > Q_CUT {
+    if q > q_cut {
         return;
     }
     let t = wij * (lnc - 0.5 * q).exp();
@@ -232,6 +231,7 @@ pub(crate) fn fg_pass<const D: usize, P: PairSrc<D>, const MODE: u8>(
     g: &Side<D>,
     coef: f64,
     coef_log: f64,
+    q_cut: f64,
     mut grad: Option<&mut [[f64; D]]>,
     hess: &mut Hess,
     grid: Option<&Grid>,
@@ -243,13 +243,13 @@ pub(crate) fn fg_pass<const D: usize, P: PairSrc<D>, const MODE: u8>(
         match grid {
             Some(gr) if MODE == PLAIN => gr.for_each_near(&f.x[i], |j| {
                 fg_pair::<D, P, MODE>(
-                    p, f, g, i, j, coef, coef_log, &mut acc, &mut gi, want_grad, hess,
+                    p, f, g, i, j, coef, coef_log, q_cut, &mut acc, &mut gi, want_grad, hess,
                 )
             }),
             _ => {
                 for j in 0..g.x.len() {
                     fg_pair::<D, P, MODE>(
-                        p, f, g, i, j, coef, coef_log, &mut acc, &mut gi, want_grad, hess,
+                        p, f, g, i, j, coef, coef_log, q_cut, &mut acc, &mut gi, want_grad, hess,
                     );
                 }
             }
@@ -264,8 +264,8 @@ pub(crate) fn fg_pass<const D: usize, P: PairSrc<D>, const MODE: u8>(
 }
 
 /// Cauchy-Schwarz cross term in the log domain: returns `(M, B)` with `J_fg = e^M B`, so that far
-/// mixtures neither underflow nor lose their gradient. Terms more than `e^-40` below their row's
-/// largest term are skipped. Writes (overwrites) the gradient of `B` into `grad` and adds its Hessian
+/// mixtures neither underflow nor lose their gradient. Terms more than `e^(-q_cut/2)` below their
+/// row's largest term are skipped. Writes (overwrites) the gradient of `B` into `grad` and adds its Hessian
 /// blocks into `blocks`, both in the same `e^-M` scale; `row_max` (length `n_f`) is scratch.
 pub(crate) fn fg_log_domain<const D: usize, P: PairSrc<D>>(
     p: &P,
@@ -274,7 +274,9 @@ pub(crate) fn fg_log_domain<const D: usize, P: PairSrc<D>>(
     mut grad: Option<&mut [[f64; D]]>,
     mut blocks: Option<&mut [f64]>,
     row_max: &mut [f64],
+    q_cut: f64,
 ) -> (f64, f64) {
+    let ln_cut = 0.5 * q_cut;
     let (mut big_m, mut big_s) = (f64::NEG_INFINITY, 0.0);
     let mut nan = false;
     let dd = D * D;
@@ -286,7 +288,7 @@ pub(crate) fn fg_log_domain<const D: usize, P: PairSrc<D>>(
             let (delta, d2) = diff(&f.x[i], &g.x[j]);
             let (q, lnc, w) = p.whiten(i, j, &delta, d2);
             let lt = f.lnw[i] + g.lnw[j] + lnc - 0.5 * q;
-            if !(lt > m - LN_CUT) {
+            if !(lt > m - ln_cut) {
                 nan |= lt.is_nan();
                 continue;
             }

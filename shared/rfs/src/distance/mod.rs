@@ -200,6 +200,8 @@ pub struct EvalOptions {
     pub grid: GridPolicy,
     /// Largest per-pair factor table, in doubles; beyond it pair factors are formed on the fly.
     pub table_budget: usize,
+    /// Squared-Mahalanobis cut-off of the pair terms ([`Q_CUT`]; `f64::INFINITY` keeps every pair).
+    pub q_cut: f64,
 }
 
 impl Default for EvalOptions {
@@ -208,6 +210,7 @@ impl Default for EvalOptions {
             fast_paths: true,
             grid: GridPolicy::Auto,
             table_budget: 1 << 22,
+            q_cut: Q_CUT,
         }
     }
 }
@@ -429,6 +432,12 @@ impl DistanceCost {
         opts: EvalOptions,
     ) -> Result<Self> {
         spec.validate()?;
+        if !(opts.q_cut > 0.0) {
+            return Err(RfsError::invalid(
+                "distance cut-off",
+                format!("{} is not positive", opts.q_cut),
+            ));
+        }
         let spec = *spec;
         let d = g.dim();
         let n_f = f_weights.len();
@@ -609,11 +618,11 @@ impl DistanceCost {
             };
             let mut grid = Grid::default();
             let off = with_src!(&gg, D, &self.g_covs, &self.g_covs, p => {
-                let r = PairSrc::<D>::radius2(&p, Q_CUT).sqrt();
+                let r = PairSrc::<D>::radius2(&p, self.opts.q_cut).sqrt();
                 let use_grid = self.g_w.len() >= GRID_MIN_POINTS
                     && Grid::visit_fraction(&self.g_means, D, r) < GRID_MAX_FRACTION
                     && grid.rebuild(&self.g_means, D, r);
-                eval::ff_pass(&p, &side, 1.0, None, &mut Hess::None, use_grid.then_some(&grid))
+                eval::ff_pass(&p, &side, 1.0, self.opts.q_cut, None, &mut Hess::None, use_grid.then_some(&grid))
             });
             let j_gg = diag + off;
             c += match spec.kind {
@@ -660,7 +669,7 @@ impl DistanceCost {
             return None;
         }
         let r = with_src!(&self.fg, D, &self.f_covs, &self.g_covs, p => {
-            PairSrc::<D>::radius2(&p, Q_CUT).sqrt()
+            PairSrc::<D>::radius2(&p, self.opts.q_cut).sqrt()
         });
         if self.opts.grid == GridPolicy::Auto
             && (n_g < GRID_MIN_POINTS
@@ -784,7 +793,8 @@ impl DistanceCost {
         hess: &mut Hess,
     ) -> f64 {
         with_src!(&self.ff, D, &self.f_covs, &self.f_covs, p => {
-            let r = PairSrc::<D>::radius2(&p, Q_CUT).sqrt();
+            let q_cut = self.opts.q_cut;
+            let r = PairSrc::<D>::radius2(&p, q_cut).sqrt();
             let try_grid = match self.opts.grid {
                 GridPolicy::Never => false,
                 GridPolicy::Always => true,
@@ -797,12 +807,12 @@ impl DistanceCost {
                 SELF_GRID.with(|cell| match cell.try_borrow_mut() {
                     Ok(mut gr) => {
                         let ok = gr.rebuild(pos, D, r);
-                        eval::ff_pass(&p, side, coef, grad, hess, ok.then_some(&*gr))
+                        eval::ff_pass(&p, side, coef, q_cut, grad, hess, ok.then_some(&*gr))
                     }
-                    Err(_) => eval::ff_pass(&p, side, coef, grad, hess, None),
+                    Err(_) => eval::ff_pass(&p, side, coef, q_cut, grad, hess, None),
                 })
             } else {
-                eval::ff_pass(&p, side, coef, grad, hess, None)
+                eval::ff_pass(&p, side, coef, q_cut, grad, hess, None)
             }
         })
     }
@@ -836,10 +846,10 @@ impl DistanceCost {
         let (b, mut log_v) = with_src!(&self.fg, D, &self.f_covs, &self.g_covs, p => {
             match self.log {
                 LogModel::PerPair => eval::fg_pass::<D, _, WITH_LOG>(
-                    &p, &fs, &gs, -2.0 * cw, alpha, gr.as_deref_mut(), &mut hess, None,
+                    &p, &fs, &gs, -2.0 * cw, alpha, self.opts.q_cut, gr.as_deref_mut(), &mut hess, None,
                 ),
                 _ => eval::fg_pass::<D, _, PLAIN>(
-                    &p, &fs, &gs, -2.0 * cw, 0.0, gr.as_deref_mut(), &mut hess,
+                    &p, &fs, &gs, -2.0 * cw, 0.0, self.opts.q_cut, gr.as_deref_mut(), &mut hess,
                     self.cross_grid.as_ref(),
                 ),
             }
@@ -931,7 +941,7 @@ impl DistanceCost {
             let (m, bt) = with_src!(&self.fg, D, &self.f_covs, &self.g_covs, p => {
                 eval::fg_log_domain(
                     &p, &fs, &gs, want_g.then_some(&mut *gb_c),
-                    want_h.then_some(&mut *hb), row_max,
+                    want_h.then_some(&mut *hb), row_max, self.opts.q_cut,
                 )
             });
             let value = sw * (0.5 * a.ln() - (m + bt.ln())) + self.constant;
