@@ -1,0 +1,355 @@
+//! Mixture reduction (Vo & Ma 2006, Table II): prune below `T`, merge within `U`, cap at `J_max`.
+//!
+//! Merging follows Vo & Ma exactly: repeatedly take the heaviest remaining component `j` (ties: lowest
+//! index) and merge every remaining `i` with `(m_i - m_j)^T P_i^-1 (m_i - m_j) <= U` into
+//! `w = sum w_i`, `m = sum w_i m_i / w`, `P = sum w_i (P_i + (m - m_i)(m - m_i)^T) / w` (the
+//! spread-of-means term included). The neighbour search is not a scan over all pairs: a candidate must
+//! satisfy `|m_i,k - m_j,k| <= sqrt(U P_i,kk)` on every coordinate `k`, so components are kept sorted
+//! along the most discriminating coordinate and each seed visits only a strip around itself.
+//! Components with an unusually wide strip (`> 4x` the median, typically fresh births) are checked
+//! separately. Clusters are summed in index order, so the result is bit-identical to the brute-force
+//! `O(J^2)` loop and reproducible.
+#![allow(clippy::needless_range_loop)]
+
+use super::kernels::{Mat, cholesky, dispatch_n, inv_diagonal, load, mahalanobis2, vload};
+use super::params::{ComponentCap, PhdParams};
+use crate::error::{Result, RfsError};
+use crate::mixture::Mixture;
+
+/// Reusable buffers of the reduction.
+#[derive(Debug, Clone, Default)]
+pub struct ReduceWorkspace {
+    keep: Vec<u32>,
+    order: Vec<u32>,
+    chol: Vec<f64>,
+    inv: Vec<f64>,
+    sd: Vec<f64>,
+    taken: Vec<bool>,
+    narrow_key: Vec<f64>,
+    narrow_idx: Vec<u32>,
+    wide: Vec<u32>,
+    cluster: Vec<u32>,
+    scratch: Vec<f64>,
+    merged: Option<Mixture>,
+    cap_order: Vec<u32>,
+}
+
+/// What one reduction did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ReduceStats {
+    /// Components removed by pruning.
+    pub pruned: usize,
+    /// Components after merging.
+    pub merged: usize,
+    /// Components dropped by the cap.
+    pub capped: usize,
+}
+
+/// Prune, merge and cap `input` into `out` (cleared first) with the thresholds of `params`.
+///
+/// The output is sorted by weight, heaviest first (ties: order of creation), so it is a
+/// deterministic function of the input.
+pub fn reduce(
+    params: &PhdParams,
+    input: &Mixture,
+    out: &mut Mixture,
+    ws: &mut ReduceWorkspace,
+) -> Result<ReduceStats> {
+    reduce_with(
+        input,
+        params.prune_threshold,
+        params.merge_threshold,
+        params.cap,
+        out,
+        ws,
+    )
+}
+
+/// [`reduce`] with explicit thresholds.
+pub fn reduce_with(
+    input: &Mixture,
+    prune_threshold: f64,
+    merge_threshold: f64,
+    cap: ComponentCap,
+    out: &mut Mixture,
+    ws: &mut ReduceWorkspace,
+) -> Result<ReduceStats> {
+    if !(prune_threshold >= 0.0 && merge_threshold >= 0.0) {
+        return Err(RfsError::invalid(
+            "reduction thresholds",
+            "T and U must be non-negative",
+        ));
+    }
+    let dim = input.dim();
+    let mut stats = ReduceStats::default();
+    prune_indices(input, prune_threshold, &mut ws.keep);
+    stats.pruned = input.len() - ws.keep.len();
+    let mut merged = match ws.merged.take() {
+        Some(m) if m.dim() == dim => m,
+        _ => Mixture::new(dim)?,
+    };
+    merged.clear();
+    let r = dispatch_n!(
+        dim,
+        merge_fixed(input, merge_threshold, ws, &mut merged),
+        Err(RfsError::invalid("mixture dimension", "outside 1..=6"))
+    );
+    if let Err(e) = r {
+        ws.merged = Some(merged);
+        return Err(e);
+    }
+    stats.merged = merged.len();
+    let n = cap.cap(merged.total_weight()).max(1);
+    cap_into(&merged, n, out, &mut ws.cap_order)?;
+    stats.capped = merged.len() - out.len();
+    ws.merged = Some(merged);
+    Ok(stats)
+}
+
+fn prune_indices(input: &Mixture, t: f64, keep: &mut Vec<u32>) {
+    keep.clear();
+    for (i, &w) in input.weights().iter().enumerate() {
+        if w >= t && w > 0.0 {
+            keep.push(i as u32);
+        }
+    }
+}
+
+/// The components with weight at least `t` (zero weights are removed too), in their order.
+pub fn prune(input: &Mixture, t: f64) -> Mixture {
+    let mut out = input.clone();
+    out.clear();
+    for (i, &w) in input.weights().iter().enumerate() {
+        if w >= t && w > 0.0 {
+            out.push_unchecked(w, input.mean(i), input.cov(i));
+        }
+    }
+    out
+}
+
+/// Vo & Ma's merge of all of `input` with threshold `u` (no pruning, no cap), in seed order.
+pub fn merge(input: &Mixture, u: f64) -> Result<Mixture> {
+    let mut ws = ReduceWorkspace::default();
+    ws.keep.clear();
+    ws.keep.extend(0..input.len() as u32);
+    let mut out = Mixture::new(input.dim())?;
+    dispatch_n!(
+        input.dim(),
+        merge_fixed(input, u, &mut ws, &mut out),
+        Err(RfsError::invalid("mixture dimension", "outside 1..=6"))
+    )?;
+    Ok(out)
+}
+
+/// The `j_max` heaviest components of `input`, heaviest first (ties: lower index first).
+pub fn cap(input: &Mixture, j_max: usize) -> Result<Mixture> {
+    let mut out = Mixture::new(input.dim())?;
+    cap_into(input, j_max, &mut out, &mut Vec::new())?;
+    Ok(out)
+}
+
+fn cap_into(input: &Mixture, n: usize, out: &mut Mixture, order: &mut Vec<u32>) -> Result<()> {
+    if out.dim() != input.dim() {
+        *out = Mixture::new(input.dim())?;
+    }
+    out.clear();
+    order.clear();
+    order.extend(0..input.len() as u32);
+    let w = input.weights();
+    order.sort_unstable_by(|&a, &b| w[b as usize].total_cmp(&w[a as usize]).then(a.cmp(&b)));
+    for &i in order.iter().take(n) {
+        let i = i as usize;
+        out.push_unchecked(w[i], input.mean(i), input.cov(i));
+    }
+    Ok(())
+}
+
+fn merge_fixed<const N: usize>(
+    input: &Mixture,
+    u: f64,
+    ws: &mut ReduceWorkspace,
+    out: &mut Mixture,
+) -> Result<()> {
+    let n = ws.keep.len();
+    if n == 0 {
+        return Ok(());
+    }
+    let sqrt_u = u.sqrt();
+    // Per kept component: Cholesky factor of P_i, reciprocal diagonal, sqrt of the diagonal of P_i.
+    ws.chol.resize(n * N * N, 0.0);
+    ws.inv.resize(n * N, 0.0);
+    ws.sd.resize(n * N, 0.0);
+    for t in 0..n {
+        let i = ws.keep[t] as usize;
+        let p: Mat<N, N> = load(input.cov(i));
+        let l = cholesky(&p).ok_or_else(|| RfsError::NotSpd {
+            what: format!("covariance of component {i} (merging)"),
+        })?;
+        let inv = inv_diagonal(&l);
+        for a in 0..N {
+            ws.chol[(t * N + a) * N..(t * N + a + 1) * N].copy_from_slice(&l[a]);
+            ws.inv[t * N + a] = inv[a];
+            ws.sd[t * N + a] = p[a][a].sqrt();
+        }
+    }
+    // The sweep axis: the coordinate whose spread of means is largest relative to the strip widths.
+    let mut axis = 0;
+    let mut best = f64::NEG_INFINITY;
+    for a in 0..N {
+        let (mut lo, mut hi, mut sdsum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+        for t in 0..n {
+            let v = input.mean(ws.keep[t] as usize)[a];
+            lo = lo.min(v);
+            hi = hi.max(v);
+            sdsum += ws.sd[t * N + a];
+        }
+        let score = (hi - lo) / (sdsum / n as f64 + f64::MIN_POSITIVE);
+        if score > best {
+            best = score;
+            axis = a;
+        }
+    }
+    // Strip half-widths along the axis; components wider than 4x the median go to the wide list.
+    ws.scratch.clear();
+    ws.scratch
+        .extend((0..n).map(|t| sqrt_u * ws.sd[t * N + axis]));
+    let mid = n / 2;
+    let median = *ws
+        .scratch
+        .select_nth_unstable_by(mid, |a, b| a.total_cmp(b))
+        .1;
+    let r_cut = 4.0 * median;
+    ws.narrow_idx.clear();
+    ws.wide.clear();
+    for t in 0..n {
+        if sqrt_u * ws.sd[t * N + axis] <= r_cut {
+            ws.narrow_idx.push(t as u32);
+        } else {
+            ws.wide.push(t as u32);
+        }
+    }
+    let key = |t: u32| input.mean(ws.keep[t as usize] as usize)[axis];
+    {
+        let keep = &ws.keep;
+        ws.narrow_idx.sort_unstable_by(|&a, &b| {
+            let ka = input.mean(keep[a as usize] as usize)[axis];
+            let kb = input.mean(keep[b as usize] as usize)[axis];
+            ka.total_cmp(&kb).then(a.cmp(&b))
+        });
+    }
+    ws.narrow_key.clear();
+    for &t in &ws.narrow_idx {
+        ws.narrow_key.push(key(t));
+    }
+    // Seeds: heaviest first, ties by index.
+    ws.order.clear();
+    ws.order.extend(0..n as u32);
+    {
+        let keep = &ws.keep;
+        let w = input.weights();
+        ws.order.sort_unstable_by(|&a, &b| {
+            w[keep[b as usize] as usize]
+                .total_cmp(&w[keep[a as usize] as usize])
+                .then(a.cmp(&b))
+        });
+    }
+    ws.taken.clear();
+    ws.taken.resize(n, false);
+
+    let mut pbuf = [0.0; 36];
+    for oi in 0..n {
+        let s = ws.order[oi] as usize;
+        if ws.taken[s] {
+            continue;
+        }
+        let ms: [f64; N] = vload(input.mean(ws.keep[s] as usize));
+        ws.cluster.clear();
+        let within = |t: usize, ws: &ReduceWorkspace| -> bool {
+            let m = input.mean(ws.keep[t] as usize);
+            let mut d = [0.0; N];
+            for a in 0..N {
+                d[a] = m[a] - ms[a];
+                if d[a].abs() > sqrt_u * ws.sd[t * N + a] {
+                    return false;
+                }
+            }
+            let l: Mat<N, N> = load(&ws.chol[t * N * N..(t + 1) * N * N]);
+            let inv: [f64; N] = vload(&ws.inv[t * N..(t + 1) * N]);
+            mahalanobis2(&l, &inv, &d) <= u
+        };
+        let lo = ms[axis] - r_cut;
+        let hi = ms[axis] + r_cut;
+        let start = ws.narrow_key.partition_point(|&v| v < lo);
+        for q in start..ws.narrow_key.len() {
+            if ws.narrow_key[q] > hi {
+                break;
+            }
+            let t = ws.narrow_idx[q] as usize;
+            if !ws.taken[t] && within(t, ws) {
+                ws.cluster.push(t as u32);
+            }
+        }
+        for q in 0..ws.wide.len() {
+            let t = ws.wide[q] as usize;
+            if !ws.taken[t] && within(t, ws) {
+                ws.cluster.push(t as u32);
+            }
+        }
+        if !ws.cluster.contains(&(s as u32)) {
+            ws.cluster.push(s as u32);
+        }
+        ws.cluster.sort_unstable();
+        for &t in &ws.cluster {
+            ws.taken[t as usize] = true;
+        }
+        if ws.cluster.len() == 1 {
+            let i = ws.keep[s] as usize;
+            out.push_unchecked(input.weight(i), input.mean(i), input.cov(i));
+            continue;
+        }
+        let mut wsum = 0.0;
+        let mut mean = [0.0; N];
+        for &t in &ws.cluster {
+            let i = ws.keep[t as usize] as usize;
+            let w = input.weight(i);
+            wsum += w;
+            let m = input.mean(i);
+            for a in 0..N {
+                mean[a] += w * m[a];
+            }
+        }
+        for a in 0..N {
+            mean[a] /= wsum;
+        }
+        let mut cov: Mat<N, N> = [[0.0; N]; N];
+        for &t in &ws.cluster {
+            let i = ws.keep[t as usize] as usize;
+            let w = input.weight(i);
+            let m = input.mean(i);
+            let p = input.cov(i);
+            let mut d = [0.0; N];
+            for a in 0..N {
+                d[a] = mean[a] - m[a];
+            }
+            for a in 0..N {
+                for b in 0..N {
+                    cov[a][b] += w * (p[a * N + b] + d[a] * d[b]);
+                }
+            }
+        }
+        for a in 0..N {
+            for b in 0..N {
+                pbuf[a * N + b] = cov[a][b] / wsum;
+            }
+        }
+        for a in 0..N {
+            for b in 0..a {
+                let v = 0.5 * (pbuf[a * N + b] + pbuf[b * N + a]);
+                pbuf[a * N + b] = v;
+                pbuf[b * N + a] = v;
+            }
+        }
+        out.push_unchecked(wsum, &mean, &pbuf[..N * N]);
+    }
+    Ok(())
+}

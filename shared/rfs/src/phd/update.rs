@@ -1,0 +1,347 @@
+//! GM-PHD measurement update (paper eqs. rfs2 and funcf; Vo & Ma 2006, Prop. 3).
+//!
+//! Per predicted component, once per scan: predicted measurement `H m`, innovation covariance
+//! `S = H P H^T + R` and its Cholesky factor, `ln det S`, gain `K = P H^T S^-1` (by Cholesky solves) and
+//! the posterior covariance (Joseph form, shared by every measurement). Then for each (measurement,
+//! component) pair inside the gate, the log of `p_D w q(z)`; per measurement a log-sum-exp against
+//! `ln kappa` normalises them. Missed-detection terms `(1 - p_D) w` come first in the output.
+//!
+//! Cost: measurements are sorted once by their first coordinate; each component visits only the
+//! measurements inside a box that contains its gate ellipsoid (`|nu_k| <= sqrt(g S_kk)` is necessary
+//! for `nu^T S^-1 nu <= g`), so the work is `O(J log M + pairs in the boxes)`, never more than `J M`.
+#![allow(clippy::needless_range_loop)]
+
+use super::kernels::{
+    Mat, backward_t, cholesky, dispatch_nx_nz, forward, inv_diagonal, load, mahalanobis2, mat_vec,
+    mul, mul_bt, store, symmetrise, vload,
+};
+use super::params::{PhdParams, to_row_major};
+use crate::error::{Result, RfsError};
+use crate::gaussian::LN_2PI;
+use crate::mixture::Mixture;
+
+/// Reusable buffers of the update (no allocation once warm).
+#[derive(Debug, Clone, Default)]
+pub struct UpdateWorkspace {
+    zflat: Vec<f64>,
+    zkey: Vec<f64>,
+    zsorted: Vec<f64>,
+    zorig: Vec<u32>,
+    zp: Vec<f64>,
+    gain: Vec<f64>,
+    pcov: Vec<f64>,
+    pairs: Vec<Pair>,
+    sorted_pairs: Vec<Pair>,
+    starts: Vec<u32>,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Pair {
+    comp: u32,
+    meas: u32,
+    ln: f64,
+}
+
+/// What one update did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UpdateStats {
+    /// (measurement, component) pairs inside the box pre-filter (Mahalanobis distances computed).
+    pub candidates: usize,
+    /// Pairs inside the gate (likelihoods computed).
+    pub pairs: usize,
+    /// Components written to the output.
+    pub components: usize,
+}
+
+/// Checks that every measurement has dimension `nz` and finite values, naming its index otherwise.
+pub fn check_scan<Z: AsRef<[f64]>>(scan: &[Z], nz: usize) -> Result<()> {
+    for (i, z) in scan.iter().enumerate() {
+        let z = z.as_ref();
+        if z.len() != nz {
+            return Err(RfsError::dimension(format!("measurement {i}"), nz, z.len()));
+        }
+        if z.iter().any(|v| !v.is_finite()) {
+            return Err(RfsError::NotFinite {
+                what: format!("measurement {i}"),
+            });
+        }
+    }
+    if scan.len() > u32::MAX as usize {
+        return Err(RfsError::Capacity {
+            what: "measurements per scan".into(),
+            got: scan.len(),
+            capacity: u32::MAX as usize,
+        });
+    }
+    Ok(())
+}
+
+/// The updated intensity of `predicted` given the measurements `scan`, into `out` (cleared first).
+///
+/// Output components with weight below `min_weight` are not written (pass the pruning threshold `T`
+/// to fuse pruning into the update, or 0 for the full `J (1 + M)` textbook mixture minus the gated
+/// and cut-off pairs). Output order: missed-detection terms in component order, then per measurement
+/// (in scan order) its detection terms in component order.
+pub fn update<Z: AsRef<[f64]>>(
+    params: &PhdParams,
+    predicted: &Mixture,
+    scan: &[Z],
+    min_weight: f64,
+    out: &mut Mixture,
+    ws: &mut UpdateWorkspace,
+) -> Result<UpdateStats> {
+    let (nx, nz) = (params.nx(), params.nz());
+    if predicted.dim() != nx {
+        return Err(RfsError::dimension(
+            "predicted mixture",
+            nx,
+            predicted.dim(),
+        ));
+    }
+    if predicted.len() > u32::MAX as usize {
+        return Err(RfsError::Capacity {
+            what: "predicted components".into(),
+            got: predicted.len(),
+            capacity: u32::MAX as usize,
+        });
+    }
+    check_scan(scan, nz)?;
+    if out.dim() != nx {
+        *out = Mixture::new(nx)?;
+    }
+    out.clear();
+    let mut zflat = std::mem::take(&mut ws.zflat);
+    zflat.clear();
+    for z in scan {
+        zflat.extend_from_slice(z.as_ref());
+    }
+    let r = dispatch_nx_nz!(
+        nx,
+        nz,
+        update_fixed(params, predicted, &zflat, min_weight, out, ws),
+        Err(RfsError::invalid(
+            "H (measurement matrix)",
+            "unsupported dimensions"
+        ))
+    );
+    ws.zflat = zflat;
+    r
+}
+
+fn update_fixed<const NX: usize, const NZ: usize>(
+    params: &PhdParams,
+    predicted: &Mixture,
+    zflat: &[f64],
+    min_weight: f64,
+    out: &mut Mixture,
+    ws: &mut UpdateWorkspace,
+) -> Result<UpdateStats> {
+    let h: Mat<NZ, NX> = load(&to_row_major(&params.h));
+    let r: Mat<NZ, NZ> = load(&to_row_major(&params.r));
+    let (nj, nm) = (predicted.len(), zflat.len() / NZ);
+    let p_d = params.p_d;
+    let mut stats = UpdateStats::default();
+
+    // Measurements sorted by their first coordinate (ties by index: a total, deterministic order).
+    ws.zorig.clear();
+    ws.zorig.extend(0..nm as u32);
+    ws.zorig.sort_unstable_by(|&a, &b| {
+        zflat[a as usize * NZ]
+            .total_cmp(&zflat[b as usize * NZ])
+            .then(a.cmp(&b))
+    });
+    ws.zkey.clear();
+    ws.zsorted.clear();
+    for &i in &ws.zorig {
+        let z = &zflat[i as usize * NZ..(i as usize + 1) * NZ];
+        ws.zkey.push(z[0]);
+        ws.zsorted.extend_from_slice(z);
+    }
+
+    ws.zp.resize(nj * NZ, 0.0);
+    ws.gain.resize(nj * NX * NZ, 0.0);
+    ws.pcov.resize(nj * NX * NX, 0.0);
+    ws.pairs.clear();
+
+    let ln_pd = p_d.ln();
+    let ln_kappa = params.kappa.ln();
+    let ln_cut = if params.likelihood_cutoff > 0.0 && params.kappa > 0.0 {
+        (params.likelihood_cutoff * params.kappa).ln()
+    } else {
+        f64::NEG_INFINITY
+    };
+    let user_gate = params.gate.unwrap_or(f64::INFINITY);
+
+    for c in 0..nj {
+        let w = predicted.weight(c);
+        let m: [f64; NX] = vload(predicted.mean(c));
+        let p: Mat<NX, NX> = load(predicted.cov(c));
+        let zp = mat_vec(&h, &m);
+        let hp: Mat<NZ, NX> = mul(&h, &p);
+        let mut s: Mat<NZ, NZ> = mul_bt(&hp, &h);
+        for a in 0..NZ {
+            for b in 0..NZ {
+                s[a][b] += r[a][b];
+            }
+        }
+        symmetrise(&mut s);
+        let l = cholesky(&s).ok_or_else(|| RfsError::NotSpd {
+            what: format!("innovation covariance of predicted component {c}"),
+        })?;
+        let inv = inv_diagonal(&l);
+        // K = P H^T S^-1, so row i of K is S^-1 times column i of H P.
+        let mut k: Mat<NX, NZ> = [[0.0; NZ]; NX];
+        for i in 0..NX {
+            let mut col = [0.0; NZ];
+            for a in 0..NZ {
+                col[a] = hp[a][i];
+            }
+            k[i] = backward_t(&l, &inv, &forward(&l, &inv, &col));
+        }
+        // Joseph form (I - K H) P (I - K H)^T + K R K^T: symmetric positive definite by construction.
+        let mut ikh: Mat<NX, NX> = mul(&k, &h);
+        for a in 0..NX {
+            for b in 0..NX {
+                ikh[a][b] = if a == b { 1.0 } else { 0.0 } - ikh[a][b];
+            }
+        }
+        let mut pc = mul_bt(&mul(&ikh, &p), &ikh);
+        let krk = mul_bt(&mul(&k, &r), &k);
+        for a in 0..NX {
+            for b in 0..NX {
+                pc[a][b] += krk[a][b];
+            }
+        }
+        symmetrise(&mut pc);
+        ws.zp[c * NZ..(c + 1) * NZ].copy_from_slice(&zp);
+        store(&k, &mut ws.gain[c * NX * NZ..(c + 1) * NX * NZ]);
+        store(&pc, &mut ws.pcov[c * NX * NX..(c + 1) * NX * NX]);
+
+        if !(w > 0.0 && p_d > 0.0) || nm == 0 {
+            continue;
+        }
+        let mut ln_det = 0.0;
+        for a in 0..NZ {
+            ln_det += l[a][a].ln();
+        }
+        ln_det *= 2.0;
+        let coef = ln_pd + w.ln() - 0.5 * (NZ as f64 * LN_2PI + ln_det);
+        // Beyond d^2 = 2 (coef - ln(cutoff kappa)) the term p_D w q(z) is below cutoff * kappa.
+        let g = user_gate.min(2.0 * (coef - ln_cut));
+        if g.is_nan() || g < 0.0 {
+            continue;
+        }
+        let mut rad = [0.0; NZ];
+        for a in 0..NZ {
+            rad[a] = (g * s[a][a]).sqrt();
+        }
+        let lo = zp[0] - rad[0];
+        let hi = zp[0] + rad[0];
+        let start = ws.zkey.partition_point(|&v| v < lo);
+        for sidx in start..nm {
+            if ws.zkey[sidx] > hi {
+                break;
+            }
+            let z = &ws.zsorted[sidx * NZ..(sidx + 1) * NZ];
+            let mut nu = [0.0; NZ];
+            let mut inside = true;
+            for a in 0..NZ {
+                nu[a] = z[a] - zp[a];
+                inside &= nu[a].abs() <= rad[a];
+            }
+            if !inside {
+                continue;
+            }
+            stats.candidates += 1;
+            let d2 = mahalanobis2(&l, &inv, &nu);
+            if d2 <= g {
+                ws.pairs.push(Pair {
+                    comp: c as u32,
+                    meas: ws.zorig[sidx],
+                    ln: coef - 0.5 * d2,
+                });
+            }
+        }
+    }
+    stats.pairs = ws.pairs.len();
+
+    // Counting sort of the pairs by measurement (stable: components stay in ascending order).
+    ws.starts.clear();
+    ws.starts.resize(nm + 1, 0);
+    for pr in &ws.pairs {
+        ws.starts[pr.meas as usize + 1] += 1;
+    }
+    for i in 0..nm {
+        ws.starts[i + 1] += ws.starts[i];
+    }
+    ws.sorted_pairs.clear();
+    ws.sorted_pairs.resize(ws.pairs.len(), Pair::default());
+    {
+        // `starts[i]` doubles as the insertion cursor of measurement i, then is restored.
+        for pr in &ws.pairs {
+            let slot = &mut ws.starts[pr.meas as usize];
+            ws.sorted_pairs[*slot as usize] = *pr;
+            *slot += 1;
+        }
+        for i in (1..=nm).rev() {
+            ws.starts[i] = ws.starts[i - 1];
+        }
+        if nm > 0 {
+            ws.starts[0] = 0;
+        }
+    }
+
+    // Missed detections.
+    let q_miss = 1.0 - p_d;
+    for c in 0..nj {
+        let w = q_miss * predicted.weight(c);
+        if w > 0.0 && w >= min_weight {
+            out.push_unchecked(w, predicted.mean(c), predicted.cov(c));
+        }
+    }
+    // Detections, normalised per measurement in log space.
+    let mut mean = [0.0; NX];
+    for q in 0..nm {
+        let prs = &ws.sorted_pairs[ws.starts[q] as usize..ws.starts[q + 1] as usize];
+        if prs.is_empty() {
+            continue;
+        }
+        let mut max = ln_kappa;
+        for pr in prs {
+            max = max.max(pr.ln);
+        }
+        if max == f64::NEG_INFINITY {
+            continue;
+        }
+        let mut sum = (ln_kappa - max).exp();
+        for pr in prs {
+            sum += (pr.ln - max).exp();
+        }
+        let lse = max + sum.ln();
+        let z = &zflat[q * NZ..(q + 1) * NZ];
+        for pr in prs {
+            let w = (pr.ln - lse).exp();
+            if !(w > 0.0 && w >= min_weight) {
+                continue;
+            }
+            let c = pr.comp as usize;
+            let zp = &ws.zp[c * NZ..(c + 1) * NZ];
+            let k = &ws.gain[c * NX * NZ..(c + 1) * NX * NZ];
+            let m = predicted.mean(c);
+            let mut nu = [0.0; NZ];
+            for a in 0..NZ {
+                nu[a] = z[a] - zp[a];
+            }
+            for i in 0..NX {
+                let mut s = m[i];
+                for a in 0..NZ {
+                    s += k[i * NZ + a] * nu[a];
+                }
+                mean[i] = s;
+            }
+            out.push_unchecked(w, &mean, &ws.pcov[c * NX * NX..(c + 1) * NX * NX]);
+        }
+    }
+    stats.components = out.len();
+    Ok(stats)
+}

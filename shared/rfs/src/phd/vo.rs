@@ -1,0 +1,158 @@
+//! Vo & Ma's (2006) standard linear-Gaussian scenario: 4-D constant velocity `[x, vx, y, vy]`,
+//! `T = 1 s`, `sigma_v = 5`, `R = 10^2 I`, `p_S = 0.99`, `p_D = 0.98`, region `[-1000, 1000]^2`,
+//! `lambda_c = 10`, four birth components and twelve targets over 100 steps.
+//!
+//! Steps here are 0-based: Vo's step `s` is `k = s - 1`, so births at Vo's steps
+//! 1, 1, 1, 20, 20, 20, 40, 40, 60, 60, 80, 80 are `k = 0, 0, 0, 19, ...`, and the two targets last
+//! seen at Vo's step 70 have `death = 70` (absent from `k = 70`).
+
+use super::params::{ComponentCap, PhdParams};
+use super::sim::{SensorModel, SimParams, TargetSpec};
+use crate::dynamics::LinearModel;
+use crate::error::Result;
+use crate::mixture::Mixture;
+use nalgebra::DMatrix;
+
+/// Half-width of the surveillance region, m.
+pub const REGION: f64 = 1000.0;
+/// Mean clutter points per scan.
+pub const CLUTTER_RATE: f64 = 10.0;
+/// Vo's birth locations `(x, y)`.
+pub const BIRTH_LOCATIONS: [[f64; 2]; 4] = [
+    [0.0, 0.0],
+    [400.0, -600.0],
+    [-800.0, -200.0],
+    [-200.0, 800.0],
+];
+
+/// Constant-velocity model, state `[x, vx, y, vy]`, control `[ax, ay]` (so `B = G`, the noise gain).
+pub fn cv_model(dt: f64) -> Result<LinearModel> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(crate::error::RfsError::invalid(
+            "dt",
+            format!("{dt} is not a positive number"),
+        ));
+    }
+    #[rustfmt::skip]
+    let a = DMatrix::from_row_slice(4, 4, &[
+        1.0, dt, 0.0, 0.0,
+        0.0, 1.0, 0.0, 0.0,
+        0.0, 0.0, 1.0, dt,
+        0.0, 0.0, 0.0, 1.0,
+    ]);
+    #[rustfmt::skip]
+    let b = DMatrix::from_row_slice(4, 2, &[
+        0.5 * dt * dt, 0.0,
+        dt, 0.0,
+        0.0, 0.5 * dt * dt,
+        0.0, dt,
+    ]);
+    Ok(LinearModel {
+        name: "constant_velocity".into(),
+        dt,
+        a,
+        b,
+        position_indices: vec![0, 2],
+        velocity_indices: vec![1, 3],
+    })
+}
+
+/// White-acceleration process noise `sigma_v^2 G G^T` of [`cv_model`] (rank 2).
+pub fn cv_process_noise(sigma_v: f64, dt: f64) -> DMatrix<f64> {
+    let m = cv_model(dt.max(f64::MIN_POSITIVE)).expect("positive dt");
+    &m.b * m.b.transpose() * (sigma_v * sigma_v)
+}
+
+/// Position measurement matrix of [`cv_model`]: `z = [x, y]`.
+pub fn position_h() -> DMatrix<f64> {
+    DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+}
+
+/// Vo's birth intensity: weight 0.03 at each birth location, zero velocity, covariance diag(10^2).
+pub fn birth_intensity() -> Mixture {
+    let mut m = Mixture::new(4).expect("dimension 4");
+    let cov: Vec<f64> = (0..16)
+        .map(|i| if i % 5 == 0 { 100.0 } else { 0.0 })
+        .collect();
+    for [x, y] in BIRTH_LOCATIONS {
+        m.push(0.03, &[x, 0.0, y, 0.0], &cov).expect("valid birth");
+    }
+    m
+}
+
+/// Vo & Ma's filter parameters: `T = 1e-5`, `U = 4`, gate `chi^2_2(0.999) = 13.8155`, extraction at
+/// 0.5; the cap is sized from the expected cardinality (10 per target, at least 100).
+pub fn phd_params() -> PhdParams {
+    PhdParams {
+        p_s: 0.99,
+        p_d: 0.98,
+        q: cv_process_noise(5.0, 1.0),
+        h: position_h(),
+        r: DMatrix::identity(2, 2) * 100.0,
+        kappa: CLUTTER_RATE / (2.0 * REGION).powi(2),
+        birth: birth_intensity(),
+        spawn: Vec::new(),
+        prune_threshold: 1e-5,
+        merge_threshold: 4.0,
+        cap: ComponentCap::PerTarget {
+            per_target: 10.0,
+            min: 100,
+        },
+        gate: Some(13.8155),
+        likelihood_cutoff: 1e-12,
+        extraction_threshold: 0.5,
+    }
+}
+
+/// Vo's twelve targets (his demo's initial states and birth/death schedule, 0-based).
+pub fn standard_targets() -> Vec<TargetSpec> {
+    #[rustfmt::skip]
+    let specs: [([f64; 4], u64, Option<u64>); 12] = [
+        ([0.0, 0.0, 0.0, -10.0], 0, Some(70)),
+        ([400.0, -10.0, -600.0, 5.0], 0, None),
+        ([-800.0, 20.0, -200.0, -5.0], 0, Some(70)),
+        ([400.0, -7.0, -600.0, -4.0], 19, None),
+        ([400.0, -2.5, -600.0, 10.0], 19, None),
+        ([0.0, 7.5, 0.0, -5.0], 19, None),
+        ([-800.0, 12.0, -200.0, 7.0], 39, None),
+        ([-200.0, 15.0, 800.0, -10.0], 39, None),
+        ([-800.0, 3.0, -200.0, 15.0], 59, None),
+        ([-200.0, -3.0, 800.0, -15.0], 59, None),
+        ([0.0, -20.0, 0.0, -15.0], 79, None),
+        ([-200.0, 15.0, 800.0, -5.0], 79, None),
+    ];
+    specs
+        .iter()
+        .map(|(x0, birth, death)| TargetSpec {
+            birth: *birth,
+            death: *death,
+            x0: x0.to_vec(),
+        })
+        .collect()
+}
+
+/// The sensor of the scenario: positions with `R = 10^2 I`, `p_D = 0.98`, `lambda_c` clutter points
+/// per scan uniform over `[-1000, 1000]^2`.
+pub fn sensor(clutter_rate: f64) -> SensorModel {
+    SensorModel {
+        h: position_h(),
+        r: DMatrix::identity(2, 2) * 100.0,
+        p_d: 0.98,
+        clutter_rate,
+        region: vec![[-REGION, REGION]; 2],
+    }
+}
+
+/// The scenario's simulation: 100 steps, Vo's targets, truth process noise `sigma_truth` (Vo's demo
+/// uses noiseless truth, 0), targets leaving the region die.
+pub fn sim_params(seed: u64, sigma_truth: f64) -> Result<SimParams> {
+    Ok(SimParams {
+        model: cv_model(1.0)?,
+        process_noise: cv_process_noise(sigma_truth, 1.0),
+        targets: standard_targets(),
+        steps: 100,
+        sensor: sensor(CLUTTER_RATE),
+        seed,
+        drop_outside: true,
+    })
+}
