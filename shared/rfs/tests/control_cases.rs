@@ -2,11 +2,13 @@
 //! QN-MPC and iLQR, with the authors' parameters (notes/parameters.md): dt = 0.008 s, 50 steps,
 //! R = 8e-7 I, P = 0.25 I for every component (S = 0.5 I), cost 600 (J_ff - 2 J_fg) + alpha sum -ln N.
 
+use rfs::Mixture;
 use rfs::control::{
     ControlProblem, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions, StepOutput,
     TickController,
 };
 use rfs::cost::PositionCost;
+use rfs::distance::{DistanceCost, DistanceKind, DistanceSpec};
 use rfs::dynamics::double_integrator;
 
 /// L2^2 (+ quadratic) between equal-weight mixtures with one shared isotropic pair covariance
@@ -156,16 +158,41 @@ fn case1_targets() -> Vec<f64> {
     vec![1.0, 1.0, -1.0, 1.0, -1.0, -1.0, 1.0, -1.0]
 }
 
-fn case1_cost(alpha: f64) -> L2Quad {
+/// The reference implementation of the authors' cost with log weight `alpha` (0: pure L2^2).
+fn reference_cost(targets: &[f64], alpha: f64) -> L2Quad {
     L2Quad {
         d: 2,
         n: 4,
-        targets: case1_targets(),
+        targets: targets.to_vec(),
         c_self: 600.0,
         c_cross: 600.0,
         alpha,
         s: 0.5,
     }
+}
+
+/// The crate's distance for the authors' cost: `600 (J_ff - 2 J_fg) + alpha sum -ln N`, P = 0.25 I.
+fn distance_cost(targets: &[f64], alpha: f64) -> DistanceCost {
+    let p = [0.25, 0.0, 0.0, 0.25];
+    let f = Mixture::with_shared_cov(2, &[1.0; 4], &[0.0; 8], &p).unwrap();
+    let g = Mixture::with_shared_cov(2, &vec![1.0; targets.len() / 2], targets, &p).unwrap();
+    let spec = if alpha > 0.0 {
+        DistanceSpec {
+            alpha,
+            ..DistanceSpec::paper_acceleration()
+        }
+    } else {
+        DistanceSpec {
+            kind: DistanceKind::L2,
+            alpha: 0.0,
+            ..DistanceSpec::paper_acceleration()
+        }
+    };
+    DistanceCost::new(&spec, &f, &g).unwrap()
+}
+
+fn case1_cost(alpha: f64) -> DistanceCost {
+    distance_cost(&case1_targets(), alpha)
 }
 
 /// Runs the closed loop; returns the position history (STEPS + 1 entries of 8) and the outputs.
@@ -194,7 +221,10 @@ fn closed_loop(
 
 /// Largest per-axis distance of each final position to its nearest target.
 fn final_error(hist: &[Vec<f64>]) -> f64 {
-    let t = case1_targets();
+    final_error_to(hist, &case1_targets())
+}
+
+fn final_error_to(hist: &[Vec<f64>], t: &[f64]) -> f64 {
     let last = hist.last().unwrap();
     let mut worst = 0.0_f64;
     for p in last.chunks(2) {
@@ -296,4 +326,93 @@ fn case1_pure_l2_qn_mpc_fails_from_far_and_converges_from_near() {
     );
     assert!(ef > 1.0, "from +-3 pure L2 should fail: {ef}");
     assert!(en < 0.05, "from +-1.5 pure L2 should converge: {en}");
+}
+
+#[test]
+fn reference_cost_agrees_with_distance_cost() {
+    // Both implementations of 600 (J_ff - 2 J_fg) + alpha sum -ln N: values up to the constant
+    // i = j self terms, gradients and Hessians exactly (to round-off).
+    let pos = [2.1, 2.9, -3.2, 2.5, -1.0, -0.4, 0.3, -2.0];
+    for alpha in [0.0, 1.0] {
+        let (a, b) = (reference_cost(&case1_targets(), alpha), case1_cost(alpha));
+        let (mut ga, mut gb) = (vec![0.0; 8], vec![0.0; 8]);
+        let (va, vb) = (a.value_grad(&pos, &mut ga), b.value_grad(&pos, &mut gb));
+        let pos2 = [1.0, 1.0, -1.0, 1.0, -1.0, -1.0, 1.0, -1.0];
+        let offset = a.value(&pos2) - b.value(&pos2);
+        assert!(
+            (va - vb - offset).abs() < 1e-9 * va.abs().max(1.0),
+            "{va} {vb} {offset}"
+        );
+        for i in 0..8 {
+            assert!(
+                (ga[i] - gb[i]).abs() < 1e-9 * ga[i].abs().max(1.0),
+                "grad {i}"
+            );
+        }
+        let (mut ha, mut hb) = (vec![0.0; 64], vec![0.0; 64]);
+        a.hess_dense(&pos, &mut ha);
+        b.hess_dense(&pos, &mut hb);
+        for i in 0..64 {
+            assert!(
+                (ha[i] - hb[i]).abs() < 1e-9 * ha[i].abs().max(1.0),
+                "hess {i}"
+            );
+        }
+    }
+}
+
+/// Cases 2 (targets (1, 1), (-1, 1), (-1, -1)) and 3 (Case 1's four plus (0, 0)): the offsets the
+/// paper reports come from the log term pulling towards the targets' centroid and the repulsion.
+#[test]
+fn cases_2_and_3_offsets() {
+    let case2 = vec![1.0, 1.0, -1.0, 1.0, -1.0, -1.0];
+    let mut case3 = case1_targets();
+    case3.extend([0.0, 0.0]);
+    for (name, t) in [("Case 2", case2), ("Case 3", case3)] {
+        let cost = distance_cost(&t, 1.0);
+        let (hq, _) = closed_loop(&mut qn_mpc(), case1_x0(3.0), &cost);
+        let mut il = IlqrController::new(
+            Ilqr::new(IlqrOptions {
+                max_iter: 1000,
+                ..Default::default()
+            })
+            .unwrap(),
+            IlqrMode::WholeHorizon,
+        )
+        .unwrap();
+        let (hi, oi) = closed_loop(&mut il, case1_x0(3.0), &cost);
+        let d = oi[0].diagnostics.clone().unwrap();
+        let per_comp = |h: &[Vec<f64>]| -> Vec<String> {
+            h.last()
+                .unwrap()
+                .chunks(2)
+                .map(|p| {
+                    let e = t
+                        .chunks(2)
+                        .map(|q| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+                        .fold(f64::INFINITY, f64::min);
+                    format!("({:.3}, {:.3}) err {e:.3}", p[0], p[1])
+                })
+                .collect()
+        };
+        eprintln!(
+            "{name} QN-MPC: settling {:.3} s, {:?}",
+            settling_time(&hq),
+            per_comp(&hq)
+        );
+        eprintln!(
+            "{name} iLQR: {} iterations {:?}, settling {:.3} s, {:?}",
+            d.iterations,
+            d.reason,
+            settling_time(&hi),
+            per_comp(&hi)
+        );
+        assert!(d.converged, "{name}: {d:?}");
+        if name == "Case 3" {
+            // The paper: steady-state error about 0.17 (QN-MPC), every component pulled inwards.
+            let e = final_error_to(&hq, &case1_targets());
+            assert!((0.1..0.25).contains(&e), "{name} QN-MPC offset {e}");
+        }
+        assert!(final_error_to(&hq, &t) < 0.7 && final_error_to(&hi, &t) < 0.7);
+    }
 }
