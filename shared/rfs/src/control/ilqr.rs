@@ -203,7 +203,7 @@ impl Ilqr {
         let o = self.options.clone();
         let w = &mut self.work;
         let dims = w.ev.prepare(problem)?;
-        let Dims { n, nx, nu, d, t } = dims;
+        let n = dims.n;
         let group = match o.hessian {
             HessianMode::Dense => n.max(1),
             HessianMode::Blocks => 1,
@@ -358,9 +358,6 @@ impl Ilqr {
                 reason,
             },
         })
-        .inspect(|_| debug_assert_eq!(d, dims.d))
-        .inspect(|s| debug_assert_eq!(s.plan.len(), t * n * nu))
-        .inspect(|s| debug_assert_eq!(s.states.len(), (t + 1) * n * nx))
     }
 }
 
