@@ -1,1 +1,140 @@
-fn main() {}
+//! Milliseconds per GM-PHD step: 10 targets / ~20 measurements, 80 / ~100, 1000 / ~1230.
+//!
+//! Each case simulates `n` constant-velocity targets (Vo's model, `p_D = 0.98`, `R = 10^2 I`) in a
+//! square region sized to keep the 80-target density (`[-1000, 1000]^2` for 10 and 80 targets), with
+//! clutter rate 10, 20 and 250. The filter starts on the true initial states and runs 5 steps to reach
+//! its steady state; the benchmark times step 6 on a clone of that filter. `reference` is the dense
+//! textbook implementation (`rfs::phd::reference`), `no_gate` the optimised filter with the gate and
+//! the likelihood cut-off disabled (every pair evaluated).
+//!
+//! `cargo bench -p rfs --bench phd -- --warm-up-time 1 --measurement-time 3`
+
+use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
+use rfs::Mixture;
+use rfs::phd::{GmPhd, PhdParams, reference, sim, vo};
+use rfs::rng::{Stream, TickRng};
+use std::hint::black_box;
+
+struct Case {
+    name: String,
+    params: PhdParams,
+    filter: GmPhd,
+    posterior: Mixture,
+    scan: Vec<Vec<f64>>,
+}
+
+fn case(n: usize, clutter: f64) -> Case {
+    let half = if n <= 80 {
+        1000.0
+    } else {
+        1000.0 * (n as f64 / 80.0).sqrt()
+    };
+    let mut r = TickRng::new(42, Stream::Init, n as u64);
+    let targets: Vec<sim::TargetSpec> = (0..n)
+        .map(|_| sim::TargetSpec {
+            birth: 0,
+            death: None,
+            x0: vec![
+                r.uniform_in(-0.8 * half, 0.8 * half),
+                5.0 * r.normal(),
+                r.uniform_in(-0.8 * half, 0.8 * half),
+                5.0 * r.normal(),
+            ],
+        })
+        .collect();
+    let mut sensor = vo::sensor(clutter);
+    sensor.region = vec![[-half, half]; 2];
+    let sp = sim::SimParams {
+        model: vo::cv_model(1.0).unwrap(),
+        process_noise: vo::cv_process_noise(1.0, 1.0),
+        targets: targets.clone(),
+        steps: 7,
+        sensor: sensor.clone(),
+        seed: 9,
+        drop_outside: false,
+    };
+    let s = sim::simulate(&sp).unwrap();
+    let mut params = vo::phd_params();
+    params.kappa = sensor.kappa();
+    let cov: Vec<f64> = [
+        100.0, 0.0, 0.0, 0.0, 0.0, 25.0, 0.0, 0.0, 0.0, 0.0, 100.0, 0.0,
+    ]
+    .into_iter()
+    .chain([0.0, 0.0, 0.0, 25.0])
+    .collect();
+    let mut prior = Mixture::new(4).unwrap();
+    for t in &targets {
+        prior.push(1.0, &t.x0, &cov).unwrap();
+    }
+    let model = vo::cv_model(1.0).unwrap();
+    let mut filter = GmPhd::with_prior(params.clone(), prior).unwrap();
+    for scan in &s.scans[1..6] {
+        filter.step(&model, None, &scan.z).unwrap();
+    }
+    let scan = s.scans[6].z.clone();
+    let mut probe = filter.clone();
+    let rep = probe.step(&model, None, &scan).unwrap();
+    eprintln!(
+        "case {n} targets: predicted J = {}, M = {}, J*M = {}, box candidates = {}, gated pairs = {}, \
+         updated = {}, posterior = {}, estimates = {}",
+        rep.predicted,
+        scan.len(),
+        rep.predicted * scan.len(),
+        rep.update.candidates,
+        rep.update.pairs,
+        rep.update.components,
+        rep.components,
+        rep.estimates.len()
+    );
+    Case {
+        name: format!("{n}_targets_{}_meas", scan.len()),
+        posterior: filter.posterior().clone(),
+        params,
+        filter,
+        scan,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let model = vo::cv_model(1.0).unwrap();
+    let cases = [case(10, 10.0), case(80, 20.0), case(1000, 250.0)];
+    let mut g = c.benchmark_group("phd_step");
+    for cs in &cases {
+        g.bench_with_input(BenchmarkId::new("fast", &cs.name), cs, |b, cs| {
+            b.iter_batched_ref(
+                || cs.filter.clone(),
+                |f| black_box(f.step(&model, None, &cs.scan).unwrap()),
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    for cs in &cases[1..] {
+        let mut p = cs.params.clone();
+        p.gate = None;
+        p.likelihood_cutoff = 0.0;
+        let f = GmPhd::with_prior(p, cs.posterior.clone()).unwrap();
+        // Warm the buffers once.
+        f.clone().step(&model, None, &cs.scan).unwrap();
+        g.bench_with_input(BenchmarkId::new("no_gate", &cs.name), cs, |b, cs| {
+            b.iter_batched_ref(
+                || f.clone(),
+                |f| black_box(f.step(&model, None, &cs.scan).unwrap()),
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    g.sample_size(10);
+    for cs in &cases[..2] {
+        let mut p = cs.params.clone();
+        p.gate = None;
+        g.bench_with_input(BenchmarkId::new("reference", &cs.name), cs, |b, cs| {
+            b.iter(|| {
+                black_box(reference::step(&p, &model, &cs.posterior, None, &cs.scan).unwrap())
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

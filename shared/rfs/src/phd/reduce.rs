@@ -20,18 +20,28 @@ use crate::mixture::Mixture;
 #[derive(Debug, Clone, Default)]
 pub struct ReduceWorkspace {
     keep: Vec<u32>,
-    order: Vec<u32>,
     chol: Vec<f64>,
     inv: Vec<f64>,
     sd: Vec<f64>,
     taken: Vec<bool>,
-    narrow_key: Vec<f64>,
-    narrow_idx: Vec<u32>,
+    sorted: Vec<(f64, u32)>,
+    strip: Vec<StripEntry>,
+    seeds: Vec<(f64, u32)>,
     wide: Vec<u32>,
     cluster: Vec<u32>,
     scratch: Vec<f64>,
     merged: Option<Mixture>,
-    cap_order: Vec<u32>,
+    cap_order: Vec<(f64, u32)>,
+}
+
+/// A component of the sweep strip, stored contiguously in sweep order.
+#[derive(Debug, Clone, Copy)]
+struct StripEntry {
+    x: f64,
+    y: f64,
+    rx: f64,
+    ry: f64,
+    t: u32,
 }
 
 /// What one reduction did.
@@ -47,8 +57,9 @@ pub struct ReduceStats {
 
 /// Prune, merge and cap `input` into `out` (cleared first) with the thresholds of `params`.
 ///
-/// The output is sorted by weight, heaviest first (ties: order of creation), so it is a
-/// deterministic function of the input.
+/// Output order: merge order (clusters by decreasing weight of their heaviest member, ties by index);
+/// when the cap bites, by decreasing merged weight (ties: merge order). Either way a deterministic
+/// function of the input.
 pub fn reduce(
     params: &PhdParams,
     input: &Mixture,
@@ -100,6 +111,12 @@ pub fn reduce_with(
     }
     stats.merged = merged.len();
     let n = cap.cap(merged.total_weight()).max(1);
+    if merged.len() <= n {
+        // Nothing to cap: keep the merge order (no sort), hand the buffer over.
+        std::mem::swap(out, &mut merged);
+        ws.merged = Some(merged);
+        return Ok(stats);
+    }
     cap_into(&merged, n, out, &mut ws.cap_order)?;
     stats.capped = merged.len() - out.len();
     ws.merged = Some(merged);
@@ -148,18 +165,28 @@ pub fn cap(input: &Mixture, j_max: usize) -> Result<Mixture> {
     Ok(out)
 }
 
-fn cap_into(input: &Mixture, n: usize, out: &mut Mixture, order: &mut Vec<u32>) -> Result<()> {
+fn cap_into(
+    input: &Mixture,
+    n: usize,
+    out: &mut Mixture,
+    order: &mut Vec<(f64, u32)>,
+) -> Result<()> {
     if out.dim() != input.dim() {
         *out = Mixture::new(input.dim())?;
     }
     out.clear();
     order.clear();
-    order.extend(0..input.len() as u32);
-    let w = input.weights();
-    order.sort_unstable_by(|&a, &b| w[b as usize].total_cmp(&w[a as usize]).then(a.cmp(&b)));
-    for &i in order.iter().take(n) {
+    order.extend(
+        input
+            .weights()
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| (w, i as u32)),
+    );
+    order.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    for &(w, i) in order.iter().take(n) {
         let i = i as usize;
-        out.push_unchecked(w[i], input.mean(i), input.cov(i));
+        out.push_unchecked(w, input.mean(i), input.cov(i));
     }
     Ok(())
 }
@@ -192,9 +219,9 @@ fn merge_fixed<const N: usize>(
             ws.sd[t * N + a] = p[a][a].sqrt();
         }
     }
-    // The sweep axis: the coordinate whose spread of means is largest relative to the strip widths.
-    let mut axis = 0;
-    let mut best = f64::NEG_INFINITY;
+    // Sweep axis: the coordinate whose spread of means is largest relative to the strip widths; the
+    // runner-up is a second, contiguous pre-filter.
+    let mut scores = [0.0; N];
     for a in 0..N {
         let (mut lo, mut hi, mut sdsum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
         for t in 0..n {
@@ -203,62 +230,68 @@ fn merge_fixed<const N: usize>(
             hi = hi.max(v);
             sdsum += ws.sd[t * N + a];
         }
-        let score = (hi - lo) / (sdsum / n as f64 + f64::MIN_POSITIVE);
-        if score > best {
-            best = score;
+        scores[a] = (hi - lo) / (sdsum / n as f64 + f64::MIN_POSITIVE);
+    }
+    let mut axis = 0;
+    for a in 1..N {
+        if scores[a] > scores[axis] {
             axis = a;
+        }
+    }
+    let mut axis2 = axis;
+    for a in 0..N {
+        if a != axis && (axis2 == axis || scores[a] > scores[axis2]) {
+            axis2 = a;
         }
     }
     // Strip half-widths along the axis; components wider than 4x the median go to the wide list.
     ws.scratch.clear();
     ws.scratch
         .extend((0..n).map(|t| sqrt_u * ws.sd[t * N + axis]));
-    let mid = n / 2;
     let median = *ws
         .scratch
-        .select_nth_unstable_by(mid, |a, b| a.total_cmp(b))
+        .select_nth_unstable_by(n / 2, |a, b| a.total_cmp(b))
         .1;
-    let r_cut = 4.0 * median;
-    ws.narrow_idx.clear();
+    let r_lim = 4.0 * median;
+    let mut r_cut: f64 = 0.0;
+    ws.sorted.clear();
     ws.wide.clear();
     for t in 0..n {
-        if sqrt_u * ws.sd[t * N + axis] <= r_cut {
-            ws.narrow_idx.push(t as u32);
+        let r = sqrt_u * ws.sd[t * N + axis];
+        if r <= r_lim {
+            ws.sorted
+                .push((input.mean(ws.keep[t] as usize)[axis], t as u32));
+            r_cut = r_cut.max(r);
         } else {
             ws.wide.push(t as u32);
         }
     }
-    let key = |t: u32| input.mean(ws.keep[t as usize] as usize)[axis];
-    {
-        let keep = &ws.keep;
-        ws.narrow_idx.sort_unstable_by(|&a, &b| {
-            let ka = input.mean(keep[a as usize] as usize)[axis];
-            let kb = input.mean(keep[b as usize] as usize)[axis];
-            ka.total_cmp(&kb).then(a.cmp(&b))
+    ws.sorted
+        .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    ws.strip.clear();
+    for &(x, t) in &ws.sorted {
+        let tu = t as usize;
+        ws.strip.push(StripEntry {
+            x,
+            y: input.mean(ws.keep[tu] as usize)[axis2],
+            rx: sqrt_u * ws.sd[tu * N + axis],
+            ry: sqrt_u * ws.sd[tu * N + axis2],
+            t,
         });
-    }
-    ws.narrow_key.clear();
-    for &t in &ws.narrow_idx {
-        ws.narrow_key.push(key(t));
     }
     // Seeds: heaviest first, ties by index.
-    ws.order.clear();
-    ws.order.extend(0..n as u32);
-    {
-        let keep = &ws.keep;
-        let w = input.weights();
-        ws.order.sort_unstable_by(|&a, &b| {
-            w[keep[b as usize] as usize]
-                .total_cmp(&w[keep[a as usize] as usize])
-                .then(a.cmp(&b))
-        });
+    ws.seeds.clear();
+    for t in 0..n {
+        ws.seeds.push((input.weight(ws.keep[t] as usize), t as u32));
     }
+    ws.seeds
+        .sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     ws.taken.clear();
     ws.taken.resize(n, false);
 
     let mut pbuf = [0.0; 36];
     for oi in 0..n {
-        let s = ws.order[oi] as usize;
+        let s = ws.seeds[oi].1 as usize;
         if ws.taken[s] {
             continue;
         }
@@ -277,14 +310,17 @@ fn merge_fixed<const N: usize>(
             let inv: [f64; N] = vload(&ws.inv[t * N..(t + 1) * N]);
             mahalanobis2(&l, &inv, &d) <= u
         };
-        let lo = ms[axis] - r_cut;
-        let hi = ms[axis] + r_cut;
-        let start = ws.narrow_key.partition_point(|&v| v < lo);
-        for q in start..ws.narrow_key.len() {
-            if ws.narrow_key[q] > hi {
+        let (mx, my) = (ms[axis], ms[axis2]);
+        let start = ws.strip.partition_point(|e| e.x < mx - r_cut);
+        for q in start..ws.strip.len() {
+            let e = ws.strip[q];
+            if e.x > mx + r_cut {
                 break;
             }
-            let t = ws.narrow_idx[q] as usize;
+            if (e.x - mx).abs() > e.rx || (e.y - my).abs() > e.ry {
+                continue;
+            }
+            let t = e.t as usize;
             if !ws.taken[t] && within(t, ws) {
                 ws.cluster.push(t as u32);
             }

@@ -101,7 +101,7 @@ pub fn update(params: &PhdParams, pred: &Mixture, scan: &[Vec<f64>]) -> Result<M
     Ok(out)
 }
 
-/// Brute-force prune, merge and cap (output heaviest first).
+/// Brute-force prune, merge and cap (same output order as [`super::reduce()`]).
 pub fn reduce(params: &PhdParams, m: &Mixture) -> Result<Mixture> {
     let d = m.dim();
     let idx: Vec<usize> = (0..m.len())
@@ -148,6 +148,9 @@ pub fn reduce(params: &PhdParams, m: &Mixture) -> Result<Mixture> {
         push(&mut merged, w, &mean, &(p / w));
     }
     let n = params.cap.cap(merged.total_weight()).max(1);
+    if merged.len() <= n {
+        return Ok(merged);
+    }
     super::reduce::cap(&merged, n)
 }
 
