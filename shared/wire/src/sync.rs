@@ -400,7 +400,7 @@ pub fn remove_run(cfg: &Config) -> Result<Removal> {
             _ => None,
         };
         if let Some(p) = pattern {
-            orphans.push((s.static_details.name().clone(), p));
+            orphans.push((*s.static_details.name(), p));
         }
         CallbackProgression::Continue
     })
