@@ -39,15 +39,19 @@ fn lower_cholesky(what: &str, m: &[f64], d: usize) -> Result<Vec<f64>> {
     Ok(out)
 }
 
-/// Builds the stages of a scenario.
-pub fn build_stages(s: &Scenario) -> Result<Stages> {
+/// The plant of a scenario: the initial agents, process noise, scheduled births and deaths.
+pub fn build_plant(s: &Scenario) -> Result<Plant> {
     let nx = s.model.nx();
     let bad = |key: &str, e: RfsError| RfsError::Scenario { file: s.file.clone(), key: key.into(), problem: e.to_string() };
     let plant_spec = s.spec.plant.clone().unwrap_or_default();
     let noise_chol = match &plant_spec.process_noise {
         Some(c) => {
             let m = c.to_matrix(nx).map_err(|p| bad("plant.process_noise", RfsError::invalid("covariance", p)))?;
-            if m.iter().all(|v| *v == 0.0) { vec![] } else { lower_cholesky("process noise", &m, nx).map_err(|e| bad("plant.process_noise", e))? }
+            if m.iter().all(|v| *v == 0.0) {
+                vec![]
+            } else {
+                lower_cholesky("process noise", &m, nx).map_err(|e| bad("plant.process_noise", e))?
+            }
         }
         None => vec![],
     };
@@ -68,35 +72,61 @@ pub fn build_stages(s: &Scenario) -> Result<Stages> {
     }
     let deaths = plant_spec.deaths.iter().map(|d| Death { k: d.k, ids: d.ids.clone(), count: d.count }).collect();
     let initial: Vec<Vec<f64>> = (0..s.initial.len()).map(|i| s.initial.mean(i).to_vec()).collect();
-    let plant = Plant::new(PlantConfig { model: s.model.clone(), noise_chol, births, deaths, seed: s.spec.seed }, &initial)?;
-    let sensor = match &s.spec.sensor {
-        Some(sn) => {
-            let nz = s.model.position_indices.len();
-            let noise = sn.noise.to_matrix(nz).map_err(|p| bad("sensor.noise", RfsError::invalid("covariance", p)))?;
-            if sn.region.len() != nz {
-                return Err(bad("sensor.region", RfsError::dimension("region axes", nz, sn.region.len())));
-            }
-            if !(0.0..=1.0).contains(&sn.p_detect) {
-                return Err(bad("sensor.p_detect", RfsError::invalid("probability", "must be in [0, 1]")));
-            }
-            Some(SensorConfig {
-                measured: s.model.position_indices.clone(),
-                p_detect: sn.p_detect,
-                noise_chol: lower_cholesky("measurement noise", &noise, nz).map_err(|e| bad("sensor.noise", e))?,
-                clutter_rate: sn.clutter_rate,
-                region: sn.region.clone(),
-                seed: s.spec.seed,
-            })
-        }
-        None => None,
-    };
+    Plant::new(PlantConfig { model: s.model.clone(), noise_chol, births, deaths, seed: s.spec.seed }, &initial)
+}
+
+/// The sensor of a scenario, if it has a `[sensor]` section.
+pub fn build_sensor(s: &Scenario) -> Result<Option<SensorConfig>> {
+    let bad = |key: &str, e: RfsError| RfsError::Scenario { file: s.file.clone(), key: key.into(), problem: e.to_string() };
+    let Some(sn) = &s.spec.sensor else { return Ok(None) };
+    let nz = s.model.position_indices.len();
+    let noise = sn.noise.to_matrix(nz).map_err(|p| bad("sensor.noise", RfsError::invalid("covariance", p)))?;
+    if sn.region.len() != nz {
+        return Err(bad("sensor.region", RfsError::dimension("region axes", nz, sn.region.len())));
+    }
+    if sn.region.iter().any(|[lo, hi]| !(lo < hi)) {
+        return Err(bad("sensor.region", RfsError::invalid("region", "every axis needs lo < hi")));
+    }
+    if !(0.0..=1.0).contains(&sn.p_detect) {
+        return Err(bad("sensor.p_detect", RfsError::invalid("probability", "must be in [0, 1]")));
+    }
+    if !(sn.clutter_rate.is_finite() && sn.clutter_rate >= 0.0) {
+        return Err(bad("sensor.clutter_rate", RfsError::invalid("rate", "must be a finite non-negative number")));
+    }
+    Ok(Some(SensorConfig {
+        measured: s.model.position_indices.clone(),
+        p_detect: sn.p_detect,
+        noise_chol: lower_cholesky("measurement noise", &noise, nz).map_err(|e| bad("sensor.noise", e))?,
+        clutter_rate: sn.clutter_rate,
+        region: sn.region.clone(),
+        seed: s.spec.seed,
+    }))
+}
+
+/// The estimator of a scenario: perfect information unless `[filter] kind = "phd"`.
+pub fn build_estimator(s: &Scenario) -> Result<Estimator> {
+    let nx = s.model.nx();
+    let bad = |key: &str, e: RfsError| RfsError::Scenario { file: s.file.clone(), key: key.into(), problem: e.to_string() };
     let default_cov = s.spec.initial.cov.to_matrix(nx).map_err(|p| bad("initial.cov", RfsError::invalid("covariance", p)))?;
-    let estimator = match s.spec.filter.as_ref().map(|f| f.kind.as_str()) {
+    Ok(match s.spec.filter.as_ref().map(|f| f.kind.as_str()) {
         None | Some("perfect") => Estimator::Perfect { cov: default_cov, nx },
-        Some(other) => return Err(bad("filter.kind", RfsError::invalid("filter", format!("unknown `{other}`")))),
-    };
-    let controller = ControllerStage::from_scenario(s)?;
-    Ok(Stages { plant, sensor, estimator, controller })
+        Some("phd") => {
+            let params = crate::stages::estimator::phd_params(s)?;
+            let filter = crate::phd::GmPhd::with_prior(params, s.initial.clone()).map_err(|e| bad("filter", e))?;
+            Estimator::Phd { filter: Box::new(filter), model: s.model.clone() }
+        }
+        Some(other) => return Err(bad("filter.kind", RfsError::invalid("filter", format!("unknown `{other}` (perfect, phd)")))),
+    })
+}
+
+/// Builds the stages of a scenario.
+pub fn build_stages(s: &Scenario) -> Result<Stages> {
+    Ok(Stages {
+        plant: build_plant(s)?,
+        sensor: build_sensor(s)?,
+        estimator: build_estimator(s)?,
+        controller: ControllerStage::from_scenario(s)?,
+    })
 }
 
 /// What a finished run reports.

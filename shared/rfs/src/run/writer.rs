@@ -13,9 +13,76 @@ use std::fs::{self, File};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+/// A directory written under a temporary name beside its destination and renamed into place by
+/// [`AtomicDir::commit`]; dropped without a commit, it removes itself.
+pub struct AtomicDir {
+    out: PathBuf,
+    tmp: PathBuf,
+    committed: bool,
+}
+
+impl AtomicDir {
+    /// Starts writing `out`. An existing `out` is replaced only if it holds `marker` (a previous
+    /// output of the same kind) or is empty; anything else is refused so user data is never
+    /// overwritten.
+    pub fn create(out: &Path, marker: &str) -> Result<Self> {
+        if out.exists() {
+            let is_ours = out.join(marker).is_file();
+            let is_empty = fs::read_dir(out).map_err(|e| io_err(out, e))?.next().is_none();
+            if !(is_ours || is_empty) {
+                return Err(io_err(out, format!("exists and is not an output directory (no {marker}); refusing to overwrite it")));
+            }
+        }
+        let parent = match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        fs::create_dir_all(&parent).map_err(|e| io_err(&parent, e))?;
+        let name = out
+            .file_name()
+            .ok_or_else(|| io_err(out, "has no directory name"))?
+            .to_string_lossy()
+            .into_owned();
+        let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        if tmp.exists() {
+            fs::remove_dir_all(&tmp).map_err(|e| io_err(&tmp, e))?;
+        }
+        fs::create_dir(&tmp).map_err(|e| io_err(&tmp, e))?;
+        Ok(Self { out: out.to_path_buf(), tmp, committed: false })
+    }
+
+    /// Where to write the files for now.
+    pub fn path(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// Moves the directory into place (replacing a previous output).
+    pub fn commit(mut self) -> Result<PathBuf> {
+        if self.out.exists() {
+            // Move the old output aside first so the rename below cannot fail half-way.
+            let old = self.tmp.with_extension("old");
+            fs::rename(&self.out, &old).map_err(|e| io_err(&self.out, e))?;
+            fs::rename(&self.tmp, &self.out).map_err(|e| io_err(&self.out, e))?;
+            fs::remove_dir_all(&old).map_err(|e| io_err(&old, e))?;
+        } else {
+            fs::rename(&self.tmp, &self.out).map_err(|e| io_err(&self.out, e))?;
+        }
+        self.committed = true;
+        Ok(self.out.clone())
+    }
+}
+
+impl Drop for AtomicDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = fs::remove_dir_all(&self.tmp);
+        }
+    }
+}
+
 /// Streams a run's files into a temporary directory and publishes them atomically.
 pub struct RunWriter {
-    out: PathBuf,
+    dir: AtomicDir,
     tmp: PathBuf,
     ticks: BufWriter<File>,
     agents: BufWriter<File>,
@@ -26,7 +93,6 @@ pub struct RunWriter {
     column_ids: Vec<u64>,
     axes: Vec<&'static str>,
     nx: usize,
-    finished: bool,
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> RfsError {
@@ -49,35 +115,15 @@ impl RunWriter {
         nx: usize,
         scenario_toml: &str,
     ) -> Result<Self> {
-        if out.exists() {
-            let is_run = out.join("summary.json").is_file();
-            let is_empty = fs::read_dir(out).map_err(|e| io_err(out, e))?.next().is_none();
-            if !(is_run || is_empty) {
-                return Err(io_err(out, "exists and is not a run directory (no summary.json); refusing to overwrite it"));
-            }
-        }
-        let parent = match out.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        fs::create_dir_all(&parent).map_err(|e| io_err(&parent, e))?;
-        let name = out
-            .file_name()
-            .ok_or_else(|| io_err(out, "has no directory name"))?
-            .to_string_lossy()
-            .into_owned();
-        let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
-        if tmp.exists() {
-            fs::remove_dir_all(&tmp).map_err(|e| io_err(&tmp, e))?;
-        }
-        fs::create_dir(&tmp).map_err(|e| io_err(&tmp, e))?;
+        let dir = AtomicDir::create(out, "summary.json")?;
+        let tmp = dir.path().to_path_buf();
         let open = |f: &str| -> Result<BufWriter<File>> {
             let p = tmp.join(f);
             Ok(BufWriter::new(File::create(&p).map_err(|e| io_err(&p, e))?))
         };
         let axes: Vec<&'static str> = ["x", "y", "z"][..position_indices.len().min(3)].to_vec();
         let mut w = Self {
-            out: out.to_path_buf(),
+            dir,
             ticks: open("ticks.csv")?,
             agents: open("agents.csv")?,
             estimates: open("estimates.csv")?,
@@ -87,7 +133,6 @@ impl RunWriter {
             column_ids: column_ids.to_vec(),
             axes,
             nx,
-            finished: false,
         };
         fs::write(w.tmp.join("scenario.toml"), scenario_toml).map_err(|e| io_err(&w.tmp, e))?;
         w.write_headers(position_indices).map_err(|e| io_err(&w.tmp, e))?;
@@ -169,25 +214,8 @@ impl RunWriter {
         flush(&mut self.targets)?;
         let text = serde_json::to_string_pretty(summary).map_err(|e| io_err(&tmp, e))?;
         fs::write(tmp.join("summary.json"), text + "\n").map_err(|e| io_err(&tmp, e))?;
-        if self.out.exists() {
-            // Move the old run aside first so the rename below cannot fail half-way.
-            let old = tmp.with_extension("old");
-            fs::rename(&self.out, &old).map_err(|e| io_err(&self.out, e))?;
-            fs::rename(&tmp, &self.out).map_err(|e| io_err(&self.out, e))?;
-            fs::remove_dir_all(&old).map_err(|e| io_err(&old, e))?;
-        } else {
-            fs::rename(&tmp, &self.out).map_err(|e| io_err(&self.out, e))?;
-        }
-        self.finished = true;
-        Ok(self.out.clone())
-    }
-}
-
-impl Drop for RunWriter {
-    fn drop(&mut self) {
-        if !self.finished {
-            let _ = fs::remove_dir_all(&self.tmp);
-        }
+        drop((self.ticks, self.agents, self.estimates, self.timing, self.targets));
+        self.dir.commit()
     }
 }
 

@@ -104,7 +104,8 @@ pub struct RandomInitSpec {
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct InitialSpec {
-    /// Default full-state covariance of every component.
+    /// Default full-state covariance of every component (default 1: the identity).
+    #[serde(default = "unit_cov")]
     pub cov: CovSpec,
     /// Listed components.
     #[serde(default)]
@@ -295,20 +296,31 @@ pub struct ScenarioSpec {
     pub steps: usize,
     /// Agent dynamics.
     pub model: ModelSpec,
-    /// Initial swarm.
+    /// Initial swarm (may be empty when every agent is a scheduled birth).
+    #[serde(default)]
     pub initial: InitialSpec,
-    /// Desired mixture.
-    pub desired: DesiredSpec,
-    /// Distance.
-    pub distance: DistanceSection,
-    /// Controller.
-    pub controller: ControllerSection,
+    /// Desired mixture (required by `run`; tracking scenarios omit it).
+    pub desired: Option<DesiredSpec>,
+    /// Distance (required by `run`).
+    pub distance: Option<DistanceSection>,
+    /// Controller (required by `run`).
+    pub controller: Option<ControllerSection>,
     /// True agents' noise, births and deaths.
     pub plant: Option<PlantSection>,
     /// Sensor.
     pub sensor: Option<SensorSection>,
     /// Filter.
     pub filter: Option<FilterSection>,
+}
+
+impl Default for InitialSpec {
+    fn default() -> Self {
+        Self { cov: unit_cov(), components: vec![], random: None }
+    }
+}
+
+fn unit_cov() -> CovSpec {
+    CovSpec::Scalar(1.0)
 }
 
 fn one() -> f64 {
@@ -443,64 +455,73 @@ impl Scenario {
                 initial.push(1.0, &x, &default_cov).map_err(|e| wrap("initial.random", e))?;
             }
         }
-        if initial.is_empty() {
-            return Err(err("initial", "no components: list initial.components or give initial.random".into()));
+        let has_births = spec.plant.as_ref().is_some_and(|p| !p.births.is_empty());
+        if initial.is_empty() && !has_births {
+            return Err(err("initial", "no agents: list initial.components, give initial.random or schedule plant.births".into()));
         }
         check_position_block(&initial, &model).map_err(|e| wrap("initial.cov", e))?;
 
         // Desired mixture.
         let mut targets: Vec<Vec<f64>> = Vec::new();
-        for (i, p) in spec.desired.points.iter().enumerate() {
-            if p.len() != np {
-                return Err(err(
-                    &format!("desired.points[{i}]"),
-                    format!("has {} coordinates, the model has {np} position axes", p.len()),
-                ));
-            }
-            crate::error::ensure_finite("point", p).map_err(|e| wrap(&format!("desired.points[{i}]"), e))?;
-            targets.push(p.clone());
-        }
-        if let Some(pat) = &spec.desired.pattern {
-            match pat.as_str() {
-                "star77" => {
-                    for [x, y] in patterns::star77(spec.desired.pattern_scale) {
-                        let mut p = vec![0.0; np];
-                        p[0] = x;
-                        p[1] = y;
-                        targets.push(p);
-                    }
+        let mut desired_cov = Vec::new();
+        if let Some(desired) = &spec.desired {
+            for (i, p) in desired.points.iter().enumerate() {
+                if p.len() != np {
+                    return Err(err(
+                        &format!("desired.points[{i}]"),
+                        format!("has {} coordinates, the model has {np} position axes", p.len()),
+                    ));
                 }
-                other => return Err(err("desired.pattern", format!("unknown pattern `{other}` (known: star77)"))),
+                crate::error::ensure_finite("point", p).map_err(|e| wrap(&format!("desired.points[{i}]"), e))?;
+                targets.push(p.clone());
             }
-        }
-        if targets.is_empty() {
-            return Err(err("desired", "no target points: give desired.points or desired.pattern".into()));
-        }
-        let desired_cov = spec.desired.cov.to_matrix(np).map_err(|p| err("desired.cov", p))?;
-        crate::gaussian::cholesky("desired covariance", &desired_cov, np).map_err(|e| wrap("desired.cov", e))?;
-        if !(spec.desired.weight.is_finite() && spec.desired.weight > 0.0) {
-            return Err(err("desired.weight", "must be a positive number".into()));
-        }
-        if !spec.desired.rotation_rate.is_finite() {
-            return Err(err("desired.rotation_rate", "is not finite".into()));
+            if let Some(pat) = &desired.pattern {
+                match pat.as_str() {
+                    "star77" => {
+                        for [x, y] in patterns::star77(desired.pattern_scale) {
+                            let mut p = vec![0.0; np];
+                            p[0] = x;
+                            p[1] = y;
+                            targets.push(p);
+                        }
+                    }
+                    other => return Err(err("desired.pattern", format!("unknown pattern `{other}` (known: star77)"))),
+                }
+            }
+            if targets.is_empty() {
+                return Err(err("desired", "no target points: give desired.points or desired.pattern".into()));
+            }
+            desired_cov = desired.cov.to_matrix(np).map_err(|p| err("desired.cov", p))?;
+            crate::gaussian::cholesky("desired covariance", &desired_cov, np).map_err(|e| wrap("desired.cov", e))?;
+            if !(desired.weight.is_finite() && desired.weight > 0.0) {
+                return Err(err("desired.weight", "must be a positive number".into()));
+            }
+            if !desired.rotation_rate.is_finite() {
+                return Err(err("desired.rotation_rate", "is not finite".into()));
+            }
         }
 
         // Distance and controller: names and ranges (options are mapped by the controller stage).
-        match spec.distance.kind.as_str() {
-            "l2" | "l2q" | "cs" => {}
-            other => return Err(err("distance.kind", format!("unknown distance `{other}` (l2, l2q, cs)"))),
-        }
-        for (k, v) in [("distance.self_weight", spec.distance.self_weight), ("distance.alpha", spec.distance.alpha)] {
-            if !v.is_finite() || v < 0.0 {
-                return Err(err(k, format!("{v} is not a finite non-negative number")));
+        if let Some(d) = &spec.distance {
+            match d.kind.as_str() {
+                "l2" | "l2q" | "cs" => {}
+                other => return Err(err("distance.kind", format!("unknown distance `{other}` (l2, l2q, cs)"))),
+            }
+            for (k, v) in [("distance.self_weight", d.self_weight), ("distance.alpha", d.alpha)] {
+                if !v.is_finite() || v < 0.0 {
+                    return Err(err(k, format!("{v} is not a finite non-negative number")));
+                }
             }
         }
         let nu = model.nu();
-        let r = spec.controller.r.to_matrix(nu).map_err(|p| err("controller.r", p))?;
-        crate::gaussian::cholesky("control weight R", &r, nu).map_err(|e| wrap("controller.r", e))?;
-        match spec.controller.kind.as_str() {
-            "qn_mpc" | "ilqr" => {}
-            other => return Err(err("controller.kind", format!("unknown controller `{other}` (qn_mpc, ilqr)"))),
+        let mut r = Vec::new();
+        if let Some(c) = &spec.controller {
+            r = c.r.to_matrix(nu).map_err(|p| err("controller.r", p))?;
+            crate::gaussian::cholesky("control weight R", &r, nu).map_err(|e| wrap("controller.r", e))?;
+            match c.kind.as_str() {
+                "qn_mpc" | "ilqr" => {}
+                other => return Err(err("controller.kind", format!("unknown controller `{other}` (qn_mpc, ilqr)"))),
+            }
         }
         let name = spec.name.clone().or(default_name).unwrap_or_else(|| "scenario".into());
         Ok(Self {
@@ -515,14 +536,34 @@ impl Scenario {
         })
     }
 
-    /// The desired mixture (targets, covariance, weight, rotation).
-    pub fn desired(&self) -> crate::desired::Desired {
-        crate::desired::Desired {
+    /// The desired mixture (targets, covariance, weight, rotation), if the scenario has one.
+    pub fn desired(&self) -> Option<crate::desired::Desired> {
+        let d = self.spec.desired.as_ref()?;
+        Some(crate::desired::Desired {
             points: self.targets.clone(),
             cov: self.desired_cov.clone(),
-            weight: self.spec.desired.weight,
-            rate: self.spec.desired.rotation_rate,
+            weight: d.weight,
+            rate: d.rotation_rate,
+        })
+    }
+
+    /// Checks that the scenario can be run in closed loop (it has desired, distance and controller
+    /// sections), naming the first missing one.
+    pub fn require_control(&self) -> Result<()> {
+        for (key, present) in [
+            ("desired", self.spec.desired.is_some()),
+            ("distance", self.spec.distance.is_some()),
+            ("controller", self.spec.controller.is_some()),
+        ] {
+            if !present {
+                return Err(RfsError::Scenario {
+                    file: self.file.clone(),
+                    key: key.into(),
+                    problem: "missing section: `supervisor run` needs [desired], [distance] and [controller]".into(),
+                });
+            }
         }
+        Ok(())
     }
 }
 
@@ -608,7 +649,7 @@ r = 8e-7
         assert_eq!(s.targets.len(), 2);
         assert_eq!(s.model.nx(), 4);
         assert_eq!(s.name, "t");
-        let d = s.desired().mixture_at(0.0);
+        let d = s.desired().unwrap().mixture_at(0.0);
         assert_eq!(d.dim(), 2);
     }
 
@@ -634,7 +675,7 @@ r = 8e-7
     #[test]
     fn rotation_is_counter_clockwise_and_not_accumulated() {
         let s = parse(&["desired.rotation_rate=1.0"]).unwrap();
-        let p = s.desired().points_at(std::f64::consts::FRAC_PI_2);
+        let p = s.desired().unwrap().points_at(std::f64::consts::FRAC_PI_2);
         assert!((p[0][0] + 1.0).abs() < 1e-12 && (p[0][1] - 1.0).abs() < 1e-12, "{p:?}");
     }
 }

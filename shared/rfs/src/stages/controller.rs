@@ -100,7 +100,9 @@ pub fn distance_spec(s: &crate::scenario::DistanceSection) -> Result<DistanceSpe
 impl ControllerStage {
     /// The stage of a scenario.
     pub fn from_scenario(s: &crate::scenario::Scenario) -> Result<Self> {
-        let c = &s.spec.controller;
+        s.require_control()?;
+        let c = s.spec.controller.as_ref().expect("checked by require_control");
+        let dist = s.spec.distance.as_ref().expect("checked by require_control");
         let bad = |k: &str, p: String| RfsError::Scenario { file: s.file.clone(), key: format!("controller.{k}"), problem: p };
         let policy = match c.kind.as_str() {
             "qn_mpc" => {
@@ -184,8 +186,8 @@ impl ControllerStage {
         Ok(Self {
             model: s.model.clone(),
             r: s.r.clone(),
-            spec: distance_spec(&s.spec.distance).map_err(|e| bad("distance", e.to_string()))?,
-            desired: s.desired(),
+            spec: distance_spec(dist).map_err(|e| bad("distance", e.to_string()))?,
+            desired: s.desired().expect("checked by require_control"),
             dt: s.spec.dt,
             steps: s.spec.steps as u64,
             policy,
