@@ -45,6 +45,7 @@ pub mod problem;
 pub mod qn_mpc;
 pub mod testcost;
 pub mod tick;
+pub mod warm_start;
 
 pub use ilqr::{HessianMode, Ilqr, IlqrOptions, default_alphas};
 pub use lbfgs::{LbfgsOptions, LbfgsReport, LbfgsWorkspace, LineSearchStatus};
@@ -55,6 +56,10 @@ pub use problem::{
 pub use qn_mpc::{QnMpc, QnMpcOptions, WarmStart};
 pub use testcost::AttractRepelCost;
 pub use tick::{ControllerState, IlqrController, IlqrMode, StepOutput, TickController};
+pub use warm_start::{
+    AUTHORS_RHO, AssignmentMetric, TrackingOptions, TrackingPlan, TrackingWeight, Unassigned,
+    assign_components, assignment_tracking_plan, targets_over_horizon,
+};
 
 #[cfg(test)]
 mod tests;

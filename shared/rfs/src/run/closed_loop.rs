@@ -148,11 +148,16 @@ pub struct RunRecorder {
     filter_ms: Vec<f64>,
     last: Option<TickRecord>,
     ticks: u64,
+    tracking: Option<OspaSettings>,
+    ospa: Vec<f64>,
+    gospa: Vec<f64>,
+    card_err: Vec<f64>,
 }
 
 impl RunRecorder {
     /// Starts recording a run of `s` into `out`.
-    pub fn new(s: &Scenario, out: &Path, initial_ids: &[u64]) -> Result<Self> {
+    /// `tracking`: OSPA settings when the estimate comes from a filter (adds the `tracking.*` fields).
+    pub fn new(s: &Scenario, out: &Path, initial_ids: &[u64], tracking: Option<OspaSettings>) -> Result<Self> {
         let toml = toml::to_string(&s.spec).map_err(|e| RfsError::invalid("scenario", e.to_string()))?;
         let writer = RunWriter::create(out, initial_ids, &s.model.position_indices, s.model.nx(), &toml)?;
         Ok(Self {
@@ -164,6 +169,10 @@ impl RunRecorder {
             filter_ms: vec![],
             last: None,
             ticks: 0,
+            tracking,
+            ospa: vec![],
+            gospa: vec![],
+            card_err: vec![],
         })
     }
 
@@ -180,6 +189,12 @@ impl RunRecorder {
             self.control_ms.push(r.control_ms);
         }
         self.filter_ms.push(r.filter_ms);
+        if let Some(o) = self.tracking {
+            let xs: Vec<&[f64]> = r.agents.iter().map(|a| a.x.as_slice()).collect();
+            self.ospa.push(r.ospa);
+            self.gospa.push(crate::metrics::gospa(&xs, &r.estimates, &self.position_indices, o.c, o.p)?.distance);
+            self.card_err.push((r.estimates.len() as f64 - r.agents.len() as f64).abs());
+        }
         self.ticks = self.ticks.max(r.k);
         self.last = Some(r);
         Ok(())
@@ -212,6 +227,9 @@ impl RunRecorder {
                 }
             })
             .collect();
+        // Positions are already extracted: the metrics index them in full.
+        let all: Vec<usize> = (0..self.position_indices.len()).collect();
+        let ae = crate::metrics::assignment_error(&targets, &positions, &all, 0.25)?;
         let (cm, cp) = median_p99(&self.control_ms);
         let (fm, fp) = median_p99(&self.filter_ms);
         let digest = self.digest.hex();
@@ -233,6 +251,9 @@ impl RunRecorder {
                 "error_euclid": err_euclid,
                 "settling_time_s": settling,
                 "distance": last.cost,
+                "assignment_error_mean": ae.mean_distance,
+                "assignment_error_max": ae.max_distance,
+                "targets_covered": crate::metrics::count_within(&targets, &positions, &all, 0.25)?,
             },
             "timing": {
                 "control_step_ms": { "median": cm, "p99": cp },
@@ -241,6 +262,19 @@ impl RunRecorder {
             },
             "digest": digest,
         });
+        if let Some(o) = self.tracking {
+            let mean = |v: &[f64]| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+            merge(
+                &mut summary,
+                json!({ "tracking": {
+                    "ospa_mean": mean(&self.ospa),
+                    "gospa_mean": mean(&self.gospa),
+                    "cardinality_mae": mean(&self.card_err),
+                    "ospa_c": o.c,
+                    "ospa_p": o.p,
+                }}),
+            );
+        }
         merge(&mut summary, extra);
         self.writer.finish(&summary)?;
         Ok(RunOutcome { summary, digest })
@@ -258,16 +292,79 @@ fn merge(a: &mut Value, b: Value) {
     }
 }
 
+/// OSPA settings for tick records (positions; cut-off and order from `[filter]`).
+#[derive(Debug, Clone, Copy)]
+pub struct OspaSettings {
+    /// Cut-off c.
+    pub c: f64,
+    /// Order p.
+    pub p: f64,
+}
+
+impl OspaSettings {
+    /// The scenario's settings (defaults c = 100, p = 1, Vo's).
+    pub fn of(s: &Scenario) -> Self {
+        let f = s.spec.filter.as_ref();
+        Self {
+            c: f.and_then(|f| f.ospa_cutoff).unwrap_or(100.0),
+            p: f.and_then(|f| f.ospa_order).unwrap_or(1.0),
+        }
+    }
+}
+
+/// Assembles the record of tick `k` from what the stages produced, and the controls each true agent
+/// applies from `k` to `k + 1` (see [`assign_controls`]). The in-process loop and the pipeline's
+/// supervisor both call this, so their records, and hence their digests, are the same.
+#[allow(clippy::too_many_arguments)]
+pub fn make_record(
+    s: &Scenario,
+    k: u64,
+    truth: &[crate::stages::Agent],
+    est: &crate::stages::Estimate,
+    ctrl: &crate::stages::ControlStep,
+    targets: Vec<Vec<f64>>,
+    tracking: Option<OspaSettings>,
+    timing: (f64, f64),
+) -> Result<(TickRecord, Vec<Vec<f64>>)> {
+    let nu = s.model.nu();
+    let pos_idx = &s.model.position_indices;
+    let comp_pos: Vec<Vec<f64>> = (0..est.mixture.len()).map(|i| pos_idx.iter().map(|&j| est.mixture.mean(i)[j]).collect()).collect();
+    let agent_u = assign_controls(truth, &comp_pos, &ctrl.controls, nu, pos_idx);
+    let ospa = match tracking {
+        Some(o) => {
+            let xs: Vec<&[f64]> = truth.iter().map(|a| a.x.as_slice()).collect();
+            crate::metrics::ospa(&xs, &est.points, pos_idx, o.c, o.p)?.distance
+        }
+        None => f64::NAN,
+    };
+    let record = TickRecord {
+        k,
+        t: k as f64 * s.spec.dt,
+        cost: ctrl.distance,
+        control_effort: ctrl.effort,
+        control_norm: ctrl.controls.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        agents: truth.iter().zip(&agent_u).map(|(a, u)| AgentRecord { id: a.id, x: a.x.clone(), u: u.clone() }).collect(),
+        expected_count: est.expected_count,
+        estimates: est.points.clone(),
+        targets,
+        ospa,
+        iterations: ctrl.iterations,
+        control_ms: timing.0,
+        filter_ms: timing.1,
+    };
+    Ok((record, agent_u))
+}
+
 /// Runs scenario `s` in one process into the run directory `out`. `on_tick(k, steps)` is called
 /// after every tick (progress display).
 pub fn run_in_process(s: &Scenario, out: &Path, on_tick: &mut dyn FnMut(u64, u64)) -> Result<RunOutcome> {
     let wall = Instant::now();
     let mut st = build_stages(s)?;
     let ids: Vec<u64> = st.plant.agents().iter().map(|a| a.id).collect();
-    let mut rec = RunRecorder::new(s, out, &ids)?;
+    let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
+    let mut rec = RunRecorder::new(s, out, &ids, tracking)?;
     let steps = s.spec.steps as u64;
     let nu = s.model.nu();
-    let pos_idx = s.model.position_indices.clone();
     let mut prev_controls: Vec<f64> = Vec::new();
     for k in 0..=steps {
         let truth = st.plant.agents().to_vec();
@@ -279,31 +376,17 @@ pub fn run_in_process(s: &Scenario, out: &Path, on_tick: &mut dyn FnMut(u64, u64
         let est = st.estimator.step(k, &truth, &scan, &prev_controls)?;
         let filter_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = Instant::now();
-        let (ctrl, solved) = if k < steps {
-            (st.controller.step(k, &est.mixture)?, true)
+        let ctrl = if k < steps {
+            st.controller.step(k, &est.mixture)?
         } else {
+            // The final state: its distance, no control.
             let d = st.controller.distance_at(k, &est.mixture)?;
             let zero = vec![0.0; est.mixture.len() * nu];
-            (crate::stages::ControlStep { controls: zero, distance: d, effort: 0.0, iterations: 0, objective: f64::NAN }, false)
+            crate::stages::ControlStep { controls: zero, distance: d, effort: 0.0, iterations: 0, objective: f64::NAN }
         };
-        let control_ms = if solved { t1.elapsed().as_secs_f64() * 1e3 } else { 0.0 };
-        let comp_pos: Vec<Vec<f64>> = (0..est.mixture.len()).map(|i| pos_idx.iter().map(|&j| est.mixture.mean(i)[j]).collect()).collect();
-        let agent_u = assign_controls(&truth, &comp_pos, &ctrl.controls, nu, &pos_idx);
-        let record = TickRecord {
-            k,
-            t: k as f64 * s.spec.dt,
-            cost: ctrl.distance,
-            control_effort: ctrl.effort,
-            control_norm: ctrl.controls.iter().map(|v| v * v).sum::<f64>().sqrt(),
-            agents: truth.iter().zip(&agent_u).map(|(a, u)| AgentRecord { id: a.id, x: a.x.clone(), u: u.clone() }).collect(),
-            expected_count: est.expected_count,
-            estimates: est.points.clone(),
-            targets: st.controller.desired().points_at(k as f64 * s.spec.dt),
-            ospa: f64::NAN,
-            iterations: ctrl.iterations,
-            control_ms,
-            filter_ms,
-        };
+        let control_ms = if k < steps { t1.elapsed().as_secs_f64() * 1e3 } else { 0.0 };
+        let targets = st.controller.desired().points_at(k as f64 * s.spec.dt);
+        let (record, agent_u) = make_record(s, k, &truth, &est, &ctrl, targets, tracking, (control_ms, filter_ms))?;
         rec.record(record)?;
         if k < steps {
             st.plant.step(k, &agent_u)?;

@@ -277,6 +277,10 @@ pub struct FilterSection {
     pub gate: Option<f64>,
     /// Extraction weight threshold (default 0.5).
     pub extract_threshold: Option<f64>,
+    /// OSPA cut-off c for the tracking figures (default 100, Vo's; in the units of the positions).
+    pub ospa_cutoff: Option<f64>,
+    /// OSPA order p (default 1).
+    pub ospa_order: Option<f64>,
 }
 
 /// The whole scenario file.
