@@ -157,29 +157,35 @@ mod tests {
 
     #[test]
     fn finds_every_point_within_the_radius() {
-        // A deterministic scatter in 3-D, queried from inside and outside its bounding box.
+        // Random points in 3-D (dense enough that cells are exactly one radius wide), queried from
+        // many points inside and outside their bounding box.
+        let mut rng = crate::distance::tests::Rng::new(99);
         let d = 3;
-        let pts: Vec<f64> = (0..600)
-            .map(|k| ((k as f64 * 0.618_033_988_75).fract() - 0.5) * 40.0)
-            .collect();
+        let pts: Vec<f64> = (0..3 * 2000).map(|_| rng.uniform(-20.0, 20.0)).collect();
         let mut g = Grid::default();
         let r = 3.0;
         assert!(g.rebuild(&pts, d, r));
-        for q in [
-            [0.0, 0.0, 0.0],
-            [19.0, -19.0, 5.0],
-            [22.0, 0.0, 0.0],
-            [-60.0, 0.0, 0.0],
-        ] {
+        assert!(
+            (g.h_inv * r - 1.0).abs() < 1e-12,
+            "cells wider than the radius"
+        );
+        let mut queries: Vec<[f64; 3]> = (0..100)
+            .map(|_| [0; 3].map(|_| rng.uniform(-21.0, 21.0)))
+            .collect();
+        queries.extend([[22.0, 0.0, 0.0], [-60.0, 0.0, 0.0], [19.9, -19.9, 19.9]]);
+        let mut found = 0;
+        for q in queries {
             let mut seen = vec![false; pts.len() / d];
             g.for_each_near(&q, |j| seen[j] = true);
             for (j, p) in pts.chunks_exact(d).enumerate() {
                 let d2: f64 = p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
                 if d2 <= r * r {
                     assert!(seen[j], "missed point {j} at distance {}", d2.sqrt());
+                    found += 1;
                 }
             }
         }
+        assert!(found > 100, "{found}");
         assert!(Grid::visit_fraction(&pts, d, r) < 0.2);
     }
 }
