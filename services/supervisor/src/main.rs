@@ -36,6 +36,37 @@ enum Cmd {
         #[arg(long)]
         quiet: bool,
     },
+    /// Simulate recorded data from a scenario: DIR/scans.jsonl and DIR/truth.jsonl.
+    Scans {
+        /// Scenario TOML file with [sensor] (and [plant] births/deaths).
+        scenario: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Seed (overrides the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override a scenario value (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Run the scenario's GM-PHD filter over recorded scans: DIR/estimates.jsonl and DIR/summary.json.
+    Track {
+        /// Scenario TOML file with [filter] and [sensor].
+        scenario: PathBuf,
+        /// Scans, JSON lines: {"k": 0, "t": 0.0, "z": [[x, y], ...]}.
+        #[arg(long)]
+        scans: PathBuf,
+        /// Truth, JSON lines: {"k": 0, "t": 0.0, "x": [[...], ...]}; adds OSPA, GOSPA and cardinality error.
+        #[arg(long)]
+        truth: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Override a scenario value (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
     /// Write PNG and SVG figures of a run directory to DIR/figures/.
     Plot {
         /// Run directory.
@@ -121,6 +152,35 @@ fn real_main(cli: Cli) -> Result<()> {
                 f["agents"],
                 f["distance"],
                 &outcome.digest[..16]
+            );
+            println!("{}", out.display());
+            Ok(())
+        }
+        Cmd::Scans { scenario, out, seed, mut set } => {
+            if let Some(seed) = seed {
+                set.push(format!("seed={seed}"));
+            }
+            let s = Scenario::load(&scenario, &set)?;
+            let dir = rfs::run::tracking::write_scans(&s, &out)?;
+            tracing::info!("wrote {} steps of scans and truth", s.spec.steps + 1);
+            println!("{}", dir.display());
+            Ok(())
+        }
+        Cmd::Track { scenario, scans, truth, out, set } => {
+            let s = Scenario::load(&scenario, &set)?;
+            let nz = s.model.position_indices.len();
+            let scans = rfs::phd::io::read_scans(&scans, Some(nz))?;
+            let truth = match truth {
+                Some(t) => Some(rfs::phd::io::read_truth(&t, Some(s.model.nx()))?),
+                None => None,
+            };
+            let summary = rfs::run::tracking::track(&s, &scans, truth.as_deref(), &out)?;
+            tracing::info!(
+                "{} scans: OSPA mean {}, cardinality MAE {}, {} ms per step (median)",
+                summary["scans"],
+                summary["tracking"]["ospa_mean"],
+                summary["tracking"]["cardinality_mae"],
+                summary["timing"]["filter_step_ms"]["median"]
             );
             println!("{}", out.display());
             Ok(())

@@ -3,6 +3,7 @@
 pub mod closed_loop;
 pub mod record;
 pub mod summary;
+pub mod tracking;
 pub mod writer;
 
 pub use record::{AgentRecord, RunDigest, TickRecord};
