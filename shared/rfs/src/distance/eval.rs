@@ -3,6 +3,7 @@
 //!
 //! Notation: a pair term is `T = w_i w_j N(x_i; y_j, S)`, `q = d^T S^-1 d` with `d = x_i - y_j`,
 //! `u = S^-1 d`. Then `dT/dx_i = -T u` and `d2T/dx_i2 = T (u u^T - S^-1)`.
+#![allow(clippy::needless_range_loop)]
 
 use super::grid::Grid;
 use super::linalg::Mat;
@@ -288,7 +289,7 @@ pub(crate) fn fg_log_domain<const D: usize, P: PairSrc<D>>(
             let (delta, d2) = diff(&f.x[i], &g.x[j]);
             let (q, lnc, w) = p.whiten(i, j, &delta, d2);
             let lt = f.lnw[i] + g.lnw[j] + lnc - 0.5 * q;
-            if !(lt > m - ln_cut) {
+            if lt.is_nan() || lt <= m - ln_cut {
                 nan |= lt.is_nan();
                 continue;
             }

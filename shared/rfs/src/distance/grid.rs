@@ -24,7 +24,7 @@ impl Grid {
     /// cut-off `radius`: the product over the gridded axes of `min(1, 3 h / extent)`.
     pub fn visit_fraction(points: &[f64], d: usize, radius: f64) -> f64 {
         let n = points.len() / d.max(1);
-        if n == 0 || !(radius > 0.0) || !radius.is_finite() {
+        if n == 0 || radius <= 0.0 || !radius.is_finite() {
             return 1.0;
         }
         let k = d.min(3);
@@ -46,7 +46,7 @@ impl Grid {
         let n = points.len() / d;
         let k = d.min(3);
         self.k = k;
-        if !(radius > 0.0) || !radius.is_finite() || n >= u32::MAX as usize {
+        if radius <= 0.0 || !radius.is_finite() || n >= u32::MAX as usize {
             return false;
         }
         let mut h = radius;

@@ -1,7 +1,9 @@
 //! Fixed-size dense kernels for `D x D` symmetric positive-definite matrices (`D` in 1..=6):
 //! Cholesky factors, triangular solves and the precision matrix formed from a factor.
 //!
-//! Everything is plain arrays so the compiler unrolls the loops; nothing allocates.
+//! Everything is plain arrays so the compiler unrolls the loops; nothing allocates. Index loops mirror
+//! the textbook recurrences.
+#![allow(clippy::needless_range_loop)]
 
 use crate::gaussian::LN_2PI;
 
@@ -41,8 +43,7 @@ impl<const D: usize> Tri<D> {
                     s -= l[r][k] * l[c][k];
                 }
                 if r == c {
-                    // `!(s > 0)` also rejects NaN.
-                    if !(s > 0.0) {
+                    if s.is_nan() || s <= 0.0 {
                         return None;
                     }
                     l[r][r] = s.sqrt();

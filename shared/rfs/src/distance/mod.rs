@@ -432,7 +432,7 @@ impl DistanceCost {
         opts: EvalOptions,
     ) -> Result<Self> {
         spec.validate()?;
-        if !(opts.q_cut > 0.0) {
+        if opts.q_cut.is_nan() || opts.q_cut <= 0.0 {
             return Err(RfsError::invalid(
                 "distance cut-off",
                 format!("{} is not positive", opts.q_cut),
@@ -857,7 +857,7 @@ impl DistanceCost {
         if let LogModel::Collapsed { mu, b_sum } = &self.log {
             let mu: [f64; D] = std::array::from_fn(|r| mu[r]);
             log_v += with_src!(&self.fg, D, &self.f_covs, &self.g_covs, p => {
-                eval::log_collapsed(&p, &fs, &mu, *b_sum, alpha, gr.as_deref_mut())
+                eval::log_collapsed(&p, &fs, &mu, *b_sum, alpha, gr)
             });
         }
         if !matches!(self.log, LogModel::None) && !matches!(hess, Hess::None) {
