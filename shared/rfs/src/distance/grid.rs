@@ -14,6 +14,7 @@ pub(crate) struct Grid {
     /// Point indices sorted by cell.
     items: Vec<u32>,
     cell_of: Vec<u32>,
+    fill: Vec<u32>,
 }
 
 /// At most this many cells per point (bounds memory when a few points are far apart).
@@ -96,9 +97,10 @@ impl Grid {
         }
         self.items.clear();
         self.items.resize(n, 0);
-        let mut fill = self.start.clone();
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.start);
         for (i, &c) in self.cell_of.iter().enumerate() {
-            let slot = &mut fill[c as usize];
+            let slot = &mut self.fill[c as usize];
             self.items[*slot as usize] = i as u32;
             *slot += 1;
         }
