@@ -17,21 +17,28 @@ pub use sensor::SensorConfig;
 /// Controls for the true agents from the controls of the estimated components.
 ///
 /// Rule: every agent applies the control of the estimated component whose mean position is nearest
-/// to its true position (Euclidean; ties go to the lower component index). Under perfect information
-/// the components are the agents in the same order, so agent `i` applies control `i`. An agent with
-/// no component at all applies zero control.
+/// to its true position (Euclidean; ties go to the lower component index), among the components of
+/// weight at least `min_weight` (the ones the estimate believes are agents), or among all components
+/// when none is that heavy. Under perfect information the components are the agents in the same order
+/// (weight 1), so agent `i` applies control `i`. An agent with no component at all applies zero control.
 pub fn assign_controls(
     agents: &[Agent],
     component_positions: &[Vec<f64>],
+    component_weights: &[f64],
+    min_weight: f64,
     component_controls: &[f64],
     nu: usize,
     position_indices: &[usize],
 ) -> Vec<Vec<f64>> {
+    let any_heavy = component_weights.iter().any(|&w| w >= min_weight);
     agents
         .iter()
         .map(|a| {
             let mut best = (f64::INFINITY, None);
             for (j, p) in component_positions.iter().enumerate() {
+                if any_heavy && component_weights[j] < min_weight {
+                    continue;
+                }
                 let d2: f64 = position_indices.iter().zip(p).map(|(&i, q)| (a.x[i] - q).powi(2)).sum();
                 if d2 < best.0 {
                     best = (d2, Some(j));
