@@ -11,7 +11,11 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 #[derive(Parser)]
-#[command(name = "supervisor", version, about = "rfs-swarm: random-finite-set swarm estimation and control")]
+#[command(
+    name = "supervisor",
+    version,
+    about = "rfs-swarm: random-finite-set swarm estimation and control"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -76,8 +80,13 @@ enum Cmd {
 
 fn init_tracing(quiet: bool) {
     let default = if quiet { "warn" } else { "info" };
-    let filter = tracing_subscriber::EnvFilter::try_from_env("RFS_LOG").unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+    let filter = tracing_subscriber::EnvFilter::try_from_env("RFS_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
 }
 
 /// Progress: a bar on a terminal, a tracing line every few seconds otherwise; nothing when quiet.
@@ -93,15 +102,22 @@ impl Progress {
         let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
             let b = indicatif::ProgressBar::new(total + 1);
             b.set_style(
-                indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] tick {pos}/{len} ({per_sec}, eta {eta})")
-                    .expect("static template")
-                    .progress_chars("=> "),
+                indicatif::ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:40}] tick {pos}/{len} ({per_sec}, eta {eta})",
+                )
+                .expect("static template")
+                .progress_chars("=> "),
             );
             b.enable_steady_tick(Duration::from_millis(200));
             b
         });
         let now = Instant::now();
-        Self { bar, quiet, started: now, last_log: now }
+        Self {
+            bar,
+            quiet,
+            started: now,
+            last_log: now,
+        }
     }
 
     fn tick(&mut self, k: u64, steps: u64) {
@@ -136,19 +152,35 @@ fn main() -> std::process::ExitCode {
 
 fn real_main(cli: Cli) -> Result<()> {
     match cli.cmd {
-        Cmd::Run { scenario, out, in_process, set, quiet } => {
+        Cmd::Run {
+            scenario,
+            out,
+            in_process,
+            set,
+            quiet,
+        } => {
             let s = Scenario::load(&scenario, &set)?;
             if !in_process {
-                tracing::warn!("the multi-process pipeline is not built yet: running the loop in this process");
+                tracing::warn!(
+                    "the multi-process pipeline is not built yet: running the loop in this process"
+                );
             }
-            tracing::info!("running {} ({} ticks of {} s) into {}", s.name, s.spec.steps, s.spec.dt, out.display());
+            tracing::info!(
+                "running {} ({} ticks of {} s) into {}",
+                s.name,
+                s.spec.steps,
+                s.spec.dt,
+                out.display()
+            );
             let mut progress = Progress::new(quiet, s.spec.steps as u64);
             let outcome = rfs::run::run_in_process(&s, &out, &mut |k, n| progress.tick(k, n))?;
             progress.done();
             let f = &outcome.summary["final"];
             tracing::info!(
                 "done in {:.2} s: {} agents, final distance {}, digest {}",
-                outcome.summary["timing"]["wall_s"].as_f64().unwrap_or(f64::NAN),
+                outcome.summary["timing"]["wall_s"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN),
                 f["agents"],
                 f["distance"],
                 &outcome.digest[..16]
@@ -156,7 +188,12 @@ fn real_main(cli: Cli) -> Result<()> {
             println!("{}", out.display());
             Ok(())
         }
-        Cmd::Scans { scenario, out, seed, mut set } => {
+        Cmd::Scans {
+            scenario,
+            out,
+            seed,
+            mut set,
+        } => {
             if let Some(seed) = seed {
                 set.push(format!("seed={seed}"));
             }
@@ -166,7 +203,13 @@ fn real_main(cli: Cli) -> Result<()> {
             println!("{}", dir.display());
             Ok(())
         }
-        Cmd::Track { scenario, scans, truth, out, set } => {
+        Cmd::Track {
+            scenario,
+            scans,
+            truth,
+            out,
+            set,
+        } => {
             let s = Scenario::load(&scenario, &set)?;
             let nz = s.model.position_indices.len();
             let scans = rfs::phd::io::read_scans(&scans, Some(nz))?;
@@ -186,7 +229,8 @@ fn real_main(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Plot { dir } => {
-            let files = plot::plot_run(&dir).with_context(|| format!("plotting {}", dir.display()))?;
+            let files =
+                plot::plot_run(&dir).with_context(|| format!("plotting {}", dir.display()))?;
             for f in files {
                 println!("{}", f.display());
             }

@@ -14,7 +14,8 @@ pub struct Table {
 impl Table {
     /// Reads `path`.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let mut lines = text.lines();
         let header: Vec<String> = lines
             .next()
@@ -26,11 +27,23 @@ impl Table {
         for (i, l) in lines.enumerate() {
             let row: Vec<f64> = l
                 .split(',')
-                .map(|c| if c.is_empty() { Ok(f64::NAN) } else { c.parse::<f64>() })
+                .map(|c| {
+                    if c.is_empty() {
+                        Ok(f64::NAN)
+                    } else {
+                        c.parse::<f64>()
+                    }
+                })
                 .collect::<std::result::Result<_, _>>()
                 .with_context(|| format!("{}: line {}: not a number", path.display(), i + 2))?;
             if row.len() != header.len() {
-                bail!("{}: line {}: {} cells, header has {}", path.display(), i + 2, row.len(), header.len());
+                bail!(
+                    "{}: line {}: {} cells, header has {}",
+                    path.display(),
+                    i + 2,
+                    row.len(),
+                    header.len()
+                );
             }
             rows.push(row);
         }
@@ -44,7 +57,9 @@ impl Table {
 
     /// Column `name` as a vector.
     pub fn column(&self, name: &str) -> Result<Vec<f64>> {
-        let c = self.col(name).with_context(|| format!("no column `{name}`"))?;
+        let c = self
+            .col(name)
+            .with_context(|| format!("no column `{name}`"))?;
         Ok(self.rows.iter().map(|r| r[c]).collect())
     }
 }

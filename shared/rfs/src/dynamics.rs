@@ -36,16 +36,18 @@ impl LinearModel {
 
     /// `x' = A x + B u` for one agent, written into `out`.
     pub fn step_into(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
-        let (nx, nu) = (self.nx(), self.nu());
-        for r in 0..nx {
-            let mut s = 0.0;
-            for c in 0..nx {
-                s += self.a[(r, c)] * x[c];
-            }
-            for c in 0..nu {
-                s += self.b[(r, c)] * u[c];
-            }
-            out[r] = s;
+        for (r, o) in out.iter_mut().enumerate().take(self.nx()) {
+            let ax: f64 = x
+                .iter()
+                .enumerate()
+                .map(|(c, xc)| self.a[(r, c)] * xc)
+                .sum();
+            let bu: f64 = u
+                .iter()
+                .enumerate()
+                .map(|(c, uc)| self.b[(r, c)] * uc)
+                .sum();
+            *o = ax + bu;
         }
     }
 

@@ -11,6 +11,9 @@
 //! - [`phd`]: the GM-PHD filter; [`metrics`]: OSPA, GOSPA and optimal assignment.
 //! - [`rng`]: counter-based random streams keyed by (seed, stage, tick).
 
+// Negated comparisons (`!(x > 0.0)`) are used on purpose: they also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod control;
 pub mod cost;
 pub mod desired;

@@ -42,15 +42,22 @@ fn lower_cholesky(what: &str, m: &[f64], d: usize) -> Result<Vec<f64>> {
 /// The plant of a scenario: the initial agents, process noise, scheduled births and deaths.
 pub fn build_plant(s: &Scenario) -> Result<Plant> {
     let nx = s.model.nx();
-    let bad = |key: &str, e: RfsError| RfsError::Scenario { file: s.file.clone(), key: key.into(), problem: e.to_string() };
+    let bad = |key: &str, e: RfsError| RfsError::Scenario {
+        file: s.file.clone(),
+        key: key.into(),
+        problem: e.to_string(),
+    };
     let plant_spec = s.spec.plant.clone().unwrap_or_default();
     let noise_chol = match &plant_spec.process_noise {
         Some(c) => {
-            let m = c.to_matrix(nx).map_err(|p| bad("plant.process_noise", RfsError::invalid("covariance", p)))?;
+            let m = c
+                .to_matrix(nx)
+                .map_err(|p| bad("plant.process_noise", RfsError::invalid("covariance", p)))?;
             if m.iter().all(|v| *v == 0.0) {
                 vec![]
             } else {
-                lower_cholesky("process noise", &m, nx).map_err(|e| bad("plant.process_noise", e))?
+                lower_cholesky("process noise", &m, nx)
+                    .map_err(|e| bad("plant.process_noise", e))?
             }
         }
         None => vec![],
@@ -63,40 +70,88 @@ pub fn build_plant(s: &Scenario) -> Result<Plant> {
         }
         let spread_chol = match &b.cov {
             Some(c) => {
-                let m = c.to_matrix(nx).map_err(|p| bad(&key, RfsError::invalid("cov", p)))?;
+                let m = c
+                    .to_matrix(nx)
+                    .map_err(|p| bad(&key, RfsError::invalid("cov", p)))?;
                 lower_cholesky("birth spread", &m, nx).map_err(|e| bad(&key, e))?
             }
             None => vec![],
         };
-        births.push(Birth { k: b.k, count: b.count, mean: b.mean.clone(), spread_chol });
+        births.push(Birth {
+            k: b.k,
+            count: b.count,
+            mean: b.mean.clone(),
+            spread_chol,
+        });
     }
-    let deaths = plant_spec.deaths.iter().map(|d| Death { k: d.k, ids: d.ids.clone(), count: d.count }).collect();
-    let initial: Vec<Vec<f64>> = (0..s.initial.len()).map(|i| s.initial.mean(i).to_vec()).collect();
-    Plant::new(PlantConfig { model: s.model.clone(), noise_chol, births, deaths, seed: s.spec.seed }, &initial)
+    let deaths = plant_spec
+        .deaths
+        .iter()
+        .map(|d| Death {
+            k: d.k,
+            ids: d.ids.clone(),
+            count: d.count,
+        })
+        .collect();
+    let initial: Vec<Vec<f64>> = (0..s.initial.len())
+        .map(|i| s.initial.mean(i).to_vec())
+        .collect();
+    Plant::new(
+        PlantConfig {
+            model: s.model.clone(),
+            noise_chol,
+            births,
+            deaths,
+            seed: s.spec.seed,
+        },
+        &initial,
+    )
 }
 
 /// The sensor of a scenario, if it has a `[sensor]` section.
 pub fn build_sensor(s: &Scenario) -> Result<Option<SensorConfig>> {
-    let bad = |key: &str, e: RfsError| RfsError::Scenario { file: s.file.clone(), key: key.into(), problem: e.to_string() };
-    let Some(sn) = &s.spec.sensor else { return Ok(None) };
+    let bad = |key: &str, e: RfsError| RfsError::Scenario {
+        file: s.file.clone(),
+        key: key.into(),
+        problem: e.to_string(),
+    };
+    let Some(sn) = &s.spec.sensor else {
+        return Ok(None);
+    };
     let nz = s.model.position_indices.len();
-    let noise = sn.noise.to_matrix(nz).map_err(|p| bad("sensor.noise", RfsError::invalid("covariance", p)))?;
+    let noise = sn
+        .noise
+        .to_matrix(nz)
+        .map_err(|p| bad("sensor.noise", RfsError::invalid("covariance", p)))?;
     if sn.region.len() != nz {
-        return Err(bad("sensor.region", RfsError::dimension("region axes", nz, sn.region.len())));
+        return Err(bad(
+            "sensor.region",
+            RfsError::dimension("region axes", nz, sn.region.len()),
+        ));
     }
     if sn.region.iter().any(|[lo, hi]| !(lo < hi)) {
-        return Err(bad("sensor.region", RfsError::invalid("region", "every axis needs lo < hi")));
+        return Err(bad(
+            "sensor.region",
+            RfsError::invalid("region", "every axis needs lo < hi"),
+        ));
     }
     if !(0.0..=1.0).contains(&sn.p_detect) {
-        return Err(bad("sensor.p_detect", RfsError::invalid("probability", "must be in [0, 1]")));
+        return Err(bad(
+            "sensor.p_detect",
+            RfsError::invalid("probability", "must be in [0, 1]"),
+        ));
     }
     if !(sn.clutter_rate.is_finite() && sn.clutter_rate >= 0.0) {
-        return Err(bad("sensor.clutter_rate", RfsError::invalid("rate", "must be a finite non-negative number")));
+        return Err(bad(
+            "sensor.clutter_rate",
+            RfsError::invalid("rate", "must be a finite non-negative number"),
+        ));
     }
     Ok(Some(SensorConfig {
         measured: s.model.position_indices.clone(),
         p_detect: sn.p_detect,
-        noise_chol: lower_cholesky("measurement noise", &noise, nz).map_err(|e| bad("sensor.noise", e))?,
+        noise_chol: lower_cholesky("measurement noise", &noise, nz)
+            .map_err(|e| bad("sensor.noise", e))?,
         clutter_rate: sn.clutter_rate,
         region: sn.region.clone(),
         seed: s.spec.seed,
@@ -106,16 +161,37 @@ pub fn build_sensor(s: &Scenario) -> Result<Option<SensorConfig>> {
 /// The estimator of a scenario: perfect information unless `[filter] kind = "phd"`.
 pub fn build_estimator(s: &Scenario) -> Result<Estimator> {
     let nx = s.model.nx();
-    let bad = |key: &str, e: RfsError| RfsError::Scenario { file: s.file.clone(), key: key.into(), problem: e.to_string() };
-    let default_cov = s.spec.initial.cov.to_matrix(nx).map_err(|p| bad("initial.cov", RfsError::invalid("covariance", p)))?;
+    let bad = |key: &str, e: RfsError| RfsError::Scenario {
+        file: s.file.clone(),
+        key: key.into(),
+        problem: e.to_string(),
+    };
+    let default_cov = s
+        .spec
+        .initial
+        .cov
+        .to_matrix(nx)
+        .map_err(|p| bad("initial.cov", RfsError::invalid("covariance", p)))?;
     Ok(match s.spec.filter.as_ref().map(|f| f.kind.as_str()) {
-        None | Some("perfect") => Estimator::Perfect { cov: default_cov, nx },
+        None | Some("perfect") => Estimator::Perfect {
+            cov: default_cov,
+            nx,
+        },
         Some("phd") => {
             let params = crate::stages::estimator::phd_params(s)?;
-            let filter = crate::phd::GmPhd::with_prior(params, s.initial.clone()).map_err(|e| bad("filter", e))?;
-            Estimator::Phd { filter: Box::new(filter), model: s.model.clone() }
+            let filter = crate::phd::GmPhd::with_prior(params, s.initial.clone())
+                .map_err(|e| bad("filter", e))?;
+            Estimator::Phd {
+                filter: Box::new(filter),
+                model: s.model.clone(),
+            }
         }
-        Some(other) => return Err(bad("filter.kind", RfsError::invalid("filter", format!("unknown `{other}` (perfect, phd)")))),
+        Some(other) => {
+            return Err(bad(
+                "filter.kind",
+                RfsError::invalid("filter", format!("unknown `{other}` (perfect, phd)")),
+            ));
+        }
     })
 }
 
@@ -157,9 +233,21 @@ pub struct RunRecorder {
 impl RunRecorder {
     /// Starts recording a run of `s` into `out`.
     /// `tracking`: OSPA settings when the estimate comes from a filter (adds the `tracking.*` fields).
-    pub fn new(s: &Scenario, out: &Path, initial_ids: &[u64], tracking: Option<OspaSettings>) -> Result<Self> {
-        let toml = toml::to_string(&s.spec).map_err(|e| RfsError::invalid("scenario", e.to_string()))?;
-        let writer = RunWriter::create(out, initial_ids, &s.model.position_indices, s.model.nx(), &toml)?;
+    pub fn new(
+        s: &Scenario,
+        out: &Path,
+        initial_ids: &[u64],
+        tracking: Option<OspaSettings>,
+    ) -> Result<Self> {
+        let toml =
+            toml::to_string(&s.spec).map_err(|e| RfsError::invalid("scenario", e.to_string()))?;
+        let writer = RunWriter::create(
+            out,
+            initial_ids,
+            &s.model.position_indices,
+            s.model.nx(),
+            &toml,
+        )?;
         Ok(Self {
             writer,
             digest: RunDigest::default(),
@@ -192,8 +280,12 @@ impl RunRecorder {
         if let Some(o) = self.tracking {
             let xs: Vec<&[f64]> = r.agents.iter().map(|a| a.x.as_slice()).collect();
             self.ospa.push(r.ospa);
-            self.gospa.push(crate::metrics::gospa(&xs, &r.estimates, &self.position_indices, o.c, o.p)?.distance);
-            self.card_err.push((r.estimates.len() as f64 - r.agents.len() as f64).abs());
+            self.gospa.push(
+                crate::metrics::gospa(&xs, &r.estimates, &self.position_indices, o.c, o.p)?
+                    .distance,
+            );
+            self.card_err
+                .push((r.estimates.len() as f64 - r.agents.len() as f64).abs());
         }
         self.ticks = self.ticks.max(r.k);
         self.last = Some(r);
@@ -202,9 +294,16 @@ impl RunRecorder {
 
     /// Writes summary.json and publishes the run directory.
     pub fn finish(self, s: &Scenario, mode: &str, wall_s: f64, extra: Value) -> Result<RunOutcome> {
-        let last = self.last.clone().ok_or_else(|| RfsError::invalid("run", "no tick was recorded"))?;
+        let last = self
+            .last
+            .clone()
+            .ok_or_else(|| RfsError::invalid("run", "no tick was recorded"))?;
         let targets = last.targets.clone();
-        let positions: Vec<Vec<f64>> = last.agents.iter().map(|a| self.position_indices.iter().map(|&i| a.x[i]).collect()).collect();
+        let positions: Vec<Vec<f64>> = last
+            .agents
+            .iter()
+            .map(|a| self.position_indices.iter().map(|&i| a.x[i]).collect())
+            .collect();
         let mut err_axis = Vec::new();
         let mut err_euclid = Vec::new();
         for p in &positions {
@@ -223,7 +322,12 @@ impl RunRecorder {
                 if per_axis.iter().any(Option::is_none) {
                     Value::Null
                 } else {
-                    json!(per_axis.iter().map(|v| v.unwrap_or(0.0) - t[0]).fold(0.0, f64::max))
+                    json!(
+                        per_axis
+                            .iter()
+                            .map(|v| v.unwrap_or(0.0) - t[0])
+                            .fold(0.0, f64::max)
+                    )
                 }
             })
             .collect();
@@ -263,7 +367,13 @@ impl RunRecorder {
             "digest": digest,
         });
         if let Some(o) = self.tracking {
-            let mean = |v: &[f64]| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+            let mean = |v: &[f64]| {
+                if v.is_empty() {
+                    f64::NAN
+                } else {
+                    v.iter().sum::<f64>() / v.len() as f64
+                }
+            };
             merge(
                 &mut summary,
                 json!({ "tracking": {
@@ -328,8 +438,18 @@ pub fn make_record(
 ) -> Result<(TickRecord, Vec<Vec<f64>>)> {
     let nu = s.model.nu();
     let pos_idx = &s.model.position_indices;
-    let comp_pos: Vec<Vec<f64>> = (0..est.mixture.len()).map(|i| pos_idx.iter().map(|&j| est.mixture.mean(i)[j]).collect()).collect();
-    let agent_u = assign_controls(truth, &comp_pos, est.mixture.weights(), 0.5, &ctrl.controls, nu, pos_idx);
+    let comp_pos: Vec<Vec<f64>> = (0..est.mixture.len())
+        .map(|i| pos_idx.iter().map(|&j| est.mixture.mean(i)[j]).collect())
+        .collect();
+    let agent_u = assign_controls(
+        truth,
+        &comp_pos,
+        est.mixture.weights(),
+        0.5,
+        &ctrl.controls,
+        nu,
+        pos_idx,
+    );
     let ospa = match tracking {
         Some(o) => {
             let xs: Vec<&[f64]> = truth.iter().map(|a| a.x.as_slice()).collect();
@@ -343,7 +463,15 @@ pub fn make_record(
         cost: ctrl.distance,
         control_effort: ctrl.effort,
         control_norm: ctrl.controls.iter().map(|v| v * v).sum::<f64>().sqrt(),
-        agents: truth.iter().zip(&agent_u).map(|(a, u)| AgentRecord { id: a.id, x: a.x.clone(), u: u.clone() }).collect(),
+        agents: truth
+            .iter()
+            .zip(&agent_u)
+            .map(|(a, u)| AgentRecord {
+                id: a.id,
+                x: a.x.clone(),
+                u: u.clone(),
+            })
+            .collect(),
         expected_count: est.expected_count,
         estimates: est.points.clone(),
         targets,
@@ -357,7 +485,11 @@ pub fn make_record(
 
 /// Runs scenario `s` in one process into the run directory `out`. `on_tick(k, steps)` is called
 /// after every tick (progress display).
-pub fn run_in_process(s: &Scenario, out: &Path, on_tick: &mut dyn FnMut(u64, u64)) -> Result<RunOutcome> {
+pub fn run_in_process(
+    s: &Scenario,
+    out: &Path,
+    on_tick: &mut dyn FnMut(u64, u64),
+) -> Result<RunOutcome> {
     let wall = Instant::now();
     let mut st = build_stages(s)?;
     let ids: Vec<u64> = st.plant.agents().iter().map(|a| a.id).collect();
@@ -382,11 +514,30 @@ pub fn run_in_process(s: &Scenario, out: &Path, on_tick: &mut dyn FnMut(u64, u64
             // The final state: its distance, no control.
             let d = st.controller.distance_at(k, &est.mixture)?;
             let zero = vec![0.0; est.mixture.len() * nu];
-            crate::stages::ControlStep { controls: zero, distance: d, effort: 0.0, iterations: 0, objective: f64::NAN }
+            crate::stages::ControlStep {
+                controls: zero,
+                distance: d,
+                effort: 0.0,
+                iterations: 0,
+                objective: f64::NAN,
+            }
         };
-        let control_ms = if k < steps { t1.elapsed().as_secs_f64() * 1e3 } else { 0.0 };
+        let control_ms = if k < steps {
+            t1.elapsed().as_secs_f64() * 1e3
+        } else {
+            0.0
+        };
         let targets = st.controller.desired().points_at(k as f64 * s.spec.dt);
-        let (record, agent_u) = make_record(s, k, &truth, &est, &ctrl, targets, tracking, (control_ms, filter_ms))?;
+        let (record, agent_u) = make_record(
+            s,
+            k,
+            &truth,
+            &est,
+            &ctrl,
+            targets,
+            tracking,
+            (control_ms, filter_ms),
+        )?;
         rec.record(record)?;
         if k < steps {
             st.plant.step(k, &agent_u)?;

@@ -57,14 +57,23 @@ impl RunDigest {
     pub fn update(&mut self, r: &TickRecord) {
         let h = &mut self.hasher;
         h.update(r.k.to_le_bytes());
-        for v in [r.t, r.cost, r.control_effort, r.control_norm, r.expected_count, r.ospa] {
+        for v in [
+            r.t,
+            r.cost,
+            r.control_effort,
+            r.control_norm,
+            r.expected_count,
+            r.ospa,
+        ] {
             h.update(v.to_bits().to_le_bytes());
         }
         h.update(r.iterations.to_le_bytes());
         h.update((r.agents.len() as u64).to_le_bytes());
         for a in &r.agents {
             h.update(a.id.to_le_bytes());
-            a.x.iter().chain(&a.u).for_each(|v| h.update(v.to_bits().to_le_bytes()));
+            a.x.iter()
+                .chain(&a.u)
+                .for_each(|v| h.update(v.to_bits().to_le_bytes()));
         }
         h.update((r.estimates.len() as u64).to_le_bytes());
         for e in &r.estimates {

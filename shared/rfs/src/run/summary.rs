@@ -48,7 +48,11 @@ pub fn median_p99(v: &[f64]) -> (f64, f64) {
     s.sort_by(f64::total_cmp);
     let rank = |q: f64| s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
     let n = s.len();
-    let median = if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) };
+    let median = if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    };
     (median, rank(0.99))
 }
 

@@ -29,7 +29,11 @@ pub fn simulate_scans(s: &Scenario) -> Result<(Vec<Scan>, Vec<TruthFrame>)> {
     for k in 0..=s.spec.steps as u64 {
         let t = k as f64 * s.spec.dt;
         let agents = plant.agents().to_vec();
-        scans.push(Scan { k, t, z: sensor.scan(k, &agents) });
+        scans.push(Scan {
+            k,
+            t,
+            z: sensor.scan(k, &agents),
+        });
         truth.push(TruthFrame {
             k,
             t,
@@ -54,14 +58,22 @@ pub fn write_scans(s: &Scenario, out: &Path) -> Result<PathBuf> {
 
 /// Runs the scenario's GM-PHD filter over `scans` (and scores it against `truth` when given);
 /// writes `estimates.jsonl` and `summary.json` into `out` (atomically). Returns the summary.
-pub fn track(s: &Scenario, scans: &[Scan], truth: Option<&[TruthFrame]>, out: &Path) -> Result<serde_json::Value> {
+pub fn track(
+    s: &Scenario,
+    scans: &[Scan],
+    truth: Option<&[TruthFrame]>,
+    out: &Path,
+) -> Result<serde_json::Value> {
     let wall = Instant::now();
     let params = crate::stages::estimator::phd_params(s)?;
     let mut filter = GmPhd::with_prior(params, s.initial.clone())?;
-    if let Some(t) = truth {
-        if t.len() != scans.len() || t.iter().zip(scans).any(|(a, b)| a.k != b.k) {
-            return Err(RfsError::invalid("truth", "truth frames must match the scans one for one (same k on every line)"));
-        }
+    if let Some(t) = truth
+        && (t.len() != scans.len() || t.iter().zip(scans).any(|(a, b)| a.k != b.k))
+    {
+        return Err(RfsError::invalid(
+            "truth",
+            "truth frames must match the scans one for one (same k on every line)",
+        ));
     }
     let ospa_cfg = OspaSettings::of(s);
     let pos = &s.model.position_indices;
@@ -70,21 +82,34 @@ pub fn track(s: &Scenario, scans: &[Scan], truth: Option<&[TruthFrame]>, out: &P
     let (mut step_ms, mut ospa, mut gospa, mut card) = (vec![], vec![], vec![], vec![]);
     for (i, scan) in scans.iter().enumerate() {
         let t0 = Instant::now();
-        let rep = filter
-            .step(&s.model, None, &scan.z)
-            .map_err(|e| RfsError::invalid(format!("scan k = {} (line {})", scan.k, i + 1), e.to_string()))?;
+        let rep = filter.step(&s.model, None, &scan.z).map_err(|e| {
+            RfsError::invalid(
+                format!("scan k = {} (line {})", scan.k, i + 1),
+                e.to_string(),
+            )
+        })?;
         step_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         w.write_estimate(&EstimateFrame::from_report(scan.k, scan.t, &rep))?;
         if let Some(t) = truth {
             let x = &t[i].x;
-            ospa.push(crate::metrics::ospa(x, &rep.estimates, pos, ospa_cfg.c, ospa_cfg.p)?.distance);
-            gospa.push(crate::metrics::gospa(x, &rep.estimates, pos, ospa_cfg.c, ospa_cfg.p)?.distance);
+            ospa.push(
+                crate::metrics::ospa(x, &rep.estimates, pos, ospa_cfg.c, ospa_cfg.p)?.distance,
+            );
+            gospa.push(
+                crate::metrics::gospa(x, &rep.estimates, pos, ospa_cfg.c, ospa_cfg.p)?.distance,
+            );
             card.push((rep.estimates.len() as f64 - x.len() as f64).abs());
         }
     }
     w.finish()?;
     let (m, p99) = median_p99(&step_ms);
-    let mean = |v: &[f64]| if v.is_empty() { serde_json::Value::Null } else { json!(v.iter().sum::<f64>() / v.len() as f64) };
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            serde_json::Value::Null
+        } else {
+            json!(v.iter().sum::<f64>() / v.len() as f64)
+        }
+    };
     let summary = json!({
         "scenario": s.name,
         "scans": scans.len(),
@@ -98,8 +123,14 @@ pub fn track(s: &Scenario, scans: &[Scan], truth: Option<&[TruthFrame]>, out: &P
         },
         "timing": { "filter_step_ms": { "median": m, "p99": p99 }, "wall_s": wall.elapsed().as_secs_f64() },
     });
-    std::fs::write(dir.path().join("summary.json"), serde_json::to_string_pretty(&summary).expect("JSON") + "\n")
-        .map_err(|e| RfsError::Io { path: out.display().to_string(), problem: e.to_string() })?;
+    std::fs::write(
+        dir.path().join("summary.json"),
+        serde_json::to_string_pretty(&summary).expect("JSON") + "\n",
+    )
+    .map_err(|e| RfsError::Io {
+        path: out.display().to_string(),
+        problem: e.to_string(),
+    })?;
     dir.commit()?;
     Ok(summary)
 }

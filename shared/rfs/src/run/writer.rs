@@ -28,9 +28,17 @@ impl AtomicDir {
     pub fn create(out: &Path, marker: &str) -> Result<Self> {
         if out.exists() {
             let is_ours = out.join(marker).is_file();
-            let is_empty = fs::read_dir(out).map_err(|e| io_err(out, e))?.next().is_none();
+            let is_empty = fs::read_dir(out)
+                .map_err(|e| io_err(out, e))?
+                .next()
+                .is_none();
             if !(is_ours || is_empty) {
-                return Err(io_err(out, format!("exists and is not an output directory (no {marker}); refusing to overwrite it")));
+                return Err(io_err(
+                    out,
+                    format!(
+                        "exists and is not an output directory (no {marker}); refusing to overwrite it"
+                    ),
+                ));
             }
         }
         let parent = match out.parent() {
@@ -48,7 +56,11 @@ impl AtomicDir {
             fs::remove_dir_all(&tmp).map_err(|e| io_err(&tmp, e))?;
         }
         fs::create_dir(&tmp).map_err(|e| io_err(&tmp, e))?;
-        Ok(Self { out: out.to_path_buf(), tmp, committed: false })
+        Ok(Self {
+            out: out.to_path_buf(),
+            tmp,
+            committed: false,
+        })
     }
 
     /// Where to write the files for now.
@@ -135,12 +147,15 @@ impl RunWriter {
             nx,
         };
         fs::write(w.tmp.join("scenario.toml"), scenario_toml).map_err(|e| io_err(&w.tmp, e))?;
-        w.write_headers(position_indices).map_err(|e| io_err(&w.tmp, e))?;
+        w.write_headers(position_indices)
+            .map_err(|e| io_err(&w.tmp, e))?;
         Ok(w)
     }
 
     fn write_headers(&mut self, position_indices: &[usize]) -> std::io::Result<()> {
-        let mut h = String::from("k,t,cost,control_effort,control_norm,true_count,expected_count,extracted_count,ospa,iterations");
+        let mut h = String::from(
+            "k,t,cost,control_effort,control_norm,true_count,expected_count,extracted_count,ospa,iterations",
+        );
         for id in &self.column_ids {
             for a in &self.axes {
                 h.push_str(&format!(",p{id}_{a}"));
@@ -148,9 +163,11 @@ impl RunWriter {
         }
         writeln!(self.ticks, "{h}")?;
         let state: Vec<String> = (0..self.nx).map(|i| format!("x{i}")).collect();
-        let axes: Vec<String> = (0..position_indices.len()).map(|i| format!("p{i}")).collect();
+        let axes: Vec<String> = (0..position_indices.len())
+            .map(|i| format!("p{i}"))
+            .collect();
         writeln!(self.targets, "k,t,index,{}", axes.join(","))?;
-        writeln!(self.agents, "k,t,id,alive,{},{}", state.join(","), "u0,u1,u2")?;
+        writeln!(self.agents, "k,t,id,alive,{},u0,u1,u2", state.join(","))?;
         writeln!(self.estimates, "k,t,index,{}", state.join(","))?;
         writeln!(self.timing, "k,control_ms,filter_ms")?;
         Ok(())
@@ -158,7 +175,8 @@ impl RunWriter {
 
     /// Appends one tick to every file.
     pub fn write_tick(&mut self, r: &TickRecord, position_indices: &[usize]) -> Result<()> {
-        self.write_tick_io(r, position_indices).map_err(|e| io_err(&self.tmp, e))
+        self.write_tick_io(r, position_indices)
+            .map_err(|e| io_err(&self.tmp, e))
     }
 
     fn write_tick_io(&mut self, r: &TickRecord, pos: &[usize]) -> std::io::Result<()> {
@@ -189,7 +207,15 @@ impl RunWriter {
             let x: Vec<String> = a.x.iter().map(|v| v.to_string()).collect();
             let mut u: Vec<String> = a.u.iter().map(|v| v.to_string()).collect();
             u.resize(3, String::new());
-            writeln!(self.agents, "{},{},{},1,{},{}", r.k, r.t, a.id, x.join(","), u.join(","))?;
+            writeln!(
+                self.agents,
+                "{},{},{},1,{},{}",
+                r.k,
+                r.t,
+                a.id,
+                x.join(","),
+                u.join(",")
+            )?;
         }
         for (i, e) in r.estimates.iter().enumerate() {
             let x: Vec<String> = e.iter().map(|v| v.to_string()).collect();
@@ -214,7 +240,13 @@ impl RunWriter {
         flush(&mut self.targets)?;
         let text = serde_json::to_string_pretty(summary).map_err(|e| io_err(&tmp, e))?;
         fs::write(tmp.join("summary.json"), text + "\n").map_err(|e| io_err(&tmp, e))?;
-        drop((self.ticks, self.agents, self.estimates, self.timing, self.targets));
+        drop((
+            self.ticks,
+            self.agents,
+            self.estimates,
+            self.timing,
+            self.targets,
+        ));
         self.dir.commit()
     }
 }
@@ -230,7 +262,11 @@ mod tests {
         let out = dir.path().join("run");
         let rec = TickRecord {
             k: 0,
-            agents: vec![AgentRecord { id: 0, x: vec![1.0, 2.0, 3.0, 4.0], u: vec![0.0, 0.0] }],
+            agents: vec![AgentRecord {
+                id: 0,
+                x: vec![1.0, 2.0, 3.0, 4.0],
+                u: vec![0.0, 0.0],
+            }],
             ..Default::default()
         };
         {
@@ -248,7 +284,11 @@ mod tests {
         // A second run replaces the first; a foreign directory is refused.
         let w = RunWriter::create(&out, &[0], &[0, 1], 4, "").unwrap();
         w.finish(&serde_json::json!({"ok": 2})).unwrap();
-        assert!(fs::read_to_string(out.join("summary.json")).unwrap().contains('2'));
+        assert!(
+            fs::read_to_string(out.join("summary.json"))
+                .unwrap()
+                .contains('2')
+        );
         let foreign = dir.path().join("data");
         fs::create_dir(&foreign).unwrap();
         fs::write(foreign.join("precious.txt"), "x").unwrap();

@@ -16,7 +16,10 @@ use std::path::Path;
 
 /// A covariance written as a scalar (times identity), a diagonal, or a full matrix (rows).
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
-#[serde(untagged, expecting = "a number (times identity), a list of numbers (diagonal) or a list of rows (full matrix)")]
+#[serde(
+    untagged,
+    expecting = "a number (times identity), a list of numbers (diagonal) or a list of rows (full matrix)"
+)]
 pub enum CovSpec {
     /// `s I`.
     Scalar(f64),
@@ -319,7 +322,11 @@ pub struct ScenarioSpec {
 
 impl Default for InitialSpec {
     fn default() -> Self {
-        Self { cov: unit_cov(), components: vec![], random: None }
+        Self {
+            cov: unit_cov(),
+            components: vec![],
+            random: None,
+        }
     }
 }
 
@@ -371,7 +378,12 @@ impl Scenario {
     }
 
     /// Parses scenario text (`file` names it in errors).
-    pub fn parse(file: &str, text: &str, overrides: &[String], default_name: Option<String>) -> Result<Self> {
+    pub fn parse(
+        file: &str,
+        text: &str,
+        overrides: &[String],
+        default_name: Option<String>,
+    ) -> Result<Self> {
         let err = |key: &str, problem: String| RfsError::Scenario {
             file: file.to_string(),
             key: key.to_string(),
@@ -384,13 +396,14 @@ impl Scenario {
             let (key, value) = overrides::parse_assignment(o).map_err(|p| err("--set", p))?;
             overrides::apply(&mut table, &key, value).map_err(|p| err(&key, p))?;
         }
-        let spec: ScenarioSpec = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
-            let path = e.path().to_string();
-            let inner = e.into_inner().to_string();
-            // The TOML deserialiser appends "in `key`" lines: the key is already named.
-            let first = inner.lines().next().unwrap_or_default().to_string();
-            err(if path == "." { "(top level)" } else { &path }, first)
-        })?;
+        let spec: ScenarioSpec = serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map_err(|e| {
+                let path = e.path().to_string();
+                let inner = e.into_inner().to_string();
+                // The TOML deserialiser appends "in `key`" lines: the key is already named.
+                let first = inner.lines().next().unwrap_or_default().to_string();
+                err(if path == "." { "(top level)" } else { &path }, first)
+            })?;
         Self::from_spec(file, spec, default_name)
     }
 
@@ -403,7 +416,10 @@ impl Scenario {
         };
         let wrap = |key: &str, e: RfsError| err(key, e.to_string());
         if !(spec.dt.is_finite() && spec.dt > 0.0) {
-            return Err(err("dt", format!("{} is not a positive number of seconds", spec.dt)));
+            return Err(err(
+                "dt",
+                format!("{} is not a positive number of seconds", spec.dt),
+            ));
         }
         if spec.steps == 0 {
             return Err(err("steps", "must be at least 1".into()));
@@ -423,11 +439,17 @@ impl Scenario {
             if c.mean.len() != nx {
                 return Err(err(
                     &format!("{key}.mean"),
-                    format!("has {} entries, the {} model has {nx} states", c.mean.len(), model.name),
+                    format!(
+                        "has {} entries, the {} model has {nx} states",
+                        c.mean.len(),
+                        model.name
+                    ),
                 ));
             }
             let cov = match &c.cov {
-                Some(cs) => cs.to_matrix(nx).map_err(|p| err(&format!("{key}.cov"), p))?,
+                Some(cs) => cs
+                    .to_matrix(nx)
+                    .map_err(|p| err(&format!("{key}.cov"), p))?,
                 None => default_cov.clone(),
             };
             initial
@@ -437,7 +459,9 @@ impl Scenario {
         if let Some(r) = &spec.initial.random {
             let mut rng = TickRng::new(spec.seed, Stream::Init, 0);
             let n_motion = match &spec.model {
-                ModelSpec::ClohessyWiltshire { .. } => cw_mean_motion(&spec.model).map_err(|e| wrap("model", e))?,
+                ModelSpec::ClohessyWiltshire { .. } => {
+                    cw_mean_motion(&spec.model).map_err(|e| wrap("model", e))?
+                }
                 _ => 0.0,
             };
             if !(r.position_box[0] < r.position_box[1]) {
@@ -456,12 +480,18 @@ impl Scenario {
                 if r.drift_free && n_motion > 0.0 {
                     x[model.velocity_indices[1]] = -2.0 * n_motion * x[model.position_indices[0]];
                 }
-                initial.push(1.0, &x, &default_cov).map_err(|e| wrap("initial.random", e))?;
+                initial
+                    .push(1.0, &x, &default_cov)
+                    .map_err(|e| wrap("initial.random", e))?;
             }
         }
         let has_births = spec.plant.as_ref().is_some_and(|p| !p.births.is_empty());
         if initial.is_empty() && !has_births {
-            return Err(err("initial", "no agents: list initial.components, give initial.random or schedule plant.births".into()));
+            return Err(err(
+                "initial",
+                "no agents: list initial.components, give initial.random or schedule plant.births"
+                    .into(),
+            ));
         }
         check_position_block(&initial, &model).map_err(|e| wrap("initial.cov", e))?;
 
@@ -473,10 +503,14 @@ impl Scenario {
                 if p.len() != np {
                     return Err(err(
                         &format!("desired.points[{i}]"),
-                        format!("has {} coordinates, the model has {np} position axes", p.len()),
+                        format!(
+                            "has {} coordinates, the model has {np} position axes",
+                            p.len()
+                        ),
                     ));
                 }
-                crate::error::ensure_finite("point", p).map_err(|e| wrap(&format!("desired.points[{i}]"), e))?;
+                crate::error::ensure_finite("point", p)
+                    .map_err(|e| wrap(&format!("desired.points[{i}]"), e))?;
                 targets.push(p.clone());
             }
             if let Some(pat) = &desired.pattern {
@@ -489,14 +523,26 @@ impl Scenario {
                             targets.push(p);
                         }
                     }
-                    other => return Err(err("desired.pattern", format!("unknown pattern `{other}` (known: star77)"))),
+                    other => {
+                        return Err(err(
+                            "desired.pattern",
+                            format!("unknown pattern `{other}` (known: star77)"),
+                        ));
+                    }
                 }
             }
             if targets.is_empty() {
-                return Err(err("desired", "no target points: give desired.points or desired.pattern".into()));
+                return Err(err(
+                    "desired",
+                    "no target points: give desired.points or desired.pattern".into(),
+                ));
             }
-            desired_cov = desired.cov.to_matrix(np).map_err(|p| err("desired.cov", p))?;
-            crate::gaussian::cholesky("desired covariance", &desired_cov, np).map_err(|e| wrap("desired.cov", e))?;
+            desired_cov = desired
+                .cov
+                .to_matrix(np)
+                .map_err(|p| err("desired.cov", p))?;
+            crate::gaussian::cholesky("desired covariance", &desired_cov, np)
+                .map_err(|e| wrap("desired.cov", e))?;
             if !(desired.weight.is_finite() && desired.weight > 0.0) {
                 return Err(err("desired.weight", "must be a positive number".into()));
             }
@@ -509,9 +555,17 @@ impl Scenario {
         if let Some(d) = &spec.distance {
             match d.kind.as_str() {
                 "l2" | "l2q" | "cs" => {}
-                other => return Err(err("distance.kind", format!("unknown distance `{other}` (l2, l2q, cs)"))),
+                other => {
+                    return Err(err(
+                        "distance.kind",
+                        format!("unknown distance `{other}` (l2, l2q, cs)"),
+                    ));
+                }
             }
-            for (k, v) in [("distance.self_weight", d.self_weight), ("distance.alpha", d.alpha)] {
+            for (k, v) in [
+                ("distance.self_weight", d.self_weight),
+                ("distance.alpha", d.alpha),
+            ] {
                 if !v.is_finite() || v < 0.0 {
                     return Err(err(k, format!("{v} is not a finite non-negative number")));
                 }
@@ -521,13 +575,23 @@ impl Scenario {
         let mut r = Vec::new();
         if let Some(c) = &spec.controller {
             r = c.r.to_matrix(nu).map_err(|p| err("controller.r", p))?;
-            crate::gaussian::cholesky("control weight R", &r, nu).map_err(|e| wrap("controller.r", e))?;
+            crate::gaussian::cholesky("control weight R", &r, nu)
+                .map_err(|e| wrap("controller.r", e))?;
             match c.kind.as_str() {
                 "qn_mpc" | "ilqr" => {}
-                other => return Err(err("controller.kind", format!("unknown controller `{other}` (qn_mpc, ilqr)"))),
+                other => {
+                    return Err(err(
+                        "controller.kind",
+                        format!("unknown controller `{other}` (qn_mpc, ilqr)"),
+                    ));
+                }
             }
         }
-        let name = spec.name.clone().or(default_name).unwrap_or_else(|| "scenario".into());
+        let name = spec
+            .name
+            .clone()
+            .or(default_name)
+            .unwrap_or_else(|| "scenario".into());
         Ok(Self {
             file: file.to_string(),
             name,
@@ -594,7 +658,9 @@ pub fn cw_mean_motion(spec: &ModelSpec) -> Result<f64> {
 pub fn build_model(spec: &ModelSpec, dt: f64) -> Result<LinearModel> {
     match spec {
         ModelSpec::DoubleIntegrator => dynamics::double_integrator(dt),
-        ModelSpec::ClohessyWiltshire { .. } => dynamics::clohessy_wiltshire(cw_mean_motion(spec)?, dt),
+        ModelSpec::ClohessyWiltshire { .. } => {
+            dynamics::clohessy_wiltshire(cw_mean_motion(spec)?, dt)
+        }
         ModelSpec::ConstantVelocity => dynamics::constant_velocity(dt),
     }
 }
@@ -661,18 +727,31 @@ r = 8e-7
     fn errors_name_file_key_and_problem() {
         let msg = |o: &[&str]| parse(o).unwrap_err().to_string();
         let m = msg(&["controller.bogus=1"]);
-        assert!(m.starts_with("t.toml: controller") && m.contains("bogus"), "{m}");
+        assert!(
+            m.starts_with("t.toml: controller") && m.contains("bogus"),
+            "{m}"
+        );
         let m = msg(&["initial.components.0.mean=[1.0, 2.0]"]);
-        assert!(m.contains("initial.components[0].mean") && m.contains("4 states"), "{m}");
-        let m = msg(&["initial.cov=[[1.0, 2.0, 0.0, 0.0], [2.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]"]);
-        assert!(m.contains("initial.components[0]") && m.contains("positive definite"), "{m}");
+        assert!(
+            m.contains("initial.components[0].mean") && m.contains("4 states"),
+            "{m}"
+        );
+        let m = msg(&[
+            "initial.cov=[[1.0, 2.0, 0.0, 0.0], [2.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]",
+        ]);
+        assert!(
+            m.contains("initial.components[0]") && m.contains("positive definite"),
+            "{m}"
+        );
         let m = msg(&["dt=-1"]);
         assert!(m.contains("t.toml: dt"), "{m}");
         let m = msg(&["model.kind=warp_drive"]);
         assert!(m.contains("model"), "{m}");
         let m = msg(&["desired.points.1=[1.0]"]);
         assert!(m.contains("desired.points[1]"), "{m}");
-        let e = Scenario::parse("bad.toml", "dt = [", &[], None).unwrap_err().to_string();
+        let e = Scenario::parse("bad.toml", "dt = [", &[], None)
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("bad.toml: line 1"), "{e}");
     }
 
@@ -680,6 +759,9 @@ r = 8e-7
     fn rotation_is_counter_clockwise_and_not_accumulated() {
         let s = parse(&["desired.rotation_rate=1.0"]).unwrap();
         let p = s.desired().unwrap().points_at(std::f64::consts::FRAC_PI_2);
-        assert!((p[0][0] + 1.0).abs() < 1e-12 && (p[0][1] - 1.0).abs() < 1e-12, "{p:?}");
+        assert!(
+            (p[0][0] + 1.0).abs() < 1e-12 && (p[0][1] - 1.0).abs() < 1e-12,
+            "{p:?}"
+        );
     }
 }

@@ -39,16 +39,17 @@ pub fn apply(root: &mut Table, key: &str, value: Value) -> Result<(), String> {
                     t.insert(part.to_string(), value);
                     return Ok(());
                 }
-                t.entry(part.to_string()).or_insert_with(|| Value::Table(Table::new()))
+                t.entry(part.to_string())
+                    .or_insert_with(|| Value::Table(Table::new()))
             }
             Value::Array(a) => {
                 let idx: usize = part
                     .parse()
                     .map_err(|_| format!("{key}: `{part}` is not an index into an array"))?;
                 let len = a.len();
-                let slot = a
-                    .get_mut(idx)
-                    .ok_or_else(|| format!("{key}: index {idx} is past the end ({len} elements)"))?;
+                let slot = a.get_mut(idx).ok_or_else(|| {
+                    format!("{key}: index {idx} is past the end ({len} elements)")
+                })?;
                 if last {
                     *slot = value;
                     return Ok(());

@@ -5,8 +5,14 @@
 /// x = (0.5, 0.2, 1.0, 0, 0.8, 0.5)*20 - 10, y = (1.0, 0.1, 0.7, 0.7, 0.1, 1)*20 - 10 under the
 /// non-zero winding rule. Returns (x, y) pairs scaled by `scale / 10` (scale 10 is the authors' size).
 pub fn star77(scale: f64) -> Vec<[f64; 2]> {
-    let vx: Vec<f64> = [0.5, 0.2, 1.0, 0.0, 0.8, 0.5].iter().map(|v| v * 20.0 - 10.0).collect();
-    let vy: Vec<f64> = [1.0, 0.1, 0.7, 0.7, 0.1, 1.0].iter().map(|v| v * 20.0 - 10.0).collect();
+    let vx: Vec<f64> = [0.5, 0.2, 1.0, 0.0, 0.8, 0.5]
+        .iter()
+        .map(|v| v * 20.0 - 10.0)
+        .collect();
+    let vy: Vec<f64> = [1.0, 0.1, 0.7, 0.7, 0.1, 1.0]
+        .iter()
+        .map(|v| v * 20.0 - 10.0)
+        .collect();
     let mut pts = Vec::new();
     // x = -10 + 1.25 i (i = 0..=16), y = -8 + 1.25 j (j = 0..=14): exact binary fractions.
     for i in 0..=16 {
@@ -55,7 +61,10 @@ mod tests {
         assert_eq!(s.len(), 77, "{s:?}");
         // Symmetric about x = 0 (the pentagram's axis).
         for p in &s {
-            assert!(s.iter().any(|q| (q[0] + p[0]).abs() < 1e-12 && (q[1] - p[1]).abs() < 1e-12));
+            assert!(
+                s.iter()
+                    .any(|q| (q[0] + p[0]).abs() < 1e-12 && (q[1] - p[1]).abs() < 1e-12)
+            );
         }
     }
 }

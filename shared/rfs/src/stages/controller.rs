@@ -10,7 +10,9 @@
 //!   components changes), then `u_k = u*_k + K_k (x_k - x*_k)` from that plan;
 //! - iLQR `receding`: a solve over `horizon` steps at every tick, warm-started from the shifted plan.
 
-use crate::control::{ControlProblem, HessianMode, Ilqr, IlqrOptions, QnMpc, QnMpcOptions, Solution, WarmStart};
+use crate::control::{
+    ControlProblem, HessianMode, Ilqr, IlqrOptions, QnMpc, QnMpcOptions, Solution, WarmStart,
+};
 use crate::cost::PositionCost;
 use crate::desired::Desired;
 use crate::distance::{DistanceCost, DistanceKind, DistanceSpec};
@@ -85,14 +87,23 @@ pub fn distance_spec(s: &crate::scenario::DistanceSection) -> Result<DistanceSpe
         "l2" => DistanceKind::L2,
         "l2q" => DistanceKind::L2Quadratic,
         "cs" => DistanceKind::CauchySchwarz,
-        other => return Err(RfsError::invalid("distance.kind", format!("unknown `{other}`"))),
+        other => {
+            return Err(RfsError::invalid(
+                "distance.kind",
+                format!("unknown `{other}`"),
+            ));
+        }
     };
     Ok(DistanceSpec {
         kind,
         self_weight: s.self_weight,
         cross_weight: s.cross_weight.unwrap_or(s.self_weight),
         desired_weight: s.self_weight,
-        alpha: if kind == DistanceKind::L2Quadratic { s.alpha } else { 0.0 },
+        alpha: if kind == DistanceKind::L2Quadratic {
+            s.alpha
+        } else {
+            0.0
+        },
         include_desired_self: s.include_desired_self,
     })
 }
@@ -101,9 +112,21 @@ impl ControllerStage {
     /// The stage of a scenario.
     pub fn from_scenario(s: &crate::scenario::Scenario) -> Result<Self> {
         s.require_control()?;
-        let c = s.spec.controller.as_ref().expect("checked by require_control");
-        let dist = s.spec.distance.as_ref().expect("checked by require_control");
-        let bad = |k: &str, p: String| RfsError::Scenario { file: s.file.clone(), key: format!("controller.{k}"), problem: p };
+        let c = s
+            .spec
+            .controller
+            .as_ref()
+            .expect("checked by require_control");
+        let dist = s
+            .spec
+            .distance
+            .as_ref()
+            .expect("checked by require_control");
+        let bad = |k: &str, p: String| RfsError::Scenario {
+            file: s.file.clone(),
+            key: format!("controller.{k}"),
+            problem: p,
+        };
         let policy = match c.kind.as_str() {
             "qn_mpc" => {
                 let mut o = QnMpcOptions::default();
@@ -122,11 +145,23 @@ impl ControllerStage {
                 o.warm_start = match c.warm_start.as_deref().unwrap_or("zero") {
                     "zero" => WarmStart::Zero,
                     "shift" => WarmStart::Shift,
-                    other => return Err(bad("warm_start", format!("unknown `{other}` (zero, shift)"))),
+                    other => {
+                        return Err(bad(
+                            "warm_start",
+                            format!("unknown `{other}` (zero, shift)"),
+                        ));
+                    }
                 };
-                for (k, set) in [("mode", c.mode.is_some()), ("mu0", c.mu0.is_some()), ("hessian", c.hessian.is_some())] {
+                for (k, set) in [
+                    ("mode", c.mode.is_some()),
+                    ("mu0", c.mu0.is_some()),
+                    ("hessian", c.hessian.is_some()),
+                ] {
                     if set {
-                        return Err(bad(k, "is an iLQR option; this controller is qn_mpc".into()));
+                        return Err(bad(
+                            k,
+                            "is an iLQR option; this controller is qn_mpc".into(),
+                        ));
                     }
                 }
                 let horizon = c.horizon.unwrap_or(1);
@@ -135,7 +170,11 @@ impl ControllerStage {
                 }
                 o.horizon = horizon;
                 let shift = o.warm_start == WarmStart::Shift;
-                Policy::QnMpc { solver: QnMpc::new(o).map_err(|e| bad("kind", e.to_string()))?, horizon, shift }
+                Policy::QnMpc {
+                    solver: QnMpc::new(o).map_err(|e| bad("kind", e.to_string()))?,
+                    horizon,
+                    shift,
+                }
             }
             "ilqr" => {
                 let mut o = IlqrOptions::default();
@@ -163,22 +202,31 @@ impl ControllerStage {
                 o.hessian = match c.hessian.as_deref().unwrap_or("blocks") {
                     "dense" => HessianMode::Dense,
                     "blocks" => HessianMode::Blocks,
-                    other => return Err(bad("hessian", format!("unknown `{other}` (dense, blocks)"))),
+                    other => {
+                        return Err(bad("hessian", format!("unknown `{other}` (dense, blocks)")));
+                    }
                 };
                 if c.memory.is_some() {
-                    return Err(bad("memory", "is a qn_mpc option; this controller is ilqr".into()));
+                    return Err(bad(
+                        "memory",
+                        "is a qn_mpc option; this controller is ilqr".into(),
+                    ));
                 }
                 let solver = Ilqr::new(o).map_err(|e| bad("kind", e.to_string()))?;
                 match c.mode.as_deref().unwrap_or("whole") {
                     "whole" => Policy::IlqrWhole { solver },
                     "receding" => {
-                        let horizon = c.horizon.ok_or_else(|| bad("horizon", "receding iLQR needs a horizon".into()))?;
+                        let horizon = c.horizon.ok_or_else(|| {
+                            bad("horizon", "receding iLQR needs a horizon".into())
+                        })?;
                         if horizon == 0 {
                             return Err(bad("horizon", "must be at least 1".into()));
                         }
                         Policy::IlqrReceding { solver, horizon }
                     }
-                    other => return Err(bad("mode", format!("unknown `{other}` (whole, receding)"))),
+                    other => {
+                        return Err(bad("mode", format!("unknown `{other}` (whole, receding)")));
+                    }
                 }
             }
             other => return Err(bad("kind", format!("unknown `{other}` (qn_mpc, ilqr)"))),
@@ -206,7 +254,11 @@ impl ControllerStage {
         if pos.is_empty() {
             return Ok(f64::NAN);
         }
-        let cost = DistanceCost::new(&self.spec, &pos, &self.desired.mixture_at(k as f64 * self.dt))?;
+        let cost = DistanceCost::new(
+            &self.spec,
+            &pos,
+            &self.desired.mixture_at(k as f64 * self.dt),
+        )?;
         Ok(cost.value(pos.means()))
     }
 
@@ -217,7 +269,13 @@ impl ControllerStage {
         let distance = self.distance_at(k, est)?;
         if n == 0 {
             self.state.plan = None;
-            return Ok(ControlStep { controls: vec![], distance, effort: 0.0, iterations: 0, objective: f64::NAN });
+            return Ok(ControlStep {
+                controls: vec![],
+                distance,
+                effort: 0.0,
+                iterations: 0,
+                objective: f64::NAN,
+            });
         }
         let pos = est.marginal(&self.model.position_indices)?;
         let x0 = est.means();
@@ -236,18 +294,33 @@ impl ControllerStage {
                     g.apply(j, &dx, &mut u);
                 }
                 let effort = self.effort(&u);
-                return Ok(ControlStep { controls: u, distance, effort, iterations: 0, objective: f64::NAN });
+                return Ok(ControlStep {
+                    controls: u,
+                    distance,
+                    effort,
+                    iterations: 0,
+                    objective: f64::NAN,
+                });
             }
         }
         let costs: Vec<DistanceCost> = (0..horizon)
-            .map(|j| DistanceCost::new(&self.spec, &pos, &self.desired.mixture_at((k + j as u64 + 1) as f64 * self.dt)))
+            .map(|j| {
+                DistanceCost::new(
+                    &self.spec,
+                    &pos,
+                    &self.desired.mixture_at((k + j as u64 + 1) as f64 * self.dt),
+                )
+            })
             .collect::<Result<_>>()?;
-        let cost_refs: Vec<&dyn PositionCost> = costs.iter().map(|c| c as &dyn PositionCost).collect();
+        let cost_refs: Vec<&dyn PositionCost> =
+            costs.iter().map(|c| c as &dyn PositionCost).collect();
         let problem = ControlProblem::new(&self.model, x0, &self.r, &cost_refs)?;
         let warm = self.warm_start(k, n, horizon, nu);
         let sol = match &mut self.policy {
             Policy::QnMpc { solver, .. } => solver.solve(&problem, warm.as_deref())?,
-            Policy::IlqrWhole { solver } | Policy::IlqrReceding { solver, .. } => solver.solve(&problem, warm.as_deref())?,
+            Policy::IlqrWhole { solver } | Policy::IlqrReceding { solver, .. } => {
+                solver.solve(&problem, warm.as_deref())?
+            }
         };
         let _ = nx;
         let u = sol.first_controls().to_vec();
@@ -288,7 +361,15 @@ impl ControllerStage {
     fn effort(&self, u: &[f64]) -> f64 {
         let nu = self.model.nu();
         u.chunks(nu)
-            .map(|ui| (0..nu).map(|a| (0..nu).map(|b| ui[a] * self.r[a * nu + b] * ui[b]).sum::<f64>()).sum::<f64>())
+            .map(|ui| {
+                (0..nu)
+                    .map(|a| {
+                        (0..nu)
+                            .map(|b| ui[a] * self.r[a * nu + b] * ui[b])
+                            .sum::<f64>()
+                    })
+                    .sum::<f64>()
+            })
             .sum()
     }
 

@@ -52,9 +52,22 @@ pub enum EstimatorState {
 /// The GM-PHD parameters of a scenario: `[filter]` for the filter's own settings, `[sensor]` for the
 /// measurement model (positions), detection probability and clutter density `rate / volume`.
 pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
-    let bad = |key: &str, p: String| RfsError::Scenario { file: s.file.clone(), key: key.into(), problem: p };
-    let f = s.spec.filter.as_ref().ok_or_else(|| bad("filter", "missing section".into()))?;
-    let sn = s.spec.sensor.as_ref().ok_or_else(|| bad("sensor", "the GM-PHD filter needs a [sensor] section".into()))?;
+    let bad = |key: &str, p: String| RfsError::Scenario {
+        file: s.file.clone(),
+        key: key.into(),
+        problem: p,
+    };
+    let f = s
+        .spec
+        .filter
+        .as_ref()
+        .ok_or_else(|| bad("filter", "missing section".into()))?;
+    let sn = s.spec.sensor.as_ref().ok_or_else(|| {
+        bad(
+            "sensor",
+            "the GM-PHD filter needs a [sensor] section".into(),
+        )
+    })?;
     let (nx, pos) = (s.model.nx(), &s.model.position_indices);
     let nz = pos.len();
     let mut h = DMatrix::zeros(nz, nx);
@@ -63,7 +76,9 @@ pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
     }
     let r = sn.noise.to_matrix(nz).map_err(|p| bad("sensor.noise", p))?;
     let q = match &f.process_noise {
-        Some(c) => c.to_matrix(nx).map_err(|p| bad("filter.process_noise", p))?,
+        Some(c) => c
+            .to_matrix(nx)
+            .map_err(|p| bad("filter.process_noise", p))?,
         None => vec![0.0; nx * nx],
     };
     let volume: f64 = sn.region.iter().map(|[lo, hi]| hi - lo).product();
@@ -75,9 +90,16 @@ pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
         let key = format!("filter.births[{i}]");
         let cov = match &b.cov {
             Some(c) => c.to_matrix(nx).map_err(|p| bad(&format!("{key}.cov"), p))?,
-            None => return Err(bad(&format!("{key}.cov"), "a birth component needs a covariance".into())),
+            None => {
+                return Err(bad(
+                    &format!("{key}.cov"),
+                    "a birth component needs a covariance".into(),
+                ));
+            }
         };
-        birth.push(b.weight.unwrap_or(0.03), &b.mean, &cov).map_err(|e| bad(&key, e.to_string()))?;
+        birth
+            .push(b.weight.unwrap_or(0.03), &b.mean, &cov)
+            .map_err(|e| bad(&key, e.to_string()))?;
     }
     let p = PhdParams {
         p_s: f.p_survive.unwrap_or(1.0),
@@ -92,7 +114,10 @@ pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
         merge_threshold: f.merge_threshold.unwrap_or(4.0),
         cap: match f.max_components {
             Some(n) => ComponentCap::Fixed(n),
-            None => ComponentCap::PerTarget { per_target: 10.0, min: 100 },
+            None => ComponentCap::PerTarget {
+                per_target: 10.0,
+                min: 100,
+            },
         },
         gate: f.gate,
         likelihood_cutoff: 1e-12,
@@ -106,7 +131,13 @@ impl Estimator {
     /// The estimate at tick `k` from the truth (perfect information) or the scan.
     ///
     /// `controls` are the previous tick's controls, one row per component of the previous estimate.
-    pub fn step(&mut self, k: u64, truth: &[Agent], scan: &[Vec<f64>], controls: &[f64]) -> Result<Estimate> {
+    pub fn step(
+        &mut self,
+        k: u64,
+        truth: &[Agent],
+        scan: &[Vec<f64>],
+        controls: &[f64],
+    ) -> Result<Estimate> {
         match self {
             Estimator::Perfect { cov, nx } => {
                 let mut m = Mixture::new(*nx)?;
@@ -114,7 +145,11 @@ impl Estimator {
                     m.push(1.0, &a.x, cov)?;
                 }
                 let points = truth.iter().map(|a| a.x.clone()).collect();
-                Ok(Estimate { expected_count: truth.len() as f64, mixture: m, points })
+                Ok(Estimate {
+                    expected_count: truth.len() as f64,
+                    mixture: m,
+                    points,
+                })
             }
             Estimator::Phd { filter, model } => {
                 if k > 0 {
@@ -123,7 +158,11 @@ impl Estimator {
                 }
                 let post = filter.posterior().clone();
                 let points = crate::phd::extract(&post, filter.params().extraction_threshold);
-                Ok(Estimate { expected_count: post.total_weight(), mixture: post, points })
+                Ok(Estimate {
+                    expected_count: post.total_weight(),
+                    mixture: post,
+                    points,
+                })
             }
         }
     }
@@ -146,7 +185,10 @@ impl Estimator {
         match (self, s) {
             (Estimator::Perfect { .. }, EstimatorState::Perfect) => Ok(()),
             (Estimator::Phd { filter, .. }, EstimatorState::Phd(st)) => filter.restore(st),
-            _ => Err(RfsError::invalid("estimator restore", "snapshot of a different estimator kind")),
+            _ => Err(RfsError::invalid(
+                "estimator restore",
+                "snapshot of a different estimator kind",
+            )),
         }
     }
 }

@@ -8,6 +8,7 @@ pub mod controller;
 pub mod estimator;
 pub mod plant;
 pub mod sensor;
+pub mod snapshot;
 
 pub use controller::{ControlStep, ControllerStage};
 pub use estimator::{Estimate, Estimator};
@@ -39,7 +40,11 @@ pub fn assign_controls(
                 if any_heavy && component_weights[j] < min_weight {
                     continue;
                 }
-                let d2: f64 = position_indices.iter().zip(p).map(|(&i, q)| (a.x[i] - q).powi(2)).sum();
+                let d2: f64 = position_indices
+                    .iter()
+                    .zip(p)
+                    .map(|(&i, q)| (a.x[i] - q).powi(2))
+                    .sum();
                 if d2 < best.0 {
                     best = (d2, Some(j));
                 }

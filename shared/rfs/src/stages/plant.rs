@@ -78,17 +78,28 @@ impl Plant {
         let nx = cfg.model.nx();
         for (i, x) in initial.iter().enumerate() {
             if x.len() != nx {
-                return Err(RfsError::dimension(format!("initial agent {i}"), nx, x.len()));
+                return Err(RfsError::dimension(
+                    format!("initial agent {i}"),
+                    nx,
+                    x.len(),
+                ));
             }
         }
         let agents = initial
             .iter()
             .enumerate()
-            .map(|(i, x)| Agent { id: i as u64, x: x.clone() })
+            .map(|(i, x)| Agent {
+                id: i as u64,
+                x: x.clone(),
+            })
             .collect();
         let mut p = Self {
             cfg,
-            state: PlantState { k: 0, agents, next_id: initial.len() as u64 },
+            state: PlantState {
+                k: 0,
+                agents,
+                next_id: initial.len() as u64,
+            },
         };
         p.apply_schedule(0);
         Ok(p)
@@ -113,10 +124,17 @@ impl Plant {
     /// (`controls[i]` for `agents()[i]`), then the births and deaths scheduled at `k + 1`.
     pub fn step(&mut self, k: u64, controls: &[Vec<f64>]) -> Result<()> {
         if k != self.state.k {
-            return Err(RfsError::invalid("plant step", format!("asked for tick {k}, the plant is at tick {}", self.state.k)));
+            return Err(RfsError::invalid(
+                "plant step",
+                format!("asked for tick {k}, the plant is at tick {}", self.state.k),
+            ));
         }
         if controls.len() != self.state.agents.len() {
-            return Err(RfsError::dimension("plant controls", self.state.agents.len(), controls.len()));
+            return Err(RfsError::dimension(
+                "plant controls",
+                self.state.agents.len(),
+                controls.len(),
+            ));
         }
         let model = &self.cfg.model;
         let (nx, nu) = (model.nx(), model.nu());
@@ -125,7 +143,10 @@ impl Plant {
         let mut w = vec![0.0; nx];
         for (a, u) in self.state.agents.iter_mut().zip(controls) {
             if u.len() != nu || u.iter().any(|v| !v.is_finite()) {
-                return Err(RfsError::invalid("plant controls", format!("control of agent {} is not {nu} finite numbers", a.id)));
+                return Err(RfsError::invalid(
+                    "plant controls",
+                    format!("control of agent {} is not {nu} finite numbers", a.id),
+                ));
             }
             model.step_into(&a.x, u, &mut next);
             if !self.cfg.noise_chol.is_empty() {
@@ -157,7 +178,10 @@ impl Plant {
                     rng.correlated_normal(&b.spread_chol, &mut w);
                     x.iter_mut().zip(&w).for_each(|(x, n)| *x += n);
                 }
-                self.state.agents.push(Agent { id: self.state.next_id, x });
+                self.state.agents.push(Agent {
+                    id: self.state.next_id,
+                    x,
+                });
                 self.state.next_id += 1;
             }
         }
@@ -181,15 +205,36 @@ mod tests {
 
     fn plant(births: Vec<Birth>, deaths: Vec<Death>, noise: bool) -> Plant {
         let model = double_integrator(0.1).unwrap();
-        let noise_chol = if noise { (0..16).map(|i| if i % 5 == 0 { 0.1 } else { 0.0 }).collect() } else { vec![] };
-        let cfg = PlantConfig { model, noise_chol, births, deaths, seed: 9 };
+        let noise_chol = if noise {
+            (0..16)
+                .map(|i| if i % 5 == 0 { 0.1 } else { 0.0 })
+                .collect()
+        } else {
+            vec![]
+        };
+        let cfg = PlantConfig {
+            model,
+            noise_chol,
+            births,
+            deaths,
+            seed: 9,
+        };
         Plant::new(cfg, &[vec![0.0, 0.0, 1.0, 0.0], vec![5.0, 0.0, 0.0, 0.0]]).unwrap()
     }
 
     #[test]
     fn applies_controls_and_schedule() {
-        let b = Birth { k: 2, count: 3, mean: vec![1.0, 1.0, 0.0, 0.0], spread_chol: vec![] };
-        let d = Death { k: 3, ids: vec![0], count: 1 };
+        let b = Birth {
+            k: 2,
+            count: 3,
+            mean: vec![1.0, 1.0, 0.0, 0.0],
+            spread_chol: vec![],
+        };
+        let d = Death {
+            k: 3,
+            ids: vec![0],
+            count: 1,
+        };
         let mut p = plant(vec![b], vec![d], false);
         p.step(0, &[vec![0.0, 0.0], vec![1.0, 0.0]]).unwrap();
         assert!((p.agents()[0].x[0] - 0.1).abs() < 1e-15);

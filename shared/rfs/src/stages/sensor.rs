@@ -38,12 +38,23 @@ impl SensorConfig {
             let detected = rng.bernoulli(self.p_detect);
             rng.correlated_normal(&self.noise_chol, &mut noise);
             if detected {
-                out.push(self.measured.iter().zip(&noise).map(|(&i, n)| a.x[i] + n).collect());
+                out.push(
+                    self.measured
+                        .iter()
+                        .zip(&noise)
+                        .map(|(&i, n)| a.x[i] + n)
+                        .collect(),
+                );
             }
         }
         let n_clutter = rng.poisson(self.clutter_rate);
         for _ in 0..n_clutter {
-            out.push(self.region.iter().map(|[lo, hi]| rng.uniform_in(*lo, *hi)).collect());
+            out.push(
+                self.region
+                    .iter()
+                    .map(|[lo, hi]| rng.uniform_in(*lo, *hi))
+                    .collect(),
+            );
         }
         out
     }
@@ -63,13 +74,21 @@ mod tests {
             region: vec![[-10.0, 10.0], [-10.0, 10.0]],
             seed: 3,
         };
-        let agents: Vec<Agent> = (0..100).map(|i| Agent { id: i, x: vec![0.0, 0.0, 0.0, 0.0] }).collect();
+        let agents: Vec<Agent> = (0..100)
+            .map(|i| Agent {
+                id: i,
+                x: vec![0.0, 0.0, 0.0, 0.0],
+            })
+            .collect();
         let mut near = 0usize;
         let mut total = 0usize;
         for k in 0..200 {
             let z = s.scan(k, &agents);
             total += z.len();
-            near += z.iter().filter(|z| z[0].abs() < 0.5 && z[1].abs() < 0.5).count();
+            near += z
+                .iter()
+                .filter(|z| z[0].abs() < 0.5 && z[1].abs() < 0.5)
+                .count();
             assert!(z.iter().all(|z| z.iter().all(|v| v.abs() <= 10.0)));
         }
         let per_scan_det = near as f64 / 200.0;
