@@ -55,7 +55,9 @@ fn column(dir: &Path, name: &str) -> Vec<f64> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let c = header.iter().position(|h| *h == name).unwrap();
-    lines.map(|l| l.split(',').nth(c).unwrap().parse().unwrap()).collect()
+    lines
+        .map(|l| l.split(',').nth(c).unwrap().parse().unwrap())
+        .collect()
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -65,38 +67,59 @@ fn mean(v: &[f64]) -> f64 {
 #[test]
 fn births_only_grow_the_estimated_count() {
     let dir = tempfile::tempdir().unwrap();
-    let scen = scenario(dir.path(), "births = [ { k = 10, count = 2, mean = [0.0, 0.0, 0.0, 0.0], cov = 0.01 }, { k = 20, count = 1, mean = [0.0, 0.0, 0.0, 0.0], cov = 0.01 } ]");
+    let scen = scenario(
+        dir.path(),
+        "births = [ { k = 10, count = 2, mean = [0.0, 0.0, 0.0, 0.0], cov = 0.01 }, { k = 20, count = 1, mean = [0.0, 0.0, 0.0, 0.0], cov = 0.01 } ]",
+    );
     let out = dir.path().join("run");
     let s: Value = run_in_process(&scen, &out, &[]);
     let truth = column(&out, "true_count");
     let est = column(&out, "extracted_count");
     assert_eq!((truth[0], truth[40]), (6.0, 9.0));
     let (before, after) = (mean(&est[2..10]), mean(&est[30..]));
-    assert!(after > before + 2.0, "extracted count should grow by about 3: {before} -> {after}");
-    assert!(s["tracking"]["cardinality_mae"].as_f64().unwrap() < 1.0, "{s}");
+    assert!(
+        after > before + 2.0,
+        "extracted count should grow by about 3: {before} -> {after}"
+    );
+    assert!(
+        s["tracking"]["cardinality_mae"].as_f64().unwrap() < 1.0,
+        "{s}"
+    );
 }
 
 #[test]
 fn deaths_only_shrink_the_estimated_count() {
     let dir = tempfile::tempdir().unwrap();
-    let scen = scenario(dir.path(), "deaths = [ { k = 10, ids = [0, 1] }, { k = 20, count = 1 } ]");
+    let scen = scenario(
+        dir.path(),
+        "deaths = [ { k = 10, ids = [0, 1] }, { k = 20, count = 1 } ]",
+    );
     let out = dir.path().join("run");
     let s: Value = run_in_process(&scen, &out, &[]);
     let truth = column(&out, "true_count");
     let expected = column(&out, "expected_count");
     assert_eq!((truth[0], truth[40]), (6.0, 3.0));
     let (before, after) = (mean(&expected[2..10]), mean(&expected[30..]));
-    assert!(after < before - 2.0, "expected count should shrink by about 3: {before} -> {after}");
+    assert!(
+        after < before - 2.0,
+        "expected count should shrink by about 3: {before} -> {after}"
+    );
     assert_eq!(s["final"]["agents"], 3);
 }
 
 #[test]
 fn tracking_runs_are_deterministic() {
     let dir = tempfile::tempdir().unwrap();
-    let scen = scenario(dir.path(), "births = [ { k = 5, count = 1, mean = [0.0, 0.0, 0.0, 0.0], cov = 0.01 } ]");
+    let scen = scenario(
+        dir.path(),
+        "births = [ { k = 5, count = 1, mean = [0.0, 0.0, 0.0, 0.0], cov = 0.01 } ]",
+    );
     let a = run_in_process(&scen, &dir.path().join("a"), &[]);
     let b = run_in_process(&scen, &dir.path().join("b"), &[]);
     assert_eq!(a["digest"], b["digest"]);
     let c = run_in_process(&scen, &dir.path().join("c"), &["--set", "seed=4"]);
-    assert_ne!(a["digest"], c["digest"], "the seed changes the noise and the clutter");
+    assert_ne!(
+        a["digest"], c["digest"],
+        "the seed changes the noise and the clutter"
+    );
 }

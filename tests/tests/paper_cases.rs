@@ -7,12 +7,21 @@ use serde_json::Value;
 
 fn run(case: &str) -> (Value, tempfile::TempDir) {
     let dir = tempfile::tempdir().unwrap();
-    let s = run_in_process(&config(&format!("{case}.toml")), &dir.path().join("run"), &[]);
+    let s = run_in_process(
+        &config(&format!("{case}.toml")),
+        &dir.path().join("run"),
+        &[],
+    );
     (s, dir)
 }
 
 fn axis_errors(s: &Value) -> Vec<Vec<f64>> {
-    s["final"]["error_axis"].as_array().unwrap().iter().map(f64s).collect()
+    s["final"]["error_axis"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(f64s)
+        .collect()
 }
 
 fn max_axis(e: &[f64]) -> f64 {
@@ -20,14 +29,22 @@ fn max_axis(e: &[f64]) -> f64 {
 }
 
 fn settling(s: &Value) -> Vec<Option<f64>> {
-    s["final"]["settling_time_s"].as_array().unwrap().iter().map(|v| v.as_f64()).collect()
+    s["final"]["settling_time_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64())
+        .collect()
 }
 
 #[test]
 fn case1_pure_l2_fails_from_far() {
     let (s, _d) = run("case1_l2_far_qn");
     for e in s["final"]["error_euclid"].as_array().unwrap() {
-        assert!(e.as_f64().unwrap() > 1.0, "pure L2^2 from (+-3, +-3) should not converge: {s}");
+        assert!(
+            e.as_f64().unwrap() > 1.0,
+            "pure L2^2 from (+-3, +-3) should not converge: {s}"
+        );
     }
 }
 
@@ -65,7 +82,15 @@ fn case1_l2_quadratic_ilqr_converges_fast() {
     let ticks = std::fs::read_to_string(d.path().join("run/ticks.csv")).unwrap();
     let header: Vec<&str> = ticks.lines().next().unwrap().split(',').collect();
     let col = header.iter().position(|h| *h == "iterations").unwrap();
-    let iters: u64 = ticks.lines().nth(1).unwrap().split(',').nth(col).unwrap().parse().unwrap();
+    let iters: u64 = ticks
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .nth(col)
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!(iters > 0 && iters < 50, "iLQR iterations {iters}");
 }
 
@@ -83,9 +108,19 @@ fn check_case2(s: &Value) {
     assert!(eu[0] < 0.15 && eu[2] < 0.15, "components 1 and 3: {eu:?}");
     for i in [1, 3] {
         let m = max_axis(&e[i]);
-        assert!((0.2..=0.6).contains(&m), "component {} per-axis offset {:?}", i + 1, e[i]);
+        assert!(
+            (0.2..=0.6).contains(&m),
+            "component {} per-axis offset {:?}",
+            i + 1,
+            e[i]
+        );
     }
-    let p: Vec<Vec<f64>> = s["final"]["positions"].as_array().unwrap().iter().map(f64s).collect();
+    let p: Vec<Vec<f64>> = s["final"]["positions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(f64s)
+        .collect();
     let gap = ((p[1][0] - p[3][0]).powi(2) + (p[1][1] - p[3][1]).powi(2)).sqrt();
     assert!(gap > 0.4, "components 2 and 4 should stay apart: {gap}");
 }

@@ -16,28 +16,46 @@ fn fails_with(args: &[&str], needles: &[&str]) {
         assert!(err.contains(n), "message should contain `{n}`:\n{err}");
     }
     assert!(!out.exists(), "no run directory after a failure");
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing partial left behind");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "nothing partial left behind"
+    );
 }
 
 #[test]
 fn unknown_key() {
     let f = config("case1_l2q_qn.toml");
-    fails_with(&[f.to_str().unwrap(), "--set", "controller.horizn=3"], &["case1_l2q_qn.toml", "controller.horizn", "unknown field"]);
+    fails_with(
+        &[f.to_str().unwrap(), "--set", "controller.horizn=3"],
+        &["case1_l2q_qn.toml", "controller.horizn", "unknown field"],
+    );
 }
 
 #[test]
 fn wrong_dimension() {
     let f = config("case1_l2q_qn.toml");
     fails_with(
-        &[f.to_str().unwrap(), "--set", "initial.components.1.mean=[1.0, 2.0, 3.0]"],
-        &["case1_l2q_qn.toml", "initial.components[1].mean", "4 states"],
+        &[
+            f.to_str().unwrap(),
+            "--set",
+            "initial.components.1.mean=[1.0, 2.0, 3.0]",
+        ],
+        &[
+            "case1_l2q_qn.toml",
+            "initial.components[1].mean",
+            "4 states",
+        ],
     );
 }
 
 #[test]
 fn non_spd_covariance() {
     let f = config("case1_l2q_qn.toml");
-    fails_with(&[f.to_str().unwrap(), "--set", "desired.cov=-1.0"], &["desired.cov", "positive definite"]);
+    fails_with(
+        &[f.to_str().unwrap(), "--set", "desired.cov=-1.0"],
+        &["desired.cov", "positive definite"],
+    );
 }
 
 #[test]
@@ -50,7 +68,10 @@ fn malformed_file() {
 
 #[test]
 fn missing_file() {
-    fails_with(&["/nonexistent/scenario.toml"], &["/nonexistent/scenario.toml"]);
+    fails_with(
+        &["/nonexistent/scenario.toml"],
+        &["/nonexistent/scenario.toml"],
+    );
 }
 
 #[test]
@@ -62,5 +83,8 @@ fn overrides_change_the_run() {
     assert_eq!(a["ticks"], 50);
     assert_eq!(b["ticks"], 10);
     let scen = std::fs::read_to_string(dir.path().join("b/scenario.toml")).unwrap();
-    assert!(scen.contains("steps = 10"), "the run directory records the scenario as run");
+    assert!(
+        scen.contains("steps = 10"),
+        "the run directory records the scenario as run"
+    );
 }

@@ -5,16 +5,34 @@ use serde_json::Value;
 use std::path::Path;
 
 fn lines(p: &Path) -> Vec<Value> {
-    std::fs::read_to_string(p).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
 }
 
 fn points(v: &Value) -> Vec<Vec<f64>> {
-    v.as_array().unwrap().iter().map(|p| p.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            p.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
+        .collect()
 }
 
 fn ok(args: &[&str]) {
     let o = supervisor(args);
-    assert!(o.status.success(), "supervisor {args:?}:\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "supervisor {args:?}:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 #[test]
@@ -23,7 +41,12 @@ fn vo_scenario_is_tracked_within_the_reference_figures() {
     let data = dir.path().join("data");
     let track = dir.path().join("track");
     let scen = config("vo_lgcv.toml");
-    ok(&["scans", scen.to_str().unwrap(), "--out", data.to_str().unwrap()]);
+    ok(&[
+        "scans",
+        scen.to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+    ]);
     ok(&[
         "track",
         scen.to_str().unwrap(),
@@ -46,7 +69,9 @@ fn vo_scenario_is_tracked_within_the_reference_figures() {
         // From Vo's step 3 (k = 2, 0-based).
         let x = points(&truth[k]["x"]);
         let e = points(&est[k]["x"]);
-        ospa_sum += rfs::metrics::ospa(&x, &e, &[0, 2], 100.0, 1.0).unwrap().distance;
+        ospa_sum += rfs::metrics::ospa(&x, &e, &[0, 2], 100.0, 1.0)
+            .unwrap()
+            .distance;
         card_sum += (x.len() as f64 - e.len() as f64).abs();
         n += 1.0;
     }
@@ -54,7 +79,14 @@ fn vo_scenario_is_tracked_within_the_reference_figures() {
     assert!(ospa < 20.0, "mean OSPA {ospa}");
     assert!(mae < 0.6, "mean cardinality error {mae}");
     // A target born at a birth location is picked up within 3 scans: an estimate within 50 m of it.
-    let ids = |k: usize| -> Vec<u64> { truth[k]["id"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect() };
+    let ids = |k: usize| -> Vec<u64> {
+        truth[k]["id"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect()
+    };
     for kb in [19usize, 39, 59, 79] {
         let before = ids(kb - 1);
         for (j, id) in ids(kb).iter().enumerate() {
@@ -64,12 +96,19 @@ fn vo_scenario_is_tracked_within_the_reference_figures() {
             let found = (kb..kb + 3).any(|k| {
                 let pos = ids(k).iter().position(|i| i == id).unwrap();
                 let x = &points(&truth[k]["x"])[pos];
-                points(&est[k]["x"]).iter().any(|e| ((e[0] - x[0]).powi(2) + (e[2] - x[2]).powi(2)).sqrt() < 50.0)
+                points(&est[k]["x"])
+                    .iter()
+                    .any(|e| ((e[0] - x[0]).powi(2) + (e[2] - x[2]).powi(2)).sqrt() < 50.0)
             });
-            assert!(found, "target {id} (born at k = {kb}, index {j}) not picked up within 3 scans");
+            assert!(
+                found,
+                "target {id} (born at k = {kb}, index {j}) not picked up within 3 scans"
+            );
         }
     }
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(track.join("summary.json")).unwrap()).unwrap();
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(track.join("summary.json")).unwrap())
+            .unwrap();
     for key in ["ospa_mean", "gospa_mean", "cardinality_mae"] {
         assert!(s["tracking"][key].as_f64().unwrap().is_finite(), "{key}");
     }
@@ -81,21 +120,41 @@ fn bad_scans_are_rejected_with_the_line_and_nothing_is_left() {
     let dir = tempfile::tempdir().unwrap();
     let scen = config("vo_lgcv.toml");
     let cases = [
-        ("{\"k\": 0, \"t\": 0.0, \"z\": [[1.0, 2.0]]}\n{\"k\": 1, \"t\": 1.0, \"z\": [[NaN, 2.0]]}\n", ":2"),
+        (
+            "{\"k\": 0, \"t\": 0.0, \"z\": [[1.0, 2.0]]}\n{\"k\": 1, \"t\": 1.0, \"z\": [[NaN, 2.0]]}\n",
+            ":2",
+        ),
         ("{\"k\": 0, \"t\": 0.0, \"z\": [[1.0, 2.0, 3.0]]}\n", ":1"),
-        ("{\"k\": 1, \"t\": 0.0, \"z\": []}\n{\"k\": 0, \"t\": 1.0, \"z\": []}\n", ":2"),
+        (
+            "{\"k\": 1, \"t\": 0.0, \"z\": []}\n{\"k\": 0, \"t\": 1.0, \"z\": []}\n",
+            ":2",
+        ),
         ("not json\n", ":1"),
     ];
     for (i, (text, line)) in cases.iter().enumerate() {
         let f = dir.path().join(format!("scans{i}.jsonl"));
         std::fs::write(&f, text).unwrap();
         let out = dir.path().join(format!("out{i}"));
-        let o = supervisor(&["track", scen.to_str().unwrap(), "--scans", f.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        let o = supervisor(&[
+            "track",
+            scen.to_str().unwrap(),
+            "--scans",
+            f.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "case {i} should fail");
-        assert!(err.contains(&format!("scans{i}.jsonl{line}")), "case {i}: the message names the file and line:\n{err}");
+        assert!(
+            err.contains(&format!("scans{i}.jsonl{line}")),
+            "case {i}: the message names the file and line:\n{err}"
+        );
         assert!(!out.exists(), "case {i}: no output directory");
     }
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().starts_with('.')).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
+        .collect();
     assert!(leftovers.is_empty(), "no partial directories");
 }
