@@ -438,18 +438,7 @@ pub fn make_record(
 ) -> Result<(TickRecord, Vec<Vec<f64>>)> {
     let nu = s.model.nu();
     let pos_idx = &s.model.position_indices;
-    let comp_pos: Vec<Vec<f64>> = (0..est.mixture.len())
-        .map(|i| pos_idx.iter().map(|&j| est.mixture.mean(i)[j]).collect())
-        .collect();
-    let agent_u = assign_controls(
-        truth,
-        &comp_pos,
-        est.mixture.weights(),
-        0.5,
-        &ctrl.controls,
-        nu,
-        pos_idx,
-    );
+    let agent_u = assign_controls(truth, &est.mixture, &ctrl.controls, nu, pos_idx)?;
     let ospa = match tracking {
         Some(o) => {
             let xs: Vec<&[f64]> = truth.iter().map(|a| a.x.as_slice()).collect();

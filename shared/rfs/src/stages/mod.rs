@@ -17,36 +17,38 @@ pub use sensor::SensorConfig;
 
 /// Controls for the true agents from the controls of the estimated components.
 ///
-/// Rule: every agent applies the control of the estimated component whose mean position is nearest
-/// to its true position (Euclidean; ties go to the lower component index), among the components of
-/// weight at least `min_weight` (the ones the estimate believes are agents), or among all components
-/// when none is that heavy. Under perfect information the components are the agents in the same order
-/// (weight 1), so agent `i` applies control `i`. An agent with no component at all applies zero control.
+/// Rule: every agent applies the control of the component most responsible for its true position:
+/// the largest `ln w_j + ln N(p; m_j, P_j)` over the components' position marginals (ties go to the
+/// lower index). A heavy component one standard deviation away thus beats a stray light component
+/// sitting on the agent, and under perfect information (the components are the agents, weight 1,
+/// in the same order) agent `i` applies control `i`. An agent with no component applies zero control.
 pub fn assign_controls(
     agents: &[Agent],
-    component_positions: &[Vec<f64>],
-    component_weights: &[f64],
-    min_weight: f64,
+    estimate: &crate::mixture::Mixture,
     component_controls: &[f64],
     nu: usize,
     position_indices: &[usize],
-) -> Vec<Vec<f64>> {
-    let any_heavy = component_weights.iter().any(|&w| w >= min_weight);
-    agents
+) -> crate::error::Result<Vec<Vec<f64>>> {
+    let pos = estimate.marginal(position_indices)?;
+    let chols = (0..pos.len())
+        .map(|j| crate::gaussian::cholesky("estimated component covariance", pos.cov(j), pos.dim()))
+        .collect::<crate::error::Result<Vec<_>>>()?;
+    let mut p = vec![0.0; position_indices.len()];
+    Ok(agents
         .iter()
         .map(|a| {
-            let mut best = (f64::INFINITY, None);
-            for (j, p) in component_positions.iter().enumerate() {
-                if any_heavy && component_weights[j] < min_weight {
+            for (q, &i) in p.iter_mut().zip(position_indices) {
+                *q = a.x[i];
+            }
+            let mut best = (f64::NEG_INFINITY, None);
+            for (j, c) in chols.iter().enumerate() {
+                let w = pos.weight(j);
+                if w <= 0.0 {
                     continue;
                 }
-                let d2: f64 = position_indices
-                    .iter()
-                    .zip(p)
-                    .map(|(&i, q)| (a.x[i] - q).powi(2))
-                    .sum();
-                if d2 < best.0 {
-                    best = (d2, Some(j));
+                let score = w.ln() + crate::gaussian::ln_normal(&p, pos.mean(j), c);
+                if score > best.0 {
+                    best = (score, Some(j));
                 }
             }
             match best.1 {
@@ -54,5 +56,5 @@ pub fn assign_controls(
                 None => vec![0.0; nu],
             }
         })
-        .collect()
+        .collect())
 }
