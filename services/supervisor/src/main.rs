@@ -1,5 +1,6 @@
 //! The rfs-swarm supervisor: runs scenarios, tracks recorded scans, simulates scans, plots runs.
 
+mod pipeline;
 mod plot;
 mod table;
 
@@ -39,6 +40,27 @@ enum Cmd {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// Pipeline: wait for stage processes started by hand (prints their commands) instead of spawning them.
+        #[arg(long)]
+        attach: bool,
+        /// Pipeline: restarts allowed per stage before the run stops with an error naming the stage.
+        #[arg(long, default_value_t = 3)]
+        max_restarts: u32,
+        /// Pipeline: a stage without heartbeat for this long while a tick waits on it is stalled (killed, restarted).
+        #[arg(long, default_value_t = 800)]
+        stall_timeout_ms: u64,
+        /// Pipeline: use this run id (16 hex digits) instead of a fresh one.
+        #[arg(long, hide = true)]
+        run_id: Option<String>,
+        /// Pipeline fault injection (tests): SIGKILL STAGE right after step TICK is sent (repeatable).
+        #[arg(long, hide = true, value_name = "STAGE:TICK")]
+        kill_at: Vec<String>,
+        /// Pipeline fault injection (tests): SIGSTOP STAGE right after step TICK is sent (repeatable).
+        #[arg(long, hide = true, value_name = "STAGE:TICK")]
+        stall_at: Vec<String>,
+        /// Pipeline test hook: sleep this many milliseconds before every tick.
+        #[arg(long, hide = true, default_value_t = 0)]
+        tick_delay_ms: u64,
     },
     /// Simulate recorded data from a scenario: DIR/scans.jsonl and DIR/truth.jsonl.
     Scans {
@@ -158,22 +180,39 @@ fn real_main(cli: Cli) -> Result<()> {
             in_process,
             set,
             quiet,
+            attach,
+            max_restarts,
+            stall_timeout_ms,
+            run_id,
+            kill_at,
+            stall_at,
+            tick_delay_ms,
         } => {
             let s = Scenario::load(&scenario, &set)?;
-            if !in_process {
-                tracing::warn!(
-                    "the multi-process pipeline is not built yet: running the loop in this process"
-                );
-            }
             tracing::info!(
-                "running {} ({} ticks of {} s) into {}",
+                "running {} ({} ticks of {} s) into {}{}",
                 s.name,
                 s.spec.steps,
                 s.spec.dt,
-                out.display()
+                out.display(),
+                if in_process { ", in process" } else { " as a pipeline" }
             );
             let mut progress = Progress::new(quiet, s.spec.steps as u64);
-            let outcome = rfs::run::run_in_process(&s, &out, &mut |k, n| progress.tick(k, n))?;
+            let outcome = if in_process {
+                rfs::run::run_in_process(&s, &out, &mut |k, n| progress.tick(k, n))?
+            } else {
+                let opts = pipeline::Options {
+                    attach,
+                    max_restarts,
+                    stall_timeout: Duration::from_millis(stall_timeout_ms),
+                    run_id: run_id.map(|r| wire::RunId::parse(&r)).transpose()?,
+                    kill_at: kill_at.iter().map(|f| pipeline::parse_fault(f)).collect::<Result<_>>()?,
+                    stall_at: stall_at.iter().map(|f| pipeline::parse_fault(f)).collect::<Result<_>>()?,
+                    tick_delay: Duration::from_millis(tick_delay_ms),
+                };
+                pipeline::run_pipeline(&s, &out, &opts, &mut |k, n| progress.tick(k, n))
+                    .inspect_err(|_| progress.done())?
+            };
             progress.done();
             let f = &outcome.summary["final"];
             tracing::info!(

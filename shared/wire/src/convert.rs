@@ -321,10 +321,10 @@ mod tests {
         assert!(matches!(e, WireError::RunMismatch { .. }), "{e}");
 
         let mut bad = h;
-        bad.schema = 2;
+        bad.schema = SCHEMA_VERSION + 1;
         assert!(matches!(
             read_mixture("t", &bad, &body, &ok),
-            Err(WireError::Schema { got: 2, .. })
+            Err(WireError::Schema { got, .. }) if got == SCHEMA_VERSION + 1
         ));
 
         let mut bad = h;

@@ -5,6 +5,9 @@
 //! - [`service`]: run ids, the in-code iceoryx2 [`Config`](iceoryx2::config::Config) per run,
 //!   service names, QoS and the one set of functions that opens every service.
 //! - [`sync`]: blocking waits ([`Waiter`]), the start-up [`barrier`], dead nodes and clean-up.
+//! - [`tick`]: the per-tick protocol (receiving one tick's sample, duplicates of a redone tick)
+//!   and conversions of truth, scans, controls and estimates.
+//! - [`stage`]: the common shell of the four stage processes ([`stage::run_stage`]).
 //!
 //! ## A stage process
 //! ```no_run
@@ -45,7 +48,9 @@ pub mod convert;
 pub mod error;
 pub mod payload;
 pub mod service;
+pub mod stage;
 pub mod sync;
+pub mod tick;
 
 pub use convert::{
     Expect, check_done, check_stamp, check_step, component_of, mixture_header, read_mixture,

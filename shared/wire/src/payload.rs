@@ -4,15 +4,18 @@
 //! the iceoryx2 user header and a `[Record]` body of exactly `header.count` records. Small
 //! topics (step, done, summary) are fixed-size structs.
 //!
-//! Every type name ends in `::v1`. Changing a layout means a new type name (and a new
+//! Every type name ends in `::v<N>`. Changing a layout means a new type name (and a new
 //! [`SCHEMA_VERSION`]), so a process built from the old layout gets an "incompatible types"
-//! error naming the service instead of misreading bytes.
+//! error naming the service instead of misreading bytes. Version 2 added the command sequence
+//! number to [`StepCommand`] and [`DoneReport`] (a done answers exactly one command, so answers
+//! to an abandoned attempt of a tick are recognised), the scalar outputs of a stage to
+//! [`DoneReport`], and [`RunInfo`].
 
 use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Schema version written into every header and checked on receive.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Largest state dimension on the wire (`mean[6]`, `cov[36]`, `x[6]`).
 pub const STATE_DIM: usize = 6;
@@ -146,10 +149,13 @@ impl StepKind {
     }
 }
 
-/// The supervisor's command to every stage, once per tick. 32 bytes.
+/// The supervisor's command to every stage, once per tick. 40 bytes.
+///
+/// `arg`: for [`StepKind::Step`] a mask of the stages that must act (`1 << stage code`; 0 means
+/// every stage), for [`StepKind::Restore`] the stage code whose state is restored.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("rfs_swarm::wire::StepCommand::v1")]
+#[type_name("rfs_swarm::wire::StepCommand::v2")]
 pub struct StepCommand {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -159,8 +165,10 @@ pub struct StepCommand {
     pub run_id: u64,
     /// Tick the command is for.
     pub tick: u64,
-    /// Kind-specific argument (snapshot slot), 0 otherwise.
+    /// Kind-specific argument (stage mask or stage code), 0 otherwise.
     pub arg: u64,
+    /// Sequence number of the command, increasing over the run; echoed by [`DoneReport::seq`].
+    pub seq: u64,
 }
 
 impl StepCommand {
@@ -172,7 +180,13 @@ impl StepCommand {
             run_id,
             tick,
             arg: 0,
+            seq: 0,
         }
+    }
+
+    /// True when a [`StepKind::Step`] command's mask includes `stage`.
+    pub fn targets(&self, stage: StageId) -> bool {
+        self.arg == 0 || self.arg & (1 << stage as u64) != 0
     }
 }
 
@@ -237,10 +251,13 @@ impl DoneStatus {
     }
 }
 
-/// A stage's report that it finished a command. 40 bytes.
+/// A stage's report that it finished a command, with its scalar outputs. 88 bytes.
+///
+/// `values` by stage: filter `[expected_count, 0, 0, 0]`; controller `[distance, effort,
+/// objective, 0]` with `iterations`; plant and sensor `[count of records published, 0, 0, 0]`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("rfs_swarm::wire::DoneReport::v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("rfs_swarm::wire::DoneReport::v2")]
 pub struct DoneReport {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -256,6 +273,12 @@ pub struct DoneReport {
     pub error_code: u32,
     /// Time the stage spent on the command, nanoseconds (monitoring only, never in digests).
     pub latency_ns: u64,
+    /// [`StepCommand::seq`] of the command answered.
+    pub seq: u64,
+    /// Solver iterations (controller), 0 otherwise.
+    pub iterations: u64,
+    /// Scalar outputs of the stage (see the type documentation).
+    pub values: [f64; 4],
 }
 
 impl DoneReport {
@@ -269,6 +292,9 @@ impl DoneReport {
             status: status as u32,
             error_code: 0,
             latency_ns: 0,
+            seq: 0,
+            iterations: 0,
+            values: [0.0; 4],
         }
     }
 }
@@ -300,6 +326,52 @@ pub struct TickSummary {
     pub stage_latency_ns: [u64; StageId::COUNT],
     /// Supervisor round trip step(k) -> all done(k), nanoseconds.
     pub round_trip_ns: u64,
+}
+
+/// Bytes of [`RunInfo::name`] and [`RunInfo::scenario`].
+pub const INFO_TEXT: usize = 128;
+
+/// What a run is, for monitors: published once by the supervisor (history 1). 312 bytes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("rfs_swarm::wire::RunInfo::v2")]
+pub struct RunInfo {
+    /// [`SCHEMA_VERSION`].
+    pub schema: u32,
+    /// Position dimension of agents, estimates and targets.
+    pub positions: u32,
+    /// Run id.
+    pub run_id: u64,
+    /// Last tick of the run (`steps`; ticks are `0..=steps`).
+    pub steps: u64,
+    /// Time step, s.
+    pub dt: f64,
+    /// Supervisor process id.
+    pub pid: u64,
+    /// Scenario name, NUL-padded UTF-8.
+    pub name: [u8; INFO_TEXT],
+    /// Scenario file, NUL-padded UTF-8 (truncated).
+    pub scenario: [u8; INFO_TEXT],
+    /// Position indices within the state (first `positions` used).
+    pub position_indices: [u32; 4],
+}
+
+impl RunInfo {
+    /// Writes `text` NUL-padded (truncated to fit) into a text field.
+    pub fn text(text: &str) -> [u8; INFO_TEXT] {
+        let mut out = [0u8; INFO_TEXT];
+        let mut n = text.len().min(INFO_TEXT);
+        while !text.is_char_boundary(n) {
+            n -= 1;
+        }
+        out[..n].copy_from_slice(&text.as_bytes()[..n]);
+        out
+    }
+    /// A text field as a string (up to the first NUL).
+    pub fn read_text(field: &[u8; INFO_TEXT]) -> String {
+        let n = field.iter().position(|&b| b == 0).unwrap_or(INFO_TEXT);
+        String::from_utf8_lossy(&field[..n]).into_owned()
+    }
 }
 
 /// A body record of a bulk topic: knows which of its fields must be finite.
@@ -345,6 +417,14 @@ impl Record for Control {
     }
 }
 
+/// Opaque bytes (snapshots and restore blobs); `dim` is 1.
+impl Record for u8 {
+    const DIM_RANGE: (u32, u32) = (1, 1);
+    fn non_finite_field(&self, _dim: usize) -> Option<&'static str> {
+        None
+    }
+}
+
 impl Record for AgentState {
     const DIM_RANGE: (u32, u32) = (1, STATE_DIM as u32);
     fn non_finite_field(&self, dim: usize) -> Option<&'static str> {
@@ -376,8 +456,11 @@ mod tests {
         assert_eq!(size_of::<Control>(), 24);
         assert_eq!(size_of::<AgentState>(), 80);
         assert_eq!(offset_of!(AgentState, x), 8);
-        assert_eq!(size_of::<StepCommand>(), 32);
-        assert_eq!(size_of::<DoneReport>(), 40);
+        assert_eq!(size_of::<StepCommand>(), 40);
+        assert_eq!(size_of::<DoneReport>(), 88);
+        assert_eq!(offset_of!(DoneReport, seq), 40);
+        assert_eq!(offset_of!(DoneReport, values), 56);
+        assert_eq!(size_of::<RunInfo>(), 312);
         assert_eq!(size_of::<TickSummary>(), 96);
         for a in [
             align_of::<Header>(),
@@ -408,11 +491,15 @@ mod tests {
                 StepCommand::type_name(),
                 DoneReport::type_name(),
                 TickSummary::type_name(),
+                RunInfo::type_name(),
             ]
         };
         for n in names {
+            let version = n.rsplit("::v").next().unwrap_or("");
             assert!(
-                n.starts_with("rfs_swarm::wire::") && n.ends_with("::v1"),
+                n.starts_with("rfs_swarm::wire::")
+                    && !version.is_empty()
+                    && version.chars().all(|c| c.is_ascii_digit()),
                 "{n}"
             );
         }

@@ -15,14 +15,18 @@
 //!   that may coexist with their dead predecessors until those are cleaned up.
 //! - `max_publishers`: 1 + [`RESTART_SPARE`] = 3 for topics with one writer (the architecture's
 //!   one publisher per topic; spares for a restart before stale cleanup), [`STAGES`] +
-//!   [`RESTART_SPARE`] = 6 for `done`, which every stage writes.
+//!   [`RESTART_SPARE`] = 6 for `done` and `snapshot`, which several stages write.
+//!   `snapshot` has 1 + [`RESTART_SPARE`] readers (the supervisor), `restore` [`STAGES`] +
+//!   [`RESTART_SPARE`] (the stages): neither is for monitors, and a snapshot may be megabytes.
 //! - `max_nodes` = `max_subscribers`: one node per process.
 //! - `history_size(1)` everywhere: a late-joining monitor (subscriber with history request 1)
 //!   gets the last sample at once. Pipeline subscribers request no history, so a restarted stage
 //!   never sees a stale step or input as new.
-//! - `subscriber_max_buffer_size`: 2 for the lock-step topics (at most one sample per tick is
-//!   in flight; one spare), 2 x [`STAGES`] = 8 for `done` (every stage can answer a command and a
-//!   snapshot before the supervisor drains), 4 for `summary` (monitors may lag a few ticks).
+//! - `subscriber_max_buffer_size`: 3 for the lock-step topics (the tick's sample, a duplicate
+//!   of it from an abandoned attempt of a tick redone after a restart, and the next tick's),
+//!   2 x [`STAGES`] = 8 for `done` and `snapshot` (every stage can answer a command and a
+//!   restore before the supervisor drains), [`STAGES`] for `restore` (one blob per stage),
+//!   4 for `summary` (monitors may lag a few ticks).
 //! - `subscriber_max_borrowed_samples(2)`: a reader holds the current sample and may peek at
 //!   the next one.
 //! - `enable_safe_overflow(true)`: a full buffer drops its oldest sample instead of blocking
@@ -59,7 +63,7 @@ use rfs::Mixture;
 use crate::convert::{Expect, component_of, mixture_header, read_mixture_into, validate};
 use crate::error::{Result, WireError};
 use crate::payload::{
-    AgentState, Component, Control, DoneReport, Header, MAX_RECORDS, Measurement, Record,
+    AgentState, Component, Control, DoneReport, Header, MAX_RECORDS, Measurement, Record, RunInfo,
     StepCommand, TickSummary,
 };
 
@@ -81,8 +85,10 @@ pub const EVENT_SAMPLE: usize = 0;
 pub const EVENT_PEER_LEFT: usize = 1;
 /// Event id emitted when a notifier's process is found dead.
 pub const EVENT_PEER_DEAD: usize = 2;
+/// Event id of stage `code`'s heartbeat on the heartbeat event service: `EVENT_HEARTBEAT + code`.
+pub const EVENT_HEARTBEAT: usize = 8;
 /// Largest event id in use.
-pub const EVENT_MAX: usize = 2;
+pub const EVENT_MAX: usize = 15;
 
 /// Environment variable through which a supervisor hands the run id to its children.
 pub const RUN_ENV: &str = "RFS_WIRE_RUN";
@@ -193,6 +199,17 @@ pub enum Topic {
     Controls,
     /// supervisor -> monitors: [`TickSummary`].
     Summary,
+    /// filter -> supervisor, monitors: the extracted estimates as `[AgentState]` (id = index).
+    Estimates,
+    /// supervisor -> monitors: the desired target points of the tick as `[Measurement]`.
+    Targets,
+    /// stages -> supervisor: a stage's state after a tick as bytes (`Header::flags` = stage code,
+    /// `Header::tick` = the next tick the state is ready for).
+    Snapshot,
+    /// supervisor -> stages: a state to restore as bytes (`Header::flags` = stage code).
+    Restore,
+    /// supervisor -> monitors: [`RunInfo`], once per run.
+    Info,
 }
 
 /// Quality of service of a topic's publish-subscribe and event services.
@@ -214,7 +231,7 @@ pub struct Qos {
 
 impl Topic {
     /// Every topic, in pipeline order.
-    pub const ALL: [Topic; 7] = [
+    pub const ALL: [Topic; 12] = [
         Topic::Step,
         Topic::Done,
         Topic::Truth,
@@ -222,6 +239,11 @@ impl Topic {
         Topic::Mixture,
         Topic::Controls,
         Topic::Summary,
+        Topic::Estimates,
+        Topic::Targets,
+        Topic::Snapshot,
+        Topic::Restore,
+        Topic::Info,
     ];
 
     /// The last segment of the service name.
@@ -234,6 +256,11 @@ impl Topic {
             Topic::Mixture => "mixture",
             Topic::Controls => "controls",
             Topic::Summary => "summary",
+            Topic::Estimates => "estimates",
+            Topic::Targets => "targets",
+            Topic::Snapshot => "snapshot",
+            Topic::Restore => "restore",
+            Topic::Info => "info",
         }
     }
 
@@ -241,13 +268,20 @@ impl Topic {
     pub const fn qos(self) -> Qos {
         let subs = PROCESSES + MAX_MONITORS + RESTART_SPARE;
         let (pubs, buffer) = match self {
-            Topic::Done => (STAGES + RESTART_SPARE, 2 * STAGES),
+            Topic::Done | Topic::Snapshot => (STAGES + RESTART_SPARE, 2 * STAGES),
             Topic::Summary => (1 + RESTART_SPARE, 4),
-            _ => (1 + RESTART_SPARE, 2),
+            Topic::Restore => (1 + RESTART_SPARE, STAGES),
+            _ => (1 + RESTART_SPARE, 3),
+        };
+        // Snapshots (possibly MBs) go to the supervisor alone; restores to the stages alone.
+        let readers = match self {
+            Topic::Snapshot => 1 + RESTART_SPARE,
+            Topic::Restore => STAGES + RESTART_SPARE,
+            _ => subs,
         };
         Qos {
             max_publishers: pubs,
-            max_subscribers: subs,
+            max_subscribers: readers,
             max_nodes: subs,
             buffer,
             history: 1,
@@ -347,6 +381,17 @@ impl<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend> Channel<P, H> {
 
     /// A subscriber and its wake-up listener.
     pub fn receiver(&self, kind: ReaderKind) -> Result<Receiver<P, H>> {
+        let reader = self.reader(kind)?;
+        let listener = self
+            .event
+            .listener_builder()
+            .create()
+            .map_err(|e| port_error(&self.name, "listener", e))?;
+        Ok(Receiver { reader, listener })
+    }
+
+    /// A subscriber without a wake-up listener.
+    pub fn reader(&self, kind: ReaderKind) -> Result<Reader<P, H>> {
         let q = self.topic.qos();
         let history = match kind {
             ReaderKind::Pipeline => 0,
@@ -359,15 +404,9 @@ impl<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend> Channel<P, H> {
             .history_request(history)
             .create()
             .map_err(|e| port_error(&self.name, "subscriber", e))?;
-        let listener = self
-            .event
-            .listener_builder()
-            .create()
-            .map_err(|e| port_error(&self.name, "listener", e))?;
-        Ok(Receiver {
+        Ok(Reader {
             name: self.name.clone(),
             subscriber,
-            listener,
         })
     }
 }
@@ -421,6 +460,64 @@ fn transfer_error(service: &str, op: &'static str, e: impl Debug) -> WireError {
         op,
         problem: format!("{e:?}"),
     }
+}
+
+/// The heartbeat event service of a run: every stage process notifies
+/// [`EVENT_HEARTBEAT`]` + stage code` about every 100 ms from a thread of its own, so the
+/// supervisor sees a stopped or frozen process (no heartbeat) apart from a slow tick.
+pub struct Heartbeat {
+    name: String,
+    event: EventFactory<Svc>,
+}
+
+impl Heartbeat {
+    /// The service name (`rfs/<run>/heartbeat`).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// A notifier for the heartbeats of `stage`.
+    pub fn notifier(&self, stage: crate::payload::StageId) -> Result<Notifier<Svc>> {
+        self.event
+            .notifier_builder()
+            .default_event_id(EventId::new(EVENT_HEARTBEAT + stage as usize))
+            .create()
+            .map_err(|e| port_error(&self.name, "notifier", e))
+    }
+    /// A listener for every stage's heartbeats.
+    pub fn listener(&self) -> Result<Listener<Svc>> {
+        self.event
+            .listener_builder()
+            .create()
+            .map_err(|e| port_error(&self.name, "listener", e))
+    }
+    /// Listeners and notifiers connected now.
+    pub fn counts(&self) -> Counts {
+        let ev = self.event.dynamic_config();
+        Counts {
+            notifiers: ev.number_of_notifiers(),
+            listeners: ev.number_of_listeners(),
+            ..Counts::default()
+        }
+    }
+}
+
+impl Counted for Heartbeat {
+    fn service(&self) -> &str {
+        &self.name
+    }
+    fn counts(&self) -> Counts {
+        Heartbeat::counts(self)
+    }
+}
+
+/// Opens (or creates) the heartbeat event service of a run.
+pub fn open_heartbeat(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<Heartbeat> {
+    let name = format!("rfs/{:016x}/heartbeat", run.0);
+    let sname = service_name(&name)?;
+    // One notifier per stage (plus spares for restarts): the done topic's QoS.
+    let q = Topic::Done.qos();
+    let event = open_event(node, &sname, &name, &q, mode)?;
+    Ok(Heartbeat { name, event })
 }
 
 /// The writing end of a channel: publisher plus notifier.
@@ -515,29 +612,57 @@ impl Sender<[Component], Header> {
     }
 }
 
-/// The reading end of a channel: subscriber plus wake-up listener.
-pub struct Receiver<P: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend + 'static> {
+/// The reading end of a channel without a wake-up: a subscriber alone. For readers that
+/// collect a topic after something else woke them (the supervisor reads a tick's outputs after
+/// every done report arrived), so no notification has to be drained.
+pub struct Reader<P: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend + 'static> {
     name: String,
     subscriber: Subscriber<Svc, P, H>,
+}
+
+/// The reading end of a channel: subscriber plus wake-up listener. Dereferences to its
+/// [`Reader`] for receiving.
+pub struct Receiver<P: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend + 'static> {
+    reader: Reader<P, H>,
     listener: Listener<Svc>,
 }
 
-impl<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend> Receiver<P, H> {
-    /// The service name.
-    pub fn name(&self) -> &str {
-        &self.name
+impl<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend> core::ops::Deref for Receiver<P, H> {
+    type Target = Reader<P, H>;
+    fn deref(&self) -> &Reader<P, H> {
+        &self.reader
     }
+}
+
+impl<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend> Receiver<P, H> {
     /// The wake-up listener (attach it to a [`crate::Waiter`]).
     pub fn listener(&self) -> &Listener<Svc> {
         &self.listener
+    }
+    /// The subscriber part.
+    pub fn reader(&self) -> &Reader<P, H> {
+        &self.reader
+    }
+}
+
+impl<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend> Reader<P, H> {
+    /// The service name.
+    pub fn name(&self) -> &str {
+        &self.name
     }
     /// The underlying iceoryx2 subscriber.
     pub fn subscriber(&self) -> &Subscriber<Svc, P, H> {
         &self.subscriber
     }
+    /// True when samples are waiting.
+    pub fn has_samples(&self) -> Result<bool> {
+        self.subscriber
+            .has_samples()
+            .map_err(|e| transfer_error(&self.name, "receive", e))
+    }
 }
 
-impl<M: Debug + ZeroCopySend + Copy> Receiver<M, ()> {
+impl<M: Debug + ZeroCopySend + Copy> Reader<M, ()> {
     /// The next message, copied out (fixed-size topics are small), or `None`.
     pub fn try_recv(&self) -> Result<Option<M>> {
         match self.subscriber.receive() {
@@ -551,7 +676,7 @@ impl<M: Debug + ZeroCopySend + Copy> Receiver<M, ()> {
 /// A received bulk sample: header and records live in shared memory until it is dropped.
 pub type BulkSample<E> = Sample<Svc, [E], Header>;
 
-impl<E: Record> Receiver<[E], Header> {
+impl<E: Record> Reader<[E], Header> {
     /// The next sample, validated against `expect` (schema, run, tick, count, dimension,
     /// finiteness), or `None` when nothing is pending.
     pub fn try_recv(&self, expect: &Expect) -> Result<Option<BulkSample<E>>> {
@@ -563,6 +688,13 @@ impl<E: Record> Receiver<[E], Header> {
             Ok(None) => Ok(None),
             Err(e) => Err(transfer_error(&self.name, "receive", e)),
         }
+    }
+
+    /// The next sample without validation (the caller validates after looking at the tick).
+    pub fn try_recv_raw(&self) -> Result<Option<BulkSample<E>>> {
+        self.subscriber
+            .receive()
+            .map_err(|e| transfer_error(&self.name, "receive", e))
     }
 
     /// The newest pending sample (older ones are dropped unread), validated, or `None`.
@@ -582,7 +714,7 @@ impl<E: Record> Receiver<[E], Header> {
     }
 }
 
-impl Receiver<[Component], Header> {
+impl Reader<[Component], Header> {
     /// Receives the next mixture into `out` (allocations reused). `Ok(false)` when nothing is
     /// pending.
     pub fn recv_mixture_into(&self, expect: &Expect, out: &mut Mixture) -> Result<bool> {
@@ -781,6 +913,14 @@ pub type ScanChannel = Channel<[Measurement], Header>;
 pub type MixtureChannel = Channel<[Component], Header>;
 /// The controls topic (controller -> plant).
 pub type ControlsChannel = Channel<[Control], Header>;
+/// The estimates topic (filter -> supervisor, monitors).
+pub type EstimatesChannel = Channel<[AgentState], Header>;
+/// The targets topic (supervisor -> monitors).
+pub type TargetsChannel = Channel<[Measurement], Header>;
+/// The snapshot and restore topics (bytes).
+pub type BlobChannel = Channel<[u8], Header>;
+/// The run information topic (supervisor -> monitors).
+pub type InfoChannel = Channel<RunInfo, ()>;
 
 /// Opens the step topic.
 pub fn open_step(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<StepChannel> {
@@ -811,6 +951,27 @@ pub fn open_controls(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<Con
     open_bulk(node, run, Topic::Controls, mode)
 }
 
+/// Opens the estimates topic.
+pub fn open_estimates(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<EstimatesChannel> {
+    open_bulk(node, run, Topic::Estimates, mode)
+}
+/// Opens the targets topic.
+pub fn open_targets(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<TargetsChannel> {
+    open_bulk(node, run, Topic::Targets, mode)
+}
+/// Opens the snapshot topic.
+pub fn open_snapshot(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<BlobChannel> {
+    open_bulk(node, run, Topic::Snapshot, mode)
+}
+/// Opens the restore topic.
+pub fn open_restore(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<BlobChannel> {
+    open_bulk(node, run, Topic::Restore, mode)
+}
+/// Opens the run information topic.
+pub fn open_info(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<InfoChannel> {
+    open_fixed(node, run, Topic::Info, mode)
+}
+
 /// Every channel of a run, as the supervisor holds them (it creates all services before
 /// spawning the stages, so they exist as long as the supervisor lives).
 pub struct RunChannels {
@@ -828,10 +989,22 @@ pub struct RunChannels {
     pub controls: ControlsChannel,
     /// summary
     pub summary: SummaryChannel,
+    /// estimates
+    pub estimates: EstimatesChannel,
+    /// targets
+    pub targets: TargetsChannel,
+    /// snapshot
+    pub snapshot: BlobChannel,
+    /// restore
+    pub restore: BlobChannel,
+    /// info
+    pub info: InfoChannel,
+    /// heartbeat (event only)
+    pub heartbeat: Heartbeat,
 }
 
 impl RunChannels {
-    /// Opens (or creates) all seven topics.
+    /// Opens (or creates) every topic and the heartbeat service.
     pub fn open(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<Self> {
         Ok(Self {
             step: open_step(node, run, mode)?,
@@ -841,6 +1014,12 @@ impl RunChannels {
             mixture: open_mixture(node, run, mode)?,
             controls: open_controls(node, run, mode)?,
             summary: open_summary(node, run, mode)?,
+            estimates: open_estimates(node, run, mode)?,
+            targets: open_targets(node, run, mode)?,
+            snapshot: open_snapshot(node, run, mode)?,
+            restore: open_restore(node, run, mode)?,
+            info: open_info(node, run, mode)?,
+            heartbeat: open_heartbeat(node, run, mode)?,
         })
     }
 }

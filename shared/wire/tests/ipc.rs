@@ -373,7 +373,13 @@ fn run_ids_and_names() {
     );
     for t in Topic::ALL {
         let q = t.qos();
-        assert!(q.max_subscribers >= PROCESSES + MAX_MONITORS);
+        // Snapshots go to the supervisor alone, restores to the stages alone.
+        let readers = match t {
+            Topic::Snapshot => 1,
+            Topic::Restore => STAGES,
+            _ => PROCESSES + MAX_MONITORS,
+        };
+        assert!(q.max_subscribers >= readers, "{t:?}");
         assert!(q.buffer >= q.history && q.history == 1);
     }
     assert!(Topic::Done.qos().max_publishers >= STAGES);

@@ -1,0 +1,894 @@
+//! The multi-process pipeline: the same loop as `rfs::run::run_in_process`, run as four stage
+//! processes (plant, sensor, filter, controller) stepped tick by tick over iceoryx2.
+//!
+//! # Topics (services `rfs/<run>/<topic>` under the iceoryx2 prefix `rfs_<run>_`)
+//! | topic | writer -> readers | payload |
+//! |---|---|---|
+//! | step | supervisor -> stages | `StepCommand` (Step / Restore / Shutdown, tick, seq, stage mask) |
+//! | done | stages -> supervisor | `DoneReport` (seq, status, latency, scalar outputs) |
+//! | truth | plant -> sensor, filter (perfect), supervisor | `[AgentState]` |
+//! | scan | sensor -> filter (GM-PHD) | `[Measurement]` |
+//! | mixture | filter -> controller, plant, supervisor | `[Component]` |
+//! | estimates | filter -> supervisor | `[AgentState]` (extracted points) |
+//! | controls | controller -> plant, filter (GM-PHD, next tick), supervisor | `[Control]` |
+//! | snapshot | plant, filter, controller -> supervisor | bytes: the state after the tick |
+//! | restore | supervisor -> stages | bytes: the state to restart from |
+//! | summary, targets, info | supervisor -> monitors | `TickSummary`, `[Measurement]`, `RunInfo` |
+//! | heartbeat (event) | every stage -> supervisor | event id 8 + stage code, every 100 ms |
+//!
+//! # One tick k
+//! The supervisor sends `Step(k)`; the plant publishes truth(k); the sensor turns it into scan(k);
+//! the filter computes the estimate of tick k (perfect: from the truth; GM-PHD: from scan(k) and
+//! controls(k-1)); the controller computes controls(k) (at the last tick only the distance, zero
+//! controls); the plant computes the agents' controls with `make_record` on truth(k), mixture(k)
+//! and controls(k) and steps to k + 1. Every stage publishes before its `done(k)`, stateful stages
+//! their snapshot too. Once all four done(k) are in, the supervisor reads truth, mixture,
+//! estimates and controls of tick k, sends `Step(k + 1)` and, while the stages work, records
+//! tick k through the same `make_record` and `RunRecorder` as the in-process loop.
+//!
+//! # Recovery
+//! A stage that exits (kill -9), or sends no heartbeat for `stall_timeout` while a tick waits on
+//! it (stopped, frozen), is killed, its stale iceoryx2 resources are removed
+//! (`wire::cleanup_dead_nodes`), it is restarted and the barrier is held again. Then every stage
+//! is restored to the state before tick k (the snapshots of the last completed tick; the filter
+//! also gets controls(k-1)) and tick k is redone by all stages. Stages are deterministic, so the
+//! redo publishes bit-identical samples; readers drop leftovers of an abandoned attempt by tick
+//! number, and done reports answer one command sequence number, so stale reports are ignored.
+
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow, bail};
+use iceoryx2::prelude::Node;
+use rfs::Mixture;
+use rfs::run::RunOutcome;
+use rfs::run::closed_loop::{OspaSettings, RunRecorder, build_estimator, make_record};
+use rfs::scenario::Scenario;
+use rfs::stages::{Agent, ControlStep, Estimate};
+use serde_json::json;
+use wire::tick::{encode_restore, read_agents, read_controls, read_points, recv_tick};
+use wire::*;
+
+/// Options of a pipeline run (all scenario-independent).
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Wait for stage processes started by hand instead of spawning them.
+    pub attach: bool,
+    /// Restarts allowed per stage before the run stops with an error naming the stage.
+    pub max_restarts: u32,
+    /// A stage that sends no heartbeat for this long while a tick waits on it is stalled.
+    pub stall_timeout: Duration,
+    /// Run id (hexadecimal) instead of a fresh one: tests and tools that open the run's services.
+    pub run_id: Option<RunId>,
+    /// Fault injection (tests): SIGKILL `stage` right after sending step `tick`.
+    pub kill_at: Vec<(StageId, u64)>,
+    /// Fault injection (tests): SIGSTOP `stage` right after sending step `tick`.
+    pub stall_at: Vec<(StageId, u64)>,
+    /// Test hook: sleep this long before every tick (so a test can act at a known point).
+    pub tick_delay: Duration,
+}
+
+/// Parses `STAGE:TICK` (the fault injectors' syntax).
+pub fn parse_fault(s: &str) -> Result<(StageId, u64)> {
+    let (name, tick) = s
+        .split_once(':')
+        .ok_or_else(|| anyhow!("expected STAGE:TICK, got {s:?}"))?;
+    let stage = StageId::ALL
+        .into_iter()
+        .find(|st| st.name() == name)
+        .ok_or_else(|| anyhow!("unknown stage {name:?} (plant, sensor, filter, controller)"))?;
+    let tick = tick.parse().with_context(|| format!("tick in {s:?}"))?;
+    Ok((stage, tick))
+}
+
+/// Why an exchange with the stages did not complete.
+enum Fault {
+    /// These stages died or stalled: restart them and redo the tick.
+    Stages(Vec<(StageId, String)>),
+    /// Stop the run.
+    Fatal(anyhow::Error),
+}
+
+impl From<WireError> for Fault {
+    fn from(e: WireError) -> Self {
+        Fault::Fatal(e.into())
+    }
+}
+
+impl From<anyhow::Error> for Fault {
+    fn from(e: anyhow::Error) -> Self {
+        Fault::Fatal(e)
+    }
+}
+
+/// Children are killed and reaped when this drops (error paths, signals, panics).
+struct Procs {
+    dir: PathBuf,
+    run: RunId,
+    scenario: PathBuf,
+    attach: bool,
+    children: [Option<Child>; StageId::COUNT],
+    restarts: [u32; StageId::COUNT],
+}
+
+impl Procs {
+    fn command_line(&self, st: StageId) -> String {
+        format!(
+            "{}={} IOX2_LOG_LEVEL=Error {} --scenario {} --run {}",
+            RUN_ENV,
+            self.run.env_value(),
+            self.dir.join(st.name()).display(),
+            self.scenario.display(),
+            self.run.env_value()
+        )
+    }
+
+    fn spawn(&mut self, st: StageId) -> Result<()> {
+        if self.attach {
+            eprintln!(
+                "start the {} stage:\n  {}",
+                st.name(),
+                self.command_line(st)
+            );
+            return Ok(());
+        }
+        let exe = self.dir.join(st.name());
+        let child = Command::new(&exe)
+            .arg("--scenario")
+            .arg(&self.scenario)
+            .arg("--run")
+            .arg(self.run.env_value())
+            .env(RUN_ENV, self.run.env_value())
+            .env("IOX2_LOG_LEVEL", "Error")
+            .stdin(std::process::Stdio::null())
+            // Own process group: a Ctrl-C in the terminal reaches the supervisor alone, which then
+            // stops the stages in order.
+            .process_group(0)
+            .spawn()
+            .with_context(|| format!("starting the {} stage ({})", st.name(), exe.display()))?;
+        self.children[st as usize] = Some(child);
+        Ok(())
+    }
+
+    /// The exit status of a spawned stage that ended, if it did.
+    fn exited(&mut self, st: StageId) -> Option<String> {
+        let c = self.children[st as usize].as_mut()?;
+        match c.try_wait() {
+            Ok(Some(status)) => Some(format!("exited ({status})")),
+            Ok(None) => None,
+            Err(e) => Some(format!("cannot be waited for ({e})")),
+        }
+    }
+
+    fn pid(&self, st: StageId, cfg: &iceoryx2::config::Config) -> Option<i32> {
+        if let Some(c) = &self.children[st as usize] {
+            return Some(c.id() as i32);
+        }
+        list_nodes(cfg)
+            .ok()?
+            .into_iter()
+            .find(|n| n.name == st.name() && n.health == NodeHealth::Alive)
+            .and_then(|n| n.pid)
+    }
+
+    fn kill(&mut self, st: StageId, cfg: &iceoryx2::config::Config) {
+        if let Some(mut c) = self.children[st as usize].take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        } else if let Some(pid) = self.pid(st, cfg) {
+            // SAFETY: plain kill(2) on a process id taken from the run's node list.
+            unsafe {
+                libc::kill(pid, libc::SIGKILL);
+            }
+        }
+    }
+
+    fn signal(&self, st: StageId, sig: i32, cfg: &iceoryx2::config::Config) {
+        if let Some(pid) = self.pid(st, cfg) {
+            // SAFETY: plain kill(2) on our own child's process id.
+            unsafe {
+                libc::kill(pid, sig);
+            }
+        }
+    }
+
+    /// Waits up to `grace` for every child to exit, then kills the rest.
+    fn reap(&mut self, grace: Duration) {
+        let start = Instant::now();
+        for c in self.children.iter_mut().flatten() {
+            loop {
+                match c.try_wait() {
+                    Ok(Some(_)) | Err(_) => break,
+                    Ok(None) if start.elapsed() < grace => {
+                        std::thread::sleep(Duration::from_millis(5))
+                    }
+                    Ok(None) => {
+                        let _ = c.kill();
+                        let _ = c.wait();
+                        break;
+                    }
+                }
+            }
+        }
+        self.children = Default::default();
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for c in self.children.iter_mut().flatten() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// The ports of the supervisor.
+struct Ports {
+    step: Sender<StepCommand, ()>,
+    done: Receiver<DoneReport, ()>,
+    truth: Reader<[AgentState], Header>,
+    mixture: Reader<[Component], Header>,
+    estimates: Reader<[AgentState], Header>,
+    controls: Reader<[Control], Header>,
+    snapshot: Reader<[u8], Header>,
+    restore: Sender<[u8], Header>,
+    summary: Sender<TickSummary, ()>,
+    targets: Sender<[Measurement], Header>,
+    info: Sender<RunInfo, ()>,
+    heartbeat: iceoryx2::port::listener::Listener<Svc>,
+}
+
+/// What every stage must have connected before a tick is sent (the start-up barrier, held again
+/// after every restart).
+fn needs(ch: &RunChannels, perfect: bool) -> Vec<(&dyn Counted, Need)> {
+    let stages = StageId::COUNT;
+    // Readers of the supervisor have no listener (it reads them after the done reports).
+    let read = |with_listener: usize, without: usize| Need {
+        subscribers: with_listener + without,
+        listeners: with_listener,
+        ..Need::default()
+    };
+    let w1 = Need::writers(1);
+    vec![
+        (&ch.step as &dyn Counted, Need::readers(stages).and(w1)),
+        (&ch.done, Need::writers(stages).and(Need::readers(1))),
+        (&ch.truth, w1.and(read(if perfect { 2 } else { 1 }, 1))),
+        (&ch.scan, w1.and(read(if perfect { 0 } else { 1 }, 0))),
+        (&ch.mixture, w1.and(read(2, 1))),
+        (&ch.estimates, w1.and(read(0, 1))),
+        (&ch.controls, w1.and(read(if perfect { 1 } else { 2 }, 1))),
+        (
+            &ch.snapshot,
+            Need {
+                publishers: stages,
+                ..Need::default()
+            }
+            .and(read(0, 1)),
+        ),
+        (
+            &ch.restore,
+            Need {
+                publishers: 1,
+                subscribers: stages,
+                ..Need::default()
+            },
+        ),
+        (
+            &ch.heartbeat,
+            Need {
+                notifiers: stages,
+                listeners: 1,
+                ..Need::default()
+            },
+        ),
+    ]
+}
+
+struct Sup<'a, 'w> {
+    /// The done listener attached to the supervisor's waiter.
+    done_wait: &'a Attached<'w, 'w>,
+    s: &'a Scenario,
+    opts: &'a Options,
+    run: RunId,
+    cfg: iceoryx2::config::Config,
+    node: &'a Node<Svc>,
+    ch: &'a RunChannels,
+    ports: &'a Ports,
+    procs: Procs,
+    perfect: bool,
+    seq: u64,
+    /// The snapshot each stage published for the last completed tick (None: initial state).
+    committed: [Option<Vec<u8>>; StageId::COUNT],
+    pending: [Option<Vec<u8>>; StageId::COUNT],
+    /// Controls of the last completed tick (the filter's restore needs them).
+    prev_controls: Vec<f64>,
+    last_heartbeat: [Instant; StageId::COUNT],
+    faults_fired: Vec<(StageId, u64)>,
+    events: Vec<String>,
+}
+
+impl Sup<'_, '_> {
+    fn barrier(&mut self) -> Result<Duration, Fault> {
+        let start = Instant::now();
+        let limit = if self.opts.attach {
+            Duration::from_secs(3600)
+        } else {
+            Duration::from_secs(60)
+        };
+        loop {
+            let items = needs(self.ch, self.perfect);
+            match barrier(self.node, &items, Duration::from_millis(200)) {
+                Ok(_) => return Ok(start.elapsed()),
+                Err(WireError::BarrierTimeout { missing, .. }) => {
+                    let dead: Vec<(StageId, String)> = StageId::ALL
+                        .into_iter()
+                        .filter_map(|st| self.procs.exited(st).map(|why| (st, why)))
+                        .collect();
+                    if !dead.is_empty() {
+                        return Err(Fault::Stages(dead));
+                    }
+                    if start.elapsed() > limit {
+                        return Err(Fault::Fatal(anyhow!(
+                            "start-up barrier timed out after {:?}: {missing}",
+                            start.elapsed()
+                        )));
+                    }
+                    // Dead nodes of an earlier incarnation may hold ports: remove them.
+                    let _ = cleanup_dead_nodes(&self.cfg);
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+    }
+
+    fn next_seq(&mut self) -> u64 {
+        self.seq += 1;
+        self.seq
+    }
+
+    fn drain_heartbeats(&mut self) -> Result<(), Fault> {
+        let now = Instant::now();
+        let hb = &mut self.last_heartbeat;
+        self.ports
+            .heartbeat
+            .try_wait(|a| {
+                let v = a.id.as_value();
+                if v >= EVENT_HEARTBEAT
+                    && let Some(st) = StageId::from_code((v - EVENT_HEARTBEAT) as u32)
+                {
+                    hb[st as usize] = now;
+                }
+            })
+            .map(|_| ())
+            .map_err(|e| Fault::Fatal(anyhow!("heartbeat listener: {e:?}")))
+    }
+
+    /// Waits for the done reports answering `expect[stage]` (sequence numbers; 0: nothing
+    /// expected from the stage). Detects dead and stalled stages.
+    fn await_done(
+        &mut self,
+        what: &str,
+        k: u64,
+        expect: [u64; StageId::COUNT],
+    ) -> Result<[Option<DoneReport>; StageId::COUNT], Fault> {
+        let att = self.done_wait;
+        let mut got: [Option<DoneReport>; StageId::COUNT] = [None; StageId::COUNT];
+        let started = Instant::now();
+        for t in &mut self.last_heartbeat {
+            *t = (*t).max(started);
+        }
+        let poll = Duration::from_millis(100);
+        loop {
+            while let Some(r) = self.ports.done.try_recv()? {
+                let (st, status) =
+                    check_done(self.ports.done.name(), &r, &Expect::any_tick(self.run.0))?;
+                if r.seq != expect[st as usize] || expect[st as usize] == 0 {
+                    continue; // an answer to an abandoned command
+                }
+                if r.tick != k {
+                    return Err(Fault::Fatal(anyhow!(
+                        "{}: {} answered {what} {k} with tick {}",
+                        self.ports.done.name(),
+                        st.name(),
+                        r.tick
+                    )));
+                }
+                if status == DoneStatus::Failed {
+                    return Err(Fault::Fatal(anyhow!(
+                        "the {} stage failed at {what} {k} (its message is above); no run directory was written",
+                        st.name()
+                    )));
+                }
+                got[st as usize] = Some(r);
+            }
+            let missing: Vec<StageId> = StageId::ALL
+                .into_iter()
+                .filter(|st| expect[*st as usize] != 0 && got[*st as usize].is_none())
+                .collect();
+            if missing.is_empty() {
+                return Ok(got);
+            }
+            match att.wait(poll)? {
+                Wake::Ready(_) => continue,
+                Wake::Interrupted => return Err(Fault::Fatal(anyhow!("interrupted (SIGINT)"))),
+                Wake::Terminated => return Err(Fault::Fatal(anyhow!("terminated (SIGTERM)"))),
+                Wake::TimedOut => {}
+            }
+            // Nothing for `poll`: look for dead and stalled stages.
+            let mut faults = Vec::new();
+            for st in StageId::ALL {
+                if let Some(why) = self.procs.exited(st) {
+                    faults.push((st, why));
+                }
+            }
+            if self.opts.attach {
+                for n in dead_nodes(&self.cfg)? {
+                    if let Some(st) = StageId::ALL.into_iter().find(|st| {
+                        n.name == st.name() || n.name == format!("{}-heartbeat", st.name())
+                    }) && !faults.iter().any(|f| f.0 == st)
+                    {
+                        faults.push((st, "its node is dead".into()));
+                    }
+                }
+            }
+            self.drain_heartbeats()?;
+            let now = Instant::now();
+            for st in &missing {
+                let quiet = now.duration_since(self.last_heartbeat[*st as usize]);
+                if quiet > self.opts.stall_timeout && !faults.iter().any(|f| f.0 == *st) {
+                    faults.push((
+                        *st,
+                        format!(
+                            "stalled: no heartbeat for {:.0} ms",
+                            quiet.as_secs_f64() * 1e3
+                        ),
+                    ));
+                }
+            }
+            if !faults.is_empty() {
+                return Err(Fault::Stages(faults));
+            }
+            let _ = self.ports.summary.update_connections();
+        }
+    }
+
+    /// Restarts the faulty stages: kill, clean up, respawn, barrier.
+    fn restart(&mut self, k: u64, faults: Vec<(StageId, String)>) -> Result<()> {
+        let mut pending = faults;
+        loop {
+            for (st, why) in &pending {
+                let i = *st as usize;
+                self.procs.restarts[i] += 1;
+                let msg = format!(
+                    "tick {k}: the {} stage {why}; restart {} of at most {}",
+                    st.name(),
+                    self.procs.restarts[i],
+                    self.opts.max_restarts
+                );
+                tracing::warn!("{msg}");
+                self.events.push(msg);
+                if self.procs.restarts[i] > self.opts.max_restarts {
+                    bail!(
+                        "the {} stage failed {} times (last at tick {k}: {why}); giving up after --max-restarts {}",
+                        st.name(),
+                        self.procs.restarts[i],
+                        self.opts.max_restarts
+                    );
+                }
+                self.procs.kill(*st, &self.cfg);
+            }
+            // The killed processes' nodes are dead now: remove what they left behind.
+            let deadline = Instant::now() + Duration::from_secs(5);
+            loop {
+                let cleaned = cleanup_dead_nodes(&self.cfg)?;
+                let left = dead_nodes(&self.cfg)?;
+                if left.is_empty() || Instant::now() > deadline {
+                    tracing::debug!("cleaned {} dead nodes", cleaned.len());
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            for (st, _) in &pending {
+                self.procs.spawn(*st)?;
+                self.last_heartbeat[*st as usize] = Instant::now();
+            }
+            match self.barrier() {
+                Ok(_) => return Ok(()),
+                Err(Fault::Stages(f)) => pending = f,
+                Err(Fault::Fatal(e)) => return Err(e),
+            }
+        }
+    }
+
+    /// Restores every stage to the state before tick `k`.
+    fn restore_all(&mut self, k: u64) -> Result<(), Fault> {
+        // Forget what the abandoned attempt left.
+        while self.ports.done.try_recv()?.is_some() {}
+        while self.ports.snapshot.try_recv_raw()?.is_some() {}
+        self.pending = Default::default();
+        let mut expect = [0u64; StageId::COUNT];
+        for st in StageId::ALL {
+            let prev: &[f64] = if st == StageId::Filter {
+                &self.prev_controls
+            } else {
+                &[]
+            };
+            let state = self.committed[st as usize].as_deref().unwrap_or(&[]);
+            let blob = encode_restore(prev, state);
+            let mut h = Header::new(self.run.0, k, 1, blob.len());
+            h.flags = st as u32;
+            self.ports.restore.publish_slice(h, &blob)?;
+            let seq = self.next_seq();
+            let mut cmd = StepCommand::new(self.run.0, k, StepKind::Restore);
+            cmd.arg = st as u64;
+            cmd.seq = seq;
+            self.ports.step.send(&cmd)?;
+            expect[st as usize] = seq;
+        }
+        self.await_done("restore for tick", k, expect).map(|_| ())
+    }
+
+    fn send_step(&mut self, k: u64) -> Result<u64> {
+        if !self.opts.tick_delay.is_zero() {
+            std::thread::sleep(self.opts.tick_delay);
+        }
+        let seq = self.next_seq();
+        let mut cmd = StepCommand::new(self.run.0, k, StepKind::Step);
+        cmd.seq = seq;
+        self.ports.step.send(&cmd)?;
+        for (st, t) in self.opts.kill_at.clone() {
+            if t == k && !self.faults_fired.contains(&(st, t)) {
+                self.faults_fired.push((st, t));
+                tracing::warn!(
+                    "fault injection: SIGKILL to the {} stage at tick {k}",
+                    st.name()
+                );
+                self.procs.signal(st, libc::SIGKILL, &self.cfg);
+            }
+        }
+        for (st, t) in self.opts.stall_at.clone() {
+            if t == k && !self.faults_fired.contains(&(st, t + (1 << 62))) {
+                self.faults_fired.push((st, t + (1 << 62)));
+                tracing::warn!(
+                    "fault injection: SIGSTOP to the {} stage at tick {k}",
+                    st.name()
+                );
+                self.procs.signal(st, libc::SIGSTOP, &self.cfg);
+            }
+        }
+        Ok(seq)
+    }
+
+    /// Runs tick `k` to completion (its step was sent with `seq`), restarting and redoing on faults.
+    fn complete_tick(&mut self, k: u64, mut seq: u64) -> Result<[DoneReport; StageId::COUNT]> {
+        loop {
+            match self.await_done("tick", k, [seq; StageId::COUNT]) {
+                Ok(d) => return Ok(d.map(|r| r.expect("every stage answered"))),
+                Err(Fault::Stages(f)) => self.restart(k, f)?,
+                Err(Fault::Fatal(e)) => return Err(e),
+            }
+            // Restore everyone to the state before tick k, then redo it.
+            loop {
+                match self.restore_all(k) {
+                    Ok(()) => break,
+                    Err(Fault::Stages(f)) => self.restart(k, f)?,
+                    Err(Fault::Fatal(e)) => return Err(e),
+                }
+            }
+            seq = self.send_step(k)?;
+        }
+    }
+
+    /// Reads the outputs of tick `k` (all done reports are in, so every sample is there).
+    fn collect(
+        &mut self,
+        k: u64,
+        mix: &mut Mixture,
+    ) -> Result<(Vec<Agent>, Vec<Vec<f64>>, Vec<f64>)> {
+        let run = self.run.0;
+        let missing = |topic: &str| {
+            anyhow!("{topic}: no sample for tick {k} although its writer reported done")
+        };
+        let p = self.ports;
+        let s = recv_tick(&p.truth, run, k)?.ok_or_else(|| missing(p.truth.name()))?;
+        let truth = read_agents(s.user_header(), s.payload());
+        drop(s);
+        let s = recv_tick(&p.mixture, run, k)?.ok_or_else(|| missing(p.mixture.name()))?;
+        read_mixture_into(
+            p.mixture.name(),
+            s.user_header(),
+            s.payload(),
+            &Expect::tick(run, k),
+            mix,
+        )?;
+        drop(s);
+        let s = recv_tick(&p.estimates, run, k)?.ok_or_else(|| missing(p.estimates.name()))?;
+        let points = read_points(s.user_header(), s.payload());
+        drop(s);
+        let s = recv_tick(&p.controls, run, k)?.ok_or_else(|| missing(p.controls.name()))?;
+        let controls = read_controls(s.user_header(), s.payload());
+        drop(s);
+        while let Some(s) = p.snapshot.try_recv_raw()? {
+            let h = *s.user_header();
+            if h.tick <= k {
+                continue; // from an abandoned attempt
+            }
+            validate(
+                p.snapshot.name(),
+                &h,
+                s.payload(),
+                &Expect::tick(run, k + 1),
+            )?;
+            let st = StageId::from_code(h.flags)
+                .ok_or_else(|| anyhow!("{}: unknown stage code {}", p.snapshot.name(), h.flags))?;
+            self.pending[st as usize] = Some(s.payload().to_vec());
+        }
+        for (c, p) in self.committed.iter_mut().zip(self.pending.iter_mut()) {
+            if let Some(b) = p.take() {
+                *c = Some(b);
+            }
+        }
+        self.prev_controls.clone_from(&controls);
+        Ok((truth, points, controls))
+    }
+}
+
+/// Runs scenario `s` as a pipeline into `out`. `on_tick(k, steps)` after every recorded tick.
+pub fn run_pipeline(
+    s: &Scenario,
+    out: &Path,
+    opts: &Options,
+    on_tick: &mut dyn FnMut(u64, u64),
+) -> Result<RunOutcome> {
+    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
+    let wall = Instant::now();
+    let run = opts.run_id.unwrap_or_else(RunId::unique);
+    // Declared first, dropped last: removes every file of the run's prefix at the end, also on
+    // errors and signals (after the stages are reaped and our node is gone).
+    let _guard = RunGuard::new(run)?;
+    let cfg = run.config()?;
+
+    // The resolved scenario (overrides applied) for the stages.
+    let tmp = std::env::temp_dir().join(format!("rfs-run-{}", run.env_value()));
+    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let _tmp_guard = RemoveDir(tmp.clone());
+    let stem = Path::new(&s.file)
+        .file_stem()
+        .map(|x| x.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scenario".into());
+    let scenario_file = tmp.join(format!("{stem}.toml"));
+    let mut spec = s.spec.clone();
+    spec.name = Some(s.name.clone());
+    std::fs::write(
+        &scenario_file,
+        toml::to_string(&spec).context("serialising the scenario")?,
+    )
+    .with_context(|| format!("writing {}", scenario_file.display()))?;
+
+    let perfect = build_estimator(s)?.is_perfect();
+    let tracking = (!perfect).then(|| OspaSettings::of(s));
+    let desired = s
+        .desired()
+        .ok_or_else(|| anyhow!("{}: the scenario has no [desired] section", s.file))?;
+    let steps = s.spec.steps as u64;
+    let npos = s.model.position_indices.len();
+
+    let node = create_node(&cfg, wire::stage::SUPERVISOR_NODE)?;
+    let ch = RunChannels::open(&node, run, OpenMode::OpenOrCreate)?;
+    let ports = Ports {
+        step: ch.step.sender()?,
+        done: ch.done.receiver(ReaderKind::Pipeline)?,
+        truth: ch.truth.reader(ReaderKind::Pipeline)?,
+        mixture: ch.mixture.reader(ReaderKind::Pipeline)?,
+        estimates: ch.estimates.reader(ReaderKind::Pipeline)?,
+        controls: ch.controls.reader(ReaderKind::Pipeline)?,
+        snapshot: ch.snapshot.reader(ReaderKind::Pipeline)?,
+        restore: ch.restore.sender(4096)?,
+        summary: ch.summary.sender()?,
+        targets: ch.targets.sender(desired.points.len().max(16))?,
+        info: ch.info.sender()?,
+        heartbeat: ch.heartbeat.listener()?,
+    };
+    let mut info = RunInfo {
+        schema: SCHEMA_VERSION,
+        positions: npos as u32,
+        run_id: run.0,
+        steps,
+        dt: s.spec.dt,
+        pid: u64::from(std::process::id()),
+        name: RunInfo::text(&s.name),
+        scenario: RunInfo::text(&s.file),
+        position_indices: [0; 4],
+    };
+    for (i, &p) in s.model.position_indices.iter().take(4).enumerate() {
+        info.position_indices[i] = p as u32;
+    }
+    ports.info.send(&info)?;
+
+    let dir = std::env::current_exe()
+        .context("locating the supervisor executable")?
+        .parent()
+        .ok_or_else(|| anyhow!("the supervisor executable has no directory"))?
+        .to_path_buf();
+    let waiter = Waiter::new()?;
+    let done_wait = waiter.attach(ports.done.listener(), ports.done.name())?;
+    let mut sup = Sup {
+        done_wait: &done_wait,
+        s,
+        opts,
+        run,
+        cfg: cfg.clone(),
+        node: &node,
+        ch: &ch,
+        ports: &ports,
+        procs: Procs {
+            dir,
+            run,
+            scenario: scenario_file.clone(),
+            attach: opts.attach,
+            children: Default::default(),
+            restarts: [0; StageId::COUNT],
+        },
+        perfect,
+        seq: 0,
+        committed: Default::default(),
+        pending: Default::default(),
+        prev_controls: Vec::new(),
+        last_heartbeat: [Instant::now(); StageId::COUNT],
+        faults_fired: Vec::new(),
+        events: Vec::new(),
+    };
+    tracing::info!(
+        "pipeline run {} ({} ticks), scenario for the stages: {}",
+        run.env_value(),
+        steps + 1,
+        scenario_file.display()
+    );
+    if opts.attach {
+        eprintln!(
+            "run {}: waiting for the four stages (start each in its own terminal):",
+            run.env_value()
+        );
+    }
+    for st in StageId::ALL {
+        sup.procs.spawn(st)?;
+    }
+    let result = drive(&mut sup, out, tracking, &desired, steps, on_tick);
+    // Stop every stage (also after an error or a signal), then let the guards remove the run.
+    for _ in 0..2 {
+        let mut cmd = StepCommand::new(run.0, steps, StepKind::Shutdown);
+        cmd.seq = sup.next_seq();
+        let _ = ports.step.send(&cmd);
+    }
+    sup.procs.reap(Duration::from_secs(3));
+    let restarts = sup.procs.restarts;
+    let events = std::mem::take(&mut sup.events);
+    drop(sup);
+    let (rec, round_trips) = result?;
+    let (rt_med, rt_p99) = rfs::run::summary::median_p99(&round_trips);
+    let extra = json!({
+        "pipeline": {
+            "run_id": run.env_value(),
+            "restarts": StageId::ALL.iter().map(|st| (st.name().to_string(), json!(restarts[*st as usize]))).collect::<serde_json::Map<_, _>>(),
+            "events": events,
+            "round_trip_us": { "median": rt_med, "p99": rt_p99 },
+        }
+    });
+    let outcome = rec.finish(s, "pipeline", wall.elapsed().as_secs_f64(), extra)?;
+    Ok(outcome)
+}
+
+struct RemoveDir(PathBuf);
+
+impl Drop for RemoveDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn drive(
+    sup: &mut Sup<'_, '_>,
+    out: &Path,
+    tracking: Option<OspaSettings>,
+    desired: &rfs::desired::Desired,
+    steps: u64,
+    on_tick: &mut dyn FnMut(u64, u64),
+) -> Result<(RunRecorder, Vec<f64>)> {
+    let s = sup.s;
+    let run = sup.run;
+    // Stages must be connected before the recorder creates its temporary directory, so a failed
+    // start leaves nothing behind either.
+    let waited = match sup.barrier() {
+        Ok(d) => d,
+        Err(Fault::Stages(f)) => {
+            sup.restart(0, f)?;
+            Duration::ZERO
+        }
+        Err(Fault::Fatal(e)) => return Err(e),
+    };
+    tracing::debug!("start-up barrier passed after {waited:?}");
+    // Initial ids: the plant at tick 0 (built here exactly as the plant process builds it).
+    let ids: Vec<u64> = rfs::run::closed_loop::build_plant(s)?
+        .agents()
+        .iter()
+        .map(|a| a.id)
+        .collect();
+    let mut rec = RunRecorder::new(s, out, &ids, tracking)?;
+    let mut mix = Mixture::new(s.model.nx())?;
+    let mut round_trips = Vec::with_capacity(steps as usize + 1);
+    let mut target_recs: Vec<Measurement> = Vec::new();
+    let mut seq = sup.send_step(0)?;
+    let mut sent_at = Instant::now();
+    for k in 0..=steps {
+        let dones = sup.complete_tick(k, seq)?;
+        let rt = sent_at.elapsed();
+        let (truth, points, controls) = sup.collect(k, &mut mix)?;
+        if k < steps {
+            seq = sup.send_step(k + 1)?;
+            sent_at = Instant::now();
+        }
+        let f = &dones[StageId::Filter as usize];
+        let c = &dones[StageId::Controller as usize];
+        let est = Estimate {
+            mixture: mix.clone(),
+            points,
+            expected_count: f.values[0],
+        };
+        let ctrl = ControlStep {
+            controls,
+            distance: c.values[0],
+            effort: c.values[1],
+            iterations: c.iterations,
+            objective: c.values[2],
+        };
+        let filter_ms = f.latency_ns as f64 * 1e-6;
+        let control_ms = if k < steps {
+            c.latency_ns as f64 * 1e-6
+        } else {
+            0.0
+        };
+        let targets = desired.points_at(k as f64 * s.spec.dt);
+        let (record, _agent_u) = make_record(
+            s,
+            k,
+            &truth,
+            &est,
+            &ctrl,
+            targets,
+            tracking,
+            (control_ms, filter_ms),
+        )?;
+        round_trips.push(rt.as_secs_f64() * 1e6);
+        let summary = TickSummary {
+            schema: SCHEMA_VERSION,
+            true_count: record.agents.len() as u32,
+            run_id: run.0,
+            tick: k,
+            extracted_count: record.estimates.len() as u32,
+            components: est.mixture.len() as u32,
+            expected_count: record.expected_count,
+            ospa: record.ospa,
+            cost: record.cost,
+            stage_latency_ns: dones.map(|d| d.latency_ns),
+            round_trip_ns: rt.as_nanos() as u64,
+        };
+        target_recs.clear();
+        for t in &record.targets {
+            let mut m = Measurement::default();
+            let n = t.len().min(MEAS_DIM);
+            m.z[..n].copy_from_slice(&t[..n]);
+            target_recs.push(m);
+        }
+        let npos = s.model.position_indices.len();
+        sup.ports
+            .targets
+            .publish_slice(Header::new(run.0, k, npos, target_recs.len()), &target_recs)?;
+        sup.ports.summary.send(&summary)?;
+        rec.record(record)?;
+        on_tick(k, steps);
+    }
+    Ok((rec, round_trips))
+}

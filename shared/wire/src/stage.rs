@@ -1,0 +1,412 @@
+//! The common shell of a stage process: connect to a run, wait for commands without spinning,
+//! step, publish, report, restore, send heartbeats, leave when the supervisor is gone.
+//!
+//! A stage binary supplies a [`StageLogic`] (its library stage plus its ports) and calls
+//! [`run_stage`]. The protocol, from the stage's side:
+//! - `Step(k, seq)` whose mask includes the stage: forget anything collected for an earlier
+//!   attempt of a tick and work on tick `k` (poll inputs until all of tick `k` arrived, compute,
+//!   publish outputs and, if the state changed, a snapshot), then `done(k, seq)`.
+//! - `Restore(k, seq, stage)`: abandon the current tick, restore the state carried by the restore
+//!   topic's blob for this stage and tick `k` (empty blob: the initial state), then `done(k, seq)`.
+//! - `Shutdown`: exit 0. SIGINT/SIGTERM: exit 0 as well.
+//! - No command for [`IDLE_CHECK`] and no supervisor node alive: exit with an error.
+//!
+//! A heartbeat thread with a node of its own notifies the run's heartbeat service every
+//! [`HEARTBEAT_PERIOD`], so the supervisor tells a stopped process from a long tick.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use iceoryx2::config::Config;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+
+use crate::convert::check_step;
+use crate::error::{Result, WireError};
+use crate::payload::{DoneReport, DoneStatus, Header, StageId, StepKind};
+use crate::service::{
+    BlobChannel, DoneChannel, OpenMode, ReaderKind, Receiver, RunId, Sender, StepChannel, Svc,
+    open_done, open_heartbeat, open_restore, open_snapshot, open_step,
+};
+use crate::sync::{NodeHealth, Waiter, Wake, list_nodes};
+
+/// The listener type stages hand to [`StageLogic::listeners`].
+pub use iceoryx2::port::listener::Listener as StageListener;
+
+/// Results of stage logic: errors are messages (they name the topic or the stage's problem).
+pub type StageResult<T> = std::result::Result<T, String>;
+
+/// Period of a stage's heartbeat.
+pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
+/// How long a stage waits without any event before it checks that its supervisor still lives.
+pub const IDLE_CHECK: Duration = Duration::from_millis(500);
+/// How long a stage retries opening the run's services (the supervisor creates them).
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+/// Node name of the supervisor (what stages look for in the node list).
+pub const SUPERVISOR_NODE: &str = "supervisor";
+
+/// What a stage produced for one tick.
+#[derive(Debug, Clone, Default)]
+pub struct Outcome {
+    /// Scalar outputs for the done report ([`DoneReport::values`]).
+    pub values: [f64; 4],
+    /// Solver iterations (controller).
+    pub iterations: u64,
+    /// The state after the tick, encoded, when it changed (published before done).
+    pub snapshot: Option<Vec<u8>>,
+}
+
+/// A stage's behaviour; its ports live in `Self::Io`, borrowed while the runtime waits on them.
+pub trait StageLogic {
+    /// The stage's ports.
+    type Io;
+    /// The input listeners to wake on.
+    fn listeners(io: &Self::Io) -> Vec<&Listener<Svc>>;
+    /// Start tick `k`: forget inputs collected for an abandoned attempt.
+    fn begin(&mut self, k: u64);
+    /// Poll the inputs of tick `k`; once all are in, compute and publish: `Some(outcome)`.
+    fn poll(&mut self, io: &Self::Io, k: u64) -> std::result::Result<Option<Outcome>, String>;
+    /// Restore the state for running tick `tick` next from `blob` (empty: the initial state).
+    fn restore(&mut self, io: &Self::Io, tick: u64, blob: &[u8])
+    -> std::result::Result<(), String>;
+}
+
+/// A stage's connection to its run.
+pub struct StageCtx {
+    /// The run.
+    pub run: RunId,
+    /// This stage.
+    pub stage: StageId,
+    /// The run's iceoryx2 config.
+    pub cfg: Config,
+    /// This process's node.
+    pub node: Node<Svc>,
+    step: StepChannel,
+    done: DoneChannel,
+    restore: BlobChannel,
+    snapshot: BlobChannel,
+    hb_stop: Arc<AtomicBool>,
+    hb_thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Drop for StageCtx {
+    fn drop(&mut self) {
+        self.hb_stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.hb_thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Retries `f` while the service does not exist yet (the supervisor may start after a stage
+/// started by hand).
+pub fn retry_open<T>(what: &str, mut f: impl FnMut() -> Result<T>) -> Result<T> {
+    let start = Instant::now();
+    loop {
+        match f() {
+            Ok(v) => return Ok(v),
+            Err(WireError::Open { problem, .. })
+                if problem.contains("DoesNotExist") && start.elapsed() < CONNECT_TIMEOUT =>
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(WireError::Open { service, problem }) if problem.contains("DoesNotExist") => {
+                return Err(WireError::Timeout {
+                    what: format!("{what}: service {service} (is the supervisor running?)"),
+                    waited: start.elapsed(),
+                });
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+impl StageCtx {
+    /// Connects `stage` to `run`: creates the node, opens (never creates) the control topics,
+    /// starts the heartbeat.
+    pub fn connect(run: RunId, stage: StageId) -> Result<Self> {
+        let cfg = run.config()?;
+        let node = crate::service::create_node(&cfg, stage.name())?;
+        let step = retry_open("connect", || open_step(&node, run, OpenMode::OpenOnly))?;
+        let done = retry_open("connect", || open_done(&node, run, OpenMode::OpenOnly))?;
+        let restore = retry_open("connect", || open_restore(&node, run, OpenMode::OpenOnly))?;
+        let snapshot = retry_open("connect", || open_snapshot(&node, run, OpenMode::OpenOnly))?;
+        let hb_stop = Arc::new(AtomicBool::new(false));
+        let hb_thread = Some(spawn_heartbeat(run, stage, cfg.clone(), hb_stop.clone())?);
+        Ok(Self {
+            run,
+            stage,
+            cfg,
+            node,
+            step,
+            done,
+            restore,
+            snapshot,
+            hb_stop,
+            hb_thread,
+        })
+    }
+}
+
+fn spawn_heartbeat(
+    run: RunId,
+    stage: StageId,
+    cfg: Config,
+    stop: Arc<AtomicBool>,
+) -> Result<std::thread::JoinHandle<()>> {
+    let (tx, rx) = std::sync::mpsc::channel::<Result<()>>();
+    let handle = std::thread::Builder::new()
+        .name("heartbeat".into())
+        .spawn(move || {
+            let setup = (|| -> Result<_> {
+                let name = format!("{}-heartbeat", stage.name());
+                let node_name = NodeName::new(&name).map_err(|e| WireError::Name {
+                    name: name.clone(),
+                    problem: format!("{e:?}"),
+                })?;
+                let node = NodeBuilder::new()
+                    .name(&node_name)
+                    .config(&cfg)
+                    .signal_handling_mode(SignalHandlingMode::Disabled)
+                    .create::<Svc>()
+                    .map_err(|e| WireError::Node {
+                        node: name,
+                        problem: format!("{e:?}"),
+                    })?;
+                let hb = retry_open("heartbeat", || {
+                    open_heartbeat(&node, run, OpenMode::OpenOnly)
+                })?;
+                let n = hb.notifier(stage)?;
+                Ok((node, hb, n))
+            })();
+            let (_node, _hb, notifier) = match setup {
+                Ok(v) => {
+                    let _ = tx.send(Ok(()));
+                    v
+                }
+                Err(e) => {
+                    let _ = tx.send(Err(e));
+                    return;
+                }
+            };
+            while !stop.load(Ordering::Relaxed) {
+                let _ = notifier.notify();
+                std::thread::sleep(HEARTBEAT_PERIOD);
+            }
+        })
+        .map_err(|e| WireError::Node {
+            node: "heartbeat".into(),
+            problem: e.to_string(),
+        })?;
+    match rx.recv() {
+        Ok(Ok(())) => Ok(handle),
+        Ok(Err(e)) => Err(e),
+        Err(_) => Err(WireError::Node {
+            node: "heartbeat".into(),
+            problem: "thread ended during set-up".into(),
+        }),
+    }
+}
+
+/// True when a node named [`SUPERVISOR_NODE`] is alive in the run.
+pub fn supervisor_alive(cfg: &Config) -> bool {
+    match list_nodes(cfg) {
+        Ok(nodes) => nodes
+            .iter()
+            .any(|n| n.name == SUPERVISOR_NODE && n.health == NodeHealth::Alive),
+        Err(_) => true,
+    }
+}
+
+/// Runs the stage until shutdown. Returns `Ok` on a shutdown command or signal.
+pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Result<()> {
+    let run = ctx.run;
+    let me = ctx.stage;
+    let steps: Receiver<crate::StepCommand, ()> = ctx.step.receiver(ReaderKind::Pipeline)?;
+    let restore = ctx.restore.reader(ReaderKind::Pipeline)?;
+    let done: Sender<DoneReport, ()> = ctx.done.sender()?;
+    let snapshot: Sender<[u8], Header> = ctx.snapshot.sender(4096)?;
+    let waiter = Waiter::new()?;
+    let mut attached = vec![waiter.attach(steps.listener(), steps.name())?];
+    for l in L::listeners(io) {
+        attached.push(waiter.attach(l, "input")?);
+    }
+    // The tick being worked on: (tick, seq, started).
+    let mut current: Option<(u64, u64, Instant)> = None;
+    let mut idle_since = Instant::now();
+    let report = |tick: u64, seq: u64, status: DoneStatus, out: &Outcome, ns: u64| -> Result<()> {
+        let mut r = DoneReport::new(run.0, tick, me, status);
+        r.seq = seq;
+        r.latency_ns = ns;
+        r.values = out.values;
+        r.iterations = out.iterations;
+        if status == DoneStatus::Failed {
+            r.error_code = 1;
+        }
+        done.send(&r).map(|_| ())
+    };
+    loop {
+        while let Some(cmd) = steps.try_recv()? {
+            idle_since = Instant::now();
+            match check_step(steps.name(), &cmd, &crate::Expect::any_tick(run.0))? {
+                StepKind::Shutdown => return Ok(()),
+                StepKind::Snapshot => {}
+                StepKind::Restore => {
+                    if cmd.arg != me as u64 {
+                        continue;
+                    }
+                    current = None;
+                    let mut blob = None;
+                    while let Some(s) = restore.try_recv_raw()? {
+                        let h = s.user_header();
+                        if h.run_id == run.0 && h.flags == me as u32 && h.tick == cmd.tick {
+                            crate::validate(
+                                restore.name(),
+                                h,
+                                s.payload(),
+                                &crate::Expect::tick(run.0, cmd.tick),
+                            )?;
+                            blob = Some(s.payload().to_vec());
+                        }
+                    }
+                    let t0 = Instant::now();
+                    let result = match blob {
+                        Some(b) => logic.restore(io, cmd.tick, &b),
+                        None => Err(format!(
+                            "{}: no restore blob for tick {}",
+                            restore.name(),
+                            cmd.tick
+                        )),
+                    };
+                    let ns = t0.elapsed().as_nanos() as u64;
+                    match result {
+                        Ok(()) => {
+                            report(cmd.tick, cmd.seq, DoneStatus::Ok, &Outcome::default(), ns)?
+                        }
+                        Err(e) => {
+                            eprintln!("{}: restore for tick {} failed: {e}", me.name(), cmd.tick);
+                            report(
+                                cmd.tick,
+                                cmd.seq,
+                                DoneStatus::Failed,
+                                &Outcome::default(),
+                                ns,
+                            )?;
+                        }
+                    }
+                }
+                StepKind::Step => {
+                    if cmd.targets(me) {
+                        logic.begin(cmd.tick);
+                        current = Some((cmd.tick, cmd.seq, Instant::now()));
+                    }
+                }
+            }
+        }
+        if let Some((k, seq, _)) = current {
+            let t0 = Instant::now();
+            match logic.poll(io, k) {
+                Ok(Some(out)) => {
+                    if let Some(b) = &out.snapshot {
+                        let mut h = Header::new(run.0, k + 1, 1, b.len());
+                        h.flags = me as u32;
+                        snapshot.publish_slice(h, b)?;
+                    }
+                    report(k, seq, DoneStatus::Ok, &out, t0.elapsed().as_nanos() as u64)?;
+                    current = None;
+                    continue;
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    eprintln!("{}: tick {k}: {e}", me.name());
+                    report(k, seq, DoneStatus::Failed, &Outcome::default(), 0)?;
+                    current = None;
+                    continue;
+                }
+            }
+        }
+        match waiter.wait_any(IDLE_CHECK)? {
+            Wake::Ready(_) => {
+                for a in &attached {
+                    a.drain()?;
+                }
+            }
+            Wake::TimedOut => {
+                if current.is_none()
+                    && idle_since.elapsed() >= IDLE_CHECK
+                    && !supervisor_alive(&ctx.cfg)
+                {
+                    return Err(WireError::Interrupted {
+                        what: format!(
+                            "{}: the supervisor of run {:016x} is gone",
+                            me.name(),
+                            run.0
+                        ),
+                    });
+                }
+            }
+            Wake::Interrupted | Wake::Terminated => return Ok(()),
+        }
+    }
+}
+
+/// Parses the common stage arguments: `--run HEX` (or `RFS_WIRE_RUN`) and `--scenario FILE`.
+pub fn parse_args(stage: StageId) -> std::result::Result<(RunId, std::path::PathBuf), String> {
+    let usage = format!(
+        "usage: {} --scenario FILE [--run RUN_ID]  (the run id may also come from {})",
+        stage.name(),
+        crate::RUN_ENV
+    );
+    let mut run = None;
+    let mut scenario = None;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--run" => {
+                run = Some(
+                    RunId::parse(&args.next().ok_or(usage.clone())?).map_err(|e| e.to_string())?,
+                )
+            }
+            "--scenario" => {
+                scenario = Some(std::path::PathBuf::from(args.next().ok_or(usage.clone())?))
+            }
+            "-h" | "--help" => return Err(usage),
+            other => return Err(format!("unknown argument {other}\n{usage}")),
+        }
+    }
+    let run = match run {
+        Some(r) => r,
+        None => RunId::from_env()
+            .map_err(|e| e.to_string())?
+            .ok_or(format!(
+                "no run id: pass --run or set {}\n{usage}",
+                crate::RUN_ENV
+            ))?,
+    };
+    Ok((run, scenario.ok_or(usage)?))
+}
+
+/// The whole `main` of a stage binary: parse the arguments, load the scenario, build the stage
+/// with `build`, connect and run. Errors go to stderr as one line naming the stage; the exit code
+/// is 1 on error.
+pub fn stage_main<L: StageLogic>(
+    stage: StageId,
+    build: impl FnOnce(&rfs::scenario::Scenario, &StageCtx) -> std::result::Result<(L::Io, L), String>,
+) -> std::process::ExitCode {
+    crate::init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
+    let result = (|| -> std::result::Result<(), String> {
+        let (run, path) = parse_args(stage)?;
+        let s = rfs::scenario::Scenario::load(&path, &[]).map_err(|e| e.to_string())?;
+        let ctx = StageCtx::connect(run, stage).map_err(|e| e.to_string())?;
+        let (io, mut logic) = build(&s, &ctx)?;
+        run_stage(&ctx, &io, &mut logic).map_err(|e| e.to_string())
+    })();
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{}: error: {e}", stage.name());
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
