@@ -302,6 +302,16 @@ fn scenario(overrides: &[String]) -> Scenario {
 /// The stage's whole-horizon iLQR on the scenario, with the chosen initialisation, in closed loop
 /// with perfect information and the noise-free plant (`x' = A x + B u`, as the plant stage).
 fn run_cw77(s: &Scenario, init: Init, hessian: HessianMode, max_iter: usize) -> Outcome {
+    run_cw77_with(s, init, hessian, max_iter, &TrackingOptions::default())
+}
+
+fn run_cw77_with(
+    s: &Scenario,
+    init: Init,
+    hessian: HessianMode,
+    max_iter: usize,
+    tracking: &TrackingOptions,
+) -> Outcome {
     let wall = Instant::now();
     let model = &s.model;
     let (nx, nu) = (model.nx(), model.nu());
@@ -336,15 +346,8 @@ fn run_cw77(s: &Scenario, init: Init, hessian: HessianMode, max_iter: usize) -> 
     };
     let ws: Option<TrackingPlan> = (init != Init::Zero).then(|| {
         let targets = targets_over_horizon(&desired, 0, dt, steps);
-        assignment_tracking_plan(
-            model,
-            est.means(),
-            est.weights(),
-            &targets,
-            &s.r,
-            &TrackingOptions::default(),
-        )
-        .unwrap()
+        assignment_tracking_plan(model, est.means(), est.weights(), &targets, &s.r, tracking)
+            .unwrap()
     });
     let (plan, states, gains, iterations, reason) = match init {
         Init::Tracking => {
@@ -521,6 +524,16 @@ fn measure_cw77_initialisations() {
         for (label, init, h, it) in runs {
             let o = run_cw77(&s, init, h, it);
             println!("{}", row(label, &o));
+        }
+        for rho in [0.005, 0.05, 5.0] {
+            let t = TrackingOptions {
+                weight: TrackingWeight::Relative(rho),
+                ..Default::default()
+            };
+            for init in [Init::Tracking, Init::TrackingIlqr] {
+                let o = run_cw77_with(&s, init, HessianMode::Blocks, 100, &t);
+                println!("{}", row(&format!("{init:?}, rho = {rho}"), &o));
+            }
         }
     }
 }
