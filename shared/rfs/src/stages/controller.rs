@@ -13,6 +13,7 @@
 use crate::control::{
     ControlProblem, HessianMode, Ilqr, IlqrOptions, QnMpc, QnMpcOptions, Solution, WarmStart,
 };
+use crate::control::{TrackingOptions, assignment_tracking_plan, targets_over_horizon, total_cost};
 use crate::cost::PositionCost;
 use crate::desired::Desired;
 use crate::distance::{DistanceCost, DistanceKind, DistanceSpec};
@@ -78,6 +79,8 @@ pub struct ControllerStage {
     dt: f64,
     steps: u64,
     policy: Policy,
+    /// Initialise solves from the assignment-tracking plan (`init = "assignment"`).
+    assignment_init: bool,
     state: ControllerState,
 }
 
@@ -231,7 +234,13 @@ impl ControllerStage {
             }
             other => return Err(bad("kind", format!("unknown `{other}` (qn_mpc, ilqr)"))),
         };
+        let assignment_init = match c.init.as_deref().unwrap_or("zero") {
+            "zero" => false,
+            "assignment" => true,
+            other => return Err(bad("init", format!("unknown `{other}` (zero, assignment)"))),
+        };
         Ok(Self {
+            assignment_init,
             model: s.model.clone(),
             r: s.r.clone(),
             spec: distance_spec(dist).map_err(|e| bad("distance", e.to_string()))?,
@@ -315,7 +324,20 @@ impl ControllerStage {
         let cost_refs: Vec<&dyn PositionCost> =
             costs.iter().map(|c| c as &dyn PositionCost).collect();
         let problem = ControlProblem::new(&self.model, x0, &self.r, &cost_refs)?;
-        let warm = self.warm_start(k, n, horizon, nu);
+        let shifted = self.warm_start(k, n, horizon, nu);
+        let warm = if self.assignment_init {
+            // An optimal assignment of components to target points, then the LQ plan tracking them.
+            // A filter's component order is not stable from tick to tick, so a shifted plan may pair
+            // components with the wrong controls: keep whichever start is cheaper.
+            let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
+            let ws = assignment_tracking_plan(&self.model, x0, est.weights(), &targets, &self.r, &TrackingOptions::default())?;
+            match shifted {
+                Some(p) if total_cost(&problem, &p)? <= total_cost(&problem, &ws.plan)? => Some(p),
+                _ => Some(ws.plan),
+            }
+        } else {
+            shifted
+        };
         let sol = match &mut self.policy {
             Policy::QnMpc { solver, .. } => solver.solve(&problem, warm.as_deref())?,
             Policy::IlqrWhole { solver } | Policy::IlqrReceding { solver, .. } => {
