@@ -30,6 +30,8 @@ struct RunData {
     targets: BTreeMap<u64, Vec<[f64; 2]>>,
     ticks: Table,
     dims: usize,
+    /// Extracted estimates per tick (x-y), when the run had a filter.
+    estimates: BTreeMap<u64, Vec<[f64; 2]>>,
 }
 
 fn load(dir: &Path) -> Result<RunData> {
@@ -89,12 +91,25 @@ fn load(dir: &Path) -> Result<RunData> {
         }
     }
     let ticks = Table::read(&dir.join("ticks.csv"))?;
+    let mut estimates: BTreeMap<u64, Vec<[f64; 2]>> = BTreeMap::new();
+    if let Ok(et) = Table::read(&dir.join("estimates.csv"))
+        && let (Some(k), Some(a), Some(b)) = (
+            et.col("k"),
+            et.col(&format!("x{}", pos_idx[0])),
+            et.col(&format!("x{}", pos_idx[1])),
+        )
+    {
+        for r in &et.rows {
+            estimates.entry(r[k] as u64).or_default().push([r[a], r[b]]);
+        }
+    }
     Ok(RunData {
         name,
         tracks,
         targets,
         ticks,
         dims: pos_idx.len(),
+        estimates,
     })
 }
 
@@ -172,6 +187,9 @@ fn color(i: usize) -> RGBColor {
 }
 
 fn trajectories<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
+    if d.tracks.len() > 12 {
+        return snapshots(d, root);
+    }
     let all_x = d.tracks.values().flat_map(|t| t.p.iter().map(|p| p[0]));
     let all_y = d.tracks.values().flat_map(|t| t.p.iter().map(|p| p[1]));
     let tx = d.targets.values().flatten().map(|p| p[0]);
@@ -281,6 +299,112 @@ fn trajectories<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) 
         .position(SeriesLabelPosition::UpperRight)
         .draw()
         .map_err(plot_err)?;
+    Ok(())
+}
+
+/// Six snapshot panels (large swarms): agents, estimates and targets at evenly spaced ticks, on the
+/// same axes, like the paper's star snapshots.
+fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
+    let all = d
+        .tracks
+        .values()
+        .flat_map(|t| t.p.iter().map(|p| [p[0], p[1]]))
+        .chain(d.targets.values().flatten().copied());
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in all.filter(|p| p[0].is_finite() && p[1].is_finite()) {
+        lo = lo.min(p[0].min(p[1]));
+        hi = hi.max(p[0].max(p[1]));
+    }
+    let half = (hi.abs().max(lo.abs()) * 1.05).max(1.0);
+    let ks: Vec<u64> = d.targets.keys().copied().collect();
+    let title = root
+        .titled(
+            &format!("{}: snapshots of agents, estimates and targets", d.name),
+            ("sans-serif", 24),
+        )
+        .map_err(plot_err)?;
+    let panels = title.split_evenly((2, 3));
+    let kt = d.ticks.column("k").unwrap_or_default();
+    let tt = d.ticks.column("t").unwrap_or_default();
+    for (i, panel) in panels.iter().enumerate() {
+        let Some(&k) = ks.get(i * (ks.len().max(1) - 1) / 5) else {
+            continue;
+        };
+        let t = kt
+            .iter()
+            .position(|&v| v as u64 == k)
+            .map_or(f64::NAN, |j| tt[j]);
+        let mut chart = ChartBuilder::on(panel)
+            .caption(format!("t = {:.0} s", t), ("sans-serif", 18))
+            .margin(8)
+            .x_label_area_size(35)
+            .y_label_area_size(45)
+            .build_cartesian_2d(-half..half, -half..half)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("x [m]")
+            .y_desc("y [m]")
+            .max_light_lines(0)
+            .draw()
+            .map_err(plot_err)?;
+        let green = RGBColor(0, 150, 60);
+        if let Some(tp) = d.targets.get(&k) {
+            let s = chart
+                .draw_series(
+                    tp.iter()
+                        .map(|p| Cross::new((p[0], p[1]), 4, green.stroke_width(2))),
+                )
+                .map_err(plot_err)?;
+            if i == 0 {
+                s.label("targets")
+                    .legend(move |(x, y)| Cross::new((x + 10, y), 4, green.stroke_width(2)));
+            }
+        }
+        let agents: Vec<(f64, f64)> = d
+            .tracks
+            .values()
+            .filter_map(|tr| {
+                tr.t.iter()
+                    .position(|&v| (v - t).abs() < 1e-9)
+                    .map(|j| (tr.p[j][0], tr.p[j][1]))
+            })
+            .collect();
+        let s = chart
+            .draw_series(
+                agents
+                    .iter()
+                    .map(|&p| Circle::new(p, 4, BLACK.stroke_width(1))),
+            )
+            .map_err(plot_err)?;
+        if i == 0 {
+            s.label("true agents")
+                .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.stroke_width(1)));
+        }
+        if let Some(es) = d.estimates.get(&k) {
+            let red = RGBColor(200, 30, 30);
+            let s = chart
+                .draw_series(
+                    es.iter()
+                        .map(|p| Circle::new((p[0], p[1]), 2, red.filled())),
+                )
+                .map_err(plot_err)?;
+            if i == 0 {
+                s.label("estimates")
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 2, red.filled()));
+            }
+        }
+        if i == 0 {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .position(SeriesLabelPosition::UpperLeft)
+                .label_font(("sans-serif", 12))
+                .draw()
+                .map_err(plot_err)?;
+        }
+    }
     Ok(())
 }
 
