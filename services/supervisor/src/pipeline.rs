@@ -344,6 +344,23 @@ impl Sup<'_, '_> {
         }
     }
 
+    /// The start-up barrier plus the "hello" of each (re)started stage: all its ports exist.
+    fn connect(&mut self, stages: &[StageId]) -> Result<Duration, Fault> {
+        let start = Instant::now();
+        let mut expect = [0u64; StageId::COUNT];
+        for st in stages {
+            expect[*st as usize] = wire::stage::HELLO;
+        }
+        let limit = if self.opts.attach {
+            Duration::from_secs(3600)
+        } else {
+            Duration::from_secs(60)
+        };
+        self.await_done_for("start of stage", wire::stage::HELLO, expect, limit)?;
+        self.barrier()?;
+        Ok(start.elapsed())
+    }
+
     fn next_seq(&mut self) -> u64 {
         self.seq += 1;
         self.seq
@@ -374,6 +391,17 @@ impl Sup<'_, '_> {
         k: u64,
         expect: [u64; StageId::COUNT],
     ) -> Result<[Option<DoneReport>; StageId::COUNT], Fault> {
+        self.await_done_for(what, k, expect, Duration::MAX)
+    }
+
+    /// [`Sup::await_done`] giving up with an error after `limit`.
+    fn await_done_for(
+        &mut self,
+        what: &str,
+        k: u64,
+        expect: [u64; StageId::COUNT],
+        limit: Duration,
+    ) -> Result<[Option<DoneReport>; StageId::COUNT], Fault> {
         let att = self.done_wait;
         let mut got: [Option<DoneReport>; StageId::COUNT] = [None; StageId::COUNT];
         let started = Instant::now();
@@ -381,6 +409,7 @@ impl Sup<'_, '_> {
             *t = (*t).max(started);
         }
         let poll = Duration::from_millis(100);
+        let mut next_note = started + Duration::from_secs(10);
         loop {
             while let Some(r) = self.ports.done.try_recv()? {
                 let (st, status) =
@@ -451,6 +480,22 @@ impl Sup<'_, '_> {
             if !faults.is_empty() {
                 return Err(Fault::Stages(faults));
             }
+            if started.elapsed() > limit {
+                let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
+                return Err(Fault::Fatal(anyhow!(
+                    "{what}: no answer from {} within {limit:?}",
+                    names.join(", ")
+                )));
+            }
+            if now >= next_note {
+                next_note = now + Duration::from_secs(10);
+                let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
+                tracing::warn!(
+                    "{what} {k}: still waiting for {} after {:.0} s",
+                    names.join(", "),
+                    started.elapsed().as_secs_f64()
+                );
+            }
             let _ = self.ports.summary.update_connections();
         }
     }
@@ -495,7 +540,8 @@ impl Sup<'_, '_> {
                 self.procs.spawn(*st)?;
                 self.last_heartbeat[*st as usize] = Instant::now();
             }
-            match self.barrier() {
+            let stages: Vec<StageId> = pending.iter().map(|p| p.0).collect();
+            match self.connect(&stages) {
                 Ok(_) => return Ok(()),
                 Err(Fault::Stages(f)) => pending = f,
                 Err(Fault::Fatal(e)) => return Err(e),
@@ -509,7 +555,6 @@ impl Sup<'_, '_> {
         while self.ports.done.try_recv()?.is_some() {}
         while self.ports.snapshot.try_recv_raw()?.is_some() {}
         self.pending = Default::default();
-        let mut expect = [0u64; StageId::COUNT];
         for st in StageId::ALL {
             let prev: &[f64] = if st == StageId::Filter {
                 &self.prev_controls
@@ -521,14 +566,14 @@ impl Sup<'_, '_> {
             let mut h = Header::new(self.run.0, k, 1, blob.len());
             h.flags = st as u32;
             self.ports.restore.publish_slice(h, &blob)?;
-            let seq = self.next_seq();
-            let mut cmd = StepCommand::new(self.run.0, k, StepKind::Restore);
-            cmd.arg = st as u64;
-            cmd.seq = seq;
-            self.ports.step.send(&cmd)?;
-            expect[st as usize] = seq;
         }
-        self.await_done("restore for tick", k, expect).map(|_| ())
+        // One command for every stage (arg 0): each finds its own blob.
+        let seq = self.next_seq();
+        let mut cmd = StepCommand::new(self.run.0, k, StepKind::Restore);
+        cmd.seq = seq;
+        self.ports.step.send(&cmd)?;
+        self.await_done("restore for tick", k, [seq; StageId::COUNT])
+            .map(|_| ())
     }
 
     fn send_step(&mut self, k: u64) -> Result<u64> {
@@ -801,7 +846,7 @@ fn drive(
     let run = sup.run;
     // Stages must be connected before the recorder creates its temporary directory, so a failed
     // start leaves nothing behind either.
-    let waited = match sup.barrier() {
+    let waited = match sup.connect(&StageId::ALL) {
         Ok(d) => d,
         Err(Fault::Stages(f)) => {
             sup.restart(0, f)?;

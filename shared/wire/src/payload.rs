@@ -151,8 +151,8 @@ impl StepKind {
 
 /// The supervisor's command to every stage, once per tick. 40 bytes.
 ///
-/// `arg`: for [`StepKind::Step`] a mask of the stages that must act (`1 << stage code`; 0 means
-/// every stage), for [`StepKind::Restore`] the stage code whose state is restored.
+/// `arg`: for [`StepKind::Step`] and [`StepKind::Restore`] a mask of the stages that must act
+/// (`1 << stage code`; 0 means every stage).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("rfs_swarm::wire::StepCommand::v2")]
@@ -165,7 +165,7 @@ pub struct StepCommand {
     pub run_id: u64,
     /// Tick the command is for.
     pub tick: u64,
-    /// Kind-specific argument (stage mask or stage code), 0 otherwise.
+    /// Stage mask (Step, Restore), 0 otherwise.
     pub arg: u64,
     /// Sequence number of the command, increasing over the run; echoed by [`DoneReport::seq`].
     pub seq: u64,
@@ -184,7 +184,7 @@ impl StepCommand {
         }
     }
 
-    /// True when a [`StepKind::Step`] command's mask includes `stage`.
+    /// True when the command's stage mask includes `stage`.
     pub fn targets(&self, stage: StageId) -> bool {
         self.arg == 0 || self.arg & (1 << stage as u64) != 0
     }

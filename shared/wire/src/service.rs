@@ -25,7 +25,9 @@
 //! - `subscriber_max_buffer_size`: 3 for the lock-step topics (the tick's sample, a duplicate
 //!   of it from an abandoned attempt of a tick redone after a restart, and the next tick's),
 //!   2 x [`STAGES`] = 8 for `done` and `snapshot` (every stage can answer a command and a
-//!   restore before the supervisor drains), [`STAGES`] for `restore` (one blob per stage),
+//!   restore before the supervisor drains), 2 x [`STAGES`] for `restore` (one blob per stage,
+//!   twice when a restore is repeated) and `step` (commands come in bursts after a restart:
+//!   with a too small buffer the oldest command would be dropped),
 //!   4 for `summary` (monitors may lag a few ticks).
 //! - `subscriber_max_borrowed_samples(2)`: a reader holds the current sample and may peek at
 //!   the next one.
@@ -270,7 +272,9 @@ impl Topic {
         let (pubs, buffer) = match self {
             Topic::Done | Topic::Snapshot => (STAGES + RESTART_SPARE, 2 * STAGES),
             Topic::Summary => (1 + RESTART_SPARE, 4),
-            Topic::Restore => (1 + RESTART_SPARE, STAGES),
+            Topic::Restore => (1 + RESTART_SPARE, 2 * STAGES),
+            // Commands come in bursts after a restart (restore, then step).
+            Topic::Step => (1 + RESTART_SPARE, 2 * STAGES),
             _ => (1 + RESTART_SPARE, 3),
         };
         // Snapshots (possibly MBs) go to the supervisor alone; restores to the stages alone.

@@ -37,6 +37,11 @@ pub use iceoryx2::port::listener::Listener as StageListener;
 /// Results of stage logic: errors are messages (they name the topic or the stage's problem).
 pub type StageResult<T> = std::result::Result<T, String>;
 
+/// Tick and sequence number of the "hello" done report a stage sends once all its ports exist
+/// (the supervisor waits for it after a start or restart: port counts alone may still include a
+/// dead predecessor's ports until its resources are cleaned up).
+pub const HELLO: u64 = u64::MAX;
+
 /// Period of a stage's heartbeat.
 pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
 /// How long a stage waits without any event before it checks that its supervisor still lives.
@@ -246,14 +251,33 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
         }
         done.send(&r).map(|_| ())
     };
+    let mut hello = DoneReport::new(run.0, HELLO, me, DoneStatus::Ok);
+    hello.seq = HELLO;
+    hello.values[0] = f64::from(std::process::id());
+    done.send(&hello)?;
+    let trace = std::env::var_os("RFS_STAGE_TRACE").is_some();
+    if trace {
+        eprintln!("{}[{}]: ready", me.name(), std::process::id());
+    }
     loop {
         while let Some(cmd) = steps.try_recv()? {
             idle_since = Instant::now();
+            if trace {
+                eprintln!(
+                    "{}[{}]: command kind {} tick {} seq {} arg {}",
+                    me.name(),
+                    std::process::id(),
+                    cmd.kind,
+                    cmd.tick,
+                    cmd.seq,
+                    cmd.arg
+                );
+            }
             match check_step(steps.name(), &cmd, &crate::Expect::any_tick(run.0))? {
                 StepKind::Shutdown => return Ok(()),
                 StepKind::Snapshot => {}
                 StepKind::Restore => {
-                    if cmd.arg != me as u64 {
+                    if !cmd.targets(me) {
                         continue;
                     }
                     current = None;
