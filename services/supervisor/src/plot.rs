@@ -10,6 +10,7 @@
 use crate::table::Table;
 use anyhow::{Context, Result};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -147,6 +148,21 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>> {
         both!("ospa", ospa);
     }
     Ok(files)
+}
+
+/// The legend box every figure uses.
+fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    pos: SeriesLabelPosition,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(pos)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(plot_err)
 }
 
 fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
@@ -292,13 +308,7 @@ fn trajectories<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) 
             .label("targets (final)")
             .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(plot_err)?;
+    legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     Ok(())
 }
 
@@ -395,14 +405,7 @@ fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> 
             }
         }
         if i == 0 {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::UpperLeft)
-                .label_font(("sans-serif", 12))
-                .draw()
-                .map_err(plot_err)?;
+            legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         }
     }
     Ok(())
@@ -484,12 +487,7 @@ fn positions<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> 
             }
         }
         if a == 0 {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(plot_err)?;
+            legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         }
     }
     Ok(())
@@ -553,12 +551,7 @@ fn controls<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> R
             }
         }
         if a == 0 {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(plot_err)?;
+            legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         }
     }
     Ok(())
@@ -610,13 +603,7 @@ fn series<DB: DrawingBackend>(
             .label(label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c2.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()
-        .map_err(plot_err)?;
+    legend(&mut chart, SeriesLabelPosition::LowerRight)?;
     Ok(())
 }
 
