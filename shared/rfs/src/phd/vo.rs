@@ -25,36 +25,10 @@ pub const BIRTH_LOCATIONS: [[f64; 2]; 4] = [
     [-200.0, 800.0],
 ];
 
-/// Constant-velocity model, state `[x, vx, y, vy]`, control `[ax, ay]` (so `B = G`, the noise gain).
+/// Constant-velocity model, state `[x, vx, y, vy]`, control `[ax, ay]` (so `B = G`, the noise gain):
+/// [`crate::dynamics::constant_velocity`].
 pub fn cv_model(dt: f64) -> Result<LinearModel> {
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(crate::error::RfsError::invalid(
-            "dt",
-            format!("{dt} is not a positive number"),
-        ));
-    }
-    #[rustfmt::skip]
-    let a = DMatrix::from_row_slice(4, 4, &[
-        1.0, dt, 0.0, 0.0,
-        0.0, 1.0, 0.0, 0.0,
-        0.0, 0.0, 1.0, dt,
-        0.0, 0.0, 0.0, 1.0,
-    ]);
-    #[rustfmt::skip]
-    let b = DMatrix::from_row_slice(4, 2, &[
-        0.5 * dt * dt, 0.0,
-        dt, 0.0,
-        0.0, 0.5 * dt * dt,
-        0.0, dt,
-    ]);
-    Ok(LinearModel {
-        name: "constant_velocity".into(),
-        dt,
-        a,
-        b,
-        position_indices: vec![0, 2],
-        velocity_indices: vec![1, 3],
-    })
+    crate::dynamics::constant_velocity(dt)
 }
 
 /// White-acceleration process noise `sigma_v^2 G G^T` of [`cv_model`] (rank 2).
