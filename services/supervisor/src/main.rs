@@ -195,7 +195,11 @@ fn real_main(cli: Cli) -> Result<()> {
                 s.spec.steps,
                 s.spec.dt,
                 out.display(),
-                if in_process { ", in process" } else { " as a pipeline" }
+                if in_process {
+                    ", in process"
+                } else {
+                    " as a pipeline"
+                }
             );
             let mut progress = Progress::new(quiet, s.spec.steps as u64);
             let outcome = if in_process {
@@ -206,8 +210,14 @@ fn real_main(cli: Cli) -> Result<()> {
                     max_restarts,
                     stall_timeout: Duration::from_millis(stall_timeout_ms),
                     run_id: run_id.map(|r| wire::RunId::parse(&r)).transpose()?,
-                    kill_at: kill_at.iter().map(|f| pipeline::parse_fault(f)).collect::<Result<_>>()?,
-                    stall_at: stall_at.iter().map(|f| pipeline::parse_fault(f)).collect::<Result<_>>()?,
+                    kill_at: kill_at
+                        .iter()
+                        .map(|f| pipeline::parse_fault(f))
+                        .collect::<Result<_>>()?,
+                    stall_at: stall_at
+                        .iter()
+                        .map(|f| pipeline::parse_fault(f))
+                        .collect::<Result<_>>()?,
                     tick_delay: Duration::from_millis(tick_delay_ms),
                 };
                 pipeline::run_pipeline(&s, &out, &opts, &mut |k, n| progress.tick(k, n))

@@ -330,7 +330,14 @@ impl ControllerStage {
             // A filter's component order is not stable from tick to tick, so a shifted plan may pair
             // components with the wrong controls: keep whichever start is cheaper.
             let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
-            let ws = assignment_tracking_plan(&self.model, x0, est.weights(), &targets, &self.r, &TrackingOptions::default())?;
+            let ws = assignment_tracking_plan(
+                &self.model,
+                x0,
+                est.weights(),
+                &targets,
+                &self.r,
+                &TrackingOptions::default(),
+            )?;
             match shifted {
                 Some(p) if total_cost(&problem, &p)? <= total_cost(&problem, &ws.plan)? => Some(p),
                 _ => Some(ws.plan),
