@@ -496,7 +496,9 @@ impl Sup<'_, '_> {
                     started.elapsed().as_secs_f64()
                 );
             }
+            // Late-joining monitors get the last summary and the run info now.
             let _ = self.ports.summary.update_connections();
+            let _ = self.ports.info.update_connections();
         }
     }
 
@@ -932,6 +934,7 @@ fn drive(
             .targets
             .publish_slice(Header::new(run.0, k, npos, target_recs.len()), &target_recs)?;
         sup.ports.summary.send(&summary)?;
+        sup.ports.info.update_connections()?;
         rec.record(record)?;
         on_tick(k, steps);
     }

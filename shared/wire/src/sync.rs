@@ -391,6 +391,31 @@ pub fn cleanup_dead_nodes(cfg: &Config) -> Result<Vec<NodeInfo>> {
     Ok(cleaned)
 }
 
+/// The runs that have iceoryx2 services on this machine (alive or left behind by a crash), found
+/// from the service directory: every service of run `r` is stored as `rfs_<r:016x>_<hash>.service`
+/// (the run's prefix, see [`crate::RunId::prefix`]). Sorted, without duplicates.
+pub fn list_runs() -> Vec<crate::RunId> {
+    let cfg = Config::default();
+    let dir = String::from_utf8_lossy(cfg.global.service_dir().as_bytes()).into_owned();
+    let mut out = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(&dir) {
+        for e in entries.flatten() {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            if let Some(rest) = name.strip_prefix("rfs_")
+                && rest.len() > 17
+                && rest.as_bytes()[16] == b'_'
+                && let Ok(id) = u64::from_str_radix(&rest[..16], 16)
+            {
+                out.push(crate::RunId(id));
+            }
+        }
+    }
+    out.sort();
+    out.dedup();
+    out
+}
+
 /// What [`remove_run`] removed.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Removal {
@@ -490,8 +515,20 @@ impl RunGuard {
 
 impl Drop for RunGuard {
     fn drop(&mut self) {
-        if let Err(e) = remove_run(&self.cfg) {
-            eprintln!("wire: run {:016x} not fully removed: {e}", self.run.0);
+        // Monitors notice the end of the run within a few hundred ms and leave; the last one
+        // out removes what is left (see the monitor), so a short wait is enough here.
+        let start = Instant::now();
+        loop {
+            match remove_run(&self.cfg) {
+                Ok(_) => return,
+                Err(WireError::StillInUse { .. }) if start.elapsed() < Duration::from_secs(2) => {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                Err(e) => {
+                    eprintln!("wire: run {:016x} not fully removed: {e}", self.run.0);
+                    return;
+                }
+            }
         }
     }
 }
