@@ -12,7 +12,10 @@ use std::sync::OnceLock;
 fn profile_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test>
-    exe.parent().and_then(Path::parent).expect("target/<profile>/deps layout").to_path_buf()
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps layout")
+        .to_path_buf()
 }
 
 /// Path of a workspace binary, built on first use.
@@ -36,7 +39,10 @@ pub fn bin(name: &str) -> PathBuf {
 
 /// The workspace root (where `config/` lives).
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ is inside the workspace").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ is inside the workspace")
+        .to_path_buf()
 }
 
 /// A scenario file of `config/`.
@@ -56,7 +62,14 @@ pub fn supervisor(args: &[&str]) -> Output {
 /// Runs `supervisor run <scenario> --out <dir> --in-process --quiet <extra..>`, asserts success and
 /// returns the parsed summary.json.
 pub fn run_in_process(scenario: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
-    let mut args = vec!["run", scenario.to_str().unwrap(), "--out", out.to_str().unwrap(), "--in-process", "--quiet"];
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--in-process",
+        "--quiet",
+    ];
     args.extend_from_slice(extra);
     let o = supervisor(&args);
     assert!(
@@ -75,5 +88,168 @@ pub fn read_summary(dir: &Path) -> serde_json::Value {
 
 /// `v` as a vector of f64 (panics with the key on a mismatch).
 pub fn f64s(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect()
+}
+
+// ---- Pipeline helpers (tests/tests/pipeline_*.rs) ----
+
+/// A fresh run id for a pipeline test (16 hex digits), unique across tests and processes.
+pub fn unique_run_id() -> String {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static N: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0);
+    let mut z = nanos
+        ^ (u64::from(std::process::id()) << 32)
+        ^ N.fetch_add(1, Ordering::Relaxed)
+            .wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    format!("{:016x}", z ^ (z >> 31))
+}
+
+/// The files of run `id` left in `/dev/shm` and under `/tmp/iceoryx2` (its prefix `rfs_<id>_`).
+pub fn run_files(id: &str) -> Vec<PathBuf> {
+    let prefix = format!("rfs_{id}_");
+    let mut out = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    out.push(e.path());
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A supervisor pipeline run started in the background. Dropping it (also when a test fails)
+/// kills the supervisor and its stages and removes every file under the run's prefix.
+pub struct PipelineRun {
+    /// The run id (`--run-id`).
+    pub id: String,
+    child: Option<std::process::Child>,
+}
+
+impl PipelineRun {
+    /// Starts `supervisor run <scenario> --out <out> --quiet --run-id <fresh id> <extra..>`
+    /// with stdout and stderr captured.
+    pub fn spawn(scenario: &Path, out: &Path, extra: &[&str]) -> Self {
+        let id = unique_run_id();
+        let child = Command::new(bin("supervisor"))
+            .args([
+                "run",
+                scenario.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--quiet",
+                "--run-id",
+                &id,
+            ])
+            .args(extra)
+            .env("IOX2_LOG_LEVEL", "Error")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("starting the supervisor");
+        Self {
+            id,
+            child: Some(child),
+        }
+    }
+
+    /// The supervisor's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().expect("running").id()
+    }
+
+    /// Waits for the supervisor to exit; returns its output.
+    pub fn wait(mut self) -> Output {
+        self.child
+            .take()
+            .expect("running")
+            .wait_with_output()
+            .expect("waiting for the supervisor")
+    }
+}
+
+impl Drop for PipelineRun {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        cleanup_run(&self.id);
+    }
+}
+
+/// Kills what is left of run `id` (stage processes found by their `--run <id>` argument) and
+/// removes its files. For guards: a passing test leaves nothing for this to do.
+pub fn cleanup_run(id: &str) {
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            let cmdline = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+            let args: Vec<&[u8]> = cmdline.split(|&b| b == 0).collect();
+            if args
+                .windows(2)
+                .any(|w| w[0] == b"--run" && w[1] == id.as_bytes())
+                && let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>()
+            {
+                let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+            }
+        }
+    }
+    std::thread::sleep(std::time::Duration::from_millis(50));
+    for f in run_files(id) {
+        let _ = if f.is_dir() {
+            std::fs::remove_dir_all(&f)
+        } else {
+            std::fs::remove_file(&f)
+        };
+    }
+}
+
+/// Runs `supervisor run <scenario> --out <dir> --quiet <extra..>` as a pipeline, asserts success and
+/// that nothing of the run is left in shared memory; returns the parsed summary.json.
+pub fn run_pipeline(scenario: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+    let run = PipelineRun::spawn(scenario, out, extra);
+    let id = run.id.clone();
+    let o = run.wait();
+    assert!(
+        o.status.success(),
+        "pipeline run of {} {extra:?} failed:\n{}",
+        scenario.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(
+        run_files(&id),
+        Vec::<PathBuf>::new(),
+        "files of run {id} left behind"
+    );
+    read_summary(out)
+}
+
+/// Runs `monitor <args..>`; returns its output.
+pub fn monitor(args: &[&str]) -> Output {
+    Command::new(bin("monitor"))
+        .args(args)
+        .env("IOX2_LOG_LEVEL", "Error")
+        .output()
+        .expect("running monitor")
+}
+
+/// The `k` column of `dir/ticks.csv`.
+pub fn ticks_column(dir: &Path) -> Vec<u64> {
+    let text = std::fs::read_to_string(dir.join("ticks.csv")).expect("ticks.csv");
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().expect("tick number"))
+        .collect()
 }

@@ -1,0 +1,45 @@
+//! The pipeline (four stage processes over iceoryx2) writes the same run directory as the
+//! in-process loop: the same digest and byte-identical record files.
+
+use rfs_tests::{config, run_in_process, run_pipeline};
+
+fn same_run(scenario: &str, extra: &[&str]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("in_process"), tmp.path().join("pipeline"));
+    let sa = run_in_process(&config(scenario), &a, extra);
+    let sb = run_pipeline(&config(scenario), &b, extra);
+    assert_eq!(sb["mode"], "pipeline");
+    assert_eq!(
+        sa["digest"], sb["digest"],
+        "{scenario} {extra:?}: digests differ"
+    );
+    for f in [
+        "ticks.csv",
+        "agents.csv",
+        "estimates.csv",
+        "targets.csv",
+        "scenario.toml",
+    ] {
+        let (x, y) = (
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+        );
+        assert!(x == y, "{scenario}: {f} differs between the modes");
+    }
+    assert_eq!(sb["pipeline"]["restarts"]["plant"], 0);
+}
+
+#[test]
+fn case1_pipeline_equals_in_process() {
+    same_run("case1_l2_near_qn.toml", &[]);
+}
+
+#[test]
+fn cw77_perfect_pipeline_equals_in_process() {
+    same_run("cw77_perfect.toml", &["--set", "steps=5"]);
+}
+
+#[test]
+fn cw77_imperfect_pipeline_equals_in_process() {
+    same_run("cw77_imperfect.toml", &["--set", "steps=5"]);
+}

@@ -1,0 +1,115 @@
+//! Soak: thousands of ticks with births, deaths and three stage kills lose or repeat no tick and
+//! end with the in-process digest. The long soak (opt-in: `RFS_SOAK_TICKS=100000 cargo test
+//! --release -p rfs-tests --test pipeline_soak -- --ignored`) checks resident memory and /dev/shm
+//! for growth.
+
+use std::time::Duration;
+
+use rfs_tests::{PipelineRun, config, run_files, run_in_process, run_pipeline, ticks_column};
+
+#[test]
+fn short_soak_loses_and_repeats_no_tick() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("in_process"), tmp.path().join("pipeline"));
+    let sa = run_in_process(&config("soak_small.toml"), &a, &[]);
+    let kills = [
+        "--kill-at",
+        "plant:700",
+        "--kill-at",
+        "filter:1500",
+        "--kill-at",
+        "controller:2200",
+    ];
+    let sb = run_pipeline(&config("soak_small.toml"), &b, &kills);
+    let ticks = ticks_column(&b);
+    assert_eq!(
+        ticks,
+        (0..=3000).collect::<Vec<u64>>(),
+        "every tick exactly once"
+    );
+    assert_eq!(sa["digest"], sb["digest"]);
+    for st in ["plant", "filter", "controller"] {
+        assert_eq!(sb["pipeline"]["restarts"][st], 1, "{st}");
+    }
+}
+
+fn rss_kib(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines()
+        .find(|l| l.starts_with("VmRSS:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
+/// Resident memory of the run's processes (supervisor and stages), KiB.
+fn run_rss(sup: u32, id: &str) -> u64 {
+    let mut total = rss_kib(sup).unwrap_or(0);
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let c = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+        if c.windows(id.len()).any(|w| w == id.as_bytes())
+            && let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>()
+        {
+            total += rss_kib(pid).unwrap_or(0);
+        }
+    }
+    total
+}
+
+fn shm_bytes(id: &str) -> u64 {
+    run_files(id)
+        .iter()
+        .filter_map(|p| std::fs::metadata(p).ok())
+        .map(|m| {
+            use std::os::unix::fs::MetadataExt;
+            m.blocks() * 512
+        })
+        .sum()
+}
+
+#[test]
+#[ignore = "long soak: RFS_SOAK_TICKS=100000 (at least 10^5) and --ignored"]
+fn long_soak_does_not_grow() {
+    let ticks: u64 = std::env::var("RFS_SOAK_TICKS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(100_000);
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let steps = format!("steps={ticks}");
+    let run = PipelineRun::spawn(&config("soak_small.toml"), &out, &["--set", &steps]);
+    let id = run.id.clone();
+    let mut samples = Vec::new();
+    loop {
+        std::thread::sleep(Duration::from_secs(2));
+        let o = rfs_tests::monitor(&["--once", "--json", "--run", &id, "--wait", "2"]);
+        let Ok(v) = serde_json::from_slice::<serde_json::Value>(&o.stdout) else {
+            break;
+        };
+        let k = v["tick"].as_u64().unwrap_or(0);
+        samples.push((k, run_rss(run.pid(), &id), shm_bytes(&id)));
+        eprintln!(
+            "tick {k}: rss {} KiB, shm {} KiB",
+            samples.last().unwrap().1,
+            samples.last().unwrap().2 / 1024
+        );
+        if k + 2000 >= ticks {
+            break;
+        }
+    }
+    let o = run.wait();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(ticks_column(&out).len() as u64, ticks + 1);
+    assert!(samples.len() >= 3, "{samples:?}");
+    // Compare the second sample (warmed up) with the last.
+    let (first, last) = (samples[1], *samples.last().unwrap());
+    assert!(
+        last.1 <= first.1 + 16 * 1024,
+        "resident memory grew: {first:?} -> {last:?}"
+    );
+    assert!(
+        last.2 <= first.2 + 1024 * 1024,
+        "/dev/shm grew: {first:?} -> {last:?}"
+    );
+}
