@@ -287,6 +287,9 @@ fn needs(ch: &RunChannels, perfect: bool) -> Vec<(&dyn Counted, Need)> {
     ]
 }
 
+/// Truth, extracted points and controls of one tick.
+type TickOutputs = (Vec<Agent>, Vec<Vec<f64>>, Vec<f64>);
+
 struct Sup<'a, 'w> {
     /// The done listener attached to the supervisor's waiter.
     done_wait: &'a Attached<'w, 'w>,
@@ -634,7 +637,7 @@ impl Sup<'_, '_> {
         &mut self,
         k: u64,
         mix: &mut Mixture,
-    ) -> Result<(Vec<Agent>, Vec<Vec<f64>>, Vec<f64>)> {
+    ) -> Result<TickOutputs> {
         let run = self.run.0;
         let missing = |topic: &str| {
             anyhow!("{topic}: no sample for tick {k} although its writer reported done")

@@ -154,7 +154,7 @@ pub fn controls_header(
     controls: &[f64],
 ) -> Result<Header> {
     dim_ok(topic, "control", nu, CONTROL_DIM)?;
-    if controls.len() % nu != 0 {
+    if !controls.len().is_multiple_of(nu) {
         return Err(WireError::InvalidValue {
             topic: topic.into(),
             what: format!("{} controls do not split into rows of {nu}", controls.len()),
