@@ -18,8 +18,9 @@ struct Io {
     truth: Option<Receiver<[AgentState], Header>>,
     /// GM-PHD only.
     scan: Option<Receiver<[Measurement], Header>>,
-    /// GM-PHD only: the previous tick's controls.
-    controls: Option<Receiver<[Control], Header>>,
+    /// GM-PHD only: the previous tick's controls (read without a wake-up: they were sent before
+    /// the supervisor stepped this tick).
+    controls: Option<Reader<[Control], Header>>,
     mixture: Sender<[Component], Header>,
     estimates: Sender<[AgentState], Header>,
 }
@@ -45,9 +46,6 @@ impl StageLogic for FilterLogic {
             v.push(r.listener());
         }
         if let Some(r) = &io.scan {
-            v.push(r.listener());
-        }
-        if let Some(r) = &io.controls {
             v.push(r.listener());
         }
         v
@@ -77,7 +75,7 @@ impl StageLogic for FilterLogic {
         if need_prev
             && self.prev.as_ref().is_none_or(|p| p.0 + 1 != k)
             && let Some(r) = &io.controls
-            && let Some(s) = recv_tick(r.reader(), self.run, k - 1).map_err(err)?
+            && let Some(s) = recv_tick(r, self.run, k - 1).map_err(err)?
         {
             self.prev = Some((k - 1, read_controls(s.user_header(), s.payload())));
         }
@@ -163,7 +161,7 @@ fn main() -> std::process::ExitCode {
                 .map_err(e)?;
             (
                 Some(sc.receiver(ReaderKind::Pipeline).map_err(e)?),
-                Some(cc.receiver(ReaderKind::Pipeline).map_err(e)?),
+                Some(cc.reader(ReaderKind::Pipeline).map_err(e)?),
             )
         };
         let n0 = s.initial.len().max(16);

@@ -337,6 +337,9 @@ fn run_monitor(a: &Args) -> Result<(), String> {
             let got = ports.poll(&mut view).map_err(|e| e.to_string())?;
             if let Some(s) = got.last() {
                 view.on_summary(*s);
+            }
+            // The run info arrives with (or just after) the first summary.
+            if view.last.is_some() && (view.info.is_some() || start.elapsed() > a.wait) {
                 println!("{}", view.json());
                 break Ok(End::Finished);
             }

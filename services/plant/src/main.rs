@@ -19,7 +19,8 @@ use wire::*;
 
 struct Io {
     truth: Sender<[AgentState], Header>,
-    mixture: Receiver<[Component], Header>,
+    /// Read without a wake-up: mixture(k) is sent before controls(k) can exist.
+    mixture: Reader<[Component], Header>,
     controls: Receiver<[Control], Header>,
 }
 
@@ -41,7 +42,7 @@ impl StageLogic for PlantLogic {
     type Io = Io;
 
     fn listeners(io: &Io) -> Vec<&StageListener<Svc>> {
-        vec![io.mixture.listener(), io.controls.listener()]
+        vec![io.controls.listener()]
     }
 
     fn begin(&mut self, _k: u64) {
@@ -81,8 +82,7 @@ impl StageLogic for PlantLogic {
             }));
         }
         if self.mixture.is_none()
-            && let Some(s) =
-                recv_tick(io.mixture.reader(), self.run, k).map_err(|e| e.to_string())?
+            && let Some(s) = recv_tick(&io.mixture, self.run, k).map_err(|e| e.to_string())?
         {
             let mut m = Mixture::new(self.nx).map_err(|e| e.to_string())?;
             read_mixture_into(
@@ -183,7 +183,7 @@ fn main() -> std::process::ExitCode {
             .map_err(e)?;
         let io = Io {
             truth: truth_ch.sender(plant.agents().len().max(16)).map_err(e)?,
-            mixture: mix_ch.receiver(ReaderKind::Pipeline).map_err(e)?,
+            mixture: mix_ch.reader(ReaderKind::Pipeline).map_err(e)?,
             controls: ctl_ch.receiver(ReaderKind::Pipeline).map_err(e)?,
         };
         let logic = PlantLogic {

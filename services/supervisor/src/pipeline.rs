@@ -243,7 +243,11 @@ struct Ports {
 
 /// What every stage must have connected before a tick is sent (the start-up barrier, held again
 /// after every restart).
-fn needs(ch: &RunChannels, perfect: bool) -> Vec<(&dyn Counted, Need)> {
+fn needs<'a>(
+    ch: &'a RunChannels,
+    bells: &'a [Doorbell],
+    perfect: bool,
+) -> Vec<(&'a dyn Counted, Need)> {
     let stages = StageId::COUNT;
     // Readers of the supervisor have no listener (it reads them after the done reports).
     let read = |with_listener: usize, without: usize| Need {
@@ -252,14 +256,15 @@ fn needs(ch: &RunChannels, perfect: bool) -> Vec<(&dyn Counted, Need)> {
         ..Need::default()
     };
     let w1 = Need::writers(1);
-    vec![
-        (&ch.step as &dyn Counted, Need::readers(stages).and(w1)),
+    // Who listens (wakes) and who only reads, per topic: see the module documentation.
+    let mut v: Vec<(&'a dyn Counted, Need)> = vec![
+        (&ch.step as &dyn Counted, read(0, stages).and(w1)),
         (&ch.done, Need::writers(stages).and(Need::readers(1))),
         (&ch.truth, w1.and(read(if perfect { 2 } else { 1 }, 1))),
         (&ch.scan, w1.and(read(if perfect { 0 } else { 1 }, 0))),
-        (&ch.mixture, w1.and(read(2, 1))),
+        (&ch.mixture, w1.and(read(1, 2))),
         (&ch.estimates, w1.and(read(0, 1))),
-        (&ch.controls, w1.and(read(if perfect { 1 } else { 2 }, 1))),
+        (&ch.controls, w1.and(read(1, if perfect { 1 } else { 2 }))),
         (
             &ch.snapshot,
             Need {
@@ -284,13 +289,27 @@ fn needs(ch: &RunChannels, perfect: bool) -> Vec<(&dyn Counted, Need)> {
                 ..Need::default()
             },
         ),
-    ]
+    ];
+    for b in bells {
+        v.push((
+            b as &dyn Counted,
+            Need {
+                notifiers: 1,
+                listeners: 1,
+                ..Need::default()
+            },
+        ));
+    }
+    v
 }
 
 /// Truth, extracted points and controls of one tick.
 type TickOutputs = (Vec<Agent>, Vec<Vec<f64>>, Vec<f64>);
 
 struct Sup<'a, 'w> {
+    /// Every stage's doorbell (factories, for the barrier) and the notifiers ringing them.
+    bells: &'a [Doorbell],
+    ringers: &'a [iceoryx2::port::notifier::Notifier<Svc>],
     /// The done listener attached to the supervisor's waiter.
     done_wait: &'a Attached<'w, 'w>,
     s: &'a Scenario,
@@ -322,7 +341,7 @@ impl Sup<'_, '_> {
             Duration::from_secs(60)
         };
         loop {
-            let items = needs(self.ch, self.perfect);
+            let items = needs(self.ch, self.bells, self.perfect);
             match barrier(self.node, &items, Duration::from_millis(200)) {
                 Ok(_) => return Ok(start.elapsed()),
                 Err(WireError::BarrierTimeout { missing, .. }) => {
@@ -362,6 +381,16 @@ impl Sup<'_, '_> {
         self.await_done_for("start of stage", wire::stage::HELLO, expect, limit)?;
         self.barrier()?;
         Ok(start.elapsed())
+    }
+
+    /// Rings the doorbells of `stages`.
+    fn ring(&self, stages: &[StageId]) -> Result<()> {
+        for st in stages {
+            self.ringers[*st as usize].notify().map_err(|e| {
+                anyhow!("{}: notify failed ({e:?})", self.bells[*st as usize].name())
+            })?;
+        }
+        Ok(())
     }
 
     fn next_seq(&mut self) -> u64 {
@@ -413,6 +442,8 @@ impl Sup<'_, '_> {
         }
         let poll = Duration::from_millis(100);
         let mut next_note = started + Duration::from_secs(10);
+        let mut quick = Duration::from_micros(25);
+        let mut last_check = started;
         loop {
             while let Some(r) = self.ports.done.try_recv()? {
                 let (st, status) =
@@ -443,12 +474,23 @@ impl Sup<'_, '_> {
             if missing.is_empty() {
                 return Ok(got);
             }
-            match att.wait(poll)? {
+            // Only the plant's done (the end of the chain) and restore or start answers wake
+            // the supervisor; once something is in, poll briefly for the quiet rest.
+            let timeout = if got.iter().any(Option::is_some) {
+                quick = (quick * 2).min(poll);
+                quick
+            } else {
+                poll.saturating_sub(last_check.elapsed())
+                    .max(Duration::from_micros(50))
+            };
+            match att.wait(timeout)? {
                 Wake::Ready(_) => continue,
-                Wake::Interrupted => return Err(Fault::Fatal(anyhow!("interrupted (SIGINT)"))),
-                Wake::Terminated => return Err(Fault::Fatal(anyhow!("terminated (SIGTERM)"))),
+                Wake::Interrupted => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGINT")))),
+                Wake::Terminated => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGTERM")))),
+                Wake::TimedOut if last_check.elapsed() < poll => continue,
                 Wake::TimedOut => {}
             }
+            last_check = Instant::now();
             // Nothing for `poll`: look for dead and stalled stages.
             let mut faults = Vec::new();
             for st in StageId::ALL {
@@ -577,6 +619,7 @@ impl Sup<'_, '_> {
         let mut cmd = StepCommand::new(self.run.0, k, StepKind::Restore);
         cmd.seq = seq;
         self.ports.step.send(&cmd)?;
+        self.ring(&StageId::ALL)?;
         self.await_done("restore for tick", k, [seq; StageId::COUNT])
             .map(|_| ())
     }
@@ -589,6 +632,8 @@ impl Sup<'_, '_> {
         let mut cmd = StepCommand::new(self.run.0, k, StepKind::Step);
         cmd.seq = seq;
         self.ports.step.send(&cmd)?;
+        // The other stages wake on their inputs.
+        self.ring(&[StageId::Plant])?;
         for (st, t) in self.opts.kill_at.clone() {
             if t == k && !self.faults_fired.contains(&(st, t)) {
                 self.faults_fired.push((st, t));
@@ -633,11 +678,7 @@ impl Sup<'_, '_> {
     }
 
     /// Reads the outputs of tick `k` (all done reports are in, so every sample is there).
-    fn collect(
-        &mut self,
-        k: u64,
-        mix: &mut Mixture,
-    ) -> Result<TickOutputs> {
+    fn collect(&mut self, k: u64, mix: &mut Mixture) -> Result<TickOutputs> {
         let run = self.run.0;
         let missing = |topic: &str| {
             anyhow!("{topic}: no sample for tick {k} although its writer reported done")
@@ -728,6 +769,14 @@ pub fn run_pipeline(
 
     let node = create_node(&cfg, wire::stage::SUPERVISOR_NODE)?;
     let ch = RunChannels::open(&node, run, OpenMode::OpenOrCreate)?;
+    let bells: Vec<Doorbell> = StageId::ALL
+        .into_iter()
+        .map(|st| open_doorbell(&node, run, st, OpenMode::OpenOrCreate))
+        .collect::<std::result::Result<_, _>>()?;
+    let ringers: Vec<iceoryx2::port::notifier::Notifier<Svc>> = bells
+        .iter()
+        .map(Doorbell::notifier)
+        .collect::<std::result::Result<_, _>>()?;
     let ports = Ports {
         step: ch.step.sender()?,
         done: ch.done.receiver(ReaderKind::Pipeline)?,
@@ -767,6 +816,8 @@ pub fn run_pipeline(
     let done_wait = waiter.attach(ports.done.listener(), ports.done.name())?;
     let mut sup = Sup {
         done_wait: &done_wait,
+        bells: &bells,
+        ringers: &ringers,
         s,
         opts,
         run,
@@ -813,22 +864,33 @@ pub fn run_pipeline(
         cmd.seq = sup.next_seq();
         let _ = ports.step.send(&cmd);
     }
+    let _ = sup.ring(&StageId::ALL);
     sup.procs.reap(Duration::from_secs(3));
     let restarts = sup.procs.restarts;
     let events = std::mem::take(&mut sup.events);
     drop(sup);
-    let (rec, round_trips) = result?;
+    let (rec, round_trips, cycles) = result?;
     let (rt_med, rt_p99) = rfs::run::summary::median_p99(&round_trips);
+    let (cy_med, cy_p99) = rfs::run::summary::median_p99(&cycles);
     let extra = json!({
         "pipeline": {
             "run_id": run.env_value(),
             "restarts": StageId::ALL.iter().map(|st| (st.name().to_string(), json!(restarts[*st as usize]))).collect::<serde_json::Map<_, _>>(),
             "events": events,
+            // step(k) sent -> every done(k) in.
             "round_trip_us": { "median": rt_med, "p99": rt_p99 },
+            // step(k) sent -> step(k + 1) sent: the whole tick as the loop sees it.
+            "tick_us": { "median": cy_med, "p99": cy_p99 },
         }
     });
     let outcome = rec.finish(s, "pipeline", wall.elapsed().as_secs_f64(), extra)?;
     Ok(outcome)
+}
+
+fn stopped_by(signal: &str) -> String {
+    format!(
+        "stopped by {signal}: every stage was shut down, the run's shared memory is removed and no run directory was written (an earlier one at the same place is untouched)"
+    )
 }
 
 struct RemoveDir(PathBuf);
@@ -846,7 +908,7 @@ fn drive(
     desired: &rfs::desired::Desired,
     steps: u64,
     on_tick: &mut dyn FnMut(u64, u64),
-) -> Result<(RunRecorder, Vec<f64>)> {
+) -> Result<(RunRecorder, Vec<f64>, Vec<f64>)> {
     let s = sup.s;
     let run = sup.run;
     // Stages must be connected before the recorder creates its temporary directory, so a failed
@@ -869,6 +931,7 @@ fn drive(
     let mut rec = RunRecorder::new(s, out, &ids, tracking)?;
     let mut mix = Mixture::new(s.model.nx())?;
     let mut round_trips = Vec::with_capacity(steps as usize + 1);
+    let mut cycles = Vec::with_capacity(steps as usize);
     let mut target_recs: Vec<Measurement> = Vec::new();
     let mut seq = sup.send_step(0)?;
     let mut sent_at = Instant::now();
@@ -878,7 +941,9 @@ fn drive(
         let (truth, points, controls) = sup.collect(k, &mut mix)?;
         if k < steps {
             seq = sup.send_step(k + 1)?;
-            sent_at = Instant::now();
+            let now = Instant::now();
+            cycles.push(now.duration_since(sent_at).as_secs_f64() * 1e6);
+            sent_at = now;
         }
         let f = &dones[StageId::Filter as usize];
         let c = &dones[StageId::Controller as usize];
@@ -941,5 +1006,5 @@ fn drive(
         rec.record(record)?;
         on_tick(k, steps);
     }
-    Ok((rec, round_trips))
+    Ok((rec, round_trips, cycles))
 }

@@ -514,6 +514,65 @@ impl Counted for Heartbeat {
     }
 }
 
+/// A stage's doorbell: the event service `rfs/<run>/wake/<stage>` the supervisor rings to wake
+/// that stage alone. Step commands go to every stage's queue on the step topic, but only the
+/// plant is rung for a tick (the other stages wake on their inputs); restore and shutdown ring
+/// every stage.
+pub struct Doorbell {
+    name: String,
+    event: EventFactory<Svc>,
+}
+
+impl Doorbell {
+    /// The service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// A notifier (the supervisor).
+    pub fn notifier(&self) -> Result<Notifier<Svc>> {
+        self.event
+            .notifier_builder()
+            .default_event_id(EventId::new(EVENT_SAMPLE))
+            .create()
+            .map_err(|e| port_error(&self.name, "notifier", e))
+    }
+    /// A listener (the stage).
+    pub fn listener(&self) -> Result<Listener<Svc>> {
+        self.event
+            .listener_builder()
+            .create()
+            .map_err(|e| port_error(&self.name, "listener", e))
+    }
+}
+
+impl Counted for Doorbell {
+    fn service(&self) -> &str {
+        &self.name
+    }
+    fn counts(&self) -> Counts {
+        let ev = self.event.dynamic_config();
+        Counts {
+            notifiers: ev.number_of_notifiers(),
+            listeners: ev.number_of_listeners(),
+            ..Counts::default()
+        }
+    }
+}
+
+/// Opens (or creates) the doorbell of `stage`.
+pub fn open_doorbell(
+    node: &Node<Svc>,
+    run: RunId,
+    stage: crate::payload::StageId,
+    mode: OpenMode,
+) -> Result<Doorbell> {
+    let name = format!("rfs/{:016x}/wake/{}", run.0, stage.name());
+    let sname = service_name(&name)?;
+    let q = Topic::Step.qos();
+    let event = open_event(node, &sname, &name, &q, mode)?;
+    Ok(Doorbell { name, event })
+}
+
 /// Opens (or creates) the heartbeat event service of a run.
 pub fn open_heartbeat(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<Heartbeat> {
     let name = format!("rfs/{:016x}/heartbeat", run.0);
@@ -571,6 +630,21 @@ impl<M: Debug + ZeroCopySend + Copy> Sender<M, ()> {
             .map_err(|e| transfer_error(&self.name, "send", e))?;
         self.notify()?;
         Ok(n)
+    }
+}
+
+impl<M: Debug + ZeroCopySend + Copy> Sender<M, ()> {
+    /// Sends `msg` without waking anyone: for messages a reader collects after another wake-up
+    /// (see the per-tick protocol in the supervisor's pipeline).
+    pub fn send_quiet(&self, msg: &M) -> Result<usize> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| transfer_error(&self.name, "loan", e))?;
+        sample
+            .write_payload(*msg)
+            .send()
+            .map_err(|e| transfer_error(&self.name, "send", e))
     }
 }
 

@@ -26,8 +26,8 @@ use crate::convert::check_step;
 use crate::error::{Result, WireError};
 use crate::payload::{DoneReport, DoneStatus, Header, StageId, StepKind};
 use crate::service::{
-    BlobChannel, DoneChannel, OpenMode, ReaderKind, Receiver, RunId, Sender, StepChannel, Svc,
-    open_done, open_heartbeat, open_restore, open_snapshot, open_step,
+    BlobChannel, DoneChannel, OpenMode, ReaderKind, RunId, Sender, StepChannel, Svc, open_done,
+    open_heartbeat, open_restore, open_snapshot, open_step,
 };
 use crate::sync::{NodeHealth, Waiter, Wake, list_nodes};
 
@@ -228,19 +228,32 @@ pub fn supervisor_alive(cfg: &Config) -> bool {
 pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Result<()> {
     let run = ctx.run;
     let me = ctx.stage;
-    let steps: Receiver<crate::StepCommand, ()> = ctx.step.receiver(ReaderKind::Pipeline)?;
+    // Commands are read from the step topic without its wake-up; the supervisor rings this
+    // stage's doorbell when it must wake (always for the plant; for restore and shutdown).
+    let steps: crate::Reader<crate::StepCommand, ()> = ctx.step.reader(ReaderKind::Pipeline)?;
+    let bell = crate::service::open_doorbell(&ctx.node, run, me, OpenMode::OpenOnly)?;
+    let bell_listener = bell.listener()?;
     let restore = ctx.restore.reader(ReaderKind::Pipeline)?;
     let done: Sender<DoneReport, ()> = ctx.done.sender()?;
     let snapshot: Sender<[u8], Header> = ctx.snapshot.sender(4096)?;
     let waiter = Waiter::new()?;
-    let mut attached = vec![waiter.attach(steps.listener(), steps.name())?];
+    let mut attached = vec![waiter.attach(&bell_listener, bell.name())?];
     for l in L::listeners(io) {
         attached.push(waiter.attach(l, "input")?);
     }
     // The tick being worked on: (tick, seq, started).
     let mut current: Option<(u64, u64, Instant)> = None;
     let mut idle_since = Instant::now();
-    let report = |tick: u64, seq: u64, status: DoneStatus, out: &Outcome, ns: u64| -> Result<()> {
+    let mut backoff = Duration::from_micros(250);
+    // A tick's done reports are sent quietly except the plant's, which ends the chain: the
+    // supervisor wakes once per tick and finds the others already in (or polls briefly).
+    let report = |tick: u64,
+                  seq: u64,
+                  status: DoneStatus,
+                  out: &Outcome,
+                  ns: u64,
+                  quiet: bool|
+     -> Result<()> {
         let mut r = DoneReport::new(run.0, tick, me, status);
         r.seq = seq;
         r.latency_ns = ns;
@@ -249,8 +262,13 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
         if status == DoneStatus::Failed {
             r.error_code = 1;
         }
-        done.send(&r).map(|_| ())
+        if quiet && status == DoneStatus::Ok {
+            done.send_quiet(&r).map(|_| ())
+        } else {
+            done.send(&r).map(|_| ())
+        }
     };
+    let quiet_ticks = me != StageId::Plant;
     let mut hello = DoneReport::new(run.0, HELLO, me, DoneStatus::Ok);
     hello.seq = HELLO;
     hello.values[0] = f64::from(std::process::id());
@@ -305,9 +323,14 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                     };
                     let ns = t0.elapsed().as_nanos() as u64;
                     match result {
-                        Ok(()) => {
-                            report(cmd.tick, cmd.seq, DoneStatus::Ok, &Outcome::default(), ns)?
-                        }
+                        Ok(()) => report(
+                            cmd.tick,
+                            cmd.seq,
+                            DoneStatus::Ok,
+                            &Outcome::default(),
+                            ns,
+                            false,
+                        )?,
                         Err(e) => {
                             eprintln!("{}: restore for tick {} failed: {e}", me.name(), cmd.tick);
                             report(
@@ -316,12 +339,14 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                                 DoneStatus::Failed,
                                 &Outcome::default(),
                                 ns,
+                                false,
                             )?;
                         }
                     }
                 }
                 StepKind::Step => {
                     if cmd.targets(me) {
+                        backoff = Duration::from_micros(250);
                         logic.begin(cmd.tick);
                         current = Some((cmd.tick, cmd.seq, Instant::now()));
                     }
@@ -337,20 +362,36 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                         h.flags = me as u32;
                         snapshot.publish_slice(h, b)?;
                     }
-                    report(k, seq, DoneStatus::Ok, &out, t0.elapsed().as_nanos() as u64)?;
+                    report(
+                        k,
+                        seq,
+                        DoneStatus::Ok,
+                        &out,
+                        t0.elapsed().as_nanos() as u64,
+                        quiet_ticks,
+                    )?;
                     current = None;
                     continue;
                 }
                 Ok(None) => {}
                 Err(e) => {
                     eprintln!("{}: tick {k}: {e}", me.name());
-                    report(k, seq, DoneStatus::Failed, &Outcome::default(), 0)?;
+                    report(k, seq, DoneStatus::Failed, &Outcome::default(), 0, false)?;
                     current = None;
                     continue;
                 }
             }
         }
-        match waiter.wait_any(IDLE_CHECK)? {
+        // Inputs that are causally earlier than the one a stage listens to are read without a
+        // wake-up; should one still be missing, a short, growing timeout polls again.
+        let timeout = if current.is_some() {
+            backoff = (backoff * 2).min(IDLE_CHECK);
+            backoff
+        } else {
+            backoff = Duration::from_micros(250);
+            IDLE_CHECK
+        };
+        match waiter.wait_any(timeout)? {
             Wake::Ready(_) => {
                 for a in &attached {
                     a.drain()?;

@@ -1,0 +1,209 @@
+//! `pipeline-bench`: the per-tick overhead of the pipeline over the in-process loop.
+//!
+//! ```text
+//! cargo build --release --workspace --bins
+//! target/release/pipeline-bench [--ticks N] [--components 4,1000] [--repeat R]
+//! ```
+//! For each component count it writes a scenario (4: Case 1, QN-MPC, perfect information; n > 4:
+//! the same model and controller with n agents drawn in a box), then
+//! 1. runs the in-process loop (the same code as `rfs::run::run_in_process`, with a clock around
+//!    every tick, records written through the same `RunRecorder`);
+//! 2. runs `supervisor run` (the pipeline; the binary next to this one) on the same scenario, whose
+//!    summary reports `pipeline.tick_us` (step(k) sent to step(k+1) sent) and
+//!    `pipeline.round_trip_us` (step(k) sent to every done(k) in);
+//! 3. checks both digests are equal and prints median and p99 of both, and their differences
+//!    (the overhead).
+//!
+//! The first 5 % of in-process ticks are skipped (warm-up).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use rfs::run::closed_loop::{OspaSettings, RunRecorder, build_stages, make_record};
+use rfs::scenario::Scenario;
+use serde_json::json;
+
+fn scenario_text(n: usize, ticks: u64) -> String {
+    let initial = if n == 4 {
+        "components = [\n  { mean = [1.5, 1.5, 2.0, 2.0] },\n  { mean = [-1.5, 1.5, -2.0, 2.0] },\n  { mean = [-1.5, -1.5, -2.0, -2.0] },\n  { mean = [1.5, -1.5, 2.0, -2.0] },\n]".to_string()
+    } else {
+        format!("random = {{ count = {n}, position_box = [-3.0, 3.0] }}")
+    };
+    format!(
+        r#"name = "bench_{n}"
+seed = 3
+dt = 0.008
+steps = {ticks}
+
+[model]
+kind = "double_integrator"
+
+[initial]
+cov = 0.25
+{initial}
+
+[desired]
+cov = 0.25
+points = [[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]
+
+[distance]
+kind = "l2"
+self_weight = 600.0
+alpha = 0.0
+
+[controller]
+kind = "qn_mpc"
+r = 8e-7
+horizon = 1
+warm_start = "zero"
+max_iter = 2
+"#
+    )
+}
+
+fn stats(v: &[f64]) -> (f64, f64) {
+    let skip = v.len() / 20;
+    rfs::run::summary::median_p99(&v[skip..])
+}
+
+/// The in-process loop of `rfs::run::run_in_process` with a clock around each tick (us).
+fn in_process(s: &Scenario, out: &Path) -> (Vec<f64>, String) {
+    let mut st = build_stages(s).expect("stages");
+    let ids: Vec<u64> = st.plant.agents().iter().map(|a| a.id).collect();
+    let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
+    let mut rec = RunRecorder::new(s, out, &ids, tracking).expect("recorder");
+    let steps = s.spec.steps as u64;
+    let nu = s.model.nu();
+    let mut prev: Vec<f64> = Vec::new();
+    let mut times = Vec::with_capacity(steps as usize + 1);
+    for k in 0..=steps {
+        let t = Instant::now();
+        let truth = st.plant.agents().to_vec();
+        let scan = match &st.sensor {
+            Some(sn) => sn.scan(k, &truth),
+            None => vec![],
+        };
+        let est = st
+            .estimator
+            .step(k, &truth, &scan, &prev)
+            .expect("estimate");
+        let ctrl = if k < steps {
+            st.controller.step(k, &est.mixture).expect("control")
+        } else {
+            let d = st
+                .controller
+                .distance_at(k, &est.mixture)
+                .expect("distance");
+            rfs::stages::ControlStep {
+                controls: vec![0.0; est.mixture.len() * nu],
+                distance: d,
+                effort: 0.0,
+                iterations: 0,
+                objective: f64::NAN,
+            }
+        };
+        let targets = st.controller.desired().points_at(k as f64 * s.spec.dt);
+        let (record, agent_u) =
+            make_record(s, k, &truth, &est, &ctrl, targets, tracking, (0.0, 0.0)).expect("record");
+        rec.record(record).expect("write");
+        if k < steps {
+            st.plant.step(k, &agent_u).expect("plant");
+        }
+        prev = ctrl.controls;
+        times.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    let o = rec.finish(s, "in-process", 0.0, json!({})).expect("finish");
+    (times, o.digest)
+}
+
+fn main() {
+    let mut ticks = 20_000u64;
+    let mut comps = vec![4usize, 1000];
+    let mut repeat = 1usize;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--ticks" => ticks = args.next().and_then(|v| v.parse().ok()).expect("--ticks N"),
+            "--components" => {
+                comps = args
+                    .next()
+                    .expect("--components 4,1000")
+                    .split(',')
+                    .map(|v| v.parse().expect("number"))
+                    .collect()
+            }
+            "--repeat" => {
+                repeat = args
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .expect("--repeat R")
+            }
+            other => panic!("unknown argument {other}"),
+        }
+    }
+    let exe = std::env::current_exe().expect("own path");
+    let dir = exe.parent().expect("directory");
+    let supervisor = dir.join("supervisor");
+    assert!(
+        supervisor.is_file(),
+        "{} is not built (cargo build --release --workspace --bins)",
+        supervisor.display()
+    );
+    let tmp = std::env::temp_dir().join(format!("rfs-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    println!(
+        "| components | ticks | in-process median / p99 (us) | pipeline tick median / p99 (us) | overhead median / p99 (us) | round trip median / p99 (us) |"
+    );
+    println!("|---:|---:|---|---|---|---|");
+    for &n in &comps {
+        // Fewer ticks for big mixtures (each tick is milliseconds of control).
+        let t = if n > 100 {
+            (ticks / 20).max(200)
+        } else {
+            ticks
+        };
+        let file: PathBuf = tmp.join(format!("bench_{n}.toml"));
+        std::fs::write(&file, scenario_text(n, t)).unwrap();
+        for _ in 0..repeat {
+            let s = Scenario::load(&file, &[]).expect("scenario");
+            let (times, d_in) = in_process(&s, &tmp.join("in"));
+            let out = tmp.join("pipe");
+            let o = Command::new(&supervisor)
+                .args([
+                    "run",
+                    file.to_str().unwrap(),
+                    "--out",
+                    out.to_str().unwrap(),
+                    "--quiet",
+                ])
+                .env("IOX2_LOG_LEVEL", "Error")
+                .output()
+                .expect("supervisor");
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            let summary: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                    .unwrap();
+            assert_eq!(
+                summary["digest"].as_str(),
+                Some(d_in.as_str()),
+                "digests differ"
+            );
+            let p = &summary["pipeline"];
+            let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+            let (pm, pp) = (f(&p["tick_us"]["median"]), f(&p["tick_us"]["p99"]));
+            let (rm, rp) = (
+                f(&p["round_trip_us"]["median"]),
+                f(&p["round_trip_us"]["p99"]),
+            );
+            let (im, ip) = stats(&times);
+            println!(
+                "| {n} | {} | {im:.1} / {ip:.1} | {pm:.1} / {pp:.1} | {:.1} / {:.1} | {rm:.1} / {rp:.1} |",
+                t + 1,
+                pm - im,
+                pp - ip
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
