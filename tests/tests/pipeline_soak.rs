@@ -43,18 +43,21 @@ fn rss_kib(pid: u32) -> Option<u64> {
         .ok()
 }
 
-/// Resident memory of the run's processes (supervisor and stages), KiB.
-fn run_rss(sup: u32, id: &str) -> u64 {
-    let mut total = rss_kib(sup).unwrap_or(0);
+/// Resident memory (KiB) of the supervisor and of the run's stage processes (summed).
+fn run_rss(sup: u32, id: &str) -> (u64, u64) {
+    let mut stages = 0;
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
         let c = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
-        if c.windows(id.len()).any(|w| w == id.as_bytes())
+        let args: Vec<&[u8]> = c.split(|&b| b == 0).collect();
+        if args
+            .windows(2)
+            .any(|w| w[0] == b"--run" && w[1] == id.as_bytes())
             && let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>()
         {
-            total += rss_kib(pid).unwrap_or(0);
+            stages += rss_kib(pid).unwrap_or(0);
         }
     }
-    total
+    (rss_kib(sup).unwrap_or(0), stages)
 }
 
 fn shm_bytes(id: &str) -> u64 {
@@ -89,10 +92,12 @@ fn long_soak_does_not_grow() {
         };
         let k = v["tick"].as_u64().unwrap_or(0);
         samples.push((k, run_rss(run.pid(), &id), shm_bytes(&id)));
+        let l = samples.last().unwrap();
         eprintln!(
-            "tick {k}: rss {} KiB, shm {} KiB",
-            samples.last().unwrap().1,
-            samples.last().unwrap().2 / 1024
+            "tick {k}: rss supervisor {} KiB, stages {} KiB, shm {} KiB",
+            l.1.0,
+            l.1.1,
+            l.2 / 1024
         );
         if k + 2000 >= ticks {
             break;
@@ -102,14 +107,22 @@ fn long_soak_does_not_grow() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(ticks_column(&out).len() as u64, ticks + 1);
     assert!(samples.len() >= 3, "{samples:?}");
-    // Compare the second sample (warmed up) with the last.
-    let (first, last) = (samples[1], *samples.last().unwrap());
+    // Compare the second sample (warmed up) with the last. The stages hold only per-tick state:
+    // flat. The supervisor's run recorder (rfs::run::closed_loop::RunRecorder) keeps every
+    // agent's position history and per-tick timings for the end-of-run summary: it grows by a
+    // few hundred bytes per tick by design; allow 1 KiB per tick for it, and nothing else.
+    let (first, last) = (&samples[1], samples.last().unwrap());
+    let ticks_between = last.0 - first.0;
     assert!(
-        last.1 <= first.1 + 16 * 1024,
-        "resident memory grew: {first:?} -> {last:?}"
+        last.1.1 <= first.1.1 + 4 * 1024,
+        "stage memory grew: {first:?} -> {last:?}"
     );
     assert!(
-        last.2 <= first.2 + 1024 * 1024,
+        last.1.0 <= first.1.0 + ticks_between + 4 * 1024,
+        "supervisor memory grew more than its recorder: {first:?} -> {last:?}"
+    );
+    assert!(
+        last.2 <= first.2 + 64 * 1024,
         "/dev/shm grew: {first:?} -> {last:?}"
     );
 }

@@ -870,8 +870,8 @@ pub fn run_pipeline(
     let events = std::mem::take(&mut sup.events);
     drop(sup);
     let (rec, round_trips, cycles) = result?;
-    let (rt_med, rt_p99) = rfs::run::summary::median_p99(&round_trips);
-    let (cy_med, cy_p99) = rfs::run::summary::median_p99(&cycles);
+    let (rt_med, rt_p99) = (round_trips.quantile(0.5), round_trips.quantile(0.99));
+    let (cy_med, cy_p99) = (cycles.quantile(0.5), cycles.quantile(0.99));
     let extra = json!({
         "pipeline": {
             "run_id": run.env_value(),
@@ -885,6 +885,53 @@ pub fn run_pipeline(
     });
     let outcome = rec.finish(s, "pipeline", wall.elapsed().as_secs_f64(), extra)?;
     Ok(outcome)
+}
+
+/// Quantiles of a stream of durations (us) in constant memory: a histogram with 1 % wide buckets
+/// from 0.1 us to about 1000 s, so a run of any length keeps a few kilobytes.
+struct Quantiles {
+    counts: Vec<u64>,
+    n: u64,
+}
+
+const Q_MIN: f64 = 0.1;
+const Q_STEP: f64 = 0.01;
+const Q_BUCKETS: usize = 1700;
+
+impl Default for Quantiles {
+    fn default() -> Self {
+        Self {
+            counts: vec![0; Q_BUCKETS],
+            n: 0,
+        }
+    }
+}
+
+impl Quantiles {
+    fn add(&mut self, us: f64) {
+        let i = if us > Q_MIN {
+            ((us / Q_MIN).ln() / Q_STEP.ln_1p()) as usize
+        } else {
+            0
+        };
+        self.counts[i.min(Q_BUCKETS - 1)] += 1;
+        self.n += 1;
+    }
+    /// The `q` quantile (bucket midpoint), NaN when empty.
+    fn quantile(&self, q: f64) -> f64 {
+        if self.n == 0 {
+            return f64::NAN;
+        }
+        let rank = ((q * self.n as f64).ceil() as u64).clamp(1, self.n);
+        let mut seen = 0;
+        for (i, c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen >= rank {
+                return Q_MIN * (1.0 + Q_STEP).powf(i as f64 + 0.5);
+            }
+        }
+        f64::NAN
+    }
 }
 
 fn stopped_by(signal: &str) -> String {
@@ -908,7 +955,7 @@ fn drive(
     desired: &rfs::desired::Desired,
     steps: u64,
     on_tick: &mut dyn FnMut(u64, u64),
-) -> Result<(RunRecorder, Vec<f64>, Vec<f64>)> {
+) -> Result<(RunRecorder, Quantiles, Quantiles)> {
     let s = sup.s;
     let run = sup.run;
     // Stages must be connected before the recorder creates its temporary directory, so a failed
@@ -930,8 +977,8 @@ fn drive(
         .collect();
     let mut rec = RunRecorder::new(s, out, &ids, tracking)?;
     let mut mix = Mixture::new(s.model.nx())?;
-    let mut round_trips = Vec::with_capacity(steps as usize + 1);
-    let mut cycles = Vec::with_capacity(steps as usize);
+    let mut round_trips = Quantiles::default();
+    let mut cycles = Quantiles::default();
     let mut target_recs: Vec<Measurement> = Vec::new();
     let mut seq = sup.send_step(0)?;
     let mut sent_at = Instant::now();
@@ -942,7 +989,7 @@ fn drive(
         if k < steps {
             seq = sup.send_step(k + 1)?;
             let now = Instant::now();
-            cycles.push(now.duration_since(sent_at).as_secs_f64() * 1e6);
+            cycles.add(now.duration_since(sent_at).as_secs_f64() * 1e6);
             sent_at = now;
         }
         let f = &dones[StageId::Filter as usize];
@@ -976,7 +1023,7 @@ fn drive(
             tracking,
             (control_ms, filter_ms),
         )?;
-        round_trips.push(rt.as_secs_f64() * 1e6);
+        round_trips.add(rt.as_secs_f64() * 1e6);
         let summary = TickSummary {
             schema: SCHEMA_VERSION,
             true_count: record.agents.len() as u32,
