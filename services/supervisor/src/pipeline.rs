@@ -498,7 +498,10 @@ impl Sup<'_, '_> {
                     faults.push((st, why));
                 }
             }
-            if self.opts.attach {
+            // While stages start (their hello), only an exit counts: a stage that has not
+            // connected yet has no node and sends no heartbeat.
+            let starting = k == wire::stage::HELLO;
+            if self.opts.attach && !starting {
                 for n in dead_nodes(&self.cfg)? {
                     if let Some(st) = StageId::ALL.into_iter().find(|st| {
                         n.name == st.name() || n.name == format!("{}-heartbeat", st.name())
@@ -510,7 +513,7 @@ impl Sup<'_, '_> {
             }
             self.drain_heartbeats()?;
             let now = Instant::now();
-            for st in &missing {
+            for st in missing.iter().filter(|_| !starting) {
                 let quiet = now.duration_since(self.last_heartbeat[*st as usize]);
                 if quiet > self.opts.stall_timeout && !faults.iter().any(|f| f.0 == *st) {
                     faults.push((
