@@ -207,6 +207,8 @@ pub fn cleanup_run(id: &str) {
         }
     }
     std::thread::sleep(std::time::Duration::from_millis(50));
+    // The resolved scenario the supervisor wrote for its stages.
+    let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("rfs-run-{id}")));
     for f in run_files(id) {
         let _ = if f.is_dir() {
             std::fs::remove_dir_all(&f)
