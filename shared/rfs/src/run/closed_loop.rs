@@ -4,14 +4,13 @@
 //! to the same writer and digest.
 
 use super::record::{AgentRecord, RunDigest, TickRecord};
-use super::summary::{median_p99, nearest_target_error, settling_time};
+use super::summary::{LogHistogram, nearest_target_error, settling_time};
 use super::writer::RunWriter;
 use crate::error::{Result, RfsError};
 use crate::scenario::Scenario;
 use crate::stages::plant::{Birth, Death, PlantConfig};
 use crate::stages::{ControllerStage, Estimator, Plant, SensorConfig, assign_controls};
 use serde_json::{Value, json};
-use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
@@ -218,16 +217,14 @@ pub struct RunRecorder {
     writer: RunWriter,
     digest: RunDigest,
     position_indices: Vec<usize>,
-    /// id -> (times, positions) for settling times.
-    histories: BTreeMap<u64, (Vec<f64>, Vec<Vec<f64>>)>,
-    control_ms: Vec<f64>,
-    filter_ms: Vec<f64>,
+    control_ms: LogHistogram,
+    filter_ms: LogHistogram,
     last: Option<TickRecord>,
     ticks: u64,
     tracking: Option<OspaSettings>,
-    ospa: Vec<f64>,
-    gospa: Vec<f64>,
-    card_err: Vec<f64>,
+    /// Running sums and count of OSPA, GOSPA and |extracted - true| (constant memory).
+    tracking_sums: [f64; 3],
+    tracking_n: u64,
 }
 
 impl RunRecorder {
@@ -252,15 +249,13 @@ impl RunRecorder {
             writer,
             digest: RunDigest::default(),
             position_indices: s.model.position_indices.clone(),
-            histories: BTreeMap::new(),
-            control_ms: vec![],
-            filter_ms: vec![],
+            control_ms: LogHistogram::default(),
+            filter_ms: LogHistogram::default(),
             last: None,
             ticks: 0,
             tracking,
-            ospa: vec![],
-            gospa: vec![],
-            card_err: vec![],
+            tracking_sums: [0.0; 3],
+            tracking_n: 0,
         })
     }
 
@@ -268,24 +263,19 @@ impl RunRecorder {
     pub fn record(&mut self, r: TickRecord) -> Result<()> {
         self.digest.update(&r);
         self.writer.write_tick(&r, &self.position_indices)?;
-        for a in &r.agents {
-            let h = self.histories.entry(a.id).or_default();
-            h.0.push(r.t);
-            h.1.push(self.position_indices.iter().map(|&i| a.x[i]).collect());
-        }
         if r.iterations > 0 || r.control_ms > 0.0 {
-            self.control_ms.push(r.control_ms);
+            self.control_ms.add(r.control_ms);
         }
-        self.filter_ms.push(r.filter_ms);
+        self.filter_ms.add(r.filter_ms);
         if let Some(o) = self.tracking {
             let xs: Vec<&[f64]> = r.agents.iter().map(|a| a.x.as_slice()).collect();
-            self.ospa.push(r.ospa);
-            self.gospa.push(
-                crate::metrics::gospa(&xs, &r.estimates, &self.position_indices, o.c, o.p)?
-                    .distance,
-            );
-            self.card_err
-                .push((r.estimates.len() as f64 - r.agents.len() as f64).abs());
+            let g = crate::metrics::gospa(&xs, &r.estimates, &self.position_indices, o.c, o.p)?
+                .distance;
+            let card = (r.estimates.len() as f64 - r.agents.len() as f64).abs();
+            for (sum, v) in self.tracking_sums.iter_mut().zip([r.ospa, g, card]) {
+                *sum += v;
+            }
+            self.tracking_n += 1;
         }
         self.ticks = self.ticks.max(r.k);
         self.last = Some(r);
@@ -293,7 +283,14 @@ impl RunRecorder {
     }
 
     /// Writes summary.json and publishes the run directory.
-    pub fn finish(self, s: &Scenario, mode: &str, wall_s: f64, extra: Value) -> Result<RunOutcome> {
+    pub fn finish(
+        mut self,
+        s: &Scenario,
+        mode: &str,
+        wall_s: f64,
+        extra: Value,
+    ) -> Result<RunOutcome> {
+        let histories = self.writer.agent_histories(&self.position_indices)?;
         let last = self
             .last
             .clone()
@@ -315,7 +312,7 @@ impl RunRecorder {
             .agents
             .iter()
             .map(|a| {
-                let (t, p) = &self.histories[&a.id];
+                let (t, p) = &histories[&a.id];
                 let per_axis: Vec<Option<f64>> = (0..self.position_indices.len())
                     .map(|ax| settling_time(t, &p.iter().map(|q| q[ax]).collect::<Vec<_>>(), 0.02))
                     .collect();
@@ -334,8 +331,11 @@ impl RunRecorder {
         // Positions are already extracted: the metrics index them in full.
         let all: Vec<usize> = (0..self.position_indices.len()).collect();
         let ae = crate::metrics::assignment_error(&targets, &positions, &all, 0.25)?;
-        let (cm, cp) = median_p99(&self.control_ms);
-        let (fm, fp) = median_p99(&self.filter_ms);
+        let (cm, cp) = (
+            self.control_ms.quantile(0.5),
+            self.control_ms.quantile(0.99),
+        );
+        let (fm, fp) = (self.filter_ms.quantile(0.5), self.filter_ms.quantile(0.99));
         let digest = self.digest.hex();
         let mut summary = json!({
             "scenario": s.name,
@@ -367,19 +367,15 @@ impl RunRecorder {
             "digest": digest,
         });
         if let Some(o) = self.tracking {
-            let mean = |v: &[f64]| {
-                if v.is_empty() {
-                    f64::NAN
-                } else {
-                    v.iter().sum::<f64>() / v.len() as f64
-                }
-            };
+            let n = self.tracking_n;
+            let sums = self.tracking_sums;
+            let mean = |i: usize| if n == 0 { f64::NAN } else { sums[i] / n as f64 };
             merge(
                 &mut summary,
                 json!({ "tracking": {
-                    "ospa_mean": mean(&self.ospa),
-                    "gospa_mean": mean(&self.gospa),
-                    "cardinality_mae": mean(&self.card_err),
+                    "ospa_mean": mean(0),
+                    "gospa_mean": mean(1),
+                    "cardinality_mae": mean(2),
                     "ospa_c": o.c,
                     "ospa_p": o.p,
                 }}),

@@ -56,8 +56,91 @@ pub fn median_p99(v: &[f64]) -> (f64, f64) {
     (median, rank(0.99))
 }
 
+/// Constant-memory quantiles of positive samples (wall times): a histogram with buckets 1 % wide in
+/// log scale from 1 ns to about 3 h. Quantiles are exact to within the bucket width (1 %), whatever
+/// the number of samples, so a run of days keeps a fixed footprint.
+#[derive(Debug, Clone)]
+pub struct LogHistogram {
+    counts: Vec<u64>,
+    zeros: u64,
+    n: u64,
+}
+
+const LOG_MIN: f64 = -6.0; // 1e-6 ms = 1 ns
+const BUCKETS_PER_DECADE: f64 = 231.4; // ln(10) / ln(1.01)
+const DECADES: f64 = 13.0;
+
+impl Default for LogHistogram {
+    fn default() -> Self {
+        Self {
+            counts: vec![0; (BUCKETS_PER_DECADE * DECADES) as usize + 1],
+            zeros: 0,
+            n: 0,
+        }
+    }
+}
+
+impl LogHistogram {
+    /// Adds a sample (ms); zero and negative samples count in a bucket of their own below all others.
+    pub fn add(&mut self, v: f64) {
+        self.n += 1;
+        if !(v > 0.0) {
+            self.zeros += 1;
+            return;
+        }
+        let b = ((v.log10() - LOG_MIN) * BUCKETS_PER_DECADE)
+            .floor()
+            .clamp(0.0, (self.counts.len() - 1) as f64);
+        self.counts[b as usize] += 1;
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> u64 {
+        self.n
+    }
+
+    /// True when no sample was added.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The `q` quantile (nearest rank; bucket centre), 0 when empty.
+    pub fn quantile(&self, q: f64) -> f64 {
+        if self.n == 0 {
+            return 0.0;
+        }
+        let rank = ((q * self.n as f64).ceil() as u64).clamp(1, self.n);
+        if rank <= self.zeros {
+            return 0.0;
+        }
+        let mut seen = self.zeros;
+        for (b, c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen >= rank {
+                return 10f64.powf(LOG_MIN + (b as f64 + 0.5) / BUCKETS_PER_DECADE);
+            }
+        }
+        unreachable!("the counts sum to n")
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn histogram_quantiles_within_one_percent() {
+        let mut h = super::LogHistogram::default();
+        let v: Vec<f64> = (1..=10_000).map(|i| i as f64 * 0.01).collect();
+        v.iter().for_each(|x| h.add(*x));
+        let (m, p) = super::median_p99(&v);
+        assert!(
+            (h.quantile(0.5) / m - 1.0).abs() < 0.01,
+            "{} vs {m}",
+            h.quantile(0.5)
+        );
+        assert!((h.quantile(0.99) / p - 1.0).abs() < 0.01);
+        assert_eq!(super::LogHistogram::default().quantile(0.5), 0.0);
+    }
+
     use super::*;
 
     #[test]

@@ -92,6 +92,9 @@ impl Drop for AtomicDir {
     }
 }
 
+/// Per agent id: the times and the positions it was seen at.
+pub type AgentHistories = std::collections::BTreeMap<u64, (Vec<f64>, Vec<Vec<f64>>)>;
+
 /// Streams a run's files into a temporary directory and publishes them atomically.
 pub struct RunWriter {
     dir: AtomicDir,
@@ -227,6 +230,34 @@ impl RunWriter {
         }
         writeln!(self.timing, "{},{},{}", r.k, r.control_ms, r.filter_ms)?;
         Ok(())
+    }
+
+    /// Every agent's time and positions so far (`position_indices` of its state), read back from
+    /// agents.csv: the run keeps no per-tick history in memory, so a run of days stays flat.
+    pub fn agent_histories(&mut self, position_indices: &[usize]) -> Result<AgentHistories> {
+        let path = self.tmp.join("agents.csv");
+        self.agents.flush().map_err(|e| io_err(&path, e))?;
+        let text = fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
+        let mut out: std::collections::BTreeMap<u64, (Vec<f64>, Vec<Vec<f64>>)> =
+            Default::default();
+        // Columns: k, t, id, alive, x0.., u0..
+        for line in text.lines().skip(1) {
+            let cells: Vec<&str> = line.split(',').collect();
+            let num = |i: usize| {
+                cells
+                    .get(i)
+                    .and_then(|c| c.parse::<f64>().ok())
+                    .unwrap_or(f64::NAN)
+            };
+            let id = cells
+                .get(2)
+                .and_then(|c| c.parse::<u64>().ok())
+                .ok_or_else(|| io_err(&path, "malformed row"))?;
+            let h = out.entry(id).or_default();
+            h.0.push(num(1));
+            h.1.push(position_indices.iter().map(|&i| num(4 + i)).collect());
+        }
+        Ok(out)
     }
 
     /// Writes `summary.json`, flushes everything and moves the directory into place.
