@@ -74,7 +74,6 @@ fn in_process(s: &Scenario, out: &Path) -> (Vec<f64>, String) {
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
     let mut rec = RunRecorder::new(s, out, &ids, tracking).expect("recorder");
     let steps = s.spec.steps as u64;
-    let nu = s.model.nu();
     let mut prev: Vec<f64> = Vec::new();
     let mut times = Vec::with_capacity(steps as usize + 1);
     for k in 0..=steps {
@@ -88,21 +87,7 @@ fn in_process(s: &Scenario, out: &Path) -> (Vec<f64>, String) {
             .estimator
             .step(k, &truth, &scan, &prev)
             .expect("estimate");
-        let ctrl = if k < steps {
-            st.controller.step(k, &est.mixture).expect("control")
-        } else {
-            let d = st
-                .controller
-                .distance_at(k, &est.mixture)
-                .expect("distance");
-            rfs::stages::ControlStep {
-                controls: vec![0.0; est.mixture.len() * nu],
-                distance: d,
-                effort: 0.0,
-                iterations: 0,
-                objective: f64::NAN,
-            }
-        };
+        let ctrl = st.controller.step(k, &est.mixture).expect("control");
         let targets = st.controller.desired().points_at(k as f64 * s.spec.dt);
         let (record, agent_u) =
             make_record(s, k, &truth, &est, &ctrl, targets, tracking, (0.0, 0.0)).expect("record");

@@ -6,7 +6,7 @@
 
 use rfs::Mixture;
 use rfs::stages::controller::ControllerState;
-use rfs::stages::{ControlStep, ControllerStage, snapshot};
+use rfs::stages::{ControllerStage, snapshot};
 use wire::stage::{Outcome, StageCtx, StageListener, StageLogic, StageResult, stage_main};
 use wire::tick::{control_record, controls_header, recv_tick};
 use wire::*;
@@ -19,7 +19,6 @@ struct Io {
 struct ControllerLogic {
     run: u64,
     ctrl: ControllerStage,
-    steps: u64,
     nu: usize,
     mix: Mixture,
     /// The plan tick of the state last published (`None`: nothing published yet).
@@ -53,21 +52,7 @@ impl StageLogic for ControllerLogic {
         )
         .map_err(err)?;
         drop(s);
-        let step = if k < self.steps {
-            self.ctrl.step(k, &self.mix).map_err(|e| e.to_string())?
-        } else {
-            let d = self
-                .ctrl
-                .distance_at(k, &self.mix)
-                .map_err(|e| e.to_string())?;
-            ControlStep {
-                controls: vec![0.0; self.mix.len() * self.nu],
-                distance: d,
-                effort: 0.0,
-                iterations: 0,
-                objective: f64::NAN,
-            }
-        };
+        let step = self.ctrl.step(k, &self.mix).map_err(|e| e.to_string())?;
         let h = controls_header(io.controls.name(), self.run, k, self.nu, &step.controls)
             .map_err(err)?;
         let nu = self.nu;
@@ -119,7 +104,6 @@ fn main() -> std::process::ExitCode {
         let logic = ControllerLogic {
             run: run.0,
             ctrl,
-            steps: s.spec.steps as u64,
             nu: s.model.nu(),
             mix: Mixture::new(s.model.nx()).map_err(|e| e.to_string())?,
             published: None,

@@ -481,7 +481,6 @@ pub fn run_in_process(
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
     let mut rec = RunRecorder::new(s, out, &ids, tracking)?;
     let steps = s.spec.steps as u64;
-    let nu = s.model.nu();
     let mut prev_controls: Vec<f64> = Vec::new();
     for k in 0..=steps {
         let truth = st.plant.agents().to_vec();
@@ -493,20 +492,7 @@ pub fn run_in_process(
         let est = st.estimator.step(k, &truth, &scan, &prev_controls)?;
         let filter_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = Instant::now();
-        let ctrl = if k < steps {
-            st.controller.step(k, &est.mixture)?
-        } else {
-            // The final state: its distance, no control.
-            let d = st.controller.distance_at(k, &est.mixture)?;
-            let zero = vec![0.0; est.mixture.len() * nu];
-            crate::stages::ControlStep {
-                controls: zero,
-                distance: d,
-                effort: 0.0,
-                iterations: 0,
-                objective: f64::NAN,
-            }
-        };
+        let ctrl = st.controller.step(k, &est.mixture)?;
         let control_ms = if k < steps {
             t1.elapsed().as_secs_f64() * 1e3
         } else {

@@ -271,11 +271,22 @@ impl ControllerStage {
         Ok(cost.value(pos.means()))
     }
 
-    /// The controls at tick `k` for the estimated mixture `est` (full state).
+    /// The controls at tick `k` for the estimated mixture `est` (full state). At the final tick
+    /// (`k >= steps`) only the distance is computed and the controls are zero.
     pub fn step(&mut self, k: u64, est: &Mixture) -> Result<ControlStep> {
         let (nx, nu) = (self.model.nx(), self.model.nu());
         let n = est.len();
         let distance = self.distance_at(k, est)?;
+        if k >= self.steps {
+            // The run's final state: its distance, and no control (nothing is applied after it).
+            return Ok(ControlStep {
+                controls: vec![0.0; n * nu],
+                distance,
+                effort: 0.0,
+                iterations: 0,
+                objective: f64::NAN,
+            });
+        }
         if n == 0 {
             self.state.plan = None;
             return Ok(ControlStep {
