@@ -42,42 +42,32 @@ pub fn assign(cost: &[f64], rows: usize, cols: usize) -> Result<Assignment> {
             row_to_col: vec![None; rows],
         });
     }
+    let mut row_to_col = vec![None; rows];
     if rows <= cols {
         let p = hungarian(|i, j| cost[i * cols + j], rows, cols);
-        let mut row_to_col = vec![None; rows];
         for (j, &i) in p.iter().enumerate() {
             if let Some(i) = i {
                 row_to_col[i] = Some(j);
             }
         }
-        let total = row_to_col
-            .iter()
-            .enumerate()
-            .map(|(i, j)| j.map_or(0.0, |j| cost[i * cols + j]))
-            .sum();
-        Ok(Assignment {
-            cost: total,
-            row_to_col,
-        })
     } else {
         // Transposed: columns become rows.
         let p = hungarian(|i, j| cost[j * cols + i], cols, rows);
-        let mut row_to_col = vec![None; rows];
         for (r, &c) in p.iter().enumerate() {
             if let Some(c) = c {
                 row_to_col[r] = Some(c);
             }
         }
-        let total = row_to_col
-            .iter()
-            .enumerate()
-            .map(|(i, j)| j.map_or(0.0, |j| cost[i * cols + j]))
-            .sum();
-        Ok(Assignment {
-            cost: total,
-            row_to_col,
-        })
     }
+    let total = row_to_col
+        .iter()
+        .enumerate()
+        .map(|(i, j)| j.map_or(0.0, |j| cost[i * cols + j]))
+        .sum();
+    Ok(Assignment {
+        cost: total,
+        row_to_col,
+    })
 }
 
 /// Hungarian method for `n <= m`; returns for each column the row assigned to it.
