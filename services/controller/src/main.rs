@@ -57,7 +57,7 @@ impl StageLogic for ControllerLogic {
             .map_err(err)?;
         let nu = self.nu;
         io.controls
-            .publish(h, |i| control_record(&step.controls, nu, i))
+            .publish_quiet(h, |i| control_record(&step.controls, nu, i))
             .map_err(err)?;
         let state = self.ctrl.snapshot();
         let key = plan_key(&state);
@@ -70,6 +70,10 @@ impl StageLogic for ControllerLogic {
             iterations: step.iterations,
             snapshot: snap,
         }))
+    }
+
+    fn wake(&self, io: &Io) -> wire::Result<()> {
+        io.controls.notify()
     }
 
     fn restore(&mut self, _io: &Io, _tick: u64, blob: &[u8]) -> StageResult<()> {

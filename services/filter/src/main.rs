@@ -98,7 +98,7 @@ impl StageLogic for FilterLogic {
             .step(k, truth, scan, prev)
             .map_err(|e| e.to_string())?;
         io.mixture
-            .publish_mixture(RunId(self.run), k, 0, &est.mixture)
+            .publish_mixture_quiet(RunId(self.run), k, 0, &est.mixture)
             .map_err(err)?;
         let h = states_records(
             io.estimates.name(),
@@ -112,13 +112,20 @@ impl StageLogic for FilterLogic {
             &mut self.recs,
         )
         .map_err(err)?;
-        io.estimates.publish_slice(h, &self.recs).map_err(err)?;
+        io.estimates
+            .publish_slice_quiet(h, &self.recs)
+            .map_err(err)?;
         let snap = (!perfect).then(|| snapshot::encode_estimator(&self.est.snapshot()));
         Ok(Some(Outcome {
             values: [est.expected_count, est.mixture.len() as f64, 0.0, 0.0],
             iterations: 0,
             snapshot: snap,
         }))
+    }
+
+    fn wake(&self, io: &Io) -> wire::Result<()> {
+        // Nobody wakes on the estimates (the supervisor reads them after the done reports).
+        io.mixture.notify()
     }
 
     fn restore(&mut self, _io: &Io, tick: u64, blob: &[u8]) -> StageResult<()> {

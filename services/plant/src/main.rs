@@ -150,6 +150,12 @@ impl StageLogic for PlantLogic {
         }))
     }
 
+    fn wake(&self, _io: &Io) -> wire::Result<()> {
+        // The truth woke the sensor (or the filter) when the tick began; the plant's done report
+        // ends the chain and wakes the supervisor.
+        Ok(())
+    }
+
     fn restore(&mut self, _io: &Io, tick: u64, blob: &[u8]) -> StageResult<()> {
         let (_, state) = decode_restore(blob)?;
         let s = if state.is_empty() {

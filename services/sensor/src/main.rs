@@ -9,7 +9,9 @@ use wire::tick::{read_agents, recv_tick, scan_records};
 use wire::*;
 
 struct Io {
-    truth: Receiver<[AgentState], Header>,
+    /// None under perfect information: the filter reads the truth itself, nobody reads scans and
+    /// the supervisor does not step the sensor.
+    truth: Option<Receiver<[AgentState], Header>>,
     scan: Sender<[Measurement], Header>,
 }
 
@@ -23,13 +25,16 @@ impl StageLogic for SensorLogic {
     type Io = Io;
 
     fn listeners(io: &Io) -> Vec<&StageListener<Svc>> {
-        vec![io.truth.listener()]
+        io.truth.iter().map(|t| t.listener()).collect()
     }
 
     fn begin(&mut self, _k: u64) {}
 
     fn poll(&mut self, io: &Io, k: u64) -> StageResult<Option<Outcome>> {
-        let Some(s) = recv_tick(io.truth.reader(), self.run, k).map_err(|e| e.to_string())? else {
+        let Some(truth) = &io.truth else {
+            return Err("stepped under perfect information (nothing reads its scans)".into());
+        };
+        let Some(s) = recv_tick(truth.reader(), self.run, k).map_err(|e| e.to_string())? else {
             return Ok(None);
         };
         let agents = read_agents(s.user_header(), s.payload());
@@ -40,12 +45,16 @@ impl StageLogic for SensorLogic {
         };
         let recs = scan_records(io.scan.name(), self.nz, &scan).map_err(|e| e.to_string())?;
         io.scan
-            .publish_slice(Header::new(self.run, k, self.nz, recs.len()), &recs)
+            .publish_slice_quiet(Header::new(self.run, k, self.nz, recs.len()), &recs)
             .map_err(|e| e.to_string())?;
         Ok(Some(Outcome {
             values: [recs.len() as f64, 0.0, 0.0, 0.0],
             ..Outcome::default()
         }))
+    }
+
+    fn wake(&self, io: &Io) -> wire::Result<()> {
+        io.scan.notify()
     }
 
     fn restore(&mut self, _io: &Io, _tick: u64, _blob: &[u8]) -> StageResult<()> {
@@ -62,8 +71,15 @@ fn main() -> std::process::ExitCode {
             stage::retry_open("sensor", || open_truth(node, run, OpenMode::OpenOnly)).map_err(e)?;
         let scan_ch =
             stage::retry_open("sensor", || open_scan(node, run, OpenMode::OpenOnly)).map_err(e)?;
+        let perfect = rfs::run::closed_loop::build_estimator(s)
+            .map_err(|e| e.to_string())?
+            .is_perfect();
         let io = Io {
-            truth: truth_ch.receiver(ReaderKind::Pipeline).map_err(e)?,
+            truth: if perfect {
+                None
+            } else {
+                Some(truth_ch.receiver(ReaderKind::Pipeline).map_err(e)?)
+            },
             scan: scan_ch.sender(64).map_err(e)?,
         };
         Ok((

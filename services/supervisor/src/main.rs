@@ -1,7 +1,9 @@
 //! The rfs-swarm supervisor: runs scenarios, tracks recorded scans, simulates scans, plots runs.
 
+mod affinity;
 mod pipeline;
 mod plot;
+mod recorder;
 mod table;
 
 use anyhow::{Context, Result};
@@ -49,6 +51,10 @@ enum Cmd {
         /// Pipeline: a stage without heartbeat for this long while a tick waits on it is stalled (killed, restarted).
         #[arg(long, default_value_t = 800)]
         stall_timeout_ms: u64,
+        /// Pipeline: CPU for the supervisor and its stages: auto (one CPU, chosen by run id), off, or a CPU number.
+        /// One tick is a serial chain of wake-ups; on one CPU each is a local context switch.
+        #[arg(long, default_value = "auto")]
+        cpu: affinity::Placement,
         /// Pipeline: use this run id (16 hex digits) instead of a fresh one.
         #[arg(long, hide = true)]
         run_id: Option<String>,
@@ -187,6 +193,7 @@ fn real_main(cli: Cli) -> Result<()> {
             kill_at,
             stall_at,
             tick_delay_ms,
+            cpu,
         } => {
             let s = Scenario::load(&scenario, &set)?;
             tracing::info!(
@@ -219,6 +226,7 @@ fn real_main(cli: Cli) -> Result<()> {
                         .map(|f| pipeline::parse_fault(f))
                         .collect::<Result<_>>()?,
                     tick_delay: Duration::from_millis(tick_delay_ms),
+                    cpu,
                 };
                 pipeline::run_pipeline(&s, &out, &opts, &mut |k, n| progress.tick(k, n))
                     .inspect_err(|_| progress.done())?

@@ -44,12 +44,14 @@ use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::prelude::Node;
 use rfs::Mixture;
 use rfs::run::RunOutcome;
-use rfs::run::closed_loop::{OspaSettings, RunRecorder, build_estimator, make_record};
+use rfs::run::closed_loop::{OspaSettings, RunRecorder, build_estimator};
 use rfs::scenario::Scenario;
 use rfs::stages::{Agent, ControlStep, Estimate};
 use serde_json::json;
 use wire::tick::{encode_restore, read_agents, read_controls, read_points, recv_tick};
 use wire::*;
+
+use crate::recorder;
 
 /// Options of a pipeline run (all scenario-independent).
 #[derive(Debug, Clone)]
@@ -68,6 +70,8 @@ pub struct Options {
     pub stall_at: Vec<(StageId, u64)>,
     /// Test hook: sleep this long before every tick (so a test can act at a known point).
     pub tick_delay: Duration,
+    /// Which CPU the supervisor and the stages it spawns run on (see [`crate::affinity`]).
+    pub cpu: crate::affinity::Placement,
 }
 
 /// Parses `STAGE:TICK` (the fault injectors' syntax).
@@ -82,6 +86,9 @@ pub fn parse_fault(s: &str) -> Result<(StageId, u64)> {
     let tick = tick.parse().with_context(|| format!("tick in {s:?}"))?;
     Ok((stage, tick))
 }
+
+/// How often the supervisor looks for dead and stalled stages (also while ticks run fast).
+const HEALTH_PERIOD: Duration = Duration::from_millis(100);
 
 /// Why an exchange with the stages did not complete.
 enum Fault {
@@ -106,6 +113,8 @@ impl From<anyhow::Error> for Fault {
 /// Children are killed and reaped when this drops (error paths, signals, panics).
 struct Procs {
     dir: PathBuf,
+    /// The CPU the stages are pinned to (inherited from the supervisor), if any.
+    cpu: Option<usize>,
     run: RunId,
     scenario: PathBuf,
     attach: bool,
@@ -115,8 +124,12 @@ struct Procs {
 
 impl Procs {
     fn command_line(&self, st: StageId) -> String {
+        let pin = self
+            .cpu
+            .map(|c| format!("taskset -c {c} "))
+            .unwrap_or_default();
         format!(
-            "{}={} IOX2_LOG_LEVEL=Error {} --scenario {} --run {}",
+            "{}={} IOX2_LOG_LEVEL=Error {pin}{} --scenario {} --run {}",
             RUN_ENV,
             self.run.env_value(),
             self.dir.join(st.name()).display(),
@@ -235,9 +248,6 @@ struct Ports {
     controls: Reader<[Control], Header>,
     snapshot: Reader<[u8], Header>,
     restore: Sender<[u8], Header>,
-    summary: Sender<TickSummary, ()>,
-    targets: Sender<[Measurement], Header>,
-    info: Sender<RunInfo, ()>,
     heartbeat: iceoryx2::port::listener::Listener<Svc>,
 }
 
@@ -260,7 +270,8 @@ fn needs<'a>(
     let mut v: Vec<(&'a dyn Counted, Need)> = vec![
         (&ch.step as &dyn Counted, read(0, stages).and(w1)),
         (&ch.done, Need::writers(stages).and(Need::readers(1))),
-        (&ch.truth, w1.and(read(if perfect { 2 } else { 1 }, 1))),
+        // Truth wakes the sensor (GM-PHD) or the filter (perfect information).
+        (&ch.truth, w1.and(read(1, 1))),
         (&ch.scan, w1.and(read(if perfect { 0 } else { 1 }, 0))),
         (&ch.mixture, w1.and(read(1, 2))),
         (&ch.estimates, w1.and(read(0, 1))),
@@ -328,6 +339,8 @@ struct Sup<'a, 'w> {
     /// Controls of the last completed tick (the filter's restore needs them).
     prev_controls: Vec<f64>,
     last_heartbeat: [Instant; StageId::COUNT],
+    /// When [`Sup::health`] last looked at the stages.
+    last_check: Instant,
     faults_fired: Vec<(StageId, u64)>,
     events: Vec<String>,
 }
@@ -440,10 +453,11 @@ impl Sup<'_, '_> {
         for t in &mut self.last_heartbeat {
             *t = (*t).max(started);
         }
-        let poll = Duration::from_millis(100);
+        // While stages start (their hello), only an exit counts: a stage that has not connected
+        // yet has no node and sends no heartbeat.
+        let starting = k == wire::stage::HELLO;
         let mut next_note = started + Duration::from_secs(10);
         let mut quick = Duration::from_micros(25);
-        let mut last_check = started;
         loop {
             while let Some(r) = self.ports.done.try_recv()? {
                 let (st, status) =
@@ -472,62 +486,31 @@ impl Sup<'_, '_> {
                 .filter(|st| expect[*st as usize] != 0 && got[*st as usize].is_none())
                 .collect();
             if missing.is_empty() {
+                // Stages a tick does not wait on are looked after too.
+                if self.last_check.elapsed() >= HEALTH_PERIOD {
+                    self.health(&[], starting)?;
+                }
                 return Ok(got);
             }
             // Only the plant's done (the end of the chain) and restore or start answers wake
-            // the supervisor; once something is in, poll briefly for the quiet rest.
+            // the supervisor; the other stages' reports are in before the wake-up that leads to
+            // it. Should one still be missing, poll briefly.
             let timeout = if got.iter().any(Option::is_some) {
-                quick = (quick * 2).min(poll);
+                quick = (quick * 2).min(HEALTH_PERIOD);
                 quick
             } else {
-                poll.saturating_sub(last_check.elapsed())
+                HEALTH_PERIOD
+                    .saturating_sub(self.last_check.elapsed())
                     .max(Duration::from_micros(50))
             };
             match att.wait(timeout)? {
                 Wake::Ready(_) => continue,
                 Wake::Interrupted => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGINT")))),
                 Wake::Terminated => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGTERM")))),
-                Wake::TimedOut if last_check.elapsed() < poll => continue,
+                Wake::TimedOut if self.last_check.elapsed() < HEALTH_PERIOD => continue,
                 Wake::TimedOut => {}
             }
-            last_check = Instant::now();
-            // Nothing for `poll`: look for dead and stalled stages.
-            let mut faults = Vec::new();
-            for st in StageId::ALL {
-                if let Some(why) = self.procs.exited(st) {
-                    faults.push((st, why));
-                }
-            }
-            // While stages start (their hello), only an exit counts: a stage that has not
-            // connected yet has no node and sends no heartbeat.
-            let starting = k == wire::stage::HELLO;
-            if self.opts.attach && !starting {
-                for n in dead_nodes(&self.cfg)? {
-                    if let Some(st) = StageId::ALL.into_iter().find(|st| {
-                        n.name == st.name() || n.name == format!("{}-heartbeat", st.name())
-                    }) && !faults.iter().any(|f| f.0 == st)
-                    {
-                        faults.push((st, "its node is dead".into()));
-                    }
-                }
-            }
-            self.drain_heartbeats()?;
-            let now = Instant::now();
-            for st in missing.iter().filter(|_| !starting) {
-                let quiet = now.duration_since(self.last_heartbeat[*st as usize]);
-                if quiet > self.opts.stall_timeout && !faults.iter().any(|f| f.0 == *st) {
-                    faults.push((
-                        *st,
-                        format!(
-                            "stalled: no heartbeat for {:.0} ms",
-                            quiet.as_secs_f64() * 1e3
-                        ),
-                    ));
-                }
-            }
-            if !faults.is_empty() {
-                return Err(Fault::Stages(faults));
-            }
+            self.health(&missing, starting)?;
             if started.elapsed() > limit {
                 let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
                 return Err(Fault::Fatal(anyhow!(
@@ -535,6 +518,7 @@ impl Sup<'_, '_> {
                     names.join(", ")
                 )));
             }
+            let now = Instant::now();
             if now >= next_note {
                 next_note = now + Duration::from_secs(10);
                 let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
@@ -544,9 +528,47 @@ impl Sup<'_, '_> {
                     started.elapsed().as_secs_f64()
                 );
             }
-            // Late-joining monitors get the last summary and the run info now.
-            let _ = self.ports.summary.update_connections();
-            let _ = self.ports.info.update_connections();
+        }
+    }
+
+    /// Looks for dead stages (any) and stalled ones (among `missing`, the stages a wait is on).
+    fn health(&mut self, missing: &[StageId], starting: bool) -> Result<(), Fault> {
+        self.last_check = Instant::now();
+        let mut faults = Vec::new();
+        for st in StageId::ALL {
+            if let Some(why) = self.procs.exited(st) {
+                faults.push((st, why));
+            }
+        }
+        if self.opts.attach && !starting {
+            for n in dead_nodes(&self.cfg)? {
+                if let Some(st) = StageId::ALL
+                    .into_iter()
+                    .find(|st| n.name == st.name() || n.name == format!("{}-heartbeat", st.name()))
+                    && !faults.iter().any(|f| f.0 == st)
+                {
+                    faults.push((st, "its node is dead".into()));
+                }
+            }
+        }
+        self.drain_heartbeats()?;
+        let now = Instant::now();
+        for st in missing.iter().filter(|_| !starting) {
+            let quiet = now.duration_since(self.last_heartbeat[*st as usize]);
+            if quiet > self.opts.stall_timeout && !faults.iter().any(|f| f.0 == *st) {
+                faults.push((
+                    *st,
+                    format!(
+                        "stalled: no heartbeat for {:.0} ms",
+                        quiet.as_secs_f64() * 1e3
+                    ),
+                ));
+            }
+        }
+        if faults.is_empty() {
+            Ok(())
+        } else {
+            Err(Fault::Stages(faults))
         }
     }
 
@@ -627,6 +649,15 @@ impl Sup<'_, '_> {
             .map(|_| ())
     }
 
+    /// The stages a tick steps: all but the sensor under perfect information (nothing reads
+    /// its scans there; it stays connected, is watched and restarted like the others).
+    fn stepped(&self) -> impl Iterator<Item = StageId> + use<> {
+        let perfect = self.perfect;
+        StageId::ALL
+            .into_iter()
+            .filter(move |st| !(perfect && *st == StageId::Sensor))
+    }
+
     fn send_step(&mut self, k: u64) -> Result<u64> {
         if !self.opts.tick_delay.is_zero() {
             std::thread::sleep(self.opts.tick_delay);
@@ -634,6 +665,7 @@ impl Sup<'_, '_> {
         let seq = self.next_seq();
         let mut cmd = StepCommand::new(self.run.0, k, StepKind::Step);
         cmd.seq = seq;
+        cmd.arg = self.stepped().map(|st| 1u64 << st as u64).sum();
         self.ports.step.send(&cmd)?;
         // The other stages wake on their inputs.
         self.ring(&[StageId::Plant])?;
@@ -663,8 +695,13 @@ impl Sup<'_, '_> {
     /// Runs tick `k` to completion (its step was sent with `seq`), restarting and redoing on faults.
     fn complete_tick(&mut self, k: u64, mut seq: u64) -> Result<[DoneReport; StageId::COUNT]> {
         loop {
-            match self.await_done("tick", k, [seq; StageId::COUNT]) {
-                Ok(d) => return Ok(d.map(|r| r.expect("every stage answered"))),
+            let mut expect = [0; StageId::COUNT];
+            for st in self.stepped() {
+                expect[st as usize] = seq;
+            }
+            match self.await_done("tick", k, expect) {
+                // An unstepped stage's report stays zero (latency 0 in the monitor's feed).
+                Ok(d) => return Ok(d.map(Option::unwrap_or_default)),
                 Err(Fault::Stages(f)) => self.restart(k, f)?,
                 Err(Fault::Fatal(e)) => return Err(e),
             }
@@ -744,6 +781,13 @@ pub fn run_pipeline(
     // errors and signals (after the stages are reaped and our node is gone).
     let _guard = RunGuard::new(run)?;
     let cfg = run.config()?;
+    // Before any stage is spawned: they inherit the mask.
+    let placement = crate::affinity::apply(opts.cpu, run.0)?;
+    let cpu = placement.chain;
+    match cpu {
+        Some(c) => tracing::info!("supervisor and stages pinned to CPU {c}"),
+        None => tracing::debug!("CPU placement left to the kernel"),
+    }
 
     // The resolved scenario (overrides applied) for the stages.
     let tmp = std::env::temp_dir().join(format!("rfs-run-{}", run.env_value()));
@@ -768,7 +812,6 @@ pub fn run_pipeline(
         .desired()
         .ok_or_else(|| anyhow!("{}: the scenario has no [desired] section", s.file))?;
     let steps = s.spec.steps as u64;
-    let npos = s.model.position_indices.len();
 
     let node = create_node(&cfg, wire::stage::SUPERVISOR_NODE)?;
     let ch = RunChannels::open(&node, run, OpenMode::OpenOrCreate)?;
@@ -789,26 +832,8 @@ pub fn run_pipeline(
         controls: ch.controls.reader(ReaderKind::Pipeline)?,
         snapshot: ch.snapshot.reader(ReaderKind::Pipeline)?,
         restore: ch.restore.sender(4096)?,
-        summary: ch.summary.sender()?,
-        targets: ch.targets.sender(desired.points.len().max(16))?,
-        info: ch.info.sender()?,
         heartbeat: ch.heartbeat.listener()?,
     };
-    let mut info = RunInfo {
-        schema: SCHEMA_VERSION,
-        positions: npos as u32,
-        run_id: run.0,
-        steps,
-        dt: s.spec.dt,
-        pid: u64::from(std::process::id()),
-        name: RunInfo::text(&s.name),
-        scenario: RunInfo::text(&s.file),
-        position_indices: [0; 4],
-    };
-    for (i, &p) in s.model.position_indices.iter().take(4).enumerate() {
-        info.position_indices[i] = p as u32;
-    }
-    ports.info.send(&info)?;
 
     let dir = std::env::current_exe()
         .context("locating the supervisor executable")?
@@ -830,6 +855,7 @@ pub fn run_pipeline(
         ports: &ports,
         procs: Procs {
             dir,
+            cpu,
             run,
             scenario: scenario_file.clone(),
             attach: opts.attach,
@@ -842,6 +868,7 @@ pub fn run_pipeline(
         pending: Default::default(),
         prev_controls: Vec::new(),
         last_heartbeat: [Instant::now(); StageId::COUNT],
+        last_check: Instant::now(),
         faults_fired: Vec::new(),
         events: Vec::new(),
     };
@@ -860,7 +887,7 @@ pub fn run_pipeline(
     for st in StageId::ALL {
         sup.procs.spawn(st)?;
     }
-    let result = drive(&mut sup, out, tracking, &desired, steps, on_tick);
+    let result = drive(&mut sup, out, tracking, &desired, placement.others, on_tick);
     // Stop every stage (also after an error or a signal), then let the guards remove the run.
     for _ in 0..2 {
         let mut cmd = StepCommand::new(run.0, steps, StepKind::Shutdown);
@@ -878,6 +905,7 @@ pub fn run_pipeline(
     let extra = json!({
         "pipeline": {
             "run_id": run.env_value(),
+            "cpu": cpu,
             "restarts": StageId::ALL.iter().map(|st| (st.name().to_string(), json!(restarts[*st as usize]))).collect::<serde_json::Map<_, _>>(),
             "events": events,
             // step(k) sent -> every done(k) in.
@@ -956,11 +984,10 @@ fn drive(
     out: &Path,
     tracking: Option<OspaSettings>,
     desired: &rfs::desired::Desired,
-    steps: u64,
+    recorder_cpus: Vec<usize>,
     on_tick: &mut dyn FnMut(u64, u64),
 ) -> Result<(RunRecorder, Quantiles, Quantiles)> {
     let s = sup.s;
-    let run = sup.run;
     // Stages must be connected before the recorder creates its temporary directory, so a failed
     // start leaves nothing behind either.
     let waited = match sup.connect(&StageId::ALL) {
@@ -978,11 +1005,46 @@ fn drive(
         .iter()
         .map(|a| a.id)
         .collect();
-    let mut rec = RunRecorder::new(s, out, &ids, tracking)?;
-    let mut mix = Mixture::new(s.model.nx())?;
+    let setup = recorder::Setup {
+        s,
+        run: sup.run,
+        tracking,
+        desired,
+    };
+    let rec = RunRecorder::new(s, out, &ids, tracking)?;
+    let cfg = sup.cfg.clone();
+    let (tx, rx) = recorder::channel();
+    std::thread::scope(|scope| {
+        let handle = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn_scoped(scope, move || {
+                recorder::run(setup, &cfg, rec, &recorder_cpus, rx)
+            })
+            .context("starting the recording thread")?;
+        let looped = lock_step(sup, tx, on_tick);
+        // The sender is dropped by now: the recorder drains what is queued and returns.
+        let recorded = handle
+            .join()
+            .map_err(|_| anyhow!("the recording thread panicked"))?;
+        match (looped, recorded) {
+            (Ok((rt, cy)), Ok(rec)) => Ok((rec, rt, cy)),
+            // A recorder error makes the loop stop at its next send: report the cause.
+            (_, Err(e)) => Err(e),
+            (Err(e), Ok(_)) => Err(e),
+        }
+    })
+}
+
+/// Steps the stages tick by tick and hands every completed tick to the recorder.
+fn lock_step(
+    sup: &mut Sup<'_, '_>,
+    mut tx: recorder::Handoff,
+    on_tick: &mut dyn FnMut(u64, u64),
+) -> Result<(Quantiles, Quantiles)> {
+    let steps = sup.s.spec.steps as u64;
+    let mut mix = Mixture::new(sup.s.model.nx())?;
     let mut round_trips = Quantiles::default();
     let mut cycles = Quantiles::default();
-    let mut target_recs: Vec<Measurement> = Vec::new();
     let mut seq = sup.send_step(0)?;
     let mut sent_at = Instant::now();
     for k in 0..=steps {
@@ -995,66 +1057,34 @@ fn drive(
             cycles.add(now.duration_since(sent_at).as_secs_f64() * 1e6);
             sent_at = now;
         }
+        round_trips.add(rt.as_secs_f64() * 1e6);
         let f = &dones[StageId::Filter as usize];
         let c = &dones[StageId::Controller as usize];
-        let est = Estimate {
-            mixture: mix.clone(),
-            points,
-            expected_count: f.values[0],
-        };
-        let ctrl = ControlStep {
-            controls,
-            distance: c.values[0],
-            effort: c.values[1],
-            iterations: c.iterations,
-            objective: c.values[2],
-        };
-        let filter_ms = f.latency_ns as f64 * 1e-6;
-        let control_ms = if k < steps {
-            c.latency_ns as f64 * 1e-6
-        } else {
-            0.0
-        };
-        let targets = desired.points_at(k as f64 * s.spec.dt);
-        let (record, _agent_u) = make_record(
-            s,
+        let data = recorder::TickData {
             k,
-            &truth,
-            &est,
-            &ctrl,
-            targets,
-            tracking,
-            (control_ms, filter_ms),
-        )?;
-        round_trips.add(rt.as_secs_f64() * 1e6);
-        let summary = TickSummary {
-            schema: SCHEMA_VERSION,
-            true_count: record.agents.len() as u32,
-            run_id: run.0,
-            tick: k,
-            extracted_count: record.estimates.len() as u32,
-            components: est.mixture.len() as u32,
-            expected_count: record.expected_count,
-            ospa: record.ospa,
-            cost: record.cost,
-            stage_latency_ns: dones.map(|d| d.latency_ns),
-            round_trip_ns: rt.as_nanos() as u64,
+            truth,
+            est: Estimate {
+                mixture: mix.clone(),
+                points,
+                expected_count: f.values[0],
+            },
+            ctrl: ControlStep {
+                controls,
+                distance: c.values[0],
+                effort: c.values[1],
+                iterations: c.iterations,
+                objective: c.values[2],
+            },
+            dones,
+            round_trip: rt,
         };
-        target_recs.clear();
-        for t in &record.targets {
-            let mut m = Measurement::default();
-            let n = t.len().min(MEAS_DIM);
-            m.z[..n].copy_from_slice(&t[..n]);
-            target_recs.push(m);
+        if tx.push(data).is_err() {
+            bail!("the recording thread stopped at tick {k}");
         }
-        let npos = s.model.position_indices.len();
-        sup.ports
-            .targets
-            .publish_slice(Header::new(run.0, k, npos, target_recs.len()), &target_recs)?;
-        sup.ports.summary.send(&summary)?;
-        sup.ports.info.update_connections()?;
-        rec.record(record)?;
         on_tick(k, steps);
     }
-    Ok((rec, round_trips, cycles))
+    if tx.flush().is_err() {
+        bail!("the recording thread stopped at the end of the run");
+    }
+    Ok((round_trips, cycles))
 }

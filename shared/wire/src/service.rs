@@ -653,6 +653,15 @@ impl<E: Record> Sender<[E], Header> {
     /// goes straight into the loaned shared memory. Wakes the readers. Returns the number of
     /// subscribers reached.
     pub fn publish(&self, header: Header, fill: impl FnMut(usize) -> E) -> Result<usize> {
+        let reached = self.publish_quiet(header, fill)?;
+        self.notify()?;
+        Ok(reached)
+    }
+
+    /// [`Sender::publish`] without waking the readers: a stage publishes its outputs quietly and
+    /// wakes the next stage with [`Sender::notify`] only after its snapshot and done report are
+    /// out, so whoever is woken finds everything causally earlier already in place.
+    pub fn publish_quiet(&self, header: Header, fill: impl FnMut(usize) -> E) -> Result<usize> {
         let n = header.count as usize;
         if n > MAX_RECORDS {
             return Err(WireError::CountOverCapacity {
@@ -666,12 +675,10 @@ impl<E: Record> Sender<[E], Header> {
             .loan_slice_uninit(n)
             .map_err(|e| transfer_error(&self.name, "loan", e))?;
         *sample.user_header_mut() = header;
-        let reached = sample
+        sample
             .write_from_fn(fill)
             .send()
-            .map_err(|e| transfer_error(&self.name, "send", e))?;
-        self.notify()?;
-        Ok(reached)
+            .map_err(|e| transfer_error(&self.name, "send", e))
     }
 
     /// Publishes a slice of records (copying them into the loaned sample).
@@ -679,14 +686,33 @@ impl<E: Record> Sender<[E], Header> {
         header.count = u32::try_from(records.len()).unwrap_or(u32::MAX);
         self.publish(header, |i| records[i])
     }
+
+    /// [`Sender::publish_slice`] without waking the readers (see [`Sender::publish_quiet`]).
+    pub fn publish_slice_quiet(&self, mut header: Header, records: &[E]) -> Result<usize> {
+        header.count = u32::try_from(records.len()).unwrap_or(u32::MAX);
+        self.publish_quiet(header, |i| records[i])
+    }
 }
 
 impl Sender<[Component], Header> {
     /// Publishes `m` for `tick`, every component written in place into shared memory.
     pub fn publish_mixture(&self, run: RunId, tick: u64, flags: u32, m: &Mixture) -> Result<usize> {
+        let reached = self.publish_mixture_quiet(run, tick, flags, m)?;
+        self.notify()?;
+        Ok(reached)
+    }
+
+    /// [`Sender::publish_mixture`] without waking the readers (see [`Sender::publish_quiet`]).
+    pub fn publish_mixture_quiet(
+        &self,
+        run: RunId,
+        tick: u64,
+        flags: u32,
+        m: &Mixture,
+    ) -> Result<usize> {
         let mut h = mixture_header(m, run.0, tick);
         h.flags = flags;
-        self.publish(h, |i| component_of(m, i))
+        self.publish_quiet(h, |i| component_of(m, i))
     }
 }
 

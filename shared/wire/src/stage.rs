@@ -71,7 +71,15 @@ pub trait StageLogic {
     /// Start tick `k`: forget inputs collected for an abandoned attempt.
     fn begin(&mut self, k: u64);
     /// Poll the inputs of tick `k`; once all are in, compute and publish: `Some(outcome)`.
+    /// Outputs that wake another stage are published quietly ([`crate::Sender::publish_quiet`]):
+    /// the wake-up is [`StageLogic::wake`], after the snapshot and the done report.
     fn poll(&mut self, io: &Self::Io, k: u64) -> std::result::Result<Option<Outcome>, String>;
+    /// Wake the readers of this tick's outputs. Called once the tick's snapshot and done report
+    /// are sent, so the chain goes on only when everything this stage owes the supervisor is in:
+    /// the supervisor, woken by the last stage, never has to poll for a report still on its way.
+    /// An error ends the stage process (the supervisor restarts it): a stage that cannot wake the
+    /// next one would stall the run with a live heartbeat.
+    fn wake(&self, io: &Self::Io) -> Result<()>;
     /// Restore the state for running tick `tick` next from `blob` (empty: the initial state).
     fn restore(&mut self, io: &Self::Io, tick: u64, blob: &[u8])
     -> std::result::Result<(), String>;
@@ -370,6 +378,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                         t0.elapsed().as_nanos() as u64,
                         quiet_ticks,
                     )?;
+                    logic.wake(io)?;
                     current = None;
                     continue;
                 }

@@ -1,0 +1,144 @@
+//! Where the pipeline's processes run: all on one CPU by default.
+//!
+//! A pipeline tick is a chain of causally ordered wake-ups (supervisor -> plant -> sensor ->
+//! filter -> controller -> plant -> supervisor) in which exactly one process works at a time. When
+//! the woken process is placed on an idle vCPU, the wake-up costs an inter-processor interrupt and
+//! on a VM a halted vCPU to be rescheduled by the host: measured 72 us for one step/done round
+//! trip on this project's 2-vCPU VMs. With both ends on the same CPU the wake-up is a local
+//! context switch: 6.2 us. Since the chain is serial, one CPU loses no parallelism inside a tick.
+//!
+//! The supervisor pins its main thread before it spawns the stages, which inherit the mask.
+
+use anyhow::{Result, bail};
+
+/// The CPU placement asked for on the command line (`--cpu`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Placement {
+    /// One CPU of the allowed set, chosen by run id (parallel runs spread over the CPUs).
+    Auto,
+    /// Leave placement to the kernel.
+    Off,
+    /// This CPU.
+    Cpu(usize),
+}
+
+impl std::str::FromStr for Placement {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "off" => Ok(Self::Off),
+            n => n
+                .parse()
+                .map(Self::Cpu)
+                .map_err(|_| format!("expected auto, off or a CPU number, got {n:?}")),
+        }
+    }
+}
+
+/// The CPUs this thread may run on, in increasing order.
+pub fn allowed_cpus() -> Result<Vec<usize>> {
+    // SAFETY: cpu_set_t is plain data; sched_getaffinity writes at most `size_of` bytes into it.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let rc =
+        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if rc != 0 {
+        bail!(
+            "reading this process's CPU affinity: {}",
+            std::io::Error::last_os_error()
+        );
+    }
+    Ok((0..libc::CPU_SETSIZE as usize)
+        // SAFETY: `i` is below CPU_SETSIZE.
+        .filter(|&i| unsafe { libc::CPU_ISSET(i, &set) })
+        .collect())
+}
+
+/// Pins the calling thread (and every thread or process it starts afterwards) to `cpus`.
+pub fn pin_to_set(cpus: &[usize]) -> Result<()> {
+    // SAFETY: as above; CPU_SET writes one bit below CPU_SETSIZE.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &cpu in cpus {
+        if cpu >= libc::CPU_SETSIZE as usize {
+            bail!("CPU {cpu} is out of range");
+        }
+        unsafe { libc::CPU_SET(cpu, &mut set) };
+    }
+    let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+    if rc != 0 {
+        bail!(
+            "pinning to CPUs {cpus:?}: {}",
+            std::io::Error::last_os_error()
+        );
+    }
+    Ok(())
+}
+
+/// Where a pipeline run's threads go.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Plan {
+    /// The lock-step thread and the stages (None: left to the kernel).
+    pub chain: Option<usize>,
+    /// Everything else, the recorder thread (empty: left to the kernel).
+    pub others: Vec<usize>,
+}
+
+/// Resolves `placement` for a run with id `run` and pins the calling thread to the chain's CPU.
+/// The chain is left to the kernel for `off` or when only one CPU is allowed anyway.
+pub fn apply(placement: Placement, run: u64) -> Result<Plan> {
+    let allowed = allowed_cpus()?;
+    let cpu = match placement {
+        Placement::Off => None,
+        Placement::Auto if allowed.len() <= 1 => None,
+        Placement::Auto => Some(allowed[(run % allowed.len() as u64) as usize]),
+        Placement::Cpu(c) if allowed.contains(&c) => Some(c),
+        Placement::Cpu(c) => bail!("--cpu {c}: this process may only run on CPUs {allowed:?}"),
+    };
+    let Some(cpu) = cpu else {
+        return Ok(Plan {
+            chain: None,
+            others: Vec::new(),
+        });
+    };
+    pin_to_set(&[cpu])?;
+    let others: Vec<usize> = allowed.into_iter().filter(|&c| c != cpu).collect();
+    Ok(Plan {
+        chain: Some(cpu),
+        others,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_placements() {
+        assert_eq!("auto".parse::<Placement>(), Ok(Placement::Auto));
+        assert_eq!("off".parse::<Placement>(), Ok(Placement::Off));
+        assert_eq!("3".parse::<Placement>(), Ok(Placement::Cpu(3)));
+        assert!("x".parse::<Placement>().unwrap_err().contains("auto, off"));
+    }
+
+    #[test]
+    fn pins_a_thread_to_an_allowed_cpu_and_rejects_others() {
+        std::thread::spawn(|| {
+            let allowed = allowed_cpus().unwrap();
+            assert!(!allowed.is_empty());
+            let last = *allowed.last().unwrap();
+            let plan = apply(Placement::Cpu(last), 0).unwrap();
+            assert_eq!(plan.chain, Some(last));
+            assert_eq!(plan.others.len(), allowed.len() - 1);
+            assert!(!plan.others.contains(&last));
+            assert_eq!(allowed_cpus().unwrap(), vec![last]);
+            let err = apply(Placement::Cpu(last + 1), 0).unwrap_err().to_string();
+            assert!(err.contains("may only run on CPUs"), "{err}");
+            assert_eq!(apply(Placement::Off, 0).unwrap().chain, None);
+            // Back to the whole set: the thread may move again.
+            pin_to_set(&allowed).unwrap();
+            assert_eq!(allowed_cpus().unwrap(), allowed);
+        })
+        .join()
+        .unwrap();
+    }
+}

@@ -1,0 +1,230 @@
+//! The supervisor's recording thread: turns every completed tick into the run directory's records
+//! (the same `make_record` and `RunRecorder` as the in-process loop) and into the monitors' feed
+//! (`summary`, `targets`, `info`).
+//!
+//! It runs beside the lock-step thread so that recording tick k never delays tick k + 1: the
+//! lock-step thread and the stages share one CPU (see [`crate::affinity`]), this thread runs on
+//! the others. Ticks arrive in order, in batches through a bounded channel: waking a thread on
+//! another vCPU costs the waker about 15 us on this project's VMs, so the lock-step thread hands
+//! over at most every [`HANDOFF_PERIOD`] (every tick when ticks are slower). When the recorder
+//! falls behind by [`BACKLOG`] batches the lock-step thread waits (memory stays bounded).
+
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, anyhow};
+use rfs::run::closed_loop::{OspaSettings, RunRecorder, make_record};
+use rfs::scenario::Scenario;
+use rfs::stages::{Agent, ControlStep, Estimate};
+use wire::*;
+
+/// Batches the recorder may lag behind the loop.
+pub const BACKLOG: usize = 64;
+/// The longest a completed tick waits in the lock-step thread before it is handed over.
+pub const HANDOFF_PERIOD: Duration = Duration::from_millis(2);
+/// The largest batch.
+pub const MAX_BATCH: usize = 512;
+
+/// One completed tick, as the lock-step thread collected it.
+pub struct TickData {
+    pub k: u64,
+    pub truth: Vec<Agent>,
+    pub est: Estimate,
+    pub ctrl: ControlStep,
+    pub dones: [DoneReport; StageId::COUNT],
+    pub round_trip: Duration,
+}
+
+/// The lock-step thread's end: collects ticks and hands them over in batches.
+pub struct Handoff {
+    tx: SyncSender<Vec<TickData>>,
+    batch: Vec<TickData>,
+    /// When the oldest queued tick was pushed.
+    since: Instant,
+    last_push: Instant,
+}
+
+impl Handoff {
+    /// Queues tick `d`; hands the batch over when it is old or large enough.
+    /// Fails when the recorder has stopped (its error is what the run reports).
+    pub fn push(&mut self, d: TickData) -> std::result::Result<(), ()> {
+        let now = Instant::now();
+        // Slow ticks go over one by one, so monitors see the tick just completed.
+        let slow = now.duration_since(self.last_push) >= HANDOFF_PERIOD;
+        self.last_push = now;
+        if self.batch.is_empty() {
+            self.since = now;
+        }
+        self.batch.push(d);
+        if slow || self.batch.len() >= MAX_BATCH || now.duration_since(self.since) >= HANDOFF_PERIOD
+        {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Hands over whatever is queued.
+    pub fn flush(&mut self) -> std::result::Result<(), ()> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        let b = std::mem::replace(&mut self.batch, Vec::with_capacity(64));
+        self.tx.send(b).map_err(|_| ())
+    }
+}
+
+/// The channel between the lock-step thread and the recorder.
+pub fn channel() -> (Handoff, Receiver<Vec<TickData>>) {
+    let (tx, rx) = std::sync::mpsc::sync_channel(BACKLOG);
+    (
+        Handoff {
+            tx,
+            batch: Vec::with_capacity(64),
+            since: Instant::now(),
+            last_push: Instant::now(),
+        },
+        rx,
+    )
+}
+
+/// What the recorder needs to know about the run.
+#[derive(Clone, Copy)]
+pub struct Setup<'a> {
+    pub s: &'a Scenario,
+    pub run: RunId,
+    pub tracking: Option<OspaSettings>,
+    pub desired: &'a rfs::desired::Desired,
+}
+
+/// The monitors' feed.
+struct Feed {
+    summary: Sender<TickSummary, ()>,
+    targets: Sender<[Measurement], Header>,
+    info: Sender<RunInfo, ()>,
+}
+
+impl Feed {
+    fn open(node: &iceoryx2::prelude::Node<Svc>, setup: &Setup<'_>) -> Result<Self> {
+        let (s, run) = (setup.s, setup.run);
+        let summary = open_summary(node, run, OpenMode::OpenOrCreate)?.sender()?;
+        let targets = open_targets(node, run, OpenMode::OpenOrCreate)?
+            .sender(setup.desired.points.len().max(16))?;
+        let info_tx = open_info(node, run, OpenMode::OpenOrCreate)?.sender()?;
+        let mut info = RunInfo {
+            schema: SCHEMA_VERSION,
+            positions: s.model.position_indices.len() as u32,
+            run_id: run.0,
+            steps: s.spec.steps as u64,
+            dt: s.spec.dt,
+            pid: u64::from(std::process::id()),
+            name: RunInfo::text(&s.name),
+            scenario: RunInfo::text(&s.file),
+            position_indices: [0; 4],
+        };
+        for (i, &p) in s.model.position_indices.iter().take(4).enumerate() {
+            info.position_indices[i] = p as u32;
+        }
+        info_tx.send(&info)?;
+        Ok(Self {
+            summary,
+            targets,
+            info: info_tx,
+        })
+    }
+
+    /// Late-joining monitors get the last summary and the run info.
+    fn update(&self) -> Result<()> {
+        self.summary.update_connections()?;
+        self.info.update_connections()?;
+        Ok(())
+    }
+}
+
+/// Records every tick sent through `rx` into `rec` until the sender is dropped, feeding the
+/// monitors on the way; returns the recorder. `cpus`: where to run (empty: anywhere).
+pub fn run(
+    setup: Setup<'_>,
+    cfg: &iceoryx2::config::Config,
+    mut rec: RunRecorder,
+    cpus: &[usize],
+    rx: Receiver<Vec<TickData>>,
+) -> Result<RunRecorder> {
+    if !cpus.is_empty() {
+        crate::affinity::pin_to_set(cpus)?;
+    }
+    let node = create_node(cfg, "supervisor-recorder")?;
+    let feed = Feed::open(&node, &setup)?;
+    let mut target_recs: Vec<Measurement> = Vec::new();
+    loop {
+        let batch = match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(b) => b,
+            Err(RecvTimeoutError::Timeout) => {
+                feed.update()?;
+                continue;
+            }
+            Err(RecvTimeoutError::Disconnected) => return Ok(rec),
+        };
+        for d in batch {
+            record_tick(&setup, &feed, &mut rec, &mut target_recs, d)?;
+        }
+    }
+}
+
+/// Records one tick and publishes its summary and targets.
+fn record_tick(
+    v: &Setup<'_>,
+    feed: &Feed,
+    rec: &mut RunRecorder,
+    target_recs: &mut Vec<Measurement>,
+    d: TickData,
+) -> Result<()> {
+    let (s, run, tracking) = (v.s, v.run, v.tracking);
+    let npos = s.model.position_indices.len();
+    let k = d.k;
+    let f = &d.dones[StageId::Filter as usize];
+    let c = &d.dones[StageId::Controller as usize];
+    let filter_ms = f.latency_ns as f64 * 1e-6;
+    let control_ms = if k < s.spec.steps as u64 {
+        c.latency_ns as f64 * 1e-6
+    } else {
+        0.0
+    };
+    let targets = v.desired.points_at(k as f64 * s.spec.dt);
+    let (record, _agent_u) = make_record(
+        s,
+        k,
+        &d.truth,
+        &d.est,
+        &d.ctrl,
+        targets,
+        tracking,
+        (control_ms, filter_ms),
+    )?;
+    let summary = TickSummary {
+        schema: SCHEMA_VERSION,
+        true_count: record.agents.len() as u32,
+        run_id: run.0,
+        tick: k,
+        extracted_count: record.estimates.len() as u32,
+        components: d.est.mixture.len() as u32,
+        expected_count: record.expected_count,
+        ospa: record.ospa,
+        cost: record.cost,
+        stage_latency_ns: d.dones.map(|r| r.latency_ns),
+        round_trip_ns: d.round_trip.as_nanos() as u64,
+    };
+    target_recs.clear();
+    for t in &record.targets {
+        let mut m = Measurement::default();
+        let n = t.len().min(MEAS_DIM);
+        m.z[..n].copy_from_slice(&t[..n]);
+        target_recs.push(m);
+    }
+    feed.targets
+        .publish_slice(Header::new(run.0, k, npos, target_recs.len()), target_recs)?;
+    feed.summary.send(&summary)?;
+    feed.update()?;
+    rec.record(record)
+        .map_err(|e| anyhow!("recording tick {k}: {e:#}"))?;
+    Ok(())
+}
