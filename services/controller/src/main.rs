@@ -59,11 +59,10 @@ impl StageLogic for ControllerLogic {
         io.controls
             .publish_quiet(h, |i| control_record(&step.controls, nu, i))
             .map_err(err)?;
-        let state = self.ctrl.snapshot();
-        let key = plan_key(&state);
+        let key = self.ctrl.plan_tick();
         let snap = (self.published != Some(key)).then(|| {
             self.published = Some(key);
-            snapshot::encode_controller(&state)
+            snapshot::encode_controller(&self.ctrl.snapshot())
         });
         Ok(Some(Outcome {
             values: [step.distance, step.effort, step.objective, 0.0],

@@ -1,18 +1,17 @@
-//! The plant stage process: publishes the truth of tick `k`, then applies the controls of tick `k`
-//! and advances to `k + 1`.
+//! The plant stage process: applies the controls of tick `k`, advances to `k + 1` and publishes
+//! the truth of `k + 1` (quietly: it is read once the supervisor steps tick `k + 1`). The truth of
+//! tick 0, and of a tick restored to, is published on the first step and on the restore.
 //!
 //! The agents' controls are computed here by the very function the supervisor records them with
-//! (`rfs::run::closed_loop::make_record`, which applies `rfs::stages::assign_controls` to the
-//! truth, the estimated mixture from the mixture topic and the controls from the controls topic),
-//! so the plant never waits for the supervisor and both sides agree bit for bit, whatever the
-//! assignment rule is.
+//! (`rfs::stages::assign_controls`, which `rfs::run::closed_loop::make_record` applies to the
+//! same truth, estimated mixture and component controls), so the plant never waits for the
+//! supervisor and both sides agree bit for bit, whatever the assignment rule is.
 //!
 //! `plant --scenario FILE [--run RUN_ID]`; normally started by `supervisor run`.
 
 use rfs::Mixture;
-use rfs::scenario::Scenario;
 use rfs::stages::plant::PlantState;
-use rfs::stages::{ControlStep, Estimate, Plant, snapshot};
+use rfs::stages::{Plant, snapshot};
 use wire::stage::{Outcome, StageCtx, StageListener, StageLogic, StageResult, stage_main};
 use wire::tick::{decode_restore, read_controls, recv_tick, states_records};
 use wire::*;
@@ -31,9 +30,12 @@ struct PlantLogic {
     steps: u64,
     nu: usize,
     nx: usize,
-    scenario: Scenario,
-    published: bool,
-    mixture: Option<Mixture>,
+    position_indices: Vec<usize>,
+    /// The tick whose truth was published last (at the end of the tick before, or on restore).
+    truth_for: Option<u64>,
+    /// The estimate of the tick being worked on (reused buffer) and whether it arrived.
+    mixture: Mixture,
+    have_mixture: bool,
     controls: Option<Vec<f64>>,
     recs: Vec<AgentState>,
 }
@@ -46,8 +48,7 @@ impl StageLogic for PlantLogic {
     }
 
     fn begin(&mut self, _k: u64) {
-        self.published = false;
-        self.mixture = None;
+        self.have_mixture = false;
         self.controls = None;
     }
 
@@ -58,21 +59,10 @@ impl StageLogic for PlantLogic {
                 self.plant.tick()
             ));
         }
-        if !self.published {
-            let agents = self.plant.agents();
-            let h = states_records(
-                io.truth.name(),
-                self.run,
-                k,
-                self.nx,
-                agents.iter().map(|a| (a.id, a.x.as_slice())),
-                &mut self.recs,
-            )
-            .map_err(|e| e.to_string())?;
-            io.truth
-                .publish_slice(h, &self.recs)
-                .map_err(|e| e.to_string())?;
-            self.published = true;
+        if self.truth_for != Some(k) {
+            // Tick 0 (or a tick not announced at the end of the previous one): wake the
+            // truth's reader now.
+            self.publish_truth(io, true)?;
         }
         let n = self.plant.agents().len() as f64;
         if k >= self.steps {
@@ -81,19 +71,18 @@ impl StageLogic for PlantLogic {
                 ..Outcome::default()
             }));
         }
-        if self.mixture.is_none()
+        if !self.have_mixture
             && let Some(s) = recv_tick(&io.mixture, self.run, k).map_err(|e| e.to_string())?
         {
-            let mut m = Mixture::new(self.nx).map_err(|e| e.to_string())?;
             read_mixture_into(
                 io.mixture.name(),
                 s.user_header(),
                 s.payload(),
                 &Expect::tick(self.run, k),
-                &mut m,
+                &mut self.mixture,
             )
             .map_err(|e| e.to_string())?;
-            self.mixture = Some(m);
+            self.have_mixture = true;
         }
         if self.controls.is_none()
             && let Some(s) =
@@ -101,12 +90,14 @@ impl StageLogic for PlantLogic {
         {
             self.controls = Some(read_controls(s.user_header(), s.payload()));
         }
-        if self.mixture.is_none() || self.controls.is_none() {
+        if !self.have_mixture {
             return Ok(None);
         }
-        let (Some(mixture), Some(controls)) = (self.mixture.take(), self.controls.take()) else {
+        let Some(controls) = self.controls.take() else {
             return Ok(None);
         };
+        self.have_mixture = false;
+        let mixture = &self.mixture;
         if controls.len() != mixture.len() * self.nu {
             return Err(format!(
                 "{}: {} controls for the {} components of {} (expected {} of dimension {})",
@@ -118,30 +109,19 @@ impl StageLogic for PlantLogic {
                 self.nu
             ));
         }
-        let est = Estimate {
-            mixture,
-            points: vec![],
-            expected_count: 0.0,
-        };
-        let ctrl = ControlStep {
-            controls,
-            distance: 0.0,
-            effort: 0.0,
-            iterations: 0,
-            objective: 0.0,
-        };
-        let (_, agent_u) = rfs::run::closed_loop::make_record(
-            &self.scenario,
-            k,
+        // The very rule the recorded tick applies (`make_record` calls it on the same inputs).
+        let agent_u = rfs::stages::assign_controls(
             self.plant.agents(),
-            &est,
-            &ctrl,
-            vec![],
-            None,
-            (0.0, 0.0),
+            mixture,
+            &controls,
+            self.nu,
+            &self.position_indices,
         )
         .map_err(|e| e.to_string())?;
         self.plant.step(k, &agent_u).map_err(|e| e.to_string())?;
+        // Announce the truth of tick k + 1 now, quietly: the supervisor's step of k + 1 wakes its
+        // reader, so a tick needs no wake-up of the plant before its controls arrive.
+        self.publish_truth(io, false)?;
         let snap = snapshot::encode_plant(&self.plant.snapshot());
         Ok(Some(Outcome {
             values: [n, 0.0, 0.0, 0.0],
@@ -151,12 +131,12 @@ impl StageLogic for PlantLogic {
     }
 
     fn wake(&self, _io: &Io) -> wire::Result<()> {
-        // The truth woke the sensor (or the filter) when the tick began; the plant's done report
-        // ends the chain and wakes the supervisor.
+        // The plant's done report ends the chain and wakes the supervisor; the next tick's truth
+        // is read after the supervisor's step.
         Ok(())
     }
 
-    fn restore(&mut self, _io: &Io, tick: u64, blob: &[u8]) -> StageResult<()> {
+    fn restore(&mut self, io: &Io, tick: u64, blob: &[u8]) -> StageResult<()> {
         let (_, state) = decode_restore(blob)?;
         let s = if state.is_empty() {
             self.initial.clone()
@@ -171,6 +151,31 @@ impl StageLogic for PlantLogic {
         }
         self.plant.restore(s);
         self.begin(tick);
+        self.publish_truth(io, false)
+    }
+}
+
+impl PlantLogic {
+    /// Publishes the truth of the plant's current tick (`wake`: notify its reader).
+    fn publish_truth(&mut self, io: &Io, wake: bool) -> StageResult<()> {
+        let k = self.plant.tick();
+        let agents = self.plant.agents();
+        let h = states_records(
+            io.truth.name(),
+            self.run,
+            k,
+            self.nx,
+            agents.iter().map(|a| (a.id, a.x.as_slice())),
+            &mut self.recs,
+        )
+        .map_err(|e| e.to_string())?;
+        if wake {
+            io.truth.publish_slice(h, &self.recs)
+        } else {
+            io.truth.publish_slice_quiet(h, &self.recs)
+        }
+        .map_err(|e| e.to_string())?;
+        self.truth_for = Some(k);
         Ok(())
     }
 }
@@ -198,10 +203,11 @@ fn main() -> std::process::ExitCode {
             steps: s.spec.steps as u64,
             nu: s.model.nu(),
             nx: s.model.nx(),
-            scenario: s.clone(),
+            position_indices: s.model.position_indices.clone(),
             plant,
-            published: false,
-            mixture: None,
+            truth_for: None,
+            mixture: Mixture::new(s.model.nx()).map_err(|e| e.to_string())?,
+            have_mixture: false,
             controls: None,
             recs: Vec::new(),
         };

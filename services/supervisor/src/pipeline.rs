@@ -625,6 +625,7 @@ impl Sup<'_, '_> {
     fn restore_all(&mut self, k: u64) -> Result<(), Fault> {
         // Forget what the abandoned attempt left.
         while self.ports.done.try_recv()?.is_some() {}
+        while self.ports.truth.try_recv_raw()?.is_some() {}
         while self.ports.snapshot.try_recv_raw()?.is_some() {}
         self.pending = Default::default();
         for st in StageId::ALL {
@@ -667,8 +668,19 @@ impl Sup<'_, '_> {
         cmd.seq = seq;
         cmd.arg = self.stepped().map(|st| 1u64 << st as u64).sum();
         self.ports.step.send(&cmd)?;
+        // The truth of tick k is out already (the plant publishes it at the end of tick k - 1
+        // and on a restore): wake its reader. At tick 0 the plant publishes it on this step.
         // The other stages wake on their inputs.
-        self.ring(&[StageId::Plant])?;
+        let first = if self.perfect {
+            StageId::Filter
+        } else {
+            StageId::Sensor
+        };
+        if k == 0 {
+            self.ring(&[StageId::Plant, first])?;
+        } else {
+            self.ring(&[first])?;
+        }
         for (st, t) in self.opts.kill_at.clone() {
             if t == k && !self.faults_fired.contains(&(st, t)) {
                 self.faults_fired.push((st, t));

@@ -19,9 +19,11 @@ use crate::payload::{
 };
 use crate::service::{BulkSample, Reader};
 
-/// The sample of `tick` from `reader`, validated, or `None` when it has not arrived yet. A
-/// leftover sample of `tick - 1` (a duplicate from a redone tick) is dropped; any other tick is
-/// an error.
+/// The sample of `tick` from `reader`, validated, or `None` when it has not arrived yet.
+/// Leftovers of this run are dropped: samples of earlier ticks (duplicates from a redone tick)
+/// and of `tick + 1` (published early by an attempt that was abandoned); any other tick is an
+/// error. Readers take samples in order, so a sample of `tick + 1` published after `tick`'s is
+/// never reached while looking for `tick`.
 pub fn recv_tick<E: Record>(
     reader: &Reader<[E], Header>,
     run_id: u64,
@@ -32,7 +34,8 @@ pub fn recv_tick<E: Record>(
             return Ok(None);
         };
         let h = s.user_header();
-        if h.schema == SCHEMA_VERSION && h.run_id == run_id && h.tick.wrapping_add(1) == tick {
+        if h.schema == SCHEMA_VERSION && h.run_id == run_id && (h.tick < tick || h.tick == tick + 1)
+        {
             continue;
         }
         validate(reader.name(), h, s.payload(), &Expect::tick(run_id, tick))?;

@@ -457,10 +457,10 @@ impl DistanceCost {
             }
         }
         for (i, c) in f_covs.chunks_exact(d * d).enumerate() {
-            crate::gaussian::cholesky(&format!("current mixture component {i} covariance"), c, d)?;
+            check_spd(|| format!("current mixture component {i} covariance"), c, d)?;
         }
         for (j, c) in g.covs().chunks_exact(d * d).enumerate() {
-            crate::gaussian::cholesky(&format!("desired mixture component {j} covariance"), c, d)?;
+            check_spd(|| format!("desired mixture component {j} covariance"), c, d)?;
         }
         for (j, &w) in g.weights().iter().enumerate() {
             if !(w.is_finite() && w >= 0.0) {
@@ -1043,4 +1043,13 @@ pub fn hessian(spec: &DistanceSpec, f: &Mixture, g: &Mixture) -> Result<Vec<f64>
     let mut h = vec![0.0; n * n];
     c.try_hess_dense(f.means(), &mut h)?;
     Ok(h)
+}
+
+/// Checks that `cov` is a symmetric positive-definite `d x d` matrix; the error names it with
+/// `label()`, which is built only on failure (this runs for every component of every build).
+fn check_spd(label: impl Fn() -> String, cov: &[f64], d: usize) -> Result<()> {
+    if crate::gaussian::cholesky("covariance", cov, d).is_ok() {
+        return Ok(());
+    }
+    crate::gaussian::cholesky(&label(), cov, d).map(|_| ())
 }

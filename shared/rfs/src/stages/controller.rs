@@ -418,6 +418,12 @@ impl ControllerStage {
         self.state.clone()
     }
 
+    /// The tick the plan in force was made at (`None`: no plan), without copying the plan: a
+    /// caller that publishes snapshots only when the plan changed compares this.
+    pub fn plan_tick(&self) -> Option<u64> {
+        self.state.plan.as_ref().map(|p| p.0)
+    }
+
     /// Restores a snapshot.
     pub fn restore(&mut self, s: ControllerState) {
         self.state = s;
