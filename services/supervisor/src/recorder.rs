@@ -5,7 +5,7 @@
 //! It runs beside the lock-step thread so that recording tick k never delays tick k + 1: the
 //! lock-step thread and the stages share one CPU (see [`crate::affinity`]), this thread runs on
 //! the others. Ticks arrive in order, in batches through a bounded channel: waking a thread on
-//! another vCPU costs the waker about 15 us on this project's VMs, so the lock-step thread hands
+//! another vCPU costs the waker tens of microseconds on this project's VMs, so the lock-step thread hands
 //! over at most every [`HANDOFF_PERIOD`] (every tick when ticks are slower). When the recorder
 //! falls behind by [`BACKLOG`] batches the lock-step thread waits (memory stays bounded).
 
@@ -21,7 +21,7 @@ use wire::*;
 /// Batches the recorder may lag behind the loop.
 pub const BACKLOG: usize = 64;
 /// The longest a completed tick waits in the lock-step thread before it is handed over.
-pub const HANDOFF_PERIOD: Duration = Duration::from_millis(2);
+pub const HANDOFF_PERIOD: Duration = Duration::from_millis(10);
 /// The largest batch.
 pub const MAX_BATCH: usize = 512;
 

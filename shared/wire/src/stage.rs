@@ -400,12 +400,8 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
             backoff = Duration::from_micros(250);
             IDLE_CHECK
         };
-        match waiter.wait_any(timeout)? {
-            Wake::Ready(_) => {
-                for a in &attached {
-                    a.drain()?;
-                }
-            }
+        match waiter.wait_and_drain(&attached, timeout)? {
+            Wake::Ready(_) => {}
             Wake::TimedOut => {
                 if current.is_none()
                     && idle_since.elapsed() >= IDLE_CHECK

@@ -87,6 +87,39 @@ impl Waiter {
         })
     }
 
+    /// Blocks until any of `attached` is notified, `timeout` passes or a signal arrives, and
+    /// drains the listeners that fired (only those: draining costs a system call each).
+    pub fn wait_and_drain(&self, attached: &[Attached<'_, '_>], timeout: Duration) -> Result<Wake> {
+        let mut hit = false;
+        let mut failed = None;
+        let r = self
+            .ws
+            .wait_and_process_once_with_timeout(
+                |id| {
+                    hit = true;
+                    for a in attached.iter().filter(|a| id.has_event_from(&a.guard)) {
+                        if let Err(e) = a.drain() {
+                            failed = Some(e);
+                        }
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(|e| WireError::WaitSet {
+                problem: format!("wait: {e:?}"),
+            })?;
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        Ok(match r {
+            WaitSetRunResult::Interrupt => Wake::Interrupted,
+            WaitSetRunResult::TerminationRequest => Wake::Terminated,
+            _ if hit => Wake::Ready(Events::default()),
+            _ => Wake::TimedOut,
+        })
+    }
+
     /// Attaches `listener` (e.g. [`crate::Receiver::listener`]); `what` names it in errors.
     pub fn attach<'w, 'a>(
         &'w self,

@@ -372,8 +372,15 @@ impl ControllerStage {
             iterations: sol.diagnostics.iterations as u64,
             objective: sol.cost,
         };
-        self.state.plan = Some((k, sol));
+        // Keep the plan only where a later tick reads it: a stateless policy has nothing to
+        // snapshot, so the pipeline's controller publishes no state every tick.
+        self.state.plan = self.uses_plan().then_some((k, sol));
         Ok(step)
+    }
+
+    /// Whether later ticks read the plan in force (shifted warm starts, whole-horizon plans).
+    fn uses_plan(&self) -> bool {
+        !matches!(self.policy, Policy::QnMpc { shift: false, .. })
     }
 
     /// The previous plan shifted to start at tick `k` (zero-padded), when warm starts apply.
