@@ -130,6 +130,15 @@ pub fn run_files(id: &str) -> Vec<PathBuf> {
     out
 }
 
+/// How long a test lets one supervisor run take (`RFS_TEST_RUN_TIMEOUT_S`, default 300 s).
+pub fn run_timeout() -> std::time::Duration {
+    let s = std::env::var("RFS_TEST_RUN_TIMEOUT_S")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(300);
+    std::time::Duration::from_secs(s)
+}
+
 /// A supervisor pipeline run started in the background. Dropping it (also when a test fails)
 /// kills the supervisor and its stages and removes every file under the run's prefix.
 pub struct PipelineRun {
@@ -171,12 +180,41 @@ impl PipelineRun {
     }
 
     /// Waits for the supervisor to exit; returns its output.
-    pub fn wait(mut self) -> Output {
-        self.child
-            .take()
-            .expect("running")
+    pub fn wait(self) -> Output {
+        self.wait_for(run_timeout())
+    }
+
+    /// [`PipelineRun::wait`] with its own time limit (long soaks).
+    pub fn wait_for(mut self, limit: std::time::Duration) -> Output {
+        let child = self.child.take().expect("running");
+        // A run that hangs fails the test instead of hanging it: after RUN_TIMEOUT the
+        // supervisor gets SIGTERM (it stops its stages), and the test reports the timeout.
+        let pid = child.id().to_string();
+        let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let watchdog = {
+            let done = done.clone();
+            std::thread::spawn(move || {
+                let start = std::time::Instant::now();
+                while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                    if start.elapsed() > limit {
+                        let _ = Command::new("kill").args(["-TERM", &pid]).status();
+                        return true;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                }
+                false
+            })
+        };
+        let out = child
             .wait_with_output()
-            .expect("waiting for the supervisor")
+            .expect("waiting for the supervisor");
+        done.store(true, std::sync::atomic::Ordering::Relaxed);
+        assert!(
+            !watchdog.join().unwrap(),
+            "the run did not finish within {limit:?} (RFS_TEST_RUN_TIMEOUT_S); stderr:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out
     }
 }
 

@@ -4,7 +4,9 @@
 //! on the wire is rejected with an error naming the topic and the run directory stays readable.
 //!
 //! Fault injection uses the supervisor's hidden `--kill-at STAGE:TICK` / `--stall-at STAGE:TICK`
-//! (a real SIGKILL / SIGSTOP to the stage's process right after step TICK is sent) and
+//! (a real SIGKILL / SIGSTOP to the stage's process right after step TICK is sent),
+//! `--hang-at STAGE:TICK` (the stage's main thread blocks inside the tick, its heartbeat thread
+//! lives on) and
 //! `--tick-delay-ms` (a pause before every tick, so the test can act at a known point).
 
 use std::time::{Duration, Instant};
@@ -78,6 +80,18 @@ fn stalled_stage_is_detected_within_a_second_and_recovers() {
     assert_eq!(s["pipeline"]["restarts"]["filter"], 1);
     let ev = s["pipeline"]["events"][0].as_str().unwrap().to_string();
     assert!(ev.contains("stalled"), "{ev}");
+    assert!(start.elapsed() < Duration::from_secs(60));
+}
+
+#[test]
+fn hung_main_thread_with_a_live_heartbeat_is_detected_and_recovers() {
+    // The controller's main thread blocks inside tick 3; its heartbeat thread runs on but stops
+    // beating once the main thread has used no CPU for a while.
+    let start = Instant::now();
+    let s = faulty_run(&["--hang-at", "controller:3"]);
+    assert_eq!(s["pipeline"]["restarts"]["controller"], 1);
+    let ev = s["pipeline"]["events"][0].as_str().unwrap().to_string();
+    assert!(ev.contains("controller") && ev.contains("stalled"), "{ev}");
     assert!(start.elapsed() < Duration::from_secs(60));
 }
 

@@ -85,7 +85,7 @@ fn long_soak_does_not_grow() {
     let id = run.id.clone();
     let mut samples = Vec::new();
     loop {
-        std::thread::sleep(Duration::from_secs(2));
+        std::thread::sleep(Duration::from_millis(500));
         let o = rfs_tests::monitor(&["--once", "--json", "--run", &id, "--wait", "2"]);
         let Ok(v) = serde_json::from_slice::<serde_json::Value>(&o.stdout) else {
             break;
@@ -103,7 +103,8 @@ fn long_soak_does_not_grow() {
             break;
         }
     }
-    let o = run.wait();
+    // About 10^4 ticks a second here; allow 100 us a tick on top of the usual limit.
+    let o = run.wait_for(rfs_tests::run_timeout() + Duration::from_micros(100 * ticks));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(ticks_column(&out).len() as u64, ticks + 1);
     assert!(samples.len() >= 3, "{samples:?}");

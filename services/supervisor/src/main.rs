@@ -64,6 +64,9 @@ enum Cmd {
         /// Pipeline fault injection (tests): SIGSTOP STAGE right after step TICK is sent (repeatable).
         #[arg(long, hide = true, value_name = "STAGE:TICK")]
         stall_at: Vec<String>,
+        /// Pipeline fault injection (tests): STAGE's main thread blocks for good inside tick TICK while its heartbeat thread runs on (first start only; repeatable).
+        #[arg(long, hide = true, value_name = "STAGE:TICK")]
+        hang_at: Vec<String>,
         /// Pipeline test hook: sleep this many milliseconds before every tick.
         #[arg(long, hide = true, default_value_t = 0)]
         tick_delay_ms: u64,
@@ -192,6 +195,7 @@ fn real_main(cli: Cli) -> Result<()> {
             run_id,
             kill_at,
             stall_at,
+            hang_at,
             tick_delay_ms,
             cpu,
         } => {
@@ -222,6 +226,10 @@ fn real_main(cli: Cli) -> Result<()> {
                         .map(|f| pipeline::parse_fault(f))
                         .collect::<Result<_>>()?,
                     stall_at: stall_at
+                        .iter()
+                        .map(|f| pipeline::parse_fault(f))
+                        .collect::<Result<_>>()?,
+                    hang_at: hang_at
                         .iter()
                         .map(|f| pipeline::parse_fault(f))
                         .collect::<Result<_>>()?,

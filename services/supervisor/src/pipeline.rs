@@ -68,6 +68,8 @@ pub struct Options {
     pub kill_at: Vec<(StageId, u64)>,
     /// Fault injection (tests): SIGSTOP `stage` right after sending step `tick`.
     pub stall_at: Vec<(StageId, u64)>,
+    /// Fault injection (tests): `stage`'s main thread hangs inside `tick` (its first start only).
+    pub hang_at: Vec<(StageId, u64)>,
     /// Test hook: sleep this long before every tick (so a test can act at a known point).
     pub tick_delay: Duration,
     /// Which CPU the supervisor and the stages it spawns run on (see [`crate::affinity`]).
@@ -120,6 +122,8 @@ struct Procs {
     attach: bool,
     children: [Option<Child>; StageId::COUNT],
     restarts: [u32; StageId::COUNT],
+    /// Fault injection: the tick each stage's first start hangs at.
+    hang_at: [Option<u64>; StageId::COUNT],
 }
 
 impl Procs {
@@ -148,7 +152,11 @@ impl Procs {
             return Ok(());
         }
         let exe = self.dir.join(st.name());
-        let child = Command::new(&exe)
+        let mut cmd = Command::new(&exe);
+        if let Some(t) = self.hang_at[st as usize].take() {
+            cmd.env(wire::stage::HANG_AT_ENV, t.to_string());
+        }
+        let child = cmd
             .arg("--scenario")
             .arg(&self.scenario)
             .arg("--run")
@@ -873,6 +881,13 @@ pub fn run_pipeline(
             attach: opts.attach,
             children: Default::default(),
             restarts: [0; StageId::COUNT],
+            hang_at: {
+                let mut h = [None; StageId::COUNT];
+                for (st, t) in &opts.hang_at {
+                    h[*st as usize] = Some(*t);
+                }
+                h
+            },
         },
         perfect,
         seq: 0,

@@ -12,7 +12,11 @@
 //! - No command for [`IDLE_CHECK`] and no supervisor node alive: exit with an error.
 //!
 //! A heartbeat thread with a node of its own notifies the run's heartbeat service every
-//! [`HEARTBEAT_PERIOD`], so the supervisor tells a stopped process from a long tick.
+//! [`HEARTBEAT_PERIOD`], so the supervisor tells a stopped process from a long tick. It beats only
+//! while the main thread is alive too: when the main thread has been computing a tick (inside
+//! [`StageLogic::poll`] or [`StageLogic::restore`]) without using any CPU time for [`HUNG_AFTER`]
+//! (blocked: a deadlock, a wait that never ends), the beats stop and the supervisor treats the
+//! stage as stalled. A main thread that spins forever uses CPU and looks like a long tick.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -44,6 +48,11 @@ pub const HELLO: u64 = u64::MAX;
 
 /// Period of a stage's heartbeat.
 pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
+/// A main thread inside a tick that has used no CPU time for this long is hung: no more beats.
+pub const HUNG_AFTER: Duration = Duration::from_millis(300);
+/// Test hook: the tick at which the main thread hangs inside `poll` (set by the supervisor's
+/// hidden `--hang-at` on a stage's first start only).
+pub const HANG_AT_ENV: &str = "RFS_FAULT_HANG_AT";
 /// How long a stage waits without any event before it checks that its supervisor still lives.
 pub const IDLE_CHECK: Duration = Duration::from_millis(500);
 /// How long a stage retries opening the run's services (the supervisor creates them).
@@ -100,6 +109,8 @@ pub struct StageCtx {
     restore: BlobChannel,
     snapshot: BlobChannel,
     hb_stop: Arc<AtomicBool>,
+    /// Set while the main thread computes (poll, restore), read by the heartbeat.
+    busy: Arc<AtomicBool>,
     hb_thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -146,7 +157,14 @@ impl StageCtx {
         let restore = retry_open("connect", || open_restore(&node, run, OpenMode::OpenOnly))?;
         let snapshot = retry_open("connect", || open_snapshot(&node, run, OpenMode::OpenOnly))?;
         let hb_stop = Arc::new(AtomicBool::new(false));
-        let hb_thread = Some(spawn_heartbeat(run, stage, cfg.clone(), hb_stop.clone())?);
+        let busy = Arc::new(AtomicBool::new(false));
+        let hb_thread = Some(spawn_heartbeat(
+            run,
+            stage,
+            cfg.clone(),
+            hb_stop.clone(),
+            MainThread::current(busy.clone()),
+        )?);
         Ok(Self {
             run,
             stage,
@@ -157,8 +175,65 @@ impl StageCtx {
             restore,
             snapshot,
             hb_stop,
+            busy,
             hb_thread,
         })
+    }
+}
+
+/// What the heartbeat thread knows of the main thread: whether it computes, and its CPU clock.
+struct MainThread {
+    busy: Arc<AtomicBool>,
+    clock: Option<libc::clockid_t>,
+}
+
+impl MainThread {
+    /// The calling thread.
+    fn current(busy: Arc<AtomicBool>) -> Self {
+        let mut clock: libc::clockid_t = 0;
+        // SAFETY: pthread_self is always valid for the calling thread; the call writes `clock`.
+        let ok = unsafe { libc::pthread_getcpuclockid(libc::pthread_self(), &mut clock) } == 0;
+        Self {
+            busy,
+            clock: ok.then_some(clock),
+        }
+    }
+
+    /// CPU time the thread has used (None: unknown; then it is never judged hung).
+    fn cpu_time(&self) -> Option<Duration> {
+        let clock = self.clock?;
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `clock` came from pthread_getcpuclockid for a thread that outlives this one
+        // (the main thread joins the heartbeat before it ends); the call writes `ts`.
+        (unsafe { libc::clock_gettime(clock, &mut ts) } == 0)
+            .then(|| Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32))
+    }
+}
+
+/// Tells a hung main thread from a working one, one heartbeat period at a time.
+#[derive(Default)]
+struct HangWatch {
+    /// Since when the main thread has been busy without using CPU, and its CPU time then.
+    idle_busy: Option<(Instant, Duration)>,
+}
+
+impl HangWatch {
+    /// True when the main thread is busy and has used no CPU time for [`HUNG_AFTER`].
+    fn hung(&mut self, main: &MainThread) -> bool {
+        let (true, Some(cpu)) = (main.busy.load(Ordering::Relaxed), main.cpu_time()) else {
+            self.idle_busy = None;
+            return false;
+        };
+        match self.idle_busy {
+            Some((since, at)) if at == cpu => since.elapsed() >= HUNG_AFTER,
+            _ => {
+                self.idle_busy = Some((Instant::now(), cpu));
+                false
+            }
+        }
     }
 }
 
@@ -167,6 +242,7 @@ fn spawn_heartbeat(
     stage: StageId,
     cfg: Config,
     stop: Arc<AtomicBool>,
+    main: MainThread,
 ) -> Result<std::thread::JoinHandle<()>> {
     let (tx, rx) = std::sync::mpsc::channel::<Result<()>>();
     let handle = std::thread::Builder::new()
@@ -203,8 +279,11 @@ fn spawn_heartbeat(
                     return;
                 }
             };
+            let mut watch = HangWatch::default();
             while !stop.load(Ordering::Relaxed) {
-                let _ = notifier.notify();
+                if !watch.hung(&main) {
+                    let _ = notifier.notify();
+                }
                 std::thread::sleep(HEARTBEAT_PERIOD);
             }
         })
@@ -282,6 +361,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
     hello.values[0] = f64::from(std::process::id());
     done.send(&hello)?;
     let trace = std::env::var_os("RFS_STAGE_TRACE").is_some();
+    let hang_at: Option<u64> = std::env::var(HANG_AT_ENV).ok().and_then(|v| v.parse().ok());
     if trace {
         eprintln!("{}[{}]: ready", me.name(), std::process::id());
     }
@@ -321,6 +401,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                         }
                     }
                     let t0 = Instant::now();
+                    ctx.busy.store(true, Ordering::Relaxed);
                     let result = match blob {
                         Some(b) => logic.restore(io, cmd.tick, &b),
                         None => Err(format!(
@@ -329,6 +410,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                             cmd.tick
                         )),
                     };
+                    ctx.busy.store(false, Ordering::Relaxed);
                     let ns = t0.elapsed().as_nanos() as u64;
                     match result {
                         Ok(()) => report(
@@ -363,7 +445,16 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
         }
         if let Some((k, seq, _)) = current {
             let t0 = Instant::now();
-            match logic.poll(io, k) {
+            ctx.busy.store(true, Ordering::Relaxed);
+            if hang_at == Some(k) {
+                // Test hook: the main thread blocks for good inside the tick.
+                loop {
+                    std::thread::sleep(Duration::from_secs(3600));
+                }
+            }
+            let polled = logic.poll(io, k);
+            ctx.busy.store(false, Ordering::Relaxed);
+            match polled {
                 Ok(Some(out)) => {
                     if let Some(b) = &out.snapshot {
                         let mut h = Header::new(run.0, k + 1, 1, b.len());
@@ -478,5 +569,61 @@ pub fn stage_main<L: StageLogic>(
             eprintln!("{}: error: {e}", stage.name());
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Runs `work` on a thread marked busy and asks a watch about it after `wait`.
+    fn judged_hung(work: fn(Arc<AtomicBool>), wait: Duration) -> bool {
+        let busy = Arc::new(AtomicBool::new(true));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (b, s) = (busy.clone(), stop.clone());
+        let t = std::thread::spawn(move || {
+            tx.send(MainThread::current(b.clone())).unwrap();
+            while !s.load(Ordering::Relaxed) {
+                work(b.clone());
+            }
+        });
+        let main = rx.recv().unwrap();
+        let mut watch = HangWatch::default();
+        let start = Instant::now();
+        let mut hung = false;
+        while start.elapsed() < wait {
+            hung = watch.hung(&main);
+            std::thread::sleep(HEARTBEAT_PERIOD / 4);
+        }
+        stop.store(true, Ordering::Relaxed);
+        t.join().unwrap();
+        hung
+    }
+
+    #[test]
+    fn a_busy_thread_that_uses_no_cpu_is_hung() {
+        let blocked = |_| std::thread::sleep(HUNG_AFTER * 3);
+        assert!(judged_hung(blocked, HUNG_AFTER * 2));
+    }
+
+    #[test]
+    fn a_computing_thread_is_not_hung() {
+        let spin = |_| {
+            let t = Instant::now();
+            while t.elapsed() < Duration::from_millis(5) {
+                std::hint::black_box(t.elapsed());
+            }
+        };
+        assert!(!judged_hung(spin, HUNG_AFTER * 2));
+    }
+
+    #[test]
+    fn a_waiting_thread_is_not_hung() {
+        let waiting = |b: Arc<AtomicBool>| {
+            b.store(false, Ordering::Relaxed);
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert!(!judged_hung(waiting, HUNG_AFTER * 2));
     }
 }

@@ -62,31 +62,6 @@ impl Waiter {
         Ok(Self { ws })
     }
 
-    /// Blocks until any attached listener is notified, `timeout` passes or a signal arrives.
-    /// Nothing is drained: the caller drains the listeners it cares about ([`Attached::drain`])
-    /// and then receives everything pending. `Ready` carries no event details.
-    pub fn wait_any(&self, timeout: Duration) -> Result<Wake> {
-        let mut hit = false;
-        let r = self
-            .ws
-            .wait_and_process_once_with_timeout(
-                |_| {
-                    hit = true;
-                    CallbackProgression::Continue
-                },
-                timeout,
-            )
-            .map_err(|e| WireError::WaitSet {
-                problem: format!("wait: {e:?}"),
-            })?;
-        Ok(match r {
-            WaitSetRunResult::Interrupt => Wake::Interrupted,
-            WaitSetRunResult::TerminationRequest => Wake::Terminated,
-            _ if hit => Wake::Ready(Events::default()),
-            _ => Wake::TimedOut,
-        })
-    }
-
     /// Blocks until any of `attached` is notified, `timeout` passes or a signal arrives, and
     /// drains the listeners that fired (only those: draining costs a system call each).
     pub fn wait_and_drain(&self, attached: &[Attached<'_, '_>], timeout: Duration) -> Result<Wake> {
