@@ -17,18 +17,27 @@
 //! | heartbeat (event) | every stage -> supervisor | event id 8 + stage code, every 100 ms |
 //!
 //! # One tick k
-//! The supervisor sends `Step(k)`; the plant publishes truth(k); the sensor turns it into scan(k);
-//! the filter computes the estimate of tick k (perfect: from the truth; GM-PHD: from scan(k) and
-//! controls(k-1)); the controller computes controls(k) (at the last tick only the distance, zero
-//! controls); the plant computes the agents' controls with `make_record` on truth(k), mixture(k)
-//! and controls(k) and steps to k + 1. Every stage publishes before its `done(k)`, stateful stages
-//! their snapshot too. Once all four done(k) are in, the supervisor reads truth, mixture,
-//! estimates and controls of tick k, sends `Step(k + 1)` and, while the stages work, records
-//! tick k through the same `make_record` and `RunRecorder` as the in-process loop.
+//! The supervisor sends `Step(k)` and rings the truth's reader: the truth of tick k is out already
+//! (the plant publishes it quietly at the end of tick k - 1, and on a restore; at tick 0 the plant
+//! is rung and publishes it then). The sensor turns it into scan(k); the filter computes the
+//! estimate of tick k (perfect: from the truth, and the sensor is not stepped; GM-PHD: from
+//! scan(k) and controls(k-1)); the controller computes controls(k) (at the last tick only the
+//! distance, zero controls); the plant applies `assign_controls` to truth(k), mixture(k) and
+//! controls(k), steps to k + 1 and publishes truth(k + 1). Every stage publishes its outputs and
+//! its snapshot, sends done(k) and only then wakes the next stage, so the plant's done, the last,
+//! finds every other report in: the supervisor wakes once per tick. It reads truth, mixture,
+//! estimates and controls of tick k, sends `Step(k + 1)` and hands tick k to its recording
+//! thread ([`crate::recorder`]), which writes it through the same `make_record` and
+//! `RunRecorder` as the in-process loop and feeds the monitors.
+//!
+//! # Placement
+//! The stages and the supervisor's lock-step thread share one CPU ([`crate::affinity`]): the
+//! tick is a serial chain of four wake-ups, each a local context switch there instead of the
+//! wake-up of an idle vCPU. The recording thread runs on the other CPUs.
 //!
 //! # Recovery
 //! A stage that exits (kill -9), or sends no heartbeat for `stall_timeout` while a tick waits on
-//! it (stopped, frozen), is killed, its stale iceoryx2 resources are removed
+//! it (stopped, frozen, or its main thread blocked inside a tick: see [`wire::stage`]), is killed, its stale iceoryx2 resources are removed
 //! (`wire::cleanup_dead_nodes`), it is restarted and the barrier is held again. Then every stage
 //! is restored to the state before tick k (the snapshots of the last completed tick; the filter
 //! also gets controls(k-1)) and tick k is redone by all stages. Stages are deterministic, so the
