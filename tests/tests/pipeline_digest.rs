@@ -4,10 +4,16 @@
 use rfs_tests::{config, run_in_process, run_pipeline};
 
 fn same_run(scenario: &str, extra: &[&str]) {
+    same_run_with(scenario, extra, &[]);
+}
+
+/// `pipeline_only`: options of the pipeline run alone (e.g. `--window`).
+fn same_run_with(scenario: &str, extra: &[&str], pipeline_only: &[&str]) {
     let tmp = tempfile::tempdir().unwrap();
     let (a, b) = (tmp.path().join("in_process"), tmp.path().join("pipeline"));
     let sa = run_in_process(&config(scenario), &a, extra);
-    let sb = run_pipeline(&config(scenario), &b, extra);
+    let all: Vec<&str> = extra.iter().chain(pipeline_only).copied().collect();
+    let sb = run_pipeline(&config(scenario), &b, &all);
     assert_eq!(sb["mode"], "pipeline");
     assert_eq!(
         sa["digest"], sb["digest"],
@@ -32,6 +38,17 @@ fn same_run(scenario: &str, extra: &[&str]) {
 #[test]
 fn case1_pipeline_equals_in_process() {
     same_run("case1_l2_near_qn.toml", &[]);
+}
+
+#[test]
+fn case1_with_stages_running_ahead_equals_in_process() {
+    // A window of 16 ticks: the stages run ahead of what the supervisor has collected.
+    same_run_with("case1_l2_near_qn.toml", &[], &["--window", "16"]);
+    same_run_with(
+        "soak_small.toml",
+        &["--set", "steps=600"],
+        &["--window", "5"],
+    );
 }
 
 #[test]

@@ -84,6 +84,33 @@ fn stalled_stage_is_detected_within_a_second_and_recovers() {
 }
 
 #[test]
+fn kills_while_stages_run_ahead_recover_with_equal_digest() {
+    // With a window the stages are several ticks ahead when one dies: the restore abandons them
+    // all and the run still gives the uninterrupted digest.
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = config("soak_small.toml");
+    let steps = ["--set", "steps=400"];
+    let reference = run_in_process(&scenario, &tmp.path().join("ref"), &steps);
+    let mut extra: Vec<&str> = steps.to_vec();
+    extra.extend_from_slice(&[
+        "--window",
+        "16",
+        "--kill-at",
+        "plant:50",
+        "--kill-at",
+        "controller:120",
+        "--kill-at",
+        "filter:200",
+    ]);
+    let s = run_pipeline(&scenario, &tmp.path().join("run"), &extra);
+    assert_eq!(s["digest"], reference["digest"]);
+    assert_eq!(s["pipeline"]["window"], 16);
+    for st in ["plant", "controller", "filter"] {
+        assert_eq!(s["pipeline"]["restarts"][st], 1, "{}", s["pipeline"]);
+    }
+}
+
+#[test]
 fn hung_main_thread_with_a_live_heartbeat_is_detected_and_recovers() {
     // The controller's main thread blocks inside tick 3; its heartbeat thread runs on but stops
     // beating once the main thread has used no CPU for a while.

@@ -71,7 +71,7 @@ impl StageLogic for ControllerLogic {
         }))
     }
 
-    fn wake(&self, io: &Io) -> wire::Result<()> {
+    fn wake(&self, io: &Io, _next: bool) -> wire::Result<()> {
         io.controls.notify()
     }
 

@@ -123,7 +123,7 @@ impl StageLogic for FilterLogic {
         }))
     }
 
-    fn wake(&self, io: &Io) -> wire::Result<()> {
+    fn wake(&self, io: &Io, _next: bool) -> wire::Result<()> {
         // Nobody wakes on the estimates (the supervisor reads them after the done reports).
         io.mixture.notify()
     }

@@ -1,6 +1,7 @@
 //! The plant stage process: applies the controls of tick `k`, advances to `k + 1` and publishes
-//! the truth of `k + 1` (quietly: it is read once the supervisor steps tick `k + 1`). The truth of
-//! tick 0, and of a tick restored to, is published on the first step and on the restore.
+//! the truth of `k + 1`, waking its reader only when tick `k + 1` is granted already (otherwise
+//! the supervisor's step does). The truth of tick 0, and of a tick restored to, is published on
+//! the first step and on the restore.
 //!
 //! The agents' controls are computed here by the very function the supervisor records them with
 //! (`rfs::stages::assign_controls`, which `rfs::run::closed_loop::make_record` applies to the
@@ -130,9 +131,13 @@ impl StageLogic for PlantLogic {
         }))
     }
 
-    fn wake(&self, _io: &Io) -> wire::Result<()> {
-        // The plant's done report ends the chain and wakes the supervisor; the next tick's truth
-        // is read after the supervisor's step.
+    fn wake(&self, io: &Io, next: bool) -> wire::Result<()> {
+        // The plant's done report ends the chain. When the next tick is granted already, the
+        // truth announced for it starts that tick now; otherwise the supervisor's step wakes
+        // its reader.
+        if next && self.truth_for.is_some_and(|t| t <= self.steps) {
+            io.truth.notify()?;
+        }
         Ok(())
     }
 

@@ -53,7 +53,7 @@ impl StageLogic for SensorLogic {
         }))
     }
 
-    fn wake(&self, io: &Io) -> wire::Result<()> {
+    fn wake(&self, io: &Io, _next: bool) -> wire::Result<()> {
         io.scan.notify()
     }
 

@@ -7,7 +7,9 @@
 //! trip on this project's 2-vCPU VMs. With both ends on the same CPU the wake-up is a local
 //! context switch: 6.2 us. Since the chain is serial, one CPU loses no parallelism inside a tick.
 //!
-//! The supervisor pins its main thread before it spawns the stages, which inherit the mask.
+//! With a window of ticks (the stages run ahead of the supervisor, which wakes once per half
+//! window) the supervisor's own threads run on the other CPUs; in lock-step its stepping thread
+//! is part of the chain and shares the stages' CPU. Stages are pinned as they are spawned.
 
 use anyhow::{Result, bail};
 
@@ -56,6 +58,11 @@ pub fn allowed_cpus() -> Result<Vec<usize>> {
 
 /// Pins the calling thread (and every thread or process it starts afterwards) to `cpus`.
 pub fn pin_to_set(cpus: &[usize]) -> Result<()> {
+    pin_pid(0, cpus)
+}
+
+/// Pins process (or thread) `pid` (0: the calling thread) to `cpus`.
+pub fn pin_pid(pid: i32, cpus: &[usize]) -> Result<()> {
     // SAFETY: as above; CPU_SET writes one bit below CPU_SETSIZE.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
     for &cpu in cpus {
@@ -64,10 +71,15 @@ pub fn pin_to_set(cpus: &[usize]) -> Result<()> {
         }
         unsafe { libc::CPU_SET(cpu, &mut set) };
     }
-    let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+    let rc = unsafe { libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set) };
     if rc != 0 {
+        let who = if pid == 0 {
+            "this thread".to_string()
+        } else {
+            format!("process {pid}")
+        };
         bail!(
-            "pinning to CPUs {cpus:?}: {}",
+            "pinning {who} to CPUs {cpus:?}: {}",
             std::io::Error::last_os_error()
         );
     }
@@ -83,9 +95,9 @@ pub struct Plan {
     pub others: Vec<usize>,
 }
 
-/// Resolves `placement` for a run with id `run` and pins the calling thread to the chain's CPU.
-/// The chain is left to the kernel for `off` or when only one CPU is allowed anyway.
-pub fn apply(placement: Placement, run: u64) -> Result<Plan> {
+/// Resolves `placement` for a run with id `run` (nothing is pinned yet). The chain is left to
+/// the kernel for `off` or when only one CPU is allowed anyway.
+pub fn plan(placement: Placement, run: u64) -> Result<Plan> {
     let allowed = allowed_cpus()?;
     let cpu = match placement {
         Placement::Off => None,
@@ -100,7 +112,6 @@ pub fn apply(placement: Placement, run: u64) -> Result<Plan> {
             others: Vec::new(),
         });
     };
-    pin_to_set(&[cpu])?;
     let others: Vec<usize> = allowed.into_iter().filter(|&c| c != cpu).collect();
     Ok(Plan {
         chain: Some(cpu),
@@ -126,14 +137,15 @@ mod tests {
             let allowed = allowed_cpus().unwrap();
             assert!(!allowed.is_empty());
             let last = *allowed.last().unwrap();
-            let plan = apply(Placement::Cpu(last), 0).unwrap();
-            assert_eq!(plan.chain, Some(last));
-            assert_eq!(plan.others.len(), allowed.len() - 1);
-            assert!(!plan.others.contains(&last));
+            let p = plan(Placement::Cpu(last), 0).unwrap();
+            assert_eq!(p.chain, Some(last));
+            assert_eq!(p.others.len(), allowed.len() - 1);
+            assert!(!p.others.contains(&last));
+            pin_to_set(&[last]).unwrap();
             assert_eq!(allowed_cpus().unwrap(), vec![last]);
-            let err = apply(Placement::Cpu(last + 1), 0).unwrap_err().to_string();
+            let err = plan(Placement::Cpu(last + 1), 0).unwrap_err().to_string();
             assert!(err.contains("may only run on CPUs"), "{err}");
-            assert_eq!(apply(Placement::Off, 0).unwrap().chain, None);
+            assert_eq!(plan(Placement::Off, 0).unwrap().chain, None);
             // Back to the whole set: the thread may move again.
             pin_to_set(&allowed).unwrap();
             assert_eq!(allowed_cpus().unwrap(), allowed);

@@ -55,6 +55,10 @@ enum Cmd {
         /// One tick is a serial chain of wake-ups; on one CPU each is a local context switch.
         #[arg(long, default_value = "auto")]
         cpu: affinity::Placement,
+        /// Pipeline: ticks the stages may run ahead of what the supervisor has collected, 1-16 (1: strict lock-step).
+        /// Default: 16 for swarms of up to 64 agents, 1 above.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=16))]
+        window: Option<u64>,
         /// Pipeline: use this run id (16 hex digits) instead of a fresh one.
         #[arg(long, hide = true)]
         run_id: Option<String>,
@@ -198,6 +202,7 @@ fn real_main(cli: Cli) -> Result<()> {
             hang_at,
             tick_delay_ms,
             cpu,
+            window,
         } => {
             let s = Scenario::load(&scenario, &set)?;
             tracing::info!(
@@ -235,6 +240,7 @@ fn real_main(cli: Cli) -> Result<()> {
                         .collect::<Result<_>>()?,
                     tick_delay: Duration::from_millis(tick_delay_ms),
                     cpu,
+                    window,
                 };
                 pipeline::run_pipeline(&s, &out, &opts, &mut |k, n| progress.tick(k, n))
                     .inspect_err(|_| progress.done())?

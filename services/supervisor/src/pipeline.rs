@@ -83,6 +83,8 @@ pub struct Options {
     pub tick_delay: Duration,
     /// Which CPU the supervisor and the stages it spawns run on (see [`crate::affinity`]).
     pub cpu: crate::affinity::Placement,
+    /// Ticks the stages may run ahead of the supervisor (None: by swarm size, see `window_for`).
+    pub window: Option<u64>,
 }
 
 /// Parses `STAGE:TICK` (the fault injectors' syntax).
@@ -178,6 +180,9 @@ impl Procs {
             .process_group(0)
             .spawn()
             .with_context(|| format!("starting the {} stage ({})", st.name(), exe.display()))?;
+        if let Some(c) = self.cpu {
+            crate::affinity::pin_pid(child.id() as i32, &[c])?;
+        }
         self.children[st as usize] = Some(child);
         Ok(())
     }
@@ -331,6 +336,22 @@ fn needs<'a>(
     v
 }
 
+/// A granted tick and the done reports that answered it so far.
+struct InFlight {
+    tick: u64,
+    seq: u64,
+    sent: Instant,
+    got: [Option<DoneReport>; StageId::COUNT],
+}
+
+/// How many ticks the stages may run ahead of what the supervisor has collected: `requested`
+/// (`--window`), 1 by default. Measured on this project's VMs (BENCHMARKS.md), running ahead
+/// buys no throughput: it takes the supervisor out of the chain but wakes it across CPUs, which
+/// costs the waking stage about as much as the supervisor's hop in lock-step.
+fn window_for(_s: &Scenario, requested: Option<u64>) -> u64 {
+    requested.unwrap_or(1).clamp(1, MAX_WINDOW as u64)
+}
+
 /// Truth, extracted points and controls of one tick.
 type TickOutputs = (Vec<Agent>, Vec<Vec<f64>>, Vec<f64>);
 
@@ -352,7 +373,20 @@ struct Sup<'a, 'w> {
     seq: u64,
     /// The snapshot each stage published for the last completed tick (None: initial state).
     committed: [Option<Vec<u8>>; StageId::COUNT],
-    pending: [Option<Vec<u8>>; StageId::COUNT],
+    /// Snapshots of ticks not collected yet, by the tick they are the state for.
+    snaps: std::collections::BTreeMap<u64, [Option<Vec<u8>>; StageId::COUNT]>,
+    /// Ticks the stages may run ahead of what the supervisor has collected (1: lock-step).
+    window: u64,
+    /// Granted ticks not collected yet, oldest first, with the done reports in so far.
+    in_flight: std::collections::VecDeque<InFlight>,
+    /// The next tick to grant.
+    next_grant: u64,
+    /// The last tick whose plant done report arrived (in the current attempt), and whether the
+    /// plant woke the next tick's first stage itself.
+    plant_done_through: Option<u64>,
+    plant_woke_next: bool,
+    /// First step sent to last tick collected, per tick.
+    mean_tick_us: f64,
     /// Controls of the last completed tick (the filter's restore needs them).
     prev_controls: Vec<f64>,
     last_heartbeat: [Instant; StageId::COUNT],
@@ -644,7 +678,12 @@ impl Sup<'_, '_> {
         while self.ports.done.try_recv()?.is_some() {}
         while self.ports.truth.try_recv_raw()?.is_some() {}
         while self.ports.snapshot.try_recv_raw()?.is_some() {}
-        self.pending = Default::default();
+        self.snaps.clear();
+        self.in_flight.clear();
+        self.next_grant = k;
+        // The plant announces truth(k) on its restore: the step of k must wake its reader.
+        self.plant_done_through = k.checked_sub(1);
+        self.plant_woke_next = false;
         for st in StageId::ALL {
             let prev: &[f64] = if st == StageId::Filter {
                 &self.prev_controls
@@ -667,6 +706,15 @@ impl Sup<'_, '_> {
             .map(|_| ())
     }
 
+    /// The stage that reads the truth first (and so begins a tick).
+    fn first_stage(&self) -> StageId {
+        if self.perfect {
+            StageId::Filter
+        } else {
+            StageId::Sensor
+        }
+    }
+
     /// The stages a tick steps: all but the sensor under perfect information (nothing reads
     /// its scans there; it stays connected, is watched and restarted like the others).
     fn stepped(&self) -> impl Iterator<Item = StageId> + use<> {
@@ -676,27 +724,51 @@ impl Sup<'_, '_> {
             .filter(move |st| !(perfect && *st == StageId::Sensor))
     }
 
-    fn send_step(&mut self, k: u64) -> Result<u64> {
+    /// Grants the steps up to `limit` (at most the run's last tick) that are not granted yet.
+    fn grant_upto(&mut self, limit: u64) -> Result<()> {
+        let last = self.s.spec.steps as u64;
+        while self.next_grant <= limit.min(last) {
+            self.send_step(self.next_grant)?;
+            self.next_grant += 1;
+        }
+        Ok(())
+    }
+
+    fn send_step(&mut self, k: u64) -> Result<()> {
         if !self.opts.tick_delay.is_zero() {
             std::thread::sleep(self.opts.tick_delay);
         }
+        let last = self.s.spec.steps as u64;
         let seq = self.next_seq();
         let mut cmd = StepCommand::new(self.run.0, k, StepKind::Step);
         cmd.seq = seq;
         cmd.arg = self.stepped().map(|st| 1u64 << st as u64).sum();
+        // The supervisor wakes on the plant's done of every half window (and of the last tick);
+        // it collects the ticks in between without a wake-up.
+        let half = (self.window / 2).max(1);
+        if k.is_multiple_of(half) || k == last {
+            cmd.arg |= STEP_WAKE;
+        }
         self.ports.step.send(&cmd)?;
-        // The truth of tick k is out already (the plant publishes it at the end of tick k - 1
-        // and on a restore): wake its reader. At tick 0 the plant publishes it on this step.
-        // The other stages wake on their inputs.
-        let first = if self.perfect {
-            StageId::Filter
-        } else {
-            StageId::Sensor
-        };
+        self.in_flight.push_back(InFlight {
+            tick: k,
+            seq,
+            sent: Instant::now(),
+            got: [None; StageId::COUNT],
+        });
+        // The truth of tick k is out once the plant finished tick k - 1 (or restored to k). If it
+        // did before this step existed, nobody woke the truth's reader: do it now. Otherwise the
+        // plant wakes it (it looks for the next step after its done report). At tick 0 the plant
+        // publishes the truth on this step.
+        self.drain_dones().map_err(|f| match f {
+            Fault::Fatal(e) => e,
+            Fault::Stages(_) => anyhow!("unexpected stage fault while granting tick {k}"),
+        })?;
         if k == 0 {
-            self.ring(&[StageId::Plant, first])?;
-        } else {
-            self.ring(&[first])?;
+            self.ring(&[StageId::Plant, self.first_stage()])?;
+        } else if self.plant_done_through == Some(k - 1) && !self.plant_woke_next {
+            // The plant finished tick k - 1 before this step existed and woke nobody.
+            self.ring(&[self.first_stage()])?;
         }
         for (st, t) in self.opts.kill_at.clone() {
             if t == k && !self.faults_fired.contains(&(st, t)) {
@@ -718,23 +790,121 @@ impl Sup<'_, '_> {
                 self.procs.signal(st, libc::SIGSTOP, &self.cfg);
             }
         }
-        Ok(seq)
+        Ok(())
     }
 
-    /// Runs tick `k` to completion (its step was sent with `seq`), restarting and redoing on faults.
-    fn complete_tick(&mut self, k: u64, mut seq: u64) -> Result<[DoneReport; StageId::COUNT]> {
-        loop {
-            let mut expect = [0; StageId::COUNT];
-            for st in self.stepped() {
-                expect[st as usize] = seq;
+    /// Files every done report that has arrived under the granted tick it answers; reports
+    /// answering nothing in flight (an abandoned attempt, a start) are dropped.
+    fn drain_dones(&mut self) -> Result<(), Fault> {
+        while let Some(r) = self.ports.done.try_recv()? {
+            let (st, status) =
+                check_done(self.ports.done.name(), &r, &Expect::any_tick(self.run.0))?;
+            let Some(f) = self.in_flight.iter_mut().find(|f| f.seq == r.seq) else {
+                continue;
+            };
+            if r.tick != f.tick {
+                return Err(Fault::Fatal(anyhow!(
+                    "{}: {} answered tick {} with tick {}",
+                    self.ports.done.name(),
+                    st.name(),
+                    f.tick,
+                    r.tick
+                )));
             }
-            match self.await_done("tick", k, expect) {
+            if status == DoneStatus::Failed {
+                return Err(Fault::Fatal(anyhow!(
+                    "the {} stage failed at tick {} (its message is above); no run directory was written",
+                    st.name(),
+                    r.tick
+                )));
+            }
+            f.got[st as usize] = Some(r);
+            if st == StageId::Plant {
+                self.plant_done_through = Some(r.tick);
+                self.plant_woke_next = r.flags & DONE_WOKE_NEXT != 0;
+                // The next step was granted before the plant looked for it: wake its reader.
+                if !self.plant_woke_next && self.next_grant > r.tick + 1 {
+                    self.ring(&[self.first_stage()])?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Waits until every stepped stage has answered tick `k`, the oldest tick in flight.
+    /// Detects dead and stalled stages.
+    fn pump(&mut self, k: u64) -> Result<[DoneReport; StageId::COUNT], Fault> {
+        let att = self.done_wait;
+        let started = Instant::now();
+        for t in &mut self.last_heartbeat {
+            *t = (*t).max(started);
+        }
+        let stepped: Vec<StageId> = self.stepped().collect();
+        let mut next_note = started + Duration::from_secs(10);
+        let mut quick = Duration::from_micros(25);
+        loop {
+            self.drain_dones()?;
+            let got = self
+                .in_flight
+                .front()
+                .filter(|f| f.tick == k)
+                .ok_or_else(|| Fault::Fatal(anyhow!("tick {k} was not granted")))?
+                .got;
+            let missing: Vec<StageId> = stepped
+                .iter()
+                .copied()
+                .filter(|st| got[*st as usize].is_none())
+                .collect();
+            if missing.is_empty() {
+                // Stages a tick does not wait on are looked after too.
+                if self.last_check.elapsed() >= HEALTH_PERIOD {
+                    self.health(&[], false)?;
+                }
                 // An unstepped stage's report stays zero (latency 0 in the monitor's feed).
-                Ok(d) => return Ok(d.map(Option::unwrap_or_default)),
+                return Ok(got.map(Option::unwrap_or_default));
+            }
+            // The plant's done wakes the supervisor at the ticks that ask for it; the others'
+            // reports are in before the wake-up that leads to it. Should one still be missing
+            // once the plant's is in, poll briefly.
+            let timeout = if got[StageId::Plant as usize].is_some() {
+                quick = (quick * 2).min(HEALTH_PERIOD);
+                quick
+            } else {
+                HEALTH_PERIOD
+                    .saturating_sub(self.last_check.elapsed())
+                    .max(Duration::from_micros(50))
+            };
+            match att.wait(timeout)? {
+                Wake::Ready(_) => continue,
+                Wake::Interrupted => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGINT")))),
+                Wake::Terminated => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGTERM")))),
+                Wake::TimedOut if self.last_check.elapsed() < HEALTH_PERIOD => continue,
+                Wake::TimedOut => {}
+            }
+            self.health(&missing, false)?;
+            let now = Instant::now();
+            if now >= next_note {
+                next_note = now + Duration::from_secs(10);
+                let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
+                tracing::warn!(
+                    "tick {k}: still waiting for {} after {:.0} s",
+                    names.join(", "),
+                    started.elapsed().as_secs_f64()
+                );
+            }
+        }
+    }
+
+    /// Runs tick `k` (the oldest in flight) to completion, restarting, restoring and granting
+    /// again from `k` on faults.
+    fn complete_tick(&mut self, k: u64) -> Result<[DoneReport; StageId::COUNT]> {
+        loop {
+            match self.pump(k) {
+                Ok(d) => return Ok(d),
                 Err(Fault::Stages(f)) => self.restart(k, f)?,
                 Err(Fault::Fatal(e)) => return Err(e),
             }
-            // Restore everyone to the state before tick k, then redo it.
+            // Restore everyone to the state before tick k, then redo from there.
             loop {
                 match self.restore_all(k) {
                     Ok(()) => break,
@@ -742,7 +912,7 @@ impl Sup<'_, '_> {
                     Err(Fault::Fatal(e)) => return Err(e),
                 }
             }
-            seq = self.send_step(k)?;
+            self.grant_upto(k + self.window - 1)?;
         }
     }
 
@@ -771,6 +941,8 @@ impl Sup<'_, '_> {
         let s = recv_tick(&p.controls, run, k)?.ok_or_else(|| missing(p.controls.name()))?;
         let controls = read_controls(s.user_header(), s.payload());
         drop(s);
+        // Snapshots of the state after tick k and of ticks still in flight (held until their
+        // tick is collected).
         while let Some(s) = p.snapshot.try_recv_raw()? {
             let h = *s.user_header();
             if h.tick <= k {
@@ -780,15 +952,17 @@ impl Sup<'_, '_> {
                 p.snapshot.name(),
                 &h,
                 s.payload(),
-                &Expect::tick(run, k + 1),
+                &Expect::tick(run, h.tick),
             )?;
             let st = StageId::from_code(h.flags)
                 .ok_or_else(|| anyhow!("{}: unknown stage code {}", p.snapshot.name(), h.flags))?;
-            self.pending[st as usize] = Some(s.payload().to_vec());
+            self.snaps.entry(h.tick).or_default()[st as usize] = Some(s.payload().to_vec());
         }
-        for (c, p) in self.committed.iter_mut().zip(self.pending.iter_mut()) {
-            if let Some(b) = p.take() {
-                *c = Some(b);
+        if let Some(after_k) = self.snaps.remove(&(k + 1)) {
+            for (c, b) in self.committed.iter_mut().zip(after_k) {
+                if let Some(b) = b {
+                    *c = Some(b);
+                }
             }
         }
         self.prev_controls.clone_from(&controls);
@@ -810,12 +984,25 @@ pub fn run_pipeline(
     // errors and signals (after the stages are reaped and our node is gone).
     let _guard = RunGuard::new(run)?;
     let cfg = run.config()?;
-    // Before any stage is spawned: they inherit the mask.
-    let placement = crate::affinity::apply(opts.cpu, run.0)?;
+    // The stages go on the chain's CPU as they are spawned. In lock-step the stepping thread
+    // (this one) is part of the chain; with a window it wakes once per half window and runs on
+    // the other CPUs, beside the recorder.
+    let window = window_for(s, opts.window);
+    let placement = crate::affinity::plan(opts.cpu, run.0)?;
     let cpu = placement.chain;
     match cpu {
-        Some(c) => tracing::info!("supervisor and stages pinned to CPU {c}"),
-        None => tracing::debug!("CPU placement left to the kernel"),
+        Some(c) if window > 1 && !placement.others.is_empty() => {
+            crate::affinity::pin_to_set(&placement.others)?;
+            tracing::info!(
+                "stages pinned to CPU {c}, the supervisor to {:?} (window {window})",
+                placement.others
+            );
+        }
+        Some(c) => {
+            crate::affinity::pin_to_set(&[c])?;
+            tracing::info!("supervisor and stages pinned to CPU {c} (window {window})");
+        }
+        None => tracing::debug!("CPU placement left to the kernel (window {window})"),
     }
 
     // The resolved scenario (overrides applied) for the stages.
@@ -901,7 +1088,13 @@ pub fn run_pipeline(
         perfect,
         seq: 0,
         committed: Default::default(),
-        pending: Default::default(),
+        snaps: Default::default(),
+        window,
+        in_flight: Default::default(),
+        next_grant: 0,
+        plant_done_through: None,
+        plant_woke_next: false,
+        mean_tick_us: f64::NAN,
         prev_controls: Vec::new(),
         last_heartbeat: [Instant::now(); StageId::COUNT],
         last_check: Instant::now(),
@@ -933,9 +1126,12 @@ pub fn run_pipeline(
     let _ = sup.ring(&StageId::ALL);
     sup.procs.reap(Duration::from_secs(3));
     let restarts = sup.procs.restarts;
+    let sup_window = sup.window;
+    let mean_tick_us = sup.mean_tick_us;
     let events = std::mem::take(&mut sup.events);
     drop(sup);
-    let (rec, round_trips, cycles) = result?;
+    let (rec, round_trips, cycles, collects) = result?;
+    let (co_med, co_p99) = (collects.quantile(0.5), collects.quantile(0.99));
     let (rt_med, rt_p99) = (round_trips.quantile(0.5), round_trips.quantile(0.99));
     let (cy_med, cy_p99) = (cycles.quantile(0.5), cycles.quantile(0.99));
     let extra = json!({
@@ -944,10 +1140,13 @@ pub fn run_pipeline(
             "cpu": cpu,
             "restarts": StageId::ALL.iter().map(|st| (st.name().to_string(), json!(restarts[*st as usize]))).collect::<serde_json::Map<_, _>>(),
             "events": events,
-            // step(k) sent -> every done(k) in.
+            "window": sup_window,
+            // step(k) sent -> every done(k) in (with a window: includes the ticks queued ahead).
             "round_trip_us": { "median": rt_med, "p99": rt_p99 },
-            // step(k) sent -> step(k + 1) sent: the whole tick as the loop sees it.
-            "tick_us": { "median": cy_med, "p99": cy_p99 },
+            // The plant finishing tick k after tick k - 1: the loop's period per tick.
+            "tick_us": { "median": cy_med, "p99": cy_p99, "mean": mean_tick_us },
+            // Tick k collected -> tick k + 1 collected (in lock-step: step to step).
+            "collect_us": { "median": co_med, "p99": co_p99 },
         }
     });
     let outcome = rec.finish(s, "pipeline", wall.elapsed().as_secs_f64(), extra)?;
@@ -1022,7 +1221,7 @@ fn drive(
     desired: &rfs::desired::Desired,
     recorder_cpus: Vec<usize>,
     on_tick: &mut dyn FnMut(u64, u64),
-) -> Result<(RunRecorder, Quantiles, Quantiles)> {
+) -> Result<(RunRecorder, Quantiles, Quantiles, Quantiles)> {
     let s = sup.s;
     // Stages must be connected before the recorder creates its temporary directory, so a failed
     // start leaves nothing behind either.
@@ -1063,7 +1262,7 @@ fn drive(
             .join()
             .map_err(|_| anyhow!("the recording thread panicked"))?;
         match (looped, recorded) {
-            (Ok((rt, cy)), Ok(rec)) => Ok((rec, rt, cy)),
+            (Ok((rt, cy, co)), Ok(rec)) => Ok((rec, rt, cy, co)),
             // A recorder error makes the loop stop at its next send: report the cause.
             (_, Err(e)) => Err(e),
             (Err(e), Ok(_)) => Err(e),
@@ -1076,31 +1275,48 @@ fn lock_step(
     sup: &mut Sup<'_, '_>,
     mut tx: recorder::Handoff,
     on_tick: &mut dyn FnMut(u64, u64),
-) -> Result<(Quantiles, Quantiles)> {
+) -> Result<(Quantiles, Quantiles, Quantiles)> {
     let steps = sup.s.spec.steps as u64;
-    let mut mix = Mixture::new(sup.s.model.nx())?;
     let mut round_trips = Quantiles::default();
     let mut cycles = Quantiles::default();
-    let mut seq = sup.send_step(0)?;
-    let mut sent_at = Instant::now();
+    let mut last_finish: Option<u64> = None;
+    let started = Instant::now();
+    let mut collects = Quantiles::default();
+    let mut last_collect: Option<Instant> = None;
+    sup.grant_upto(sup.window - 1)?;
     for k in 0..=steps {
-        let dones = sup.complete_tick(k, seq)?;
-        let rt = sent_at.elapsed();
+        let dones = sup.complete_tick(k)?;
+        let sent = sup
+            .in_flight
+            .front()
+            .map(|f| f.sent)
+            .unwrap_or_else(Instant::now);
+        let rt = sent.elapsed();
+        let mut mix = Mixture::new(sup.s.model.nx())?;
         let (truth, points, controls) = sup.collect(k, &mut mix)?;
-        if k < steps {
-            seq = sup.send_step(k + 1)?;
-            let now = Instant::now();
-            cycles.add(now.duration_since(sent_at).as_secs_f64() * 1e6);
-            sent_at = now;
+        sup.in_flight.pop_front();
+        sup.grant_upto(k + sup.window)?;
+        // The chain's period: the plant finishing tick k after tick k - 1.
+        let finish = dones[StageId::Plant as usize].finished_ns;
+        if let Some(prev) = last_finish
+            && finish > prev
+        {
+            cycles.add((finish - prev) as f64 * 1e-3);
         }
+        last_finish = Some(finish);
         round_trips.add(rt.as_secs_f64() * 1e6);
+        let now = Instant::now();
+        if let Some(prev) = last_collect {
+            collects.add(now.duration_since(prev).as_secs_f64() * 1e6);
+        }
+        last_collect = Some(now);
         let f = &dones[StageId::Filter as usize];
         let c = &dones[StageId::Controller as usize];
         let data = recorder::TickData {
             k,
             truth,
             est: Estimate {
-                mixture: mix.clone(),
+                mixture: mix,
                 points,
                 expected_count: f.values[0],
             },
@@ -1122,5 +1338,6 @@ fn lock_step(
     if tx.flush().is_err() {
         bail!("the recording thread stopped at the end of the run");
     }
-    Ok((round_trips, cycles))
+    sup.mean_tick_us = started.elapsed().as_secs_f64() * 1e6 / (steps + 1) as f64;
+    Ok((round_trips, cycles, collects))
 }

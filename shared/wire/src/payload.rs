@@ -149,10 +149,17 @@ impl StepKind {
     }
 }
 
+/// [`DoneReport::flags`]: the plant woke the reader of the next tick's truth.
+pub const DONE_WOKE_NEXT: u32 = 1;
+
+/// [`StepCommand::arg`] flag: the plant's done report for this step wakes the supervisor.
+pub const STEP_WAKE: u64 = 1 << 63;
+
 /// The supervisor's command to every stage, once per tick. 40 bytes.
 ///
 /// `arg`: for [`StepKind::Step`] and [`StepKind::Restore`] a mask of the stages that must act
-/// (`1 << stage code`; 0 means every stage).
+/// (`1 << stage code`; no stage bit means every stage), plus [`STEP_WAKE`] on a step whose
+/// plant done report must wake the supervisor (the others it collects without a wake-up).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("rfs_swarm::wire::StepCommand::v2")]
@@ -186,7 +193,13 @@ impl StepCommand {
 
     /// True when the command's stage mask includes `stage`.
     pub fn targets(&self, stage: StageId) -> bool {
-        self.arg == 0 || self.arg & (1 << stage as u64) != 0
+        let mask = self.arg & !STEP_WAKE;
+        mask == 0 || mask & (1 << stage as u64) != 0
+    }
+
+    /// True when the plant's done report for this step must wake the supervisor.
+    pub fn wakes_supervisor(&self) -> bool {
+        self.arg & STEP_WAKE != 0
     }
 }
 
@@ -257,7 +270,7 @@ impl DoneStatus {
 /// objective, 0]` with `iterations`; plant and sensor `[count of records published, 0, 0, 0]`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("rfs_swarm::wire::DoneReport::v2")]
+#[type_name("rfs_swarm::wire::DoneReport::v3")]
 pub struct DoneReport {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -273,6 +286,14 @@ pub struct DoneReport {
     pub error_code: u32,
     /// Time the stage spent on the command, nanoseconds (monitoring only, never in digests).
     pub latency_ns: u64,
+    /// When the stage finished, CLOCK_MONOTONIC nanoseconds (the same clock in every process
+    /// of the machine; monitoring only, never in digests).
+    pub finished_ns: u64,
+    /// [`DONE_WOKE_NEXT`] when the plant woke the reader of the next tick's truth itself (the
+    /// next step was granted already); the supervisor then does not.
+    pub flags: u32,
+    /// Zero (explicit padding).
+    pub reserved: u32,
     /// [`StepCommand::seq`] of the command answered.
     pub seq: u64,
     /// Solver iterations (controller), 0 otherwise.
@@ -292,6 +313,9 @@ impl DoneReport {
             status: status as u32,
             error_code: 0,
             latency_ns: 0,
+            finished_ns: 0,
+            flags: 0,
+            reserved: 0,
             seq: 0,
             iterations: 0,
             values: [0.0; 4],
@@ -438,6 +462,17 @@ impl Record for AgentState {
     }
 }
 
+/// CLOCK_MONOTONIC now, nanoseconds: comparable between the processes of one machine.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given; CLOCK_MONOTONIC always exists.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -457,9 +492,11 @@ mod tests {
         assert_eq!(size_of::<AgentState>(), 80);
         assert_eq!(offset_of!(AgentState, x), 8);
         assert_eq!(size_of::<StepCommand>(), 40);
-        assert_eq!(size_of::<DoneReport>(), 88);
-        assert_eq!(offset_of!(DoneReport, seq), 40);
-        assert_eq!(offset_of!(DoneReport, values), 56);
+        assert_eq!(size_of::<DoneReport>(), 104);
+        assert_eq!(offset_of!(DoneReport, finished_ns), 40);
+        assert_eq!(offset_of!(DoneReport, flags), 48);
+        assert_eq!(offset_of!(DoneReport, seq), 56);
+        assert_eq!(offset_of!(DoneReport, values), 72);
         assert_eq!(size_of::<RunInfo>(), 312);
         assert_eq!(size_of::<TickSummary>(), 96);
         for a in [

@@ -80,6 +80,9 @@ pub const PROCESSES: usize = 1 + STAGES;
 pub const MAX_MONITORS: usize = 8;
 /// Extra ports/nodes for restarted processes whose dead predecessor is not cleaned up yet.
 pub const RESTART_SPARE: usize = 2;
+/// Ticks the supervisor may let the stages run ahead of what it has collected (subscriber
+/// buffers are this deep; only the slots in use are ever touched).
+pub const MAX_WINDOW: usize = 16;
 
 /// Event id a publisher notifies after sending a sample.
 pub const EVENT_SAMPLE: usize = 0;
@@ -269,18 +272,25 @@ impl Topic {
     /// The QoS of the topic (see the module documentation for the reasons).
     pub const fn qos(self) -> Qos {
         let subs = PROCESSES + MAX_MONITORS + RESTART_SPARE;
+        // A window of ticks in flight: a tick's outputs, done reports and snapshots wait in the
+        // supervisor's buffers until it collects them; a leftover of an abandoned attempt and
+        // the truth announced for the next tick come on top.
         let (pubs, buffer) = match self {
-            Topic::Done | Topic::Snapshot => (STAGES + RESTART_SPARE, 2 * STAGES),
+            Topic::Done | Topic::Snapshot => (STAGES + RESTART_SPARE, STAGES * (MAX_WINDOW + 2)),
             Topic::Summary => (1 + RESTART_SPARE, 4),
             Topic::Restore => (1 + RESTART_SPARE, 2 * STAGES),
-            // Commands come in bursts after a restart (restore, then step).
-            Topic::Step => (1 + RESTART_SPARE, 2 * STAGES),
-            _ => (1 + RESTART_SPARE, 3),
+            // A window of steps, and bursts after a restart (restore, then step).
+            Topic::Step => (1 + RESTART_SPARE, MAX_WINDOW + 2 * STAGES),
+            Topic::Targets | Topic::Info => (1 + RESTART_SPARE, 3),
+            _ => (1 + RESTART_SPARE, MAX_WINDOW + 4),
         };
-        // Snapshots (possibly MBs) go to the supervisor alone; restores to the stages alone.
+        // Snapshots (possibly MBs) go to the supervisor alone; restores to the stages alone;
+        // mixtures, scans and controls to pipeline processes alone (monitors read the truth,
+        // the estimates and the summaries).
         let readers = match self {
             Topic::Snapshot => 1 + RESTART_SPARE,
             Topic::Restore => STAGES + RESTART_SPARE,
+            Topic::Mixture | Topic::Scan | Topic::Controls => PROCESSES + RESTART_SPARE,
             _ => subs,
         };
         Qos {

@@ -18,6 +18,7 @@
 //! (blocked: a deadlock, a wait that never ends), the beats stop and the supervisor treats the
 //! stage as stalled. A main thread that spins forever uses CPU and looks like a long tick.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -86,9 +87,12 @@ pub trait StageLogic {
     /// Wake the readers of this tick's outputs. Called once the tick's snapshot and done report
     /// are sent, so the chain goes on only when everything this stage owes the supervisor is in:
     /// the supervisor, woken by the last stage, never has to poll for a report still on its way.
+    /// `next` (plant only, called before its done report): the step of the next tick is granted
+    /// already, so the plant wakes the reader of the truth it just announced; otherwise the
+    /// supervisor does.
     /// An error ends the stage process (the supervisor restarts it): a stage that cannot wake the
     /// next one would stall the run with a live heartbeat.
-    fn wake(&self, io: &Self::Io) -> Result<()>;
+    fn wake(&self, io: &Self::Io, next: bool) -> Result<()>;
     /// Restore the state for running tick `tick` next from `blob` (empty: the initial state).
     fn restore(&mut self, io: &Self::Io, tick: u64, blob: &[u8])
     -> std::result::Result<(), String>;
@@ -316,7 +320,8 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
     let run = ctx.run;
     let me = ctx.stage;
     // Commands are read from the step topic without its wake-up; the supervisor rings this
-    // stage's doorbell when it must wake (always for the plant; for restore and shutdown).
+    // stage's doorbell when it must wake (the first stage of a tick whose input is out already;
+    // restore and shutdown).
     let steps: crate::Reader<crate::StepCommand, ()> = ctx.step.reader(ReaderKind::Pipeline)?;
     let bell = crate::service::open_doorbell(&ctx.node, run, me, OpenMode::OpenOnly)?;
     let bell_listener = bell.listener()?;
@@ -328,122 +333,40 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
     for l in L::listeners(io) {
         attached.push(waiter.attach(l, "input")?);
     }
-    // The tick being worked on: (tick, seq, started).
-    let mut current: Option<(u64, u64, Instant)> = None;
-    let mut idle_since = Instant::now();
-    let mut backoff = Duration::from_micros(250);
-    // A tick's done reports are sent quietly except the plant's, which ends the chain: the
-    // supervisor wakes once per tick and finds the others already in (or polls briefly).
-    let report = |tick: u64,
-                  seq: u64,
-                  status: DoneStatus,
-                  out: &Outcome,
-                  ns: u64,
-                  quiet: bool|
-     -> Result<()> {
-        let mut r = DoneReport::new(run.0, tick, me, status);
-        r.seq = seq;
-        r.latency_ns = ns;
-        r.values = out.values;
-        r.iterations = out.iterations;
-        if status == DoneStatus::Failed {
-            r.error_code = 1;
-        }
-        if quiet && status == DoneStatus::Ok {
-            done.send_quiet(&r).map(|_| ())
-        } else {
-            done.send(&r).map(|_| ())
-        }
+    let mut cmds = Commands {
+        queue: VecDeque::new(),
+        current: None,
+        idle_since: Instant::now(),
+        trace: std::env::var_os("RFS_STAGE_TRACE").is_some(),
     };
-    let quiet_ticks = me != StageId::Plant;
+    let mut backoff = Duration::from_micros(250);
     let mut hello = DoneReport::new(run.0, HELLO, me, DoneStatus::Ok);
     hello.seq = HELLO;
     hello.values[0] = f64::from(std::process::id());
     done.send(&hello)?;
-    let trace = std::env::var_os("RFS_STAGE_TRACE").is_some();
     let hang_at: Option<u64> = std::env::var(HANG_AT_ENV).ok().and_then(|v| v.parse().ok());
-    if trace {
+    if cmds.trace {
         eprintln!("{}[{}]: ready", me.name(), std::process::id());
     }
+    let ctl = Control {
+        ctx,
+        steps: &steps,
+        restore: &restore,
+        done: &done,
+    };
     loop {
-        while let Some(cmd) = steps.try_recv()? {
-            idle_since = Instant::now();
-            if trace {
-                eprintln!(
-                    "{}[{}]: command kind {} tick {} seq {} arg {}",
-                    me.name(),
-                    std::process::id(),
-                    cmd.kind,
-                    cmd.tick,
-                    cmd.seq,
-                    cmd.arg
-                );
-            }
-            match check_step(steps.name(), &cmd, &crate::Expect::any_tick(run.0))? {
-                StepKind::Shutdown => return Ok(()),
-                StepKind::Snapshot => {}
-                StepKind::Restore => {
-                    if !cmd.targets(me) {
-                        continue;
-                    }
-                    current = None;
-                    let mut blob = None;
-                    while let Some(s) = restore.try_recv_raw()? {
-                        let h = s.user_header();
-                        if h.run_id == run.0 && h.flags == me as u32 && h.tick == cmd.tick {
-                            crate::validate(
-                                restore.name(),
-                                h,
-                                s.payload(),
-                                &crate::Expect::tick(run.0, cmd.tick),
-                            )?;
-                            blob = Some(s.payload().to_vec());
-                        }
-                    }
-                    let t0 = Instant::now();
-                    ctx.busy.store(true, Ordering::Relaxed);
-                    let result = match blob {
-                        Some(b) => logic.restore(io, cmd.tick, &b),
-                        None => Err(format!(
-                            "{}: no restore blob for tick {}",
-                            restore.name(),
-                            cmd.tick
-                        )),
-                    };
-                    ctx.busy.store(false, Ordering::Relaxed);
-                    let ns = t0.elapsed().as_nanos() as u64;
-                    match result {
-                        Ok(()) => report(
-                            cmd.tick,
-                            cmd.seq,
-                            DoneStatus::Ok,
-                            &Outcome::default(),
-                            ns,
-                            false,
-                        )?,
-                        Err(e) => {
-                            eprintln!("{}: restore for tick {} failed: {e}", me.name(), cmd.tick);
-                            report(
-                                cmd.tick,
-                                cmd.seq,
-                                DoneStatus::Failed,
-                                &Outcome::default(),
-                                ns,
-                                false,
-                            )?;
-                        }
-                    }
-                }
-                StepKind::Step => {
-                    if cmd.targets(me) {
-                        backoff = Duration::from_micros(250);
-                        logic.begin(cmd.tick);
-                        current = Some((cmd.tick, cmd.seq, Instant::now()));
-                    }
-                }
-            }
+        if ctl.read(&mut cmds, io, logic)? {
+            return Ok(());
         }
-        if let Some((k, seq, _)) = current {
+        if cmds.current.is_none()
+            && let Some(step) = cmds.queue.pop_front()
+        {
+            backoff = Duration::from_micros(250);
+            logic.begin(step.tick);
+            cmds.current = Some(step);
+        }
+        if let Some(step) = cmds.current {
+            let k = step.tick;
             let t0 = Instant::now();
             ctx.busy.store(true, Ordering::Relaxed);
             if hang_at == Some(k) {
@@ -461,30 +384,47 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                         h.flags = me as u32;
                         snapshot.publish_slice(h, b)?;
                     }
-                    report(
-                        k,
-                        seq,
-                        DoneStatus::Ok,
-                        &out,
-                        t0.elapsed().as_nanos() as u64,
-                        quiet_ticks,
-                    )?;
-                    logic.wake(io)?;
-                    current = None;
+                    cmds.current = None;
+                    let took = t0.elapsed();
+                    if me == StageId::Plant {
+                        // The plant ends the chain; its done goes to the supervisor, which is
+                        // not what `wake` wakes. If the next tick is granted already, the plant
+                        // wakes its first reader now and says so in its done report: then the
+                        // supervisor does not (exactly one of the two does). Only a step that
+                        // asks for it has the report wake the supervisor.
+                        if ctl.read(&mut cmds, io, logic)? {
+                            return Ok(());
+                        }
+                        let next = cmds.queue.front().is_some_and(|s| s.tick == k + 1);
+                        logic.wake(io, next)?;
+                        ctl.report(&step, DoneStatus::Ok, &out, took, !step.wake, next)?;
+                    } else {
+                        // Done before the wake-up: whoever the chain reaches next finds this
+                        // report in.
+                        ctl.report(&step, DoneStatus::Ok, &out, took, true, false)?;
+                        logic.wake(io, false)?;
+                    }
                     continue;
                 }
                 Ok(None) => {}
                 Err(e) => {
                     eprintln!("{}: tick {k}: {e}", me.name());
-                    report(k, seq, DoneStatus::Failed, &Outcome::default(), 0, false)?;
-                    current = None;
+                    ctl.report(
+                        &step,
+                        DoneStatus::Failed,
+                        &Outcome::default(),
+                        Duration::ZERO,
+                        false,
+                        false,
+                    )?;
+                    cmds.current = None;
                     continue;
                 }
             }
         }
         // Inputs that are causally earlier than the one a stage listens to are read without a
         // wake-up; should one still be missing, a short, growing timeout polls again.
-        let timeout = if current.is_some() {
+        let timeout = if cmds.current.is_some() {
             backoff = (backoff * 2).min(IDLE_CHECK);
             backoff
         } else {
@@ -494,8 +434,9 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
         match waiter.wait_and_drain(&attached, timeout)? {
             Wake::Ready(_) => {}
             Wake::TimedOut => {
-                if current.is_none()
-                    && idle_since.elapsed() >= IDLE_CHECK
+                if cmds.current.is_none()
+                    && cmds.queue.is_empty()
+                    && cmds.idle_since.elapsed() >= IDLE_CHECK
                     && !supervisor_alive(&ctx.cfg)
                 {
                     return Err(WireError::Interrupted {
@@ -508,6 +449,165 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                 }
             }
             Wake::Interrupted | Wake::Terminated => return Ok(()),
+        }
+    }
+}
+
+/// A granted step: the tick, the command's sequence number, whether the plant's done wakes the
+/// supervisor.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    tick: u64,
+    seq: u64,
+    wake: bool,
+}
+
+/// The steps granted and not yet done, in order, and the one being worked on.
+struct Commands {
+    queue: VecDeque<Step>,
+    current: Option<Step>,
+    idle_since: Instant,
+    trace: bool,
+}
+
+/// The stage's command and report ports.
+struct Control<'a> {
+    ctx: &'a StageCtx,
+    steps: &'a crate::Reader<crate::StepCommand, ()>,
+    restore: &'a crate::Reader<[u8], Header>,
+    done: &'a Sender<DoneReport, ()>,
+}
+
+impl Control<'_> {
+    /// Sends the done report answering `step`.
+    fn report(
+        &self,
+        step: &Step,
+        status: DoneStatus,
+        out: &Outcome,
+        took: Duration,
+        quiet: bool,
+        woke_next: bool,
+    ) -> Result<()> {
+        let mut r = DoneReport::new(self.ctx.run.0, step.tick, self.ctx.stage, status);
+        if woke_next {
+            r.flags |= crate::payload::DONE_WOKE_NEXT;
+        }
+        r.seq = step.seq;
+        r.latency_ns = took.as_nanos() as u64;
+        r.finished_ns = crate::payload::monotonic_ns();
+        r.values = out.values;
+        r.iterations = out.iterations;
+        if status == DoneStatus::Failed {
+            r.error_code = 1;
+        }
+        if quiet && status == DoneStatus::Ok {
+            self.done.send_quiet(&r).map(|_| ())
+        } else {
+            self.done.send(&r).map(|_| ())
+        }
+    }
+
+    /// Reads every pending command: steps for this stage join the queue; a restore abandons the
+    /// queue and the tick in progress (they belong to the attempt being undone) and is carried
+    /// out at once. True on shutdown.
+    fn read<L: StageLogic>(&self, cmds: &mut Commands, io: &L::Io, logic: &mut L) -> Result<bool> {
+        let (run, me) = (self.ctx.run, self.ctx.stage);
+        while let Some(cmd) = self.steps.try_recv()? {
+            cmds.idle_since = Instant::now();
+            if cmds.trace {
+                eprintln!(
+                    "{}[{}]: command kind {} tick {} seq {} arg {}",
+                    me.name(),
+                    std::process::id(),
+                    cmd.kind,
+                    cmd.tick,
+                    cmd.seq,
+                    cmd.arg
+                );
+            }
+            match check_step(self.steps.name(), &cmd, &crate::Expect::any_tick(run.0))? {
+                StepKind::Shutdown => return Ok(true),
+                StepKind::Snapshot => {}
+                StepKind::Restore => {
+                    if !cmd.targets(me) {
+                        continue;
+                    }
+                    cmds.queue.clear();
+                    cmds.current = None;
+                    self.restore(&cmd, io, logic)?;
+                }
+                StepKind::Step => {
+                    if cmd.targets(me) {
+                        cmds.queue.push_back(Step {
+                            tick: cmd.tick,
+                            seq: cmd.seq,
+                            wake: cmd.wakes_supervisor(),
+                        });
+                    }
+                }
+            }
+        }
+        Ok(false)
+    }
+
+    /// Restores the state `cmd` asks for from this stage's blob and reports.
+    fn restore<L: StageLogic>(
+        &self,
+        cmd: &crate::StepCommand,
+        io: &L::Io,
+        logic: &mut L,
+    ) -> Result<()> {
+        let (run, me) = (self.ctx.run, self.ctx.stage);
+        let mut blob = None;
+        while let Some(s) = self.restore.try_recv_raw()? {
+            let h = s.user_header();
+            if h.run_id == run.0 && h.flags == me as u32 && h.tick == cmd.tick {
+                crate::validate(
+                    self.restore.name(),
+                    h,
+                    s.payload(),
+                    &crate::Expect::tick(run.0, cmd.tick),
+                )?;
+                blob = Some(s.payload().to_vec());
+            }
+        }
+        let t0 = Instant::now();
+        self.ctx.busy.store(true, Ordering::Relaxed);
+        let result = match blob {
+            Some(b) => logic.restore(io, cmd.tick, &b),
+            None => Err(format!(
+                "{}: no restore blob for tick {}",
+                self.restore.name(),
+                cmd.tick
+            )),
+        };
+        self.ctx.busy.store(false, Ordering::Relaxed);
+        let step = Step {
+            tick: cmd.tick,
+            seq: cmd.seq,
+            wake: true,
+        };
+        match result {
+            Ok(()) => self.report(
+                &step,
+                DoneStatus::Ok,
+                &Outcome::default(),
+                t0.elapsed(),
+                false,
+                false,
+            ),
+            Err(e) => {
+                eprintln!("{}: restore for tick {} failed: {e}", me.name(), cmd.tick);
+                self.report(
+                    &step,
+                    DoneStatus::Failed,
+                    &Outcome::default(),
+                    t0.elapsed(),
+                    false,
+                    false,
+                )
+            }
         }
     }
 }

@@ -386,7 +386,12 @@ pub fn cleanup_dead_nodes(cfg: &Config) -> Result<Vec<NodeInfo>> {
             let i = info(&v, NodeHealth::Dead);
             match v.try_remove_stale_resources() {
                 Ok(()) => cleaned.push(i),
-                Err(iceoryx2::node::NodeCleanupFailure::ResourcesAlreadyCleanedUp) => {}
+                // Someone else (a restarted stage cleans dead nodes as it creates its own) has
+                // cleaned it or is doing so: the caller waits until the node is gone.
+                Err(
+                    iceoryx2::node::NodeCleanupFailure::ResourcesAlreadyCleanedUp
+                    | iceoryx2::node::NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode,
+                ) => {}
                 Err(e) => {
                     return Err(WireError::Node {
                         node: i.name,

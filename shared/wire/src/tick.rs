@@ -17,13 +17,14 @@ use crate::payload::{
     AgentState, CONTROL_DIM, Control, Header, MEAS_DIM, Measurement, Record, SCHEMA_VERSION,
     STATE_DIM,
 };
-use crate::service::{BulkSample, Reader};
+use crate::service::{BulkSample, MAX_WINDOW, Reader};
 
 /// The sample of `tick` from `reader`, validated, or `None` when it has not arrived yet.
 /// Leftovers of this run are dropped: samples of earlier ticks (duplicates from a redone tick)
-/// and of `tick + 1` (published early by an attempt that was abandoned); any other tick is an
-/// error. Readers take samples in order, so a sample of `tick + 1` published after `tick`'s is
-/// never reached while looking for `tick`.
+/// and of the ticks up to a window ahead (published by an attempt that was abandoned); any other
+/// tick is an error. Readers take samples in order, and a tick's samples are published after
+/// those of the ticks before it, so a current sample of a later tick is never reached while
+/// looking for `tick`.
 pub fn recv_tick<E: Record>(
     reader: &Reader<[E], Header>,
     run_id: u64,
@@ -34,8 +35,8 @@ pub fn recv_tick<E: Record>(
             return Ok(None);
         };
         let h = s.user_header();
-        if h.schema == SCHEMA_VERSION && h.run_id == run_id && (h.tick < tick || h.tick == tick + 1)
-        {
+        let ahead = h.tick > tick && h.tick <= tick + MAX_WINDOW as u64 + 1;
+        if h.schema == SCHEMA_VERSION && h.run_id == run_id && (h.tick < tick || ahead) {
             continue;
         }
         validate(reader.name(), h, s.payload(), &Expect::tick(run_id, tick))?;

@@ -373,14 +373,23 @@ fn run_ids_and_names() {
     );
     for t in Topic::ALL {
         let q = t.qos();
-        // Snapshots go to the supervisor alone, restores to the stages alone.
+        // Snapshots go to the supervisor alone, restores to the stages alone, mixtures, scans
+        // and controls to pipeline processes alone; monitors read the rest.
         let readers = match t {
             Topic::Snapshot => 1,
             Topic::Restore => STAGES,
+            Topic::Mixture | Topic::Scan | Topic::Controls => PROCESSES,
             _ => PROCESSES + MAX_MONITORS,
         };
         assert!(q.max_subscribers >= readers, "{t:?}");
         assert!(q.buffer >= q.history && q.history == 1);
+        // A window of ticks waits in the supervisor's buffers.
+        let per_tick = match t {
+            Topic::Done | Topic::Snapshot => STAGES,
+            Topic::Summary | Topic::Restore | Topic::Targets | Topic::Info => 0,
+            _ => 1,
+        };
+        assert!(q.buffer >= per_tick * MAX_WINDOW, "{t:?}");
     }
     assert!(Topic::Done.qos().max_publishers >= STAGES);
 }
