@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! cargo build --release --workspace --bins
-//! target/release/pipeline-bench [--ticks N] [--components 4,1000] [--repeat R]
+//! target/release/pipeline-bench [--ticks N] [--components 4,1000] [--repeat R] [--window W]
 //! ```
 //! For each component count it writes a scenario (4: Case 1, QN-MPC, perfect information; n > 4:
 //! the same model and controller with n agents drawn in a box), then
@@ -106,6 +106,7 @@ fn main() {
     let mut ticks = 20_000u64;
     let mut comps = vec![4usize, 1000];
     let mut repeat = 1usize;
+    let mut window = 1u64;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -124,6 +125,12 @@ fn main() {
                     .and_then(|v| v.parse().ok())
                     .expect("--repeat R")
             }
+            "--window" => {
+                window = args
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .expect("--window W")
+            }
             other => panic!("unknown argument {other}"),
         }
     }
@@ -138,7 +145,7 @@ fn main() {
     let tmp = std::env::temp_dir().join(format!("rfs-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).unwrap();
     println!(
-        "| components | ticks | in-process median / p99 (us) | pipeline tick median / p99 (us) | overhead median / p99 (us) | round trip median / p99 (us) |"
+        "| components | ticks | in-process median / p99 / mean (us) | pipeline tick median / p99 / mean (us) | overhead median / p99 / mean (us) | round trip median / p99 (us) |"
     );
     println!("|---:|---:|---|---|---|---|");
     for &n in &comps {
@@ -161,6 +168,8 @@ fn main() {
                     "--out",
                     out.to_str().unwrap(),
                     "--quiet",
+                    "--window",
+                    &window.to_string(),
                 ])
                 .env("IOX2_LOG_LEVEL", "Error")
                 .output()
@@ -177,16 +186,19 @@ fn main() {
             let p = &summary["pipeline"];
             let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
             let (pm, pp) = (f(&p["tick_us"]["median"]), f(&p["tick_us"]["p99"]));
+            let pa = f(&p["tick_us"]["mean"]);
             let (rm, rp) = (
                 f(&p["round_trip_us"]["median"]),
                 f(&p["round_trip_us"]["p99"]),
             );
             let (im, ip) = stats(&times);
+            let ia = times.iter().sum::<f64>() / times.len() as f64;
             println!(
-                "| {n} | {} | {im:.1} / {ip:.1} | {pm:.1} / {pp:.1} | {:.1} / {:.1} | {rm:.1} / {rp:.1} |",
+                "| {n} | {} | {im:.1} / {ip:.1} / {ia:.1} | {pm:.1} / {pp:.1} / {pa:.1} | {:.1} / {:.1} / {:.1} | {rm:.1} / {rp:.1} |",
                 t + 1,
                 pm - im,
-                pp - ip
+                pp - ip,
+                pa - ia
             );
         }
     }

@@ -17,23 +17,33 @@
 //! | heartbeat (event) | every stage -> supervisor | event id 8 + stage code, every 100 ms |
 //!
 //! # One tick k
-//! The supervisor sends `Step(k)` and rings the truth's reader: the truth of tick k is out already
-//! (the plant publishes it quietly at the end of tick k - 1, and on a restore; at tick 0 the plant
-//! is rung and publishes it then). The sensor turns it into scan(k); the filter computes the
-//! estimate of tick k (perfect: from the truth, and the sensor is not stepped; GM-PHD: from
+//! The supervisor sends `Step(k)`. The truth of tick k is out already: the plant publishes it at
+//! the end of tick k - 1 (and on a restore; at tick 0 the plant is rung and publishes it then).
+//! Its reader (the filter under perfect information, the sensor otherwise) is woken by exactly one
+//! of two: the plant, if `Step(k)` was there when it finished tick k - 1 (it says so in its done
+//! report), or else the supervisor. The sensor turns the truth into scan(k); the filter computes
+//! the estimate of tick k (perfect: from the truth, and the sensor is not stepped; GM-PHD: from
 //! scan(k) and controls(k-1)); the controller computes controls(k) (at the last tick only the
 //! distance, zero controls); the plant applies `assign_controls` to truth(k), mixture(k) and
 //! controls(k), steps to k + 1 and publishes truth(k + 1). Every stage publishes its outputs and
-//! its snapshot, sends done(k) and only then wakes the next stage, so the plant's done, the last,
-//! finds every other report in: the supervisor wakes once per tick. It reads truth, mixture,
-//! estimates and controls of tick k, sends `Step(k + 1)` and hands tick k to its recording
-//! thread ([`crate::recorder`]), which writes it through the same `make_record` and
-//! `RunRecorder` as the in-process loop and feeds the monitors.
+//! its snapshot and sends done(k) before it wakes the next stage, so the plant's done, the last,
+//! finds every other report of the tick in. The supervisor reads truth, mixture, estimates and
+//! controls of tick k, grants the next step and hands tick k to its recording thread
+//! ([`crate::recorder`]), which writes it through the same `make_record` and `RunRecorder` as
+//! the in-process loop and feeds the monitors.
+//!
+//! # Window
+//! By default the supervisor grants a tick only when it has collected the one before (lock-step:
+//! every step carries [`STEP_WAKE`], so every plant done wakes it). With `--window W` it grants
+//! up to W ticks beyond what it has collected; stages queue the steps and run on, and only every
+//! W/2-th plant done wakes the supervisor, which then collects the ticks in between. Done reports
+//! and snapshots are filed by tick; a restore abandons every tick in flight.
 //!
 //! # Placement
-//! The stages and the supervisor's lock-step thread share one CPU ([`crate::affinity`]): the
-//! tick is a serial chain of four wake-ups, each a local context switch there instead of the
-//! wake-up of an idle vCPU. The recording thread runs on the other CPUs.
+//! The stages share one CPU ([`crate::affinity`]): the tick is a serial chain of wake-ups, each a
+//! local context switch there instead of the wake-up of an idle vCPU. In lock-step the
+//! supervisor's stepping thread is part of the chain and shares that CPU; with a window it runs on
+//! the other CPUs, as the recording thread always does.
 //!
 //! # Recovery
 //! A stage that exits (kill -9), or sends no heartbeat for `stall_timeout` while a tick waits on
