@@ -80,7 +80,18 @@ fn stalled_stage_is_detected_within_a_second_and_recovers() {
     assert_eq!(s["pipeline"]["restarts"]["filter"], 1);
     let ev = s["pipeline"]["events"][0].as_str().unwrap().to_string();
     assert!(ev.contains("stalled"), "{ev}");
+    // Detected within 1 s of the last heartbeat (which came at most 100 ms before the stop).
+    assert!(quiet_ms(&ev) < 1000.0, "{ev}");
     assert!(start.elapsed() < Duration::from_secs(60));
+}
+
+/// The `no heartbeat for X ms` of a stall event.
+fn quiet_ms(ev: &str) -> f64 {
+    ev.split("no heartbeat for ")
+        .nth(1)
+        .and_then(|r| r.split(" ms").next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no stall time in {ev:?}"))
 }
 
 #[test]
@@ -119,6 +130,10 @@ fn hung_main_thread_with_a_live_heartbeat_is_detected_and_recovers() {
     assert_eq!(s["pipeline"]["restarts"]["controller"], 1);
     let ev = s["pipeline"]["events"][0].as_str().unwrap().to_string();
     assert!(ev.contains("controller") && ev.contains("stalled"), "{ev}");
+    // The beats stop HUNG_AFTER after the main thread's last CPU use; the supervisor notices
+    // within 1 s of the hang.
+    let hung_after = wire::stage::HUNG_AFTER.as_secs_f64() * 1e3;
+    assert!(quiet_ms(&ev) + hung_after < 1000.0, "{ev}");
     assert!(start.elapsed() < Duration::from_secs(60));
 }
 

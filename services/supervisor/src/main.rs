@@ -49,7 +49,7 @@ enum Cmd {
         #[arg(long, default_value_t = 3)]
         max_restarts: u32,
         /// Pipeline: a stage without heartbeat for this long while a tick waits on it is stalled (killed, restarted).
-        #[arg(long, default_value_t = 800)]
+        #[arg(long, default_value_t = 700)]
         stall_timeout_ms: u64,
         /// Pipeline: CPU for the supervisor and its stages: auto (one CPU, chosen by run id), off, or a CPU number.
         /// One tick is a serial chain of wake-ups; on one CPU each is a local context switch.

@@ -50,7 +50,7 @@ pub const HELLO: u64 = u64::MAX;
 /// Period of a stage's heartbeat.
 pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
 /// A main thread inside a tick that has used no CPU time for this long is hung: no more beats.
-pub const HUNG_AFTER: Duration = Duration::from_millis(300);
+pub const HUNG_AFTER: Duration = Duration::from_millis(150);
 /// Test hook: the tick at which the main thread hangs inside `poll` (set by the supervisor's
 /// hidden `--hang-at` on a stage's first start only).
 pub const HANG_AT_ENV: &str = "RFS_FAULT_HANG_AT";
