@@ -346,6 +346,13 @@ fn needs<'a>(
     v
 }
 
+/// The state of one loop collecting done reports.
+struct ReportWait {
+    started: Instant,
+    quick: Duration,
+    next_note: Instant,
+}
+
 /// A granted tick and the done reports that answered it so far.
 struct InFlight {
     tick: u64,
@@ -472,6 +479,39 @@ impl Sup<'_, '_> {
         self.seq
     }
 
+    /// Checks that a done report answering `what` `k` (its sequence number matched) is for
+    /// tick `k` and did not fail.
+    fn accept_report(&self, r: &DoneReport, what: &str, k: u64) -> Result<(), Fault> {
+        let name = StageId::from_code(r.stage).map_or("unknown", StageId::name);
+        if r.tick != k {
+            return Err(Fault::Fatal(anyhow!(
+                "{}: {name} answered {what} {k} with tick {}",
+                self.ports.done.name(),
+                r.tick
+            )));
+        }
+        if r.status == DoneStatus::Failed as u32 {
+            return Err(Fault::Fatal(anyhow!(
+                "the {name} stage failed at {what} {k} (its message is above); no run directory was written"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Starts a loop collecting done reports: heartbeats older than now do not count as
+    /// silence.
+    fn report_wait(&mut self) -> ReportWait {
+        let started = Instant::now();
+        for t in &mut self.last_heartbeat {
+            *t = (*t).max(started);
+        }
+        ReportWait {
+            started,
+            quick: Duration::from_micros(25),
+            next_note: started + Duration::from_secs(10),
+        }
+    }
+
     fn drain_heartbeats(&mut self) -> Result<(), Fault> {
         let now = Instant::now();
         let hb = &mut self.last_heartbeat;
@@ -508,38 +548,20 @@ impl Sup<'_, '_> {
         expect: [u64; StageId::COUNT],
         limit: Duration,
     ) -> Result<[Option<DoneReport>; StageId::COUNT], Fault> {
-        let att = self.done_wait;
         let mut got: [Option<DoneReport>; StageId::COUNT] = [None; StageId::COUNT];
-        let started = Instant::now();
-        for t in &mut self.last_heartbeat {
-            *t = (*t).max(started);
-        }
+        let mut wait = self.report_wait();
+        let started = wait.started;
         // While stages start (their hello), only an exit counts: a stage that has not connected
         // yet has no node and sends no heartbeat.
         let starting = k == wire::stage::HELLO;
-        let mut next_note = started + Duration::from_secs(10);
-        let mut quick = Duration::from_micros(25);
         loop {
             while let Some(r) = self.ports.done.try_recv()? {
-                let (st, status) =
+                let (st, _) =
                     check_done(self.ports.done.name(), &r, &Expect::any_tick(self.run.0))?;
                 if r.seq != expect[st as usize] || expect[st as usize] == 0 {
                     continue; // an answer to an abandoned command
                 }
-                if r.tick != k {
-                    return Err(Fault::Fatal(anyhow!(
-                        "{}: {} answered {what} {k} with tick {}",
-                        self.ports.done.name(),
-                        st.name(),
-                        r.tick
-                    )));
-                }
-                if status == DoneStatus::Failed {
-                    return Err(Fault::Fatal(anyhow!(
-                        "the {} stage failed at {what} {k} (its message is above); no run directory was written",
-                        st.name()
-                    )));
-                }
+                self.accept_report(&r, what, k)?;
                 got[st as usize] = Some(r);
             }
             let missing: Vec<StageId> = StageId::ALL
@@ -553,25 +575,10 @@ impl Sup<'_, '_> {
                 }
                 return Ok(got);
             }
-            // Only the plant's done (the end of the chain) and restore or start answers wake
-            // the supervisor; the other stages' reports are in before the wake-up that leads to
-            // it. Should one still be missing, poll briefly.
-            let timeout = if got.iter().any(Option::is_some) {
-                quick = (quick * 2).min(HEALTH_PERIOD);
-                quick
-            } else {
-                HEALTH_PERIOD
-                    .saturating_sub(self.last_check.elapsed())
-                    .max(Duration::from_micros(50))
-            };
-            match att.wait(timeout)? {
-                Wake::Ready(_) => continue,
-                Wake::Interrupted => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGINT")))),
-                Wake::Terminated => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGTERM")))),
-                Wake::TimedOut if self.last_check.elapsed() < HEALTH_PERIOD => continue,
-                Wake::TimedOut => {}
-            }
-            self.health(&missing, starting)?;
+            // Restore and start answers wake the supervisor; should one of a set still be missing
+            // once another is in, poll briefly.
+            let polling = got.iter().any(Option::is_some);
+            self.wait_for_reports(what, k, &missing, starting, polling, &mut wait)?;
             if started.elapsed() > limit {
                 let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
                 return Err(Fault::Fatal(anyhow!(
@@ -579,17 +586,49 @@ impl Sup<'_, '_> {
                     names.join(", ")
                 )));
             }
-            let now = Instant::now();
-            if now >= next_note {
-                next_note = now + Duration::from_secs(10);
-                let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
-                tracing::warn!(
-                    "{what} {k}: still waiting for {} after {:.0} s",
-                    names.join(", "),
-                    started.elapsed().as_secs_f64()
-                );
-            }
         }
+    }
+
+    /// One wait of a loop collecting done reports for `what` `k`: until the done listener fires,
+    /// a short poll ends (`polling`: a report of the set is in, the rest must be close), or the
+    /// health period ends. Then looks for dead and stalled stages among `missing` when that is
+    /// due, and says every 10 s what it still waits for.
+    fn wait_for_reports(
+        &mut self,
+        what: &str,
+        k: u64,
+        missing: &[StageId],
+        starting: bool,
+        polling: bool,
+        wait: &mut ReportWait,
+    ) -> Result<(), Fault> {
+        let timeout = if polling {
+            wait.quick = (wait.quick * 2).min(HEALTH_PERIOD);
+            wait.quick
+        } else {
+            HEALTH_PERIOD
+                .saturating_sub(self.last_check.elapsed())
+                .max(Duration::from_micros(50))
+        };
+        match self.done_wait.wait(timeout)? {
+            Wake::Ready(_) => return Ok(()),
+            Wake::Interrupted => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGINT")))),
+            Wake::Terminated => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGTERM")))),
+            Wake::TimedOut if self.last_check.elapsed() < HEALTH_PERIOD => return Ok(()),
+            Wake::TimedOut => {}
+        }
+        self.health(missing, starting)?;
+        let now = Instant::now();
+        if now >= wait.next_note {
+            wait.next_note = now + Duration::from_secs(10);
+            let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
+            tracing::warn!(
+                "{what} {k}: still waiting for {} after {:.0} s",
+                names.join(", "),
+                wait.started.elapsed().as_secs_f64()
+            );
+        }
+        Ok(())
     }
 
     /// Looks for dead stages (any) and stalled ones (among `missing`, the stages a wait is on).
@@ -807,28 +846,12 @@ impl Sup<'_, '_> {
     /// answering nothing in flight (an abandoned attempt, a start) are dropped.
     fn drain_dones(&mut self) -> Result<(), Fault> {
         while let Some(r) = self.ports.done.try_recv()? {
-            let (st, status) =
-                check_done(self.ports.done.name(), &r, &Expect::any_tick(self.run.0))?;
-            let Some(f) = self.in_flight.iter_mut().find(|f| f.seq == r.seq) else {
+            let (st, _) = check_done(self.ports.done.name(), &r, &Expect::any_tick(self.run.0))?;
+            let Some(i) = self.in_flight.iter().position(|f| f.seq == r.seq) else {
                 continue;
             };
-            if r.tick != f.tick {
-                return Err(Fault::Fatal(anyhow!(
-                    "{}: {} answered tick {} with tick {}",
-                    self.ports.done.name(),
-                    st.name(),
-                    f.tick,
-                    r.tick
-                )));
-            }
-            if status == DoneStatus::Failed {
-                return Err(Fault::Fatal(anyhow!(
-                    "the {} stage failed at tick {} (its message is above); no run directory was written",
-                    st.name(),
-                    r.tick
-                )));
-            }
-            f.got[st as usize] = Some(r);
+            self.accept_report(&r, "tick", self.in_flight[i].tick)?;
+            self.in_flight[i].got[st as usize] = Some(r);
             if st == StageId::Plant {
                 self.plant_done_through = Some(r.tick);
                 self.plant_woke_next = r.flags & DONE_WOKE_NEXT != 0;
@@ -844,14 +867,8 @@ impl Sup<'_, '_> {
     /// Waits until every stepped stage has answered tick `k`, the oldest tick in flight.
     /// Detects dead and stalled stages.
     fn pump(&mut self, k: u64) -> Result<[DoneReport; StageId::COUNT], Fault> {
-        let att = self.done_wait;
-        let started = Instant::now();
-        for t in &mut self.last_heartbeat {
-            *t = (*t).max(started);
-        }
+        let mut wait = self.report_wait();
         let stepped: Vec<StageId> = self.stepped().collect();
-        let mut next_note = started + Duration::from_secs(10);
-        let mut quick = Duration::from_micros(25);
         loop {
             self.drain_dones()?;
             let got = self
@@ -876,32 +893,8 @@ impl Sup<'_, '_> {
             // The plant's done wakes the supervisor at the ticks that ask for it; the others'
             // reports are in before the wake-up that leads to it. Should one still be missing
             // once the plant's is in, poll briefly.
-            let timeout = if got[StageId::Plant as usize].is_some() {
-                quick = (quick * 2).min(HEALTH_PERIOD);
-                quick
-            } else {
-                HEALTH_PERIOD
-                    .saturating_sub(self.last_check.elapsed())
-                    .max(Duration::from_micros(50))
-            };
-            match att.wait(timeout)? {
-                Wake::Ready(_) => continue,
-                Wake::Interrupted => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGINT")))),
-                Wake::Terminated => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGTERM")))),
-                Wake::TimedOut if self.last_check.elapsed() < HEALTH_PERIOD => continue,
-                Wake::TimedOut => {}
-            }
-            self.health(&missing, false)?;
-            let now = Instant::now();
-            if now >= next_note {
-                next_note = now + Duration::from_secs(10);
-                let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
-                tracing::warn!(
-                    "tick {k}: still waiting for {} after {:.0} s",
-                    names.join(", "),
-                    started.elapsed().as_secs_f64()
-                );
-            }
+            let polling = got[StageId::Plant as usize].is_some();
+            self.wait_for_reports("tick", k, &missing, false, polling, &mut wait)?;
         }
     }
 
