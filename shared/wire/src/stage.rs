@@ -86,10 +86,11 @@ pub trait StageLogic {
     fn poll(&mut self, io: &Self::Io, k: u64) -> std::result::Result<Option<Outcome>, String>;
     /// Wake the readers of this tick's outputs. Called once the tick's snapshot and done report
     /// are sent, so the chain goes on only when everything this stage owes the supervisor is in:
-    /// the supervisor, woken by the last stage, never has to poll for a report still on its way.
-    /// `next` (plant only, called before its done report): the step of the next tick is granted
-    /// already, so the plant wakes the reader of the truth it just announced; otherwise the
-    /// supervisor does.
+    /// the supervisor, woken by the last stage, never has to poll for a report still on its way;
+    /// and only just before the stage blocks, so the stage it wakes does not pre-empt it. `next`
+    /// (plant only):
+    /// the step of the next tick was granted when the plant reported, so the plant wakes the
+    /// reader of the truth it just announced; otherwise the supervisor does.
     /// An error ends the stage process (the supervisor restarts it): a stage that cannot wake the
     /// next one would stall the run with a live heartbeat.
     fn wake(&self, io: &Self::Io, next: bool) -> Result<()>;
@@ -340,6 +341,10 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
         trace: std::env::var_os("RFS_STAGE_TRACE").is_some(),
     };
     let mut backoff = Duration::from_micros(250);
+    // Wake-ups still due for a finished tick: the next stage's (`Some(next)`, see
+    // `StageLogic::wake`) and, for the plant, the supervisor's.
+    let mut pending_wake: Option<bool> = None;
+    let mut wake_supervisor = false;
     let mut hello = DoneReport::new(run.0, HELLO, me, DoneStatus::Ok);
     hello.seq = HELLO;
     hello.values[0] = f64::from(std::process::id());
@@ -396,13 +401,14 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                             return Ok(());
                         }
                         let next = cmds.queue.front().is_some_and(|s| s.tick == k + 1);
-                        logic.wake(io, next)?;
-                        ctl.report(&step, DoneStatus::Ok, &out, took, !step.wake, next)?;
+                        ctl.report(&step, DoneStatus::Ok, &out, took, true, next)?;
+                        pending_wake = Some(next);
+                        wake_supervisor |= step.wake;
                     } else {
                         // Done before the wake-up: whoever the chain reaches next finds this
                         // report in.
                         ctl.report(&step, DoneStatus::Ok, &out, took, true, false)?;
-                        logic.wake(io, false)?;
+                        pending_wake = Some(false);
                     }
                     continue;
                 }
@@ -431,6 +437,15 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
             backoff = Duration::from_micros(250);
             IDLE_CHECK
         };
+        // Wake-ups go out as the last thing before blocking: whoever they wake (on this CPU)
+        // then does not pre-empt a stage that still has its loop to finish.
+        if let Some(next) = pending_wake.take() {
+            logic.wake(io, next)?;
+        }
+        if wake_supervisor {
+            wake_supervisor = false;
+            done.notify()?;
+        }
         match waiter.wait_and_drain(&attached, timeout)? {
             Wake::Ready(_) => {}
             Wake::TimedOut => {
