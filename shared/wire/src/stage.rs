@@ -394,9 +394,9 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                     if me == StageId::Plant {
                         // The plant ends the chain; its done goes to the supervisor, which is
                         // not what `wake` wakes. If the next tick is granted already, the plant
-                        // wakes its first reader now and says so in its done report: then the
-                        // supervisor does not (exactly one of the two does). Only a step that
-                        // asks for it has the report wake the supervisor.
+                        // wakes its first reader (below, before it blocks) and says so in its
+                        // done report: then the supervisor does not (exactly one of the two
+                        // does). Only a step that asks for it has the report wake the supervisor.
                         if ctl.read(&mut cmds, io, logic)? {
                             return Ok(());
                         }
