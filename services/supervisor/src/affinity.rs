@@ -1,7 +1,7 @@
 //! Where the pipeline's processes run: all on one CPU by default.
 //!
-//! A pipeline tick is a chain of causally ordered wake-ups (supervisor -> plant -> sensor ->
-//! filter -> controller -> plant -> supervisor) in which exactly one process works at a time. When
+//! A pipeline tick is a chain of causally ordered wake-ups (supervisor -> filter, or sensor ->
+//! filter, -> controller -> plant -> supervisor) in which exactly one process works at a time. When
 //! the woken process is placed on an idle vCPU, the wake-up costs an inter-processor interrupt and
 //! on a VM a halted vCPU to be rescheduled by the host: measured 72 us for one step/done round
 //! trip on this project's 2-vCPU VMs. With both ends on the same CPU the wake-up is a local

@@ -93,7 +93,7 @@ pub struct Options {
     pub tick_delay: Duration,
     /// Which CPU the supervisor and the stages it spawns run on (see [`crate::affinity`]).
     pub cpu: crate::affinity::Placement,
-    /// Ticks the stages may run ahead of the supervisor (None: by swarm size, see `window_for`).
+    /// Ticks the stages may run ahead of the supervisor (None: 1, lock-step).
     pub window: Option<u64>,
 }
 
@@ -365,7 +365,7 @@ struct InFlight {
 /// (`--window`), 1 by default. Measured on this project's VMs (BENCHMARKS.md), running ahead
 /// buys no throughput: it takes the supervisor out of the chain but wakes it across CPUs, which
 /// costs the waking stage about as much as the supervisor's hop in lock-step.
-fn window_for(_s: &Scenario, requested: Option<u64>) -> u64 {
+fn window_for(requested: Option<u64>) -> u64 {
     requested.unwrap_or(1).clamp(1, MAX_WINDOW as u64)
 }
 
@@ -990,7 +990,7 @@ pub fn run_pipeline(
     // The stages go on the chain's CPU as they are spawned. In lock-step the stepping thread
     // (this one) is part of the chain; with a window it wakes once per half window and runs on
     // the other CPUs, beside the recorder.
-    let window = window_for(s, opts.window);
+    let window = window_for(opts.window);
     let placement = crate::affinity::plan(opts.cpu, run.0)?;
     let cpu = placement.chain;
     match cpu {
