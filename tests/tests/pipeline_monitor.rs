@@ -15,9 +15,8 @@ fn late_monitor_gets_the_current_tick_and_several_can_watch() {
         &["--tick-delay-ms", "40"],
     );
     let id = run.id.clone();
-    std::thread::sleep(Duration::from_millis(600));
     let start = Instant::now();
-    let snap = loop {
+    let snapshot = || loop {
         let o = monitor(&["--once", "--json", "--run", &id, "--wait", "5"]);
         if o.status.success() {
             break serde_json::from_slice::<serde_json::Value>(&o.stdout).expect("one JSON object");
@@ -28,13 +27,26 @@ fn late_monitor_gets_the_current_tick_and_several_can_watch() {
             String::from_utf8_lossy(&o.stderr)
         );
     };
+    // Once the run is under way (however long its start took on this machine), a monitor
+    // that joins later gets the tick of that moment, not the run's first.
+    let mut first = snapshot();
+    while first["tick"].as_u64().unwrap() < 2 {
+        assert!(start.elapsed() < Duration::from_secs(30), "{first}");
+        std::thread::sleep(Duration::from_millis(50));
+        first = snapshot();
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let snap = snapshot();
     assert_eq!(snap["run"], id);
     assert_eq!(snap["scenario"], "case1_l2_near_qn");
     assert_eq!(snap["true_count"], 4);
-    let k = snap["tick"].as_u64().unwrap();
+    let (k0, k) = (
+        first["tick"].as_u64().unwrap(),
+        snap["tick"].as_u64().unwrap(),
+    );
     assert!(
-        k > 0 && k <= 50,
-        "a late joiner sees the current tick, got {k}"
+        k > k0 && k <= 50,
+        "a late joiner sees the current tick: {k} after {k0} 300 ms earlier"
     );
     // Two JSON monitors at once, each sees consecutive later ticks.
     let a = std::process::Command::new(rfs_tests::bin("monitor"))

@@ -281,6 +281,8 @@ struct Ports {
     snapshot: Reader<[u8], Header>,
     restore: Sender<[u8], Header>,
     heartbeat: iceoryx2::port::listener::Listener<Svc>,
+    /// The run's info for monitors, published before the stages start.
+    info: Sender<RunInfo, ()>,
 }
 
 /// What every stage must have connected before a tick is sent (the start-up barrier, held again
@@ -634,6 +636,8 @@ impl Sup<'_, '_> {
     /// Looks for dead stages (any) and stalled ones (among `missing`, the stages a wait is on).
     fn health(&mut self, missing: &[StageId], starting: bool) -> Result<(), Fault> {
         self.last_check = Instant::now();
+        // Late-joining monitors get the run info.
+        let _ = self.ports.info.update_connections();
         let mut faults = Vec::new();
         for st in StageId::ALL {
             if let Some(why) = self.procs.exited(st) {
@@ -1052,7 +1056,24 @@ pub fn run_pipeline(
         snapshot: ch.snapshot.reader(ReaderKind::Pipeline)?,
         restore: ch.restore.sender(4096)?,
         heartbeat: ch.heartbeat.listener()?,
+        info: ch.info.sender()?,
     };
+    // Monitors can find the run from now on, also while its stages start.
+    let mut info = RunInfo {
+        schema: SCHEMA_VERSION,
+        positions: s.model.position_indices.len() as u32,
+        run_id: run.0,
+        steps,
+        dt: s.spec.dt,
+        pid: u64::from(std::process::id()),
+        name: RunInfo::text(&s.name),
+        scenario: RunInfo::text(&s.file),
+        position_indices: [0; 4],
+    };
+    for (i, &p) in s.model.position_indices.iter().take(4).enumerate() {
+        info.position_indices[i] = p as u32;
+    }
+    ports.info.send(&info)?;
 
     let dir = std::env::current_exe()
         .context("locating the supervisor executable")?

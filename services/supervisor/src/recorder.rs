@@ -1,6 +1,6 @@
 //! The supervisor's recording thread: turns every completed tick into the run directory's records
 //! (the same `make_record` and `RunRecorder` as the in-process loop) and into the monitors' feed
-//! (`summary`, `targets`, `info`).
+//! (`summary`, `targets`; the stepping thread publishes `info` before the stages start).
 //!
 //! It runs beside the lock-step thread so that recording tick k never delays tick k + 1: the
 //! lock-step thread and the stages share one CPU (see [`crate::affinity`]), this thread runs on
@@ -100,42 +100,21 @@ pub struct Setup<'a> {
 struct Feed {
     summary: Sender<TickSummary, ()>,
     targets: Sender<[Measurement], Header>,
-    info: Sender<RunInfo, ()>,
 }
 
 impl Feed {
     fn open(node: &iceoryx2::prelude::Node<Svc>, setup: &Setup<'_>) -> Result<Self> {
-        let (s, run) = (setup.s, setup.run);
+        let run = setup.run;
         let summary = open_summary(node, run, OpenMode::OpenOrCreate)?.sender()?;
         let targets = open_targets(node, run, OpenMode::OpenOrCreate)?
             .sender(setup.desired.points.len().max(16))?;
-        let info_tx = open_info(node, run, OpenMode::OpenOrCreate)?.sender()?;
-        let mut info = RunInfo {
-            schema: SCHEMA_VERSION,
-            positions: s.model.position_indices.len() as u32,
-            run_id: run.0,
-            steps: s.spec.steps as u64,
-            dt: s.spec.dt,
-            pid: u64::from(std::process::id()),
-            name: RunInfo::text(&s.name),
-            scenario: RunInfo::text(&s.file),
-            position_indices: [0; 4],
-        };
-        for (i, &p) in s.model.position_indices.iter().take(4).enumerate() {
-            info.position_indices[i] = p as u32;
-        }
-        info_tx.send(&info)?;
-        Ok(Self {
-            summary,
-            targets,
-            info: info_tx,
-        })
+        Ok(Self { summary, targets })
     }
 
-    /// Late-joining monitors get the last summary and the run info.
+    /// Late-joining monitors get the last summary (the run info comes from the stepping
+    /// thread).
     fn update(&self) -> Result<()> {
         self.summary.update_connections()?;
-        self.info.update_connections()?;
         Ok(())
     }
 }
