@@ -404,8 +404,6 @@ struct Sup<'a, 'w> {
     /// plant woke the next tick's first stage itself.
     plant_done_through: Option<u64>,
     plant_woke_next: bool,
-    /// First step sent to last tick collected, per tick.
-    mean_tick_us: f64,
     /// Controls of the last completed tick (the filter's restore needs them).
     prev_controls: Vec<f64>,
     last_heartbeat: [Instant; StageId::COUNT],
@@ -483,19 +481,19 @@ impl Sup<'_, '_> {
 
     /// Checks that a done report answering `what` `k` (its sequence number matched) is for
     /// tick `k` and did not fail.
-    fn accept_report(&self, r: &DoneReport, what: &str, k: u64) -> Result<(), Fault> {
+    fn accept_report(&self, r: &DoneReport, what: &str, k: u64) -> Result<()> {
         let name = StageId::from_code(r.stage).map_or("unknown", StageId::name);
         if r.tick != k {
-            return Err(Fault::Fatal(anyhow!(
+            bail!(
                 "{}: {name} answered {what} {k} with tick {}",
                 self.ports.done.name(),
                 r.tick
-            )));
+            );
         }
         if r.status == DoneStatus::Failed as u32 {
-            return Err(Fault::Fatal(anyhow!(
+            bail!(
                 "the {name} stage failed at {what} {k} (its message is above); no run directory was written"
-            )));
+            );
         }
         Ok(())
     }
@@ -811,12 +809,10 @@ impl Sup<'_, '_> {
         });
         // The truth of tick k is out once the plant finished tick k - 1 (or restored to k). If it
         // did before this step existed, nobody woke the truth's reader: do it now. Otherwise the
-        // plant wakes it (it looks for the next step after its done report). At tick 0 the plant
-        // publishes the truth on this step.
-        self.drain_dones().map_err(|f| match f {
-            Fault::Fatal(e) => e,
-            Fault::Stages(_) => anyhow!("unexpected stage fault while granting tick {k}"),
-        })?;
+        // plant wakes it (it looks for the next step before its done report) or, if it looked
+        // too early, `drain_dones` does when that report arrives. At tick 0 the plant publishes
+        // the truth on this step.
+        self.drain_dones()?;
         if k == 0 {
             self.ring(&[StageId::Plant, self.first_stage()])?;
         } else if self.plant_done_through == Some(k - 1) && !self.plant_woke_next {
@@ -848,7 +844,7 @@ impl Sup<'_, '_> {
 
     /// Files every done report that has arrived under the granted tick it answers; reports
     /// answering nothing in flight (an abandoned attempt, a start) are dropped.
-    fn drain_dones(&mut self) -> Result<(), Fault> {
+    fn drain_dones(&mut self) -> Result<()> {
         while let Some(r) = self.ports.done.try_recv()? {
             let (st, _) = check_done(self.ports.done.name(), &r, &Expect::any_tick(self.run.0))?;
             let Some(i) = self.in_flight.iter().position(|f| f.seq == r.seq) else {
@@ -1118,7 +1114,6 @@ pub fn run_pipeline(
         next_grant: 0,
         plant_done_through: None,
         plant_woke_next: false,
-        mean_tick_us: f64::NAN,
         prev_controls: Vec::new(),
         last_heartbeat: [Instant::now(); StageId::COUNT],
         last_check: Instant::now(),
@@ -1151,10 +1146,15 @@ pub fn run_pipeline(
     sup.procs.reap(Duration::from_secs(3));
     let restarts = sup.procs.restarts;
     let sup_window = sup.window;
-    let mean_tick_us = sup.mean_tick_us;
     let events = std::mem::take(&mut sup.events);
     drop(sup);
-    let (rec, round_trips, cycles, collects) = result?;
+    let (rec, times) = result?;
+    let LoopTimes {
+        round_trips,
+        cycles,
+        collects,
+        mean_tick_us,
+    } = times;
     let (co_med, co_p99) = (collects.quantile(0.5), collects.quantile(0.99));
     let (rt_med, rt_p99) = (round_trips.quantile(0.5), round_trips.quantile(0.99));
     let (cy_med, cy_p99) = (cycles.quantile(0.5), cycles.quantile(0.99));
@@ -1245,7 +1245,7 @@ fn drive(
     desired: &rfs::desired::Desired,
     recorder_cpus: Vec<usize>,
     on_tick: &mut dyn FnMut(u64, u64),
-) -> Result<(RunRecorder, Quantiles, Quantiles, Quantiles)> {
+) -> Result<(RunRecorder, LoopTimes)> {
     let s = sup.s;
     // Stages must be connected before the recorder creates its temporary directory, so a failed
     // start leaves nothing behind either.
@@ -1286,7 +1286,7 @@ fn drive(
             .join()
             .map_err(|_| anyhow!("the recording thread panicked"))?;
         match (looped, recorded) {
-            (Ok((rt, cy, co)), Ok(rec)) => Ok((rec, rt, cy, co)),
+            (Ok(times), Ok(rec)) => Ok((rec, times)),
             // A recorder error makes the loop stop at its next send: report the cause.
             (_, Err(e)) => Err(e),
             (Err(e), Ok(_)) => Err(e),
@@ -1294,12 +1294,24 @@ fn drive(
     })
 }
 
+/// What the loop measured, in microseconds.
+struct LoopTimes {
+    /// Step(k) sent -> every done(k) in.
+    round_trips: Quantiles,
+    /// The plant finishing tick k after tick k - 1.
+    cycles: Quantiles,
+    /// Tick k collected -> tick k + 1 collected.
+    collects: Quantiles,
+    /// First step sent to last tick collected, per tick.
+    mean_tick_us: f64,
+}
+
 /// Steps the stages tick by tick and hands every completed tick to the recorder.
 fn lock_step(
     sup: &mut Sup<'_, '_>,
     mut tx: recorder::Handoff,
     on_tick: &mut dyn FnMut(u64, u64),
-) -> Result<(Quantiles, Quantiles, Quantiles)> {
+) -> Result<LoopTimes> {
     let steps = sup.s.spec.steps as u64;
     let mut round_trips = Quantiles::default();
     let mut cycles = Quantiles::default();
@@ -1362,6 +1374,10 @@ fn lock_step(
     if tx.flush().is_err() {
         bail!("the recording thread stopped at the end of the run");
     }
-    sup.mean_tick_us = started.elapsed().as_secs_f64() * 1e6 / (steps + 1) as f64;
-    Ok((round_trips, cycles, collects))
+    Ok(LoopTimes {
+        round_trips,
+        cycles,
+        collects,
+        mean_tick_us: started.elapsed().as_secs_f64() * 1e6 / (steps + 1) as f64,
+    })
 }

@@ -525,9 +525,9 @@ impl Counted for Heartbeat {
 }
 
 /// A stage's doorbell: the event service `rfs/<run>/wake/<stage>` the supervisor rings to wake
-/// that stage alone. Step commands go to every stage's queue on the step topic, but only the
-/// plant is rung for a tick (the other stages wake on their inputs); restore and shutdown ring
-/// every stage.
+/// that stage alone. Step commands go to every stage's queue on the step topic, but a tick rings
+/// at most its first stage, whose input is out already (the other stages wake on their inputs);
+/// restore and shutdown ring every stage.
 pub struct Doorbell {
     name: String,
     event: EventFactory<Svc>,
