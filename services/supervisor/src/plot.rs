@@ -1,22 +1,133 @@
 //! `supervisor plot DIR`: figures of a run directory, as PNG and SVG in `DIR/figures/`.
 //!
-//! - `trajectories`: agent paths in the x-y plane with snapshots and the targets (like the paper's
-//!   trajectory-snapshot figures); rotating targets are drawn at the snapshot times.
-//! - `positions`: position time histories of every agent (up to 12) with the final targets dashed.
-//! - `controls`: the control input of five agents over time.
-//! - `cardinality`: true, expected and extracted number of agents over time.
-//! - `ospa`: OSPA between true and estimated positions over time (tracking runs only).
+//! - `trajectories`: agent paths in the x-y plane at equal scale on both axes, with snapshots and the
+//!   targets; rotating targets are drawn at the snapshot times. Runs of more than 12 agents get six
+//!   snapshot panels of agents, estimates and targets instead.
+//! - `positions`: position time histories of up to 12 agents, with the fixed target values dashed.
+//! - `controls`: the control inputs of up to five agents as zero-order-hold staircases (runs with
+//!   controls only).
+//! - `cardinality`: true, expected and extracted number of agents over time, on an integer axis fitted
+//!   to the data.
+//! - `ospa`: OSPA between true and estimated positions over time, with its cut-off c and order p
+//!   (tracking runs only).
+//!
+//! Axes are named after the model: radial x, along-track y and cross-track z (LVLH) for
+//! Clohessy-Wiltshire runs, plain x, y, z otherwise. Legends sit beside or above the plot area, never
+//! on the data.
 
 use crate::table::Table;
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::{KeyPointHint, NoDefaultFormatting, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 const W: u32 = 1000;
 const H: u32 = 800;
+const FONT: &str = "sans-serif";
+/// Agents drawn one by one in `trajectories` (more get the snapshot panels) and in `positions`.
+const MAX_DRAWN: usize = 12;
+/// Agents whose controls are drawn.
+const MAX_CONTROLS: usize = 5;
+/// Width of the legend strip right of the plots.
+const LEGEND_W: i32 = 200;
+/// Height of the legend row above the plots.
+const LEGEND_ROW_H: i32 = 34;
+/// OSPA settings the run uses when `[filter]` gives none (`rfs::run::OspaSettings::of`).
+const OSPA_DEFAULT: (f64, f64) = (100.0, 1.0);
+
+const AGENTS: &str = "agents.csv";
+const TICKS: &str = "ticks.csv";
+const TARGETS: &str = "targets.csv";
+const ESTIMATES: &str = "estimates.csv";
+
+/// Column names of the run directory's CSV files, in one place so that a renaming touches only this.
+mod cols {
+    /// Tick index (every file).
+    pub const K: &str = "k";
+    /// Time [s] (agents.csv, ticks.csv).
+    pub const T: &str = "t";
+    /// Agent id (agents.csv).
+    pub const ID: &str = "id";
+    /// True number of agents (ticks.csv).
+    pub const TRUE_COUNT: &str = "true_count";
+    /// Sum of the filter's weights (ticks.csv).
+    pub const EXPECTED_COUNT: &str = "expected_count";
+    /// Number of extracted estimates (ticks.csv).
+    pub const EXTRACTED_COUNT: &str = "extracted_count";
+    /// OSPA of the estimates (ticks.csv).
+    pub const OSPA: &str = "ospa";
+
+    /// State component `i` (agents.csv, estimates.csv).
+    pub fn state(i: usize) -> String {
+        format!("x{i}")
+    }
+
+    /// Control component `i` (agents.csv).
+    pub fn control(i: usize) -> String {
+        format!("u{i}")
+    }
+
+    /// Target position component `a` (targets.csv).
+    pub fn target(a: usize) -> String {
+        format!("p{a}")
+    }
+}
+
+/// Index of column `name` of `file`, or an error naming both.
+fn need(t: &Table, file: &str, name: &str) -> Result<usize> {
+    t.col(name)
+        .with_context(|| format!("{file} has no column `{name}`"))
+}
+
+/// Column `name` of `file` as a vector, or an error naming both.
+fn column(t: &Table, file: &str, name: &str) -> Result<Vec<f64>> {
+    let c = need(t, file, name)?;
+    Ok(t.rows.iter().map(|r| r[c]).collect())
+}
+
+/// The model of the run, which names the axes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Model {
+    /// Clohessy-Wiltshire: LVLH positions, thrust accelerations.
+    Cw,
+    /// Double integrator: x-y(-z) positions, accelerations.
+    DoubleIntegrator,
+    /// Anything else: x-y(-z) positions, controls of unknown unit.
+    Other,
+}
+
+impl Model {
+    fn of(name: &str) -> Self {
+        match name {
+            "clohessy_wiltshire" => Self::Cw,
+            "double_integrator" => Self::DoubleIntegrator,
+            _ => Self::Other,
+        }
+    }
+
+    /// Label of position axis `a`, with its unit.
+    fn position(self, a: usize) -> String {
+        let names = match self {
+            Self::Cw => ["radial x", "along-track y", "cross-track z"],
+            _ => ["x", "y", "z"],
+        };
+        format!("{} [m]", names.get(a).unwrap_or(&"?"))
+    }
+
+    /// Label of control axis `a` with `unit` (accelerations; unknown models get plain `u_a`).
+    fn control(self, a: usize, unit: &str) -> String {
+        let names = match self {
+            Self::Cw => ["radial a_x", "along-track a_y", "cross-track a_z"],
+            Self::DoubleIntegrator => ["a_x", "a_y", "a_z"],
+            Self::Other => return format!("u_{a}"),
+        };
+        format!("{} [{unit}]", names.get(a).unwrap_or(&"?"))
+    }
+}
 
 /// Per-agent time series read from agents.csv.
 struct Track {
@@ -27,12 +138,22 @@ struct Track {
 
 struct RunData {
     name: String,
-    tracks: BTreeMap<u64, Track>,
-    targets: BTreeMap<u64, Vec<[f64; 2]>>,
-    ticks: Table,
+    model: Model,
     dims: usize,
+    /// Tick length [s]: a control is held for this long.
+    dt: f64,
+    /// Time of the last tick [s]; its control is never applied.
+    t_end: f64,
+    tracks: BTreeMap<u64, Track>,
+    /// Target positions per tick (z = 0 in 2-D runs).
+    targets: BTreeMap<u64, Vec<[f64; 3]>>,
+    ticks: Table,
+    /// Time of every tick.
+    tick_time: BTreeMap<u64, f64>,
     /// Extracted estimates per tick (x-y), when the run had a filter.
     estimates: BTreeMap<u64, Vec<[f64; 2]>>,
+    /// OSPA cut-off c [m] and order p, when known.
+    ospa: Option<(f64, f64)>,
 }
 
 fn load(dir: &Path) -> Result<RunData> {
@@ -43,22 +164,30 @@ fn load(dir: &Path) -> Result<RunData> {
     )
     .context("summary.json is not JSON")?;
     let name = summary["scenario"].as_str().unwrap_or("run").to_string();
+    let model = Model::of(summary["model"]["name"].as_str().unwrap_or(""));
     let pos_idx: Vec<usize> = summary["model"]["position_indices"]
         .as_array()
-        .context("summary.json: model.position_indices missing")?
+        .context("summary.json has no model.position_indices")?
         .iter()
         .filter_map(|v| v.as_u64().map(|v| v as usize))
         .collect();
-    let agents = Table::read(&dir.join("agents.csv"))?;
+    if !(2..=3).contains(&pos_idx.len()) {
+        bail!(
+            "summary.json: model.position_indices has {} entries; the figures need 2 or 3",
+            pos_idx.len()
+        );
+    }
+
+    let agents = Table::read(&dir.join(AGENTS))?;
     let (ct, cid) = (
-        agents.col("t").context("agents.csv: no column t")?,
-        agents.col("id").context("agents.csv: no column id")?,
+        need(&agents, AGENTS, cols::T)?,
+        need(&agents, AGENTS, cols::ID)?,
     );
     let xcols: Vec<usize> = pos_idx
         .iter()
-        .map(|i| agents.col(&format!("x{i}")).context("state column"))
+        .map(|&i| need(&agents, AGENTS, &cols::state(i)))
         .collect::<Result<_>>()?;
-    let ucols: Vec<Option<usize>> = (0..3).map(|i| agents.col(&format!("u{i}"))).collect();
+    let ucols: Vec<Option<usize>> = (0..3).map(|i| agents.col(&cols::control(i))).collect();
     let mut tracks: BTreeMap<u64, Track> = BTreeMap::new();
     for r in &agents.rows {
         let tr = tracks.entry(r[cid] as u64).or_insert_with(|| Track {
@@ -80,38 +209,91 @@ fn load(dir: &Path) -> Result<RunData> {
         }
         tr.u.push(u);
     }
-    let mut targets: BTreeMap<u64, Vec<[f64; 2]>> = BTreeMap::new();
-    if let Ok(tt) = Table::read(&dir.join("targets.csv")) {
-        let (k, p0, p1) = (
-            tt.col("k").context("k")?,
-            tt.col("p0").context("p0")?,
-            tt.col("p1").context("p1")?,
-        );
+
+    let mut targets: BTreeMap<u64, Vec<[f64; 3]>> = BTreeMap::new();
+    if let Ok(tt) = Table::read(&dir.join(TARGETS)) {
+        let k = need(&tt, TARGETS, cols::K)?;
+        let pc = [
+            Some(need(&tt, TARGETS, &cols::target(0))?),
+            Some(need(&tt, TARGETS, &cols::target(1))?),
+            tt.col(&cols::target(2)),
+        ];
         for r in &tt.rows {
-            targets.entry(r[k] as u64).or_default().push([r[p0], r[p1]]);
+            let p = pc.map(|c| c.map_or(0.0, |c| r[c]));
+            targets.entry(r[k] as u64).or_default().push(p);
         }
     }
-    let ticks = Table::read(&dir.join("ticks.csv"))?;
+
+    let ticks = Table::read(&dir.join(TICKS))?;
+    let tick_time: BTreeMap<u64, f64> = column(&ticks, TICKS, cols::K)?
+        .into_iter()
+        .zip(column(&ticks, TICKS, cols::T)?)
+        .filter(|(k, t)| k.is_finite() && t.is_finite())
+        .map(|(k, t)| (k as u64, t))
+        .collect();
+    let t_end = tick_time
+        .values()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
+    let first_step = {
+        let mut ts = tick_time.values();
+        match (ts.next(), ts.next()) {
+            (Some(a), Some(b)) => Some(b - a),
+            _ => None,
+        }
+    };
+    let dt = summary["dt"]
+        .as_f64()
+        .or(first_step)
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .unwrap_or(1.0);
+
     let mut estimates: BTreeMap<u64, Vec<[f64; 2]>> = BTreeMap::new();
-    if let Ok(et) = Table::read(&dir.join("estimates.csv"))
+    if let Ok(et) = Table::read(&dir.join(ESTIMATES))
         && let (Some(k), Some(a), Some(b)) = (
-            et.col("k"),
-            et.col(&format!("x{}", pos_idx[0])),
-            et.col(&format!("x{}", pos_idx[1])),
+            et.col(cols::K),
+            et.col(&cols::state(pos_idx[0])),
+            et.col(&cols::state(pos_idx[1])),
         )
     {
         for r in &et.rows {
             estimates.entry(r[k] as u64).or_default().push([r[a], r[b]]);
         }
     }
+
     Ok(RunData {
         name,
+        model,
+        dims: pos_idx.len(),
+        dt,
+        t_end,
         tracks,
         targets,
         ticks,
-        dims: pos_idx.len(),
+        tick_time,
         estimates,
+        ospa: ospa_settings(dir, &summary),
     })
+}
+
+/// OSPA c and p of the run: from summary.json's `tracking`, else from scenario.toml's `[filter]`
+/// (with the run's defaults for what it leaves out); `None` when neither file says.
+fn ospa_settings(dir: &Path, summary: &serde_json::Value) -> Option<(f64, f64)> {
+    let tr = &summary["tracking"];
+    if let (Some(c), Some(p)) = (tr["ospa_c"].as_f64(), tr["ospa_p"].as_f64()) {
+        return Some((c, p));
+    }
+    let text = std::fs::read_to_string(dir.join("scenario.toml")).ok()?;
+    let doc: toml::Table = text.parse().ok()?;
+    let filter = doc.get("filter");
+    let num = |key: &str| {
+        let v = filter?.get(key)?;
+        v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
+    };
+    Some((
+        num("ospa_cutoff").unwrap_or(OSPA_DEFAULT.0),
+        num("ospa_order").unwrap_or(OSPA_DEFAULT.1),
+    ))
 }
 
 /// Writes every figure of `dir` as PNG and SVG; returns the files written.
@@ -126,7 +308,7 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>> {
             {
                 let root = BitMapBackend::new(&p, (W, H)).into_drawing_area();
                 root.fill(&WHITE).map_err(plot_err)?;
-                $draw(&data, &root)?;
+                $draw(&data, &root).with_context(|| format!("drawing {}", p.display()))?;
                 root.present().map_err(plot_err)?;
             }
             files.push(p);
@@ -134,7 +316,7 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>> {
             {
                 let root = SVGBackend::new(&p, (W, H)).into_drawing_area();
                 root.fill(&WHITE).map_err(plot_err)?;
-                $draw(&data, &root)?;
+                $draw(&data, &root).with_context(|| format!("drawing {}", p.display()))?;
                 root.present().map_err(plot_err)?;
             }
             files.push(p);
@@ -142,7 +324,9 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>> {
     }
     both!("trajectories", trajectories);
     both!("positions", positions);
-    both!("controls", controls);
+    if !control_axes(&shown(&data, MAX_CONTROLS)).is_empty() {
+        both!("controls", controls);
+    }
     both!("cardinality", cardinality);
     if has_ospa(&data) {
         both!("ospa", ospa);
@@ -150,23 +334,473 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// The legend box every figure uses.
-fn legend<'a, DB: DrawingBackend + 'a>(
-    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
-    pos: SeriesLabelPosition,
-) -> Result<()> {
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(pos)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(plot_err)
-}
-
 fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("drawing failed: {e:?}")
+}
+
+// ---------------------------------------------------------------------------------------------
+// Axes: ranges, ticks and labels.
+
+/// A 1-2-5 step giving at most about `n` intervals over `span`.
+fn nice_step(span: f64, n: usize) -> f64 {
+    let raw = (span / n.max(1) as f64).abs();
+    if !(raw.is_finite() && raw > 0.0) {
+        return 1.0;
+    }
+    let mag = 10f64.powf(raw.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * mag)
+        .find(|&s| s >= raw * (1.0 - 1e-9))
+        .unwrap_or(10.0 * mag)
+}
+
+/// The multiples of `step` in `lo..=hi`.
+fn multiples(lo: f64, hi: f64, step: f64) -> Vec<f64> {
+    if !(step > 0.0 && lo.is_finite() && hi.is_finite()) || (hi - lo) / step > 1000.0 {
+        return vec![];
+    }
+    let (i0, i1) = (
+        (lo / step - 1e-9).ceil() as i64,
+        (hi / step + 1e-9).floor() as i64,
+    );
+    (i0..=i1).map(|i| i as f64 * step).collect()
+}
+
+/// Decimals a label needs to show multiples of `step`.
+fn decimals(step: f64) -> usize {
+    if !(step.is_finite() && step > 0.0) {
+        return 0;
+    }
+    (-step.log10() - 1e-9).ceil().max(0.0) as usize
+}
+
+/// `v` with `dec` decimals, and no "-0".
+fn tick_label(v: f64, dec: usize) -> String {
+    let s = format!("{v:.dec$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
+        _ => s,
+    }
+}
+
+/// The finite range of `vals` widened by `pad` of its span on each side; a constant widens to a
+/// visible band, no data gives -1..1.
+fn fit(vals: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let span = hi - lo;
+    if span <= 1e-12 * lo.abs().max(hi.abs()).max(1e-300) {
+        let half = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
+        return (lo - half, hi + half);
+    }
+    (lo - pad * span, hi + pad * span)
+}
+
+/// The integer range of counts `vals` with a margin of 5 % of the span (at least 1) on each side,
+/// never below 0; no data gives 0..1.
+fn int_range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let (lo, hi) = (lo.floor(), hi.ceil());
+    let m = (0.05 * (hi - lo)).ceil().max(1.0);
+    ((lo - m).max(0.0), hi + m)
+}
+
+/// Equal scale on both axes: widens the range of `x` or `y` so that a metre has as many pixels
+/// horizontally as vertically in a plot area of `px` pixels.
+fn equal_aspect(x: (f64, f64), y: (f64, f64), px: (u32, u32)) -> ((f64, f64), (f64, f64)) {
+    let (w, h) = (px.0.max(1) as f64, px.1.max(1) as f64);
+    let s = ((x.1 - x.0) / w).max((y.1 - y.0) / h);
+    let (cx, cy) = ((x.0 + x.1) / 2.0, (y.0 + y.1) / 2.0);
+    (
+        (cx - s * w / 2.0, cx + s * w / 2.0),
+        (cy - s * h / 2.0, cy + s * h / 2.0),
+    )
+}
+
+/// One axis: its range, the ticks that carry labels, the minor grid lines and the label decimals.
+#[derive(Clone, Debug)]
+struct Axis {
+    lo: f64,
+    hi: f64,
+    ticks: Vec<f64>,
+    minor: Vec<f64>,
+    decimals: usize,
+}
+
+impl Axis {
+    /// `lo..hi` with at most about `n` intervals between ticks at a 1-2-5 step.
+    fn new((lo, hi): (f64, f64), n: usize) -> Self {
+        Self::with_step((lo, hi), nice_step(hi - lo, n))
+    }
+
+    /// `lo..hi` with ticks at the multiples of `step`.
+    fn with_step((lo, hi): (f64, f64), step: f64) -> Self {
+        Self {
+            lo,
+            hi,
+            ticks: multiples(lo, hi, step),
+            minor: vec![],
+            decimals: decimals(step),
+        }
+    }
+
+    /// An integer axis fitted to counts `vals`: integer ticks, and a minor line at every integer
+    /// when the ticks skip some.
+    fn counts(vals: impl Iterator<Item = f64>) -> Self {
+        let (lo, hi) = int_range(vals);
+        let step = nice_step(hi - lo, 10).max(1.0).round();
+        let mut a = Self::with_step((lo, hi), step);
+        a.decimals = 0;
+        if step > 1.0 && hi - lo <= 100.0 {
+            a.minor = multiples(lo, hi, 1.0);
+        }
+        a
+    }
+
+    fn label(&self, v: f64) -> String {
+        tick_label(v, self.decimals)
+    }
+}
+
+/// Plotters draws an [`Axis`] with its own ticks (bold grid lines), minor lines and labels.
+impl Ranged for Axis {
+    type FormatOption = NoDefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, v: &f64, limit: (i32, i32)) -> i32 {
+        RangedCoordf64::from(self.lo..self.hi).map(v, limit)
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.minor.clone()
+        } else {
+            self.ticks.clone()
+        }
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.lo..self.hi
+    }
+}
+
+impl ValueFormatter<f64> for Axis {
+    fn format(v: &f64) -> String {
+        format!("{v}")
+    }
+
+    fn format_ext(&self, v: &f64) -> String {
+        self.label(*v)
+    }
+}
+
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<Axis, Axis>>;
+
+fn builder<'a, 'b, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut b = ChartBuilder::on(area);
+    b.margin(12).x_label_area_size(50).y_label_area_size(80);
+    b
+}
+
+/// A chart on `area` with axes `x` and `y` (grid, ticks and axis names drawn).
+fn chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: &Axis,
+    y: &Axis,
+    xdesc: &str,
+    ydesc: &str,
+) -> Result<Chart<'a, DB>> {
+    let mut c = builder(area)
+        .build_cartesian_2d(x.clone(), y.clone())
+        .map_err(plot_err)?;
+    c.configure_mesh()
+        .x_desc(xdesc)
+        .y_desc(ydesc)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .bold_line_style(RGBColor(210, 210, 210))
+        .light_line_style(RGBColor(238, 238, 238))
+        .draw()
+        .map_err(plot_err)?;
+    Ok(c)
+}
+
+/// A chart on `area` showing at least `x` by `y` (metres) at equal scale on both axes, with the
+/// same tick step on both.
+fn equal_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: (f64, f64),
+    y: (f64, f64),
+    desc: (&str, &str),
+    n: usize,
+) -> Result<Chart<'a, DB>> {
+    // Building draws nothing without a caption: this only measures the plot area.
+    let px = builder(area)
+        .build_cartesian_2d(0.0..1.0, 0.0..1.0)
+        .map_err(plot_err)?
+        .plotting_area()
+        .dim_in_pixel();
+    let (x, y) = equal_aspect(x, y, px);
+    let step = nice_step((x.1 - x.0).max(y.1 - y.0), n);
+    chart(
+        area,
+        &Axis::with_step(x, step),
+        &Axis::with_step(y, step),
+        desc.0,
+        desc.1,
+    )
+}
+
+/// Time axis of the run, from the first tick to the last.
+fn time_axis(d: &RunData) -> Axis {
+    let t0 = d.tick_time.values().next().copied().unwrap_or(0.0);
+    Axis::new(fit([t0, d.t_end].into_iter(), 0.0), 10)
+}
+
+/// Time `t` [s] with as many decimals as the tick length needs.
+fn time_label(d: &RunData, t: f64) -> String {
+    tick_label(t, decimals(d.dt))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Legends, drawn outside the plot areas.
+
+/// How a legend entry is drawn.
+#[derive(Clone, Copy)]
+enum Mark {
+    Line(RGBColor),
+    Dashed(RGBColor),
+    Dot(RGBColor),
+    Ring(RGBColor),
+    Cross(RGBColor),
+}
+
+struct Entry {
+    label: String,
+    mark: Mark,
+}
+
+fn entry(label: impl Into<String>, mark: Mark) -> Entry {
+    Entry {
+        label: label.into(),
+        mark,
+    }
+}
+
+/// Width of a legend entry's sample.
+const MARK_W: i32 = 28;
+
+fn draw_mark<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    mark: Mark,
+    (x, y): (i32, i32),
+) -> Result<()> {
+    let mid = (x + MARK_W / 2, y);
+    match mark {
+        Mark::Line(c) => area.draw(&PathElement::new(
+            vec![(x, y), (x + MARK_W, y)],
+            c.stroke_width(3),
+        )),
+        Mark::Dashed(c) => {
+            area.draw(&PathElement::new(
+                vec![(x, y), (x + 10, y)],
+                c.stroke_width(1),
+            ))
+            .map_err(plot_err)?;
+            area.draw(&PathElement::new(
+                vec![(x + 16, y), (x + 26, y)],
+                c.stroke_width(1),
+            ))
+        }
+        Mark::Dot(c) => area.draw(&Circle::new(mid, 4, c.filled())),
+        Mark::Ring(c) => area.draw(&Circle::new(mid, 4, c.stroke_width(1))),
+        Mark::Cross(c) => area.draw(&Cross::new(mid, 5, c.stroke_width(2))),
+    }
+    .map_err(plot_err)
+}
+
+fn legend_style(size: i32) -> TextStyle<'static> {
+    TextStyle::from((FONT, size).into_font()).pos(Pos::new(HPos::Left, VPos::Center))
+}
+
+/// Splits `area` into the plots (left) and a legend strip (right).
+fn split_legend_right<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+) -> (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>) {
+    let w = area.dim_in_pixel().0 as i32;
+    area.split_horizontally((w - LEGEND_W).max(w / 2))
+}
+
+/// Draws `entries` as a column down a legend strip; rows shrink to fit many entries.
+fn legend_column<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[Entry],
+) -> Result<()> {
+    let h = area.dim_in_pixel().1 as i32;
+    let top = 16;
+    let row = ((h - 2 * top) / entries.len().max(1) as i32).clamp(8, 24);
+    let style = legend_style((row - 6).clamp(8, 16));
+    for (i, e) in entries.iter().enumerate() {
+        let y = top + i as i32 * row + row / 2;
+        draw_mark(area, e.mark, (6, y))?;
+        area.draw(&Text::new(
+            e.label.clone(),
+            (6 + MARK_W + 8, y),
+            style.clone(),
+        ))
+        .map_err(plot_err)?;
+    }
+    Ok(())
+}
+
+/// Draws `entries` in one centred row across a legend row.
+fn legend_row<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[Entry]) -> Result<()> {
+    let style = legend_style(16);
+    let gap = 28;
+    let widths: Vec<i32> = entries
+        .iter()
+        .map(|e| {
+            area.estimate_text_size(&e.label, &style)
+                .map(|(w, _)| MARK_W + 8 + w as i32 + gap)
+        })
+        .collect::<std::result::Result<_, _>>()
+        .map_err(plot_err)?;
+    let (w, h) = area.dim_in_pixel();
+    let total: i32 = widths.iter().sum::<i32>() - gap;
+    let mut x = ((w as i32 - total) / 2).max(4);
+    let y = h as i32 / 2;
+    for (e, wd) in entries.iter().zip(widths) {
+        draw_mark(area, e.mark, (x, y))?;
+        area.draw(&Text::new(
+            e.label.clone(),
+            (x + MARK_W + 8, y),
+            style.clone(),
+        ))
+        .map_err(plot_err)?;
+        x += wd;
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Series helpers.
+
+/// Zero-order hold: sample `u[i]` held over `[t[i], t[i] + dt)`, clipped at `t_end` (the last
+/// tick, whose control is never applied). Consecutive samples join with a vertical riser; missing
+/// samples (NaN) and gaps in time break the staircase into separate polylines.
+fn zoh(t: &[f64], u: &[f64], dt: f64, t_end: f64) -> Vec<Vec<(f64, f64)>> {
+    let eps = 1e-6 * dt.abs().max(1e-300);
+    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    for (&ti, &ui) in t.iter().zip(u) {
+        if !(ti.is_finite() && ui.is_finite()) || ti >= t_end - eps {
+            if !cur.is_empty() {
+                out.push(std::mem::take(&mut cur));
+            }
+            continue;
+        }
+        let joins = cur.last().is_some_and(|p| (p.0 - ti).abs() <= eps);
+        if !joins && !cur.is_empty() {
+            out.push(std::mem::take(&mut cur));
+        }
+        cur.push((ti, ui));
+        cur.push(((ti + dt).min(t_end), ui));
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
+/// A staircase through samples `(t[i], v[i])`: each value holds until the next sample, where the
+/// line steps; the last value is a point at the last time. NaN samples break the line.
+fn steps_post(t: &[f64], v: &[f64]) -> Vec<Vec<(f64, f64)>> {
+    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    for (&ti, &vi) in t.iter().zip(v) {
+        if !(ti.is_finite() && vi.is_finite()) {
+            if !cur.is_empty() {
+                out.push(std::mem::take(&mut cur));
+            }
+            continue;
+        }
+        if let Some(&(_, prev)) = cur.last() {
+            cur.push((ti, prev));
+        }
+        cur.push((ti, vi));
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
+/// The samples `(t[i], v[i])` as polylines, broken at NaN samples.
+fn polylines(t: &[f64], v: &[f64]) -> Vec<Vec<(f64, f64)>> {
+    let mut out: Vec<Vec<(f64, f64)>> = vec![vec![]];
+    for (&ti, &vi) in t.iter().zip(v) {
+        if ti.is_finite() && vi.is_finite() {
+            out.last_mut().expect("never empty").push((ti, vi));
+        } else if out.last().is_some_and(|s| !s.is_empty()) {
+            out.push(vec![]);
+        }
+    }
+    out.retain(|s| !s.is_empty());
+    out
+}
+
+/// The tab10 palette, then two more: distinct colours for up to 12 agents.
+const PALETTE: [RGBColor; 12] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(0, 0, 128),
+    RGBColor(128, 128, 0),
+];
+
+fn color(i: usize) -> RGBColor {
+    PALETTE.get(i).copied().unwrap_or_else(|| {
+        let c = Palette99::pick(i).to_rgba();
+        RGBColor(c.0, c.1, c.2)
+    })
+}
+
+/// "4 agents", or "12 of 82 agents" when only some are drawn.
+fn count_phrase(drawn: usize, total: usize) -> String {
+    let noun = if total == 1 { "agent" } else { "agents" };
+    if drawn == total {
+        format!("{total} {noun}")
+    } else {
+        format!("{drawn} of {total} {noun}")
+    }
+}
+
+/// The first `n` agents by id.
+fn shown(d: &RunData, n: usize) -> Vec<(&u64, &Track)> {
+    d.tracks.iter().take(n).collect()
 }
 
 /// True when the targets move during the run (a rotating formation).
@@ -179,115 +813,97 @@ fn moving_targets(d: &RunData) -> bool {
 
 fn has_ospa(d: &RunData) -> bool {
     d.ticks
-        .column("ospa")
+        .column(cols::OSPA)
         .map(|v| v.iter().any(|x| x.is_finite()))
         .unwrap_or(false)
 }
 
-fn range(vals: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in vals.filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
+/// Up to `n` ticks evenly spaced over the run, first and last included.
+fn snapshot_ticks(d: &RunData, n: usize) -> Vec<u64> {
+    let ks: Vec<u64> = d.tick_time.keys().copied().collect();
+    if ks.is_empty() || n == 0 {
+        return vec![];
     }
-    if !lo.is_finite() {
-        return (-1.0, 1.0);
-    }
-    let span = (hi - lo).max(1e-9);
-    (lo - pad * span, hi + pad * span)
+    let mut out: Vec<u64> = (0..n)
+        .map(|s| ks[s * (ks.len() - 1) / (n - 1).max(1)])
+        .collect();
+    out.dedup();
+    out
 }
 
-fn color(i: usize) -> RGBColor {
-    let c = Palette99::pick(i).to_rgba();
-    RGBColor(c.0, c.1, c.2)
+/// Positions (x-y) of the agents alive at time `t`.
+fn agents_at(d: &RunData, t: f64) -> Vec<(f64, f64)> {
+    let eps = 1e-6 * d.dt;
+    d.tracks
+        .values()
+        .filter_map(|tr| {
+            tr.t.iter()
+                .position(|&v| (v - t).abs() <= eps)
+                .map(|i| (tr.p[i][0], tr.p[i][1]))
+        })
+        .collect()
 }
+
+// ---------------------------------------------------------------------------------------------
+// Figures.
 
 fn trajectories<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
-    if d.tracks.len() > 12 {
+    if d.tracks.len() > MAX_DRAWN {
         return snapshots(d, root);
     }
+    let body = root
+        .titled(
+            &format!(
+                "{}: trajectories of {} and targets",
+                d.name,
+                count_phrase(d.tracks.len(), d.tracks.len())
+            ),
+            (FONT, 26),
+        )
+        .map_err(plot_err)?;
+    let (main, side) = split_legend_right(&body);
     let all_x = d.tracks.values().flat_map(|t| t.p.iter().map(|p| p[0]));
     let all_y = d.tracks.values().flat_map(|t| t.p.iter().map(|p| p[1]));
     let tx = d.targets.values().flatten().map(|p| p[0]);
     let ty = d.targets.values().flatten().map(|p| p[1]);
-    let (x0, x1) = range(all_x.chain(tx), 0.05);
-    let (y0, y1) = range(all_y.chain(ty), 0.05);
-    // Equal aspect: widen the narrower axis.
-    let (cx, cy, half) = (
-        (x0 + x1) / 2.0,
-        (y0 + y1) / 2.0,
-        ((x1 - x0).max(y1 - y0)) / 2.0,
-    );
-    let mut chart = ChartBuilder::on(root)
-        .caption(
-            format!("{}: trajectories and targets", d.name),
-            ("sans-serif", 26),
-        )
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(60)
-        .build_cartesian_2d(cx - half..cx + half, cy - half..cy + half)
-        .map_err(plot_err)?;
-    chart
-        .configure_mesh()
-        .x_desc("x [m]")
-        .y_desc("y [m]")
-        .draw()
-        .map_err(plot_err)?;
-    let many = d.tracks.len() > 12;
+    let mut chart = equal_chart(
+        &main,
+        fit(all_x.chain(tx), 0.05),
+        fit(all_y.chain(ty), 0.05),
+        (&d.model.position(0), &d.model.position(1)),
+        10,
+    )?;
+    let mut entries = Vec::new();
     for (i, (id, tr)) in d.tracks.iter().enumerate() {
-        let c = if many {
-            RGBColor(120, 120, 200)
-        } else {
-            color(i)
-        };
-        let s = chart
+        let c = color(i);
+        chart
             .draw_series(LineSeries::new(
                 tr.p.iter().map(|p| (p[0], p[1])),
-                c.stroke_width(1),
+                c.stroke_width(2),
             ))
             .map_err(plot_err)?;
-        if !many {
-            s.label(format!("agent {id}")).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-            });
-        }
+        entries.push(entry(format!("agent {id}"), Mark::Line(c)));
     }
-    // Snapshots: five evenly spaced ticks, agents as circles (darker later), targets as crosses.
-    let ticks: Vec<u64> = d.targets.keys().copied().collect();
-    let snap_ks: Vec<u64> = if ticks.is_empty() {
-        vec![]
-    } else {
-        (0..5).map(|s| ticks[(s * (ticks.len() - 1)) / 4]).collect()
-    };
-    let kt = d.ticks.column("k").unwrap_or_default();
-    let tt = d.ticks.column("t").unwrap_or_default();
-    let time_of = |k: u64| {
-        kt.iter()
-            .position(|&v| v as u64 == k)
-            .map(|i| tt[i])
-            .unwrap_or(f64::NAN)
-    };
-    for (s, &k) in snap_ks.iter().enumerate() {
+    // Snapshots: five evenly spaced ticks, agents as discs (darker later), moving targets as crosses.
+    let snaps = snapshot_ticks(d, 5);
+    let mut moving_drawn = false;
+    for (s, &k) in snaps.iter().enumerate() {
         let shade = (200 - 40 * s as i32).max(0) as u8;
         let c = RGBColor(shade, shade, shade);
-        let t = time_of(k);
-        let pts: Vec<(f64, f64)> = d
-            .tracks
-            .values()
-            .filter_map(|tr| {
-                tr.t.iter()
-                    .position(|&v| (v - t).abs() < 1e-12)
-                    .map(|i| (tr.p[i][0], tr.p[i][1]))
-            })
-            .collect();
+        let t = d.tick_time.get(&k).copied().unwrap_or(f64::NAN);
         chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled())))
-            .map_err(plot_err)?
-            .label(format!("agents at t = {t:.3} s"))
-            .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+            .draw_series(
+                agents_at(d, t)
+                    .into_iter()
+                    .map(|p| Circle::new(p, 4, c.filled())),
+            )
+            .map_err(plot_err)?;
+        entries.push(entry(
+            format!("agents at t = {} s", time_label(d, t)),
+            Mark::Dot(c),
+        ));
         if moving_targets(d)
-            && s < snap_ks.len() - 1
+            && s + 1 < snaps.len()
             && let Some(tp) = d.targets.get(&k)
         {
             chart
@@ -296,7 +912,14 @@ fn trajectories<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) 
                         .map(|p| Cross::new((p[0], p[1]), 4, c.stroke_width(1))),
                 )
                 .map_err(plot_err)?;
+            moving_drawn = true;
         }
+    }
+    if moving_drawn {
+        entries.push(entry(
+            "targets at the snapshots",
+            Mark::Cross(RGBColor(128, 128, 128)),
+        ));
     }
     if let Some(last) = d.targets.values().last() {
         chart
@@ -304,337 +927,527 @@ fn trajectories<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) 
                 last.iter()
                     .map(|p| Cross::new((p[0], p[1]), 7, BLACK.stroke_width(2))),
             )
-            .map_err(plot_err)?
-            .label("targets (final)")
-            .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK.stroke_width(2)));
+            .map_err(plot_err)?;
+        entries.push(entry("targets (final)", Mark::Cross(BLACK)));
     }
-    legend(&mut chart, SeriesLabelPosition::UpperRight)?;
-    Ok(())
+    legend_column(&side, &entries)
 }
 
 /// Six snapshot panels (large swarms): agents, estimates and targets at evenly spaced ticks, on the
 /// same axes, like the paper's star snapshots.
 fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
-    let all = d
-        .tracks
-        .values()
-        .flat_map(|t| t.p.iter().map(|p| [p[0], p[1]]))
-        .chain(d.targets.values().flatten().copied());
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for p in all.filter(|p| p[0].is_finite() && p[1].is_finite()) {
-        lo = lo.min(p[0].min(p[1]));
-        hi = hi.max(p[0].max(p[1]));
-    }
-    let half = (hi.abs().max(lo.abs()) * 1.05).max(1.0);
-    let ks: Vec<u64> = d.targets.keys().copied().collect();
-    let title = root
+    let body = root
         .titled(
-            &format!("{}: snapshots of agents, estimates and targets", d.name),
-            ("sans-serif", 24),
+            &format!(
+                "{}: {} and targets at six times",
+                d.name,
+                if d.estimates.is_empty() {
+                    "agents"
+                } else {
+                    "agents, estimates"
+                }
+            ),
+            (FONT, 24),
         )
         .map_err(plot_err)?;
-    let panels = title.split_evenly((2, 3));
-    let kt = d.ticks.column("k").unwrap_or_default();
-    let tt = d.ticks.column("t").unwrap_or_default();
-    for (i, panel) in panels.iter().enumerate() {
-        let Some(&k) = ks.get(i * (ks.len().max(1) - 1) / 5) else {
-            continue;
-        };
-        let t = kt
-            .iter()
-            .position(|&v| v as u64 == k)
-            .map_or(f64::NAN, |j| tt[j]);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(format!("t = {:.0} s", t), ("sans-serif", 18))
-            .margin(8)
-            .x_label_area_size(35)
-            .y_label_area_size(45)
-            .build_cartesian_2d(-half..half, -half..half)
+    let (legend_area, grid) = body.split_vertically(LEGEND_ROW_H);
+    let green = RGBColor(0, 150, 60);
+    let red = RGBColor(200, 30, 30);
+    let mut entries = vec![
+        entry("targets", Mark::Cross(green)),
+        entry("true agents", Mark::Ring(BLACK)),
+    ];
+    if !d.estimates.is_empty() {
+        entries.push(entry("estimates", Mark::Dot(red)));
+    }
+    legend_row(&legend_area, &entries)?;
+    let xr = fit(
+        d.tracks
+            .values()
+            .flat_map(|t| t.p.iter().map(|p| p[0]))
+            .chain(d.targets.values().flatten().map(|p| p[0])),
+        0.05,
+    );
+    let yr = fit(
+        d.tracks
+            .values()
+            .flat_map(|t| t.p.iter().map(|p| p[1]))
+            .chain(d.targets.values().flatten().map(|p| p[1])),
+        0.05,
+    );
+    let (xdesc, ydesc) = (d.model.position(0), d.model.position(1));
+    let panels = grid.split_evenly((2, 3));
+    for (i, (panel, &k)) in panels.iter().zip(&snapshot_ticks(d, 6)).enumerate() {
+        let t = d.tick_time.get(&k).copied().unwrap_or(f64::NAN);
+        let panel = panel
+            .titled(&format!("t = {} s", time_label(d, t)), (FONT, 18))
             .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("x [m]")
-            .y_desc("y [m]")
-            .max_light_lines(0)
-            .draw()
-            .map_err(plot_err)?;
-        let green = RGBColor(0, 150, 60);
+        // Axis names on the outer panels only: bottom row and left column.
+        let mut chart = equal_chart(
+            &panel,
+            xr,
+            yr,
+            (
+                if i >= 3 { &xdesc } else { "" },
+                if i % 3 == 0 { &ydesc } else { "" },
+            ),
+            5,
+        )?;
         if let Some(tp) = d.targets.get(&k) {
-            let s = chart
+            chart
                 .draw_series(
                     tp.iter()
                         .map(|p| Cross::new((p[0], p[1]), 4, green.stroke_width(2))),
                 )
                 .map_err(plot_err)?;
-            if i == 0 {
-                s.label("targets")
-                    .legend(move |(x, y)| Cross::new((x + 10, y), 4, green.stroke_width(2)));
-            }
         }
-        let agents: Vec<(f64, f64)> = d
-            .tracks
-            .values()
-            .filter_map(|tr| {
-                tr.t.iter()
-                    .position(|&v| (v - t).abs() < 1e-9)
-                    .map(|j| (tr.p[j][0], tr.p[j][1]))
-            })
-            .collect();
-        let s = chart
+        chart
             .draw_series(
-                agents
-                    .iter()
-                    .map(|&p| Circle::new(p, 4, BLACK.stroke_width(1))),
+                agents_at(d, t)
+                    .into_iter()
+                    .map(|p| Circle::new(p, 4, BLACK.stroke_width(1))),
             )
             .map_err(plot_err)?;
-        if i == 0 {
-            s.label("true agents")
-                .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.stroke_width(1)));
-        }
         if let Some(es) = d.estimates.get(&k) {
-            let red = RGBColor(200, 30, 30);
-            let s = chart
+            chart
                 .draw_series(
                     es.iter()
                         .map(|p| Circle::new((p[0], p[1]), 2, red.filled())),
                 )
                 .map_err(plot_err)?;
-            if i == 0 {
-                s.label("estimates")
-                    .legend(move |(x, y)| Circle::new((x + 10, y), 2, red.filled()));
-            }
-        }
-        if i == 0 {
-            legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         }
     }
     Ok(())
 }
 
 fn positions<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
-    let axes = ["x", "y", "z"];
-    let panels = root.split_evenly((d.dims.min(3), 1));
-    let shown: Vec<(&u64, &Track)> = d.tracks.iter().take(12).collect();
-    let (t0, t1) = range(shown.iter().flat_map(|(_, t)| t.t.iter().copied()), 0.0);
-    for (a, panel) in panels.iter().enumerate() {
-        let vals = shown
-            .iter()
-            .flat_map(|(_, t)| t.p.iter().map(move |p| p[a]));
-        let tv = d
+    let shown = shown(d, MAX_DRAWN);
+    let body = root
+        .titled(
+            &format!(
+                "{}: positions of {}",
+                d.name,
+                count_phrase(shown.len(), d.tracks.len())
+            ),
+            (FONT, 24),
+        )
+        .map_err(plot_err)?;
+    let (main, side) = split_legend_right(&body);
+    let panels = main.split_evenly((d.dims, 1));
+    let tx = time_axis(d);
+    // Fixed targets are drawn as their distinct coordinate values.
+    let levels = |a: usize| -> Vec<f64> {
+        if moving_targets(d) {
+            return vec![];
+        }
+        let mut v: Vec<f64> = d
             .targets
             .values()
             .last()
             .into_iter()
             .flatten()
-            .filter_map(|p| p.get(a).copied());
-        let (y0, y1) = range(vals.chain(tv), 0.05);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(
-                if a == 0 {
-                    format!("{}: position time histories", d.name)
-                } else {
-                    String::new()
-                },
-                ("sans-serif", 22),
-            )
-            .margin(10)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(t0..t1, y0..y1)
-            .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("time [s]")
-            .y_desc(format!("{} [m]", axes[a]))
-            .draw()
-            .map_err(plot_err)?;
+            .map(|p| p[a])
+            .filter(|v| v.is_finite())
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup_by(|x, y| (*x - *y).abs() < 1e-9);
+        v
+    };
+    let mut entries = Vec::new();
+    for (a, panel) in panels.iter().enumerate() {
+        let lv = levels(a);
+        let vals = shown
+            .iter()
+            .flat_map(|(_, t)| t.p.iter().map(move |p| p[a]))
+            .chain(lv.iter().copied());
+        let ya = Axis::new(fit(vals, 0.05), 6);
+        let last = a + 1 == panels.len();
+        let mut chart = chart(
+            panel,
+            &tx,
+            &ya,
+            if last { "time [s]" } else { "" },
+            &d.model.position(a),
+        )?;
         for (i, (id, tr)) in shown.iter().enumerate() {
             let c = color(i);
-            let s = chart
+            chart
                 .draw_series(LineSeries::new(
                     tr.t.iter().zip(&tr.p).map(|(t, p)| (*t, p[a])),
                     c.stroke_width(2),
                 ))
                 .map_err(plot_err)?;
             if a == 0 {
-                s.label(format!("agent {id}")).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                });
+                entries.push(entry(format!("agent {id}"), Mark::Line(c)));
             }
         }
-        if !moving_targets(d)
-            && d.tracks.len() <= 12
-            && let Some(last) = d.targets.values().last()
-        {
-            {
-                let mut levels: Vec<f64> = last.iter().filter_map(|p| p.get(a).copied()).collect();
-                levels.sort_by(f64::total_cmp);
-                levels.dedup_by(|x, y| (*x - *y).abs() < 1e-9);
-                for (j, v) in levels.iter().enumerate() {
-                    let s = chart
-                        .draw_series(DashedLineSeries::new(
-                            vec![(t0, *v), (t1, *v)],
-                            6,
-                            4,
-                            BLACK.stroke_width(1),
-                        ))
-                        .map_err(plot_err)?;
-                    if a == 0 && j == 0 {
-                        s.label("target values")
-                            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-                    }
-                }
-            }
+        for v in &lv {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(tx.lo, *v), (tx.hi, *v)],
+                    6,
+                    4,
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(plot_err)?;
         }
-        if a == 0 {
-            legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+        if a == 0 && !lv.is_empty() {
+            entries.push(entry("target values", Mark::Dashed(BLACK)));
         }
     }
-    Ok(())
+    legend_column(&side, &entries)
 }
 
-fn controls<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
-    let shown: Vec<(&u64, &Track)> = d.tracks.iter().take(5).collect();
-    let nu = (0..3)
+/// Control components any of `shown` has a value of.
+fn control_axes(shown: &[(&u64, &Track)]) -> Vec<usize> {
+    (0..3)
         .filter(|&a| {
             shown
                 .iter()
                 .any(|(_, t)| t.u.iter().any(|u| u[a].is_finite()))
         })
-        .count()
-        .max(1);
-    let axes = ["a_x", "a_y", "a_z"];
-    let panels = root.split_evenly((nu, 1));
-    let (t0, t1) = range(shown.iter().flat_map(|(_, t)| t.t.iter().copied()), 0.0);
-    for (a, panel) in panels.iter().enumerate() {
-        let (y0, y1) = range(
-            shown
-                .iter()
-                .flat_map(|(_, t)| t.u.iter().map(move |u| u[a])),
-            0.05,
-        );
-        let mut chart = ChartBuilder::on(panel)
-            .caption(
-                if a == 0 {
-                    format!("{}: control input of five agents", d.name)
-                } else {
-                    String::new()
-                },
-                ("sans-serif", 22),
-            )
-            .margin(10)
-            .x_label_area_size(40)
-            .y_label_area_size(80)
-            .build_cartesian_2d(t0..t1, y0..y1)
-            .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("time [s]")
-            .y_desc(format!("{} [m/s^2]", axes[a]))
-            .draw()
-            .map_err(plot_err)?;
-        for (i, (id, tr)) in shown.iter().enumerate() {
-            let c = color(i);
-            let pts: Vec<(f64, f64)> =
-                tr.t.iter()
-                    .zip(&tr.u)
-                    .filter(|(_, u)| u[a].is_finite())
-                    .map(|(t, u)| (*t, u[a]))
-                    .collect();
-            let s = chart
-                .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-                .map_err(plot_err)?;
-            if a == 0 {
-                s.label(format!("agent {id}")).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                });
-            }
-        }
-        if a == 0 {
-            legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
-        }
-    }
-    Ok(())
+        .collect()
 }
 
-fn series<DB: DrawingBackend>(
-    d: &RunData,
-    root: &DrawingArea<DB, Shift>,
-    title: &str,
-    ylabel: &str,
-    cols: &[(&str, &str, RGBColor)],
-) -> Result<()> {
-    let t = d.ticks.column("t")?;
-    let data: Vec<(String, Vec<f64>, RGBColor)> = cols
-        .iter()
-        .filter_map(|(c, label, col)| d.ticks.column(c).ok().map(|v| (label.to_string(), v, *col)))
-        .collect();
-    let (t0, t1) = range(t.iter().copied(), 0.0);
-    let (y0, y1) = range(
-        data.iter()
-            .flat_map(|(_, v, _)| v.iter().copied())
-            .chain([0.0]),
-        0.05,
-    );
-    let mut chart = ChartBuilder::on(root)
-        .caption(format!("{}: {title}", d.name), ("sans-serif", 24))
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(60)
-        .build_cartesian_2d(t0..t1, y0..y1)
-        .map_err(plot_err)?;
-    chart
-        .configure_mesh()
-        .x_desc("time [s]")
-        .y_desc(ylabel)
-        .draw()
-        .map_err(plot_err)?;
-    for (label, v, c) in data {
-        let c2 = c;
-        chart
-            .draw_series(LineSeries::new(
-                t.iter()
-                    .zip(&v)
-                    .filter(|(_, y)| y.is_finite())
-                    .map(|(a, b)| (*a, *b)),
-                c.stroke_width(2),
-            ))
-            .map_err(plot_err)?
-            .label(label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c2.stroke_width(2)));
+/// Scale and unit for accelerations of largest magnitude `max` [m/s²].
+fn accel_unit(max: f64) -> (f64, &'static str) {
+    if !(max.is_finite() && max > 0.0) || max >= 0.1 {
+        (1.0, "m/s²")
+    } else if max >= 1e-4 {
+        (1e3, "mm/s²")
+    } else {
+        (1e6, "µm/s²")
     }
-    legend(&mut chart, SeriesLabelPosition::LowerRight)?;
-    Ok(())
+}
+
+fn controls<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
+    let shown = shown(d, MAX_CONTROLS);
+    let axes = control_axes(&shown);
+    if axes.is_empty() {
+        bail!("{AGENTS} has no control values");
+    }
+    let max = shown
+        .iter()
+        .flat_map(|(_, t)| t.u.iter().flat_map(|u| u.iter().copied()))
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let (scale, unit) = match d.model {
+        Model::Other => (1.0, ""),
+        _ => accel_unit(max),
+    };
+    let body = root
+        .titled(
+            &format!(
+                "{}: control inputs of {} (zero-order hold)",
+                d.name,
+                count_phrase(shown.len(), d.tracks.len())
+            ),
+            (FONT, 24),
+        )
+        .map_err(plot_err)?;
+    let (main, side) = split_legend_right(&body);
+    let panels = main.split_evenly((axes.len(), 1));
+    let tx = time_axis(d);
+    for (j, (&a, panel)) in axes.iter().zip(&panels).enumerate() {
+        let series: Vec<Vec<Vec<(f64, f64)>>> = shown
+            .iter()
+            .map(|(_, tr)| {
+                let u: Vec<f64> = tr.u.iter().map(|u| u[a] * scale).collect();
+                zoh(&tr.t, &u, d.dt, d.t_end)
+            })
+            .collect();
+        let vals = series.iter().flatten().flatten().map(|p| p.1);
+        let ya = Axis::new(fit(vals, 0.05), 6);
+        let last = j + 1 == axes.len();
+        let mut chart = chart(
+            panel,
+            &tx,
+            &ya,
+            if last { "time [s]" } else { "" },
+            &d.model.control(a, unit),
+        )?;
+        for (i, segs) in series.into_iter().enumerate() {
+            let c = color(i);
+            for seg in segs {
+                chart
+                    .draw_series(LineSeries::new(seg, c.stroke_width(2)))
+                    .map_err(plot_err)?;
+            }
+        }
+    }
+    let entries: Vec<Entry> = shown
+        .iter()
+        .enumerate()
+        .map(|(i, (id, _))| entry(format!("agent {id}"), Mark::Line(color(i))))
+        .collect();
+    legend_column(&side, &entries)
 }
 
 fn cardinality<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
-    series(
-        d,
-        root,
-        "true vs estimated number of agents",
-        "number of agents",
-        &[
-            ("true_count", "true", BLACK),
-            (
-                "expected_count",
-                "expected (sum of weights)",
-                RGBColor(200, 40, 40),
-            ),
-            (
-                "extracted_count",
-                "extracted estimates",
-                RGBColor(40, 90, 200),
-            ),
-        ],
-    )
+    let t = column(&d.ticks, TICKS, cols::T)?;
+    let blue = RGBColor(40, 90, 200);
+    let red = RGBColor(200, 40, 40);
+    // (column, label, colour, line width, drawn as a staircase)
+    let spec = [
+        (cols::TRUE_COUNT, "true", BLACK, 3, true),
+        (cols::EXTRACTED_COUNT, "extracted estimates", blue, 2, true),
+        (
+            cols::EXPECTED_COUNT,
+            "expected (sum of weights)",
+            red,
+            2,
+            false,
+        ),
+    ];
+    let data: Vec<_> = spec
+        .iter()
+        .filter_map(|&(c, label, col, w, stairs)| {
+            d.ticks.column(c).ok().map(|v| (label, v, col, w, stairs))
+        })
+        .collect();
+    if data.is_empty() {
+        bail!(
+            "{TICKS} has none of the columns `{}`, `{}`, `{}`",
+            cols::TRUE_COUNT,
+            cols::EXPECTED_COUNT,
+            cols::EXTRACTED_COUNT
+        );
+    }
+    let body = root
+        .titled(
+            &format!("{}: true and estimated number of agents", d.name),
+            (FONT, 24),
+        )
+        .map_err(plot_err)?;
+    let (legend_area, plot) = body.split_vertically(LEGEND_ROW_H);
+    let entries: Vec<Entry> = data
+        .iter()
+        .map(|(label, _, c, _, _)| entry(*label, Mark::Line(*c)))
+        .collect();
+    legend_row(&legend_area, &entries)?;
+    let ya = Axis::counts(data.iter().flat_map(|(_, v, ..)| v.iter().copied()));
+    let mut chart = chart(&plot, &time_axis(d), &ya, "time [s]", "number of agents")?;
+    for (_, v, c, w, stairs) in &data {
+        let segs = if *stairs {
+            steps_post(&t, v)
+        } else {
+            polylines(&t, v)
+        };
+        for seg in segs {
+            chart
+                .draw_series(LineSeries::new(seg, c.stroke_width(*w)))
+                .map_err(plot_err)?;
+        }
+    }
+    Ok(())
+}
+
+/// "c = 1 m, p = 1", or a note that the run did not record them.
+fn ospa_params(d: &RunData) -> String {
+    match d.ospa {
+        Some((c, p)) => format!("c = {c} m, p = {p}"),
+        None => "c and p not recorded".into(),
+    }
 }
 
 fn ospa<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
-    series(
-        d,
-        root,
-        "OSPA between true and estimated positions",
-        "OSPA [m]",
-        &[("ospa", "OSPA", RGBColor(40, 90, 200))],
-    )
+    let t = column(&d.ticks, TICKS, cols::T)?;
+    let v = column(&d.ticks, TICKS, cols::OSPA)?;
+    let body = root
+        .titled(
+            &format!("{}: OSPA of the estimates ({})", d.name, ospa_params(d)),
+            (FONT, 24),
+        )
+        .map_err(plot_err)?;
+    let max = v
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .fold(0.0f64, f64::max);
+    let top = if max > 0.0 { 1.05 * max } else { 1.0 };
+    let ya = Axis::new((0.0, top), 6);
+    let mut chart = chart(&body, &time_axis(d), &ya, "time [s]", "OSPA [m]")?;
+    // Ticks without an OSPA value (NaN) break the line.
+    for seg in polylines(&t, &v) {
+        chart
+            .draw_series(LineSeries::new(seg, RGBColor(40, 90, 200).stroke_width(2)))
+            .map_err(plot_err)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zoh_holds_each_control_for_one_tick_and_drops_the_last() {
+        let t = [0.0, 1.0, 2.0, 3.0];
+        let u = [1.0, -2.0, 3.0, 99.0];
+        let segs = zoh(&t, &u, 1.0, 3.0);
+        assert_eq!(
+            segs,
+            vec![vec![
+                (0.0, 1.0),
+                (1.0, 1.0),
+                (1.0, -2.0),
+                (2.0, -2.0),
+                (2.0, 3.0),
+                (3.0, 3.0)
+            ]]
+        );
+    }
+
+    #[test]
+    fn zoh_breaks_at_missing_samples_and_gaps() {
+        let t = [0.0, 1.0, 2.0, 5.0];
+        let u = [1.0, f64::NAN, 2.0, 4.0];
+        let segs = zoh(&t, &u, 1.0, 10.0);
+        assert_eq!(
+            segs,
+            vec![
+                vec![(0.0, 1.0), (1.0, 1.0)],
+                vec![(2.0, 2.0), (3.0, 2.0)],
+                vec![(5.0, 4.0), (6.0, 4.0)],
+            ]
+        );
+    }
+
+    #[test]
+    fn steps_post_holds_until_the_next_sample() {
+        let segs = steps_post(&[0.0, 1.0, 2.0], &[4.0, 5.0, 3.0]);
+        assert_eq!(
+            segs,
+            vec![vec![
+                (0.0, 4.0),
+                (1.0, 4.0),
+                (1.0, 5.0),
+                (2.0, 5.0),
+                (2.0, 3.0)
+            ]]
+        );
+    }
+
+    #[test]
+    fn count_axis_fits_the_data_with_integer_ticks() {
+        let a = Axis::counts([77.0, 80.0, 71.0, 81.6].into_iter());
+        assert_eq!((a.lo, a.hi), (70.0, 83.0));
+        assert!(a.ticks.iter().all(|v| v.fract() == 0.0), "{:?}", a.ticks);
+        assert!(a.ticks.len() >= 4, "{:?}", a.ticks);
+        assert_eq!(a.label(72.0), "72");
+        let flat = Axis::counts([4.0, 4.0].into_iter());
+        assert_eq!((flat.lo, flat.hi), (3.0, 5.0));
+        assert_eq!(flat.ticks, vec![3.0, 4.0, 5.0]);
+        assert_eq!(int_range([0.0, 2.0].into_iter()), (0.0, 3.0));
+    }
+
+    #[test]
+    fn ticks_are_nice_and_labels_tidy() {
+        assert_eq!(nice_step(20.0, 6), 5.0);
+        assert_eq!(nice_step(0.4, 10), 0.05);
+        assert_eq!(
+            multiples(-10.0, 10.0, 5.0),
+            vec![-10.0, -5.0, 0.0, 5.0, 10.0]
+        );
+        assert_eq!(tick_label(500.0, decimals(100.0)), "500");
+        assert_eq!(tick_label(0.1 + 0.2, decimals(0.05)), "0.30");
+        assert_eq!(tick_label(-1e-17, decimals(0.1)), "0.0");
+    }
+
+    #[test]
+    fn equal_aspect_gives_both_axes_the_same_metres_per_pixel() {
+        let (x, y) = equal_aspect((0.0, 10.0), (0.0, 1.0), (100, 50));
+        assert_eq!(x, (0.0, 10.0));
+        assert_eq!(y, (-2.0, 3.0));
+        let (x, y) = equal_aspect((-1.0, 1.0), (-4.0, 4.0), (300, 400));
+        assert!(((x.1 - x.0) / 300.0 - (y.1 - y.0) / 400.0).abs() < 1e-12);
+        assert!(x.0 <= -1.0 && x.1 >= 1.0 && y.0 <= -4.0 && y.1 >= 4.0);
+    }
+
+    /// A small two-agent Clohessy-Wiltshire run directory in a fresh temporary directory.
+    fn fake_run(tag: &str, agents_header: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("rfs-plot-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let w = |f: &str, s: &str| std::fs::write(dir.join(f), s).unwrap();
+        w(
+            "summary.json",
+            r#"{"scenario":"fake","dt":10.0,"model":{"name":"clohessy_wiltshire","position_indices":[0,1,2]}}"#,
+        );
+        w("scenario.toml", "[filter]\nospa_cutoff = 2.5\n");
+        let mut a = format!("{agents_header}\n");
+        let mut tk = "k,t,true_count,expected_count,extracted_count,ospa\n".to_string();
+        let mut tg = "k,t,index,p0,p1,p2\n".to_string();
+        for k in 0..5 {
+            let t = 10.0 * k as f64;
+            for id in 0..2 {
+                let s = if id == 0 { 1.0 } else { -1.0 };
+                let x = s * (1.0 + 0.1 * k as f64);
+                a += &format!("{k},{t},{id},1,{x},{x},0.01,0,0,0,{},0.0002,0\n", 1e-3 * s);
+                tg += &format!("{k},{t},{id},{s},{s},0\n");
+            }
+            tk += &format!("{k},{t},2,{},{},0.{k}\n", 2.0 - 0.1 * k as f64, 2 - k % 2);
+        }
+        w(AGENTS, &a);
+        w(TICKS, &tk);
+        w(TARGETS, &tg);
+        dir
+    }
+
+    /// The contents of an SVG's text elements.
+    fn texts(svg: &str) -> Vec<String> {
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|s| {
+                let body = &s[s.find('>')? + 1..];
+                Some(body[..body.find("</text>")?].trim().to_string())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn plots_a_run_with_named_axes_and_stated_settings() {
+        let dir = fake_run("ok", "k,t,id,alive,x0,x1,x2,x3,x4,x5,u0,u1,u2");
+        let files = plot_run(&dir).unwrap();
+        for name in [
+            "trajectories",
+            "positions",
+            "controls",
+            "cardinality",
+            "ospa",
+        ] {
+            for ext in ["png", "svg"] {
+                let p = dir.join("figures").join(format!("{name}.{ext}"));
+                assert!(files.contains(&p), "{} not written", p.display());
+            }
+        }
+        let svg = |n: &str| std::fs::read_to_string(dir.join("figures").join(n)).unwrap();
+        let traj = svg("trajectories.svg");
+        assert!(traj.contains("radial x [m]") && traj.contains("along-track y [m]"));
+        let pos = svg("positions.svg");
+        assert!(pos.contains("cross-track z [m]") && pos.contains("positions of 2 agents"));
+        let ctl = svg("controls.svg");
+        assert!(ctl.contains("control inputs of 2 agents"), "controls title");
+        assert!(ctl.contains("radial a_x [mm/s²]"), "controls unit");
+        // OSPA c from scenario.toml, p from the default.
+        assert!(svg("ospa.svg").contains("c = 2.5 m, p = 1"));
+        let numbers: Vec<String> = texts(&svg("cardinality.svg"))
+            .into_iter()
+            .filter(|t| t.parse::<f64>().is_ok())
+            .collect();
+        assert!(numbers.contains(&"2".to_string()), "{numbers:?}");
+        assert!(
+            numbers.iter().all(|t| !t.contains('.')),
+            "integer count labels: {numbers:?}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_missing_column_is_named() {
+        let dir = fake_run("bad", "k,t,id,alive,x0,x9,x2,x3,x4,x5,u0,u1,u2");
+        let e = format!("{:#}", plot_run(&dir).unwrap_err());
+        assert!(e.contains("agents.csv") && e.contains("`x1`"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
