@@ -33,9 +33,11 @@ fn parse_ask(stage_line: &str, cmd_line: &str) -> Option<Ask> {
             .and_then(|i| toks.get(i + 1))
             .map(|s| s.to_string())
     };
-    let exe = toks.iter().find(|t| t.ends_with(&format!("/{stage}")))?;
+    // `... SUPERVISOR stage NAME --scenario ...`: the supervisor's own executable runs the stage.
+    let at = toks.iter().position(|t| *t == "stage")?;
+    (toks.get(at + 1)? == &stage).then_some(())?;
     Some(Ask {
-        exe: exe.to_string(),
+        exe: toks.get(at.checked_sub(1)?)?.to_string(),
         scenario: after("--scenario")?,
         run: after("--run")?,
         stage,
@@ -44,7 +46,14 @@ fn parse_ask(stage_line: &str, cmd_line: &str) -> Option<Ask> {
 
 fn start(ask: &Ask) -> Child {
     Command::new(&ask.exe)
-        .args(["--scenario", &ask.scenario, "--run", &ask.run])
+        .args([
+            "stage",
+            &ask.stage,
+            "--scenario",
+            &ask.scenario,
+            "--run",
+            &ask.run,
+        ])
         .env("IOX2_LOG_LEVEL", "Error")
         .stdin(Stdio::null())
         .stdout(Stdio::null())

@@ -102,38 +102,31 @@ fn in_process(s: &Scenario, out: &Path) -> (Vec<f64>, String) {
     (times, o.digest)
 }
 
+/// Per-tick overhead of the pipeline over the in-process loop, on generated CW scenarios.
+#[derive(clap::Parser)]
+#[command(name = "pipeline-bench", version)]
+struct Args {
+    /// Ticks per run (runs with more than 100 components use a twentieth, at least 200).
+    #[arg(long, default_value_t = 20_000)]
+    ticks: u64,
+    /// Comma-separated component counts, one table row each.
+    #[arg(long, value_delimiter = ',', default_values_t = [4usize, 1000])]
+    components: Vec<usize>,
+    /// Runs per component count.
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
+    /// The pipeline's `--window` (ticks the stages may run ahead), 1-16.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=16))]
+    window: u64,
+}
+
 fn main() {
-    let mut ticks = 20_000u64;
-    let mut comps = vec![4usize, 1000];
-    let mut repeat = 1usize;
-    let mut window = 1u64;
-    let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--ticks" => ticks = args.next().and_then(|v| v.parse().ok()).expect("--ticks N"),
-            "--components" => {
-                comps = args
-                    .next()
-                    .expect("--components 4,1000")
-                    .split(',')
-                    .map(|v| v.parse().expect("number"))
-                    .collect()
-            }
-            "--repeat" => {
-                repeat = args
-                    .next()
-                    .and_then(|v| v.parse().ok())
-                    .expect("--repeat R")
-            }
-            "--window" => {
-                window = args
-                    .next()
-                    .and_then(|v| v.parse().ok())
-                    .expect("--window W")
-            }
-            other => panic!("unknown argument {other}"),
-        }
-    }
+    let Args {
+        ticks,
+        components: comps,
+        repeat,
+        window,
+    } = clap::Parser::parse();
     let exe = std::env::current_exe().expect("own path");
     let dir = exe.parent().expect("directory");
     let supervisor = dir.join("supervisor");

@@ -2,66 +2,143 @@
 //!
 //! ```text
 //! monitor [--run NAME] [--once | --json] [--wait SECS]
+//! monitor --iox2-config [RUN] [--iox2-dir DIR | --print]
 //! ```
 //! - no flag: live terminal view (ratatui): tick and rate, true vs estimated count, OSPA, cost,
-//!   per-stage latency, a scatter of agents, estimates and targets. `q` or Esc quits.
+//!   per-stage latency, a scatter of targets, estimates and agents. `q` or Esc quits, `r` refits
+//!   the scatter. Without a terminal it stops at once with an error pointing to `--json`.
 //! - `--json`: one JSON line per tick on stdout, until the run ends.
 //! - `--once` (or `--once --json`): one JSON snapshot of the current tick, then exit.
+//! - `--iox2-config`: writes the run's iceoryx2 config where iceoryx2's own `iox2` tool finds it
+//!   and prints the `iox2` command lines (see [`iox2`]).
 //!
 //! Runs are found from the iceoryx2 service directory (`wire::list_runs`); `--run` takes a run id
 //! (or a unique prefix of it) or a scenario name. The monitor opens the run's services read-only
 //! (`OpenOnly`, never creating a ghost run), subscribes with history 1 (it gets the last tick at
 //! once) and holds no port the supervisor waits for: safe-overflow buffers drop the oldest sample
 //! when a monitor lags, so it never slows the loop. Several monitors may watch one run. When the
-//! run ends (its supervisor node is gone) the monitor exits; the last process out removes the
-//! run's shared memory.
+//! run ends (its supervisor node is gone) the monitor lets go of it (the live view keeps showing
+//! the last tick); the last process out removes the run's shared memory.
 
-use std::io::Write;
+mod iox2;
+mod scatter;
+mod tui;
+
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+use clap::Parser;
 use serde_json::{Value, json};
 use wire::*;
 
 type Result<T, E = String> = std::result::Result<T, E>;
 
-struct Args {
+/// Read-only view of a running rfs-swarm pipeline: live terminal view, JSON lines or one
+/// snapshot. Any number of monitors may watch a run; none slows it.
+#[derive(Parser, Debug)]
+#[command(name = "monitor", version, after_help = AFTER_HELP)]
+struct Cli {
+    /// The run to watch: its id (or a unique prefix of it) or its scenario name. Default: the
+    /// only running run.
+    #[arg(long, value_name = "NAME")]
     run: Option<String>,
+
+    /// Print one JSON snapshot of the current tick, then exit (JSON with or without --json).
+    #[arg(long)]
     once: bool,
+
+    /// Print one JSON line per tick on stdout until the run ends.
+    #[arg(long)]
     json: bool,
+
+    /// How long --once waits for a tick summary, seconds.
+    #[arg(long, value_name = "SECS", default_value = "10", value_parser = parse_secs)]
     wait: Duration,
+
+    /// Write the iceoryx2 config of a run (by default the one --run names, or the only running
+    /// one; a full 16-digit id also works for a run that is not running) for iceoryx2's own
+    /// `iox2` tool, and print the `iox2` command lines to use.
+    #[arg(long, value_name = "RUN", num_args = 0..=1, conflicts_with_all = ["once", "json"])]
+    iox2_config: Option<Option<String>>,
+
+    /// With --iox2-config: the directory to run `iox2` from; the config goes to
+    /// DIR/config/iceoryx2.toml. Default: <tmp>/rfs-<run id>-iox2.
+    #[arg(long, value_name = "DIR", requires = "iox2_config")]
+    iox2_dir: Option<PathBuf>,
+
+    /// With --iox2-config: print the config (TOML) on stdout instead of writing it.
+    #[arg(long, requires = "iox2_config", conflicts_with = "iox2_dir")]
+    print: bool,
 }
 
-fn parse() -> Result<Args, String> {
-    let usage = "usage: monitor [--run NAME] [--once | --json] [--wait SECS]";
-    let mut a = Args {
-        run: None,
-        once: false,
-        json: false,
-        wait: Duration::from_secs(10),
-    };
-    let mut it = std::env::args().skip(1);
-    while let Some(x) = it.next() {
-        match x.as_str() {
-            "--run" => a.run = Some(it.next().ok_or(usage)?),
-            "--once" => a.once = true,
-            "--json" => a.json = true,
-            "--wait" => {
-                let v: f64 = it
-                    .next()
-                    .and_then(|v| v.parse().ok())
-                    .ok_or("--wait needs seconds")?;
-                a.wait = Duration::from_secs_f64(v.max(0.0));
+const AFTER_HELP: &str = "\
+Without --once or --json the monitor shows the live view, which needs a terminal.
+Scatter: + targets (blue), x estimates (red), \u{2022} agents (green), drawn in that order (a later one
+hides an earlier one in the same cell); equal metres across and up; the axes grow, never shrink (r refits).
+
+Examples:
+  monitor                                   live view of the only running run
+  monitor --once --json                     one snapshot for scripts
+  monitor --json --run cw77_imperfect       one JSON line per tick
+  monitor --iox2-config                     config and command lines for iceoryx2's iox2 tool";
+
+fn parse_secs(s: &str) -> Result<Duration, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number of seconds"))?;
+    if v < 0.0 {
+        return Err(format!("{s:?}: seconds cannot be negative"));
+    }
+    Duration::try_from_secs_f64(v).map_err(|_| format!("{s:?} is not a usable number of seconds"))
+}
+
+/// What the monitor was asked to do.
+#[derive(Debug, PartialEq)]
+enum Mode {
+    Live,
+    Json,
+    Once,
+    Iox2 {
+        run: Option<String>,
+        dir: Option<PathBuf>,
+        print: bool,
+    },
+}
+
+impl Cli {
+    fn mode(&self) -> Mode {
+        if let Some(r) = &self.iox2_config {
+            Mode::Iox2 {
+                run: r.clone().or_else(|| self.run.clone()),
+                dir: self.iox2_dir.clone(),
+                print: self.print,
             }
-            "-h" | "--help" => return Err(usage.into()),
-            other => return Err(format!("unknown argument {other}\n{usage}")),
+        } else if self.once {
+            // `--once` prints its snapshot as JSON; `--once --json` says so explicitly.
+            Mode::Once
+        } else if self.json {
+            Mode::Json
+        } else {
+            Mode::Live
         }
     }
-    // `--once` prints its snapshot as JSON; `--once --json` says so explicitly.
-    if a.once {
-        a.json = false;
+}
+
+/// The live view draws on stdout and reads keys from stdin or, when stdin is redirected, from
+/// the controlling terminal (as crossterm does).
+fn check_terminal() -> Result<()> {
+    let keys = std::io::stdin().is_terminal() || std::fs::File::open("/dev/tty").is_ok();
+    if std::io::stdout().is_terminal() && keys {
+        Ok(())
+    } else {
+        Err(
+            "the live view needs a terminal; use --json (one line per tick) or --once --json"
+                .into(),
+        )
     }
-    Ok(a)
 }
 
 /// A run found on this machine.
@@ -71,7 +148,7 @@ struct Found {
     name: Option<String>,
 }
 
-fn supervisor_alive(cfg: &iceoryx2::config::Config) -> bool {
+pub(crate) fn supervisor_alive(cfg: &iceoryx2::config::Config) -> bool {
     list_nodes(cfg)
         .map(|n| {
             n.iter()
@@ -169,12 +246,14 @@ fn select(want: Option<&str>) -> Result<RunId, String> {
 }
 
 /// Everything the monitor knows about the current tick.
-struct View {
+pub(crate) struct View {
     run: RunId,
     info: Option<RunInfo>,
     last: Option<TickSummary>,
     rate: f64,
     rate_mark: Option<(Instant, u64)>,
+    /// Whether positions are read at all (only the live view draws them).
+    scatter: bool,
     agents: Vec<[f64; 2]>,
     estimates: Vec<[f64; 2]>,
     targets: Vec<[f64; 2]>,
@@ -185,6 +264,20 @@ fn num(v: f64) -> Value {
 }
 
 impl View {
+    fn new(run: RunId, scatter: bool) -> Self {
+        Self {
+            run,
+            info: None,
+            last: None,
+            rate: f64::NAN,
+            rate_mark: None,
+            scatter,
+            agents: vec![],
+            estimates: vec![],
+            targets: vec![],
+        }
+    }
+
     fn json(&self) -> Value {
         let Some(s) = &self.last else {
             return json!({ "run": self.run.env_value(), "tick": null });
@@ -236,7 +329,7 @@ impl View {
     }
 }
 
-struct Ports {
+pub(crate) struct Ports {
     summary: Receiver<TickSummary, ()>,
     info: Reader<RunInfo, ()>,
     truth: Reader<[AgentState], Header>,
@@ -244,11 +337,14 @@ struct Ports {
     targets: Reader<[Measurement], Header>,
 }
 
+/// The plotted coordinates of a state: the first two position indices (0 for a missing one,
+/// NaN for an index beyond the state, which the plot skips).
 fn xy(v: &[f64], idx: &[usize]) -> [f64; 2] {
-    [
-        idx.first().map_or(0.0, |&i| v[i]),
-        idx.get(1).map_or(0.0, |&i| v[i]),
-    ]
+    let at = |k: usize| {
+        idx.get(k)
+            .map_or(0.0, |&i| v.get(i).copied().unwrap_or(f64::NAN))
+    };
+    [at(0), at(1)]
 }
 
 impl Ports {
@@ -264,7 +360,7 @@ impl Ports {
     }
 
     /// Takes in everything pending; returns the summaries in arrival order.
-    fn poll(&self, v: &mut View) -> Result<Vec<TickSummary>, WireError> {
+    pub(crate) fn poll(&self, v: &mut View) -> Result<Vec<TickSummary>, WireError> {
         let run = v.run.0;
         if let Some(i) = self.info.try_recv()? {
             v.info = Some(i);
@@ -280,6 +376,9 @@ impl Ports {
             )?;
             out.push(s);
         }
+        if !v.scatter {
+            return Ok(out);
+        }
         let idx: Vec<usize> = match &v.info {
             Some(i) => i.position_indices[..(i.positions as usize).min(4)]
                 .iter()
@@ -289,16 +388,22 @@ impl Ports {
         };
         let any = Expect::any_tick(run);
         if let Some(s) = self.truth.latest(&any)? {
-            v.agents = s.payload().iter().map(|a| xy(&a.x, &idx)).collect();
+            v.agents = s
+                .payload()
+                .iter()
+                .filter(|a| a.alive != 0)
+                .map(|a| xy(&a.x, &idx))
+                .collect();
         }
         if let Some(s) = self.estimates.latest(&any)? {
             v.estimates = s.payload().iter().map(|a| xy(&a.x, &idx)).collect();
         }
         if let Some(s) = self.targets.latest(&any)? {
+            let dim = s.user_header().dim;
             v.targets = s
                 .payload()
                 .iter()
-                .map(|m| [m.z[0], if s.user_header().dim > 1 { m.z[1] } else { 0.0 }])
+                .map(|m| [m.z[0], if dim > 1 { m.z[1] } else { 0.0 }])
                 .collect();
         }
         Ok(out)
@@ -306,274 +411,271 @@ impl Ports {
 }
 
 /// Why the watch loop ended.
-enum End {
+pub(crate) enum End {
     Finished,
     Quit,
 }
 
-fn run_monitor(a: &Args) -> Result<(), String> {
-    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
-    let run = select(a.run.as_deref())?;
-    let cfg = run.config().map_err(|e| e.to_string())?;
-    let node = create_node(&cfg, "monitor").map_err(|e| e.to_string())?;
-    let ports = Ports::open(&node, run).map_err(|e| format!("run {}: {e}", run.env_value()))?;
-    let mut view = View {
-        run,
-        info: None,
-        last: None,
-        rate: f64::NAN,
-        rate_mark: None,
-        agents: vec![],
-        estimates: vec![],
-        targets: vec![],
-    };
+/// This monitor's hold on a run: its ports, then its node (fields drop in this order).
+pub(crate) struct Attached {
+    pub(crate) ports: Ports,
+    #[allow(dead_code)] // held, never read: the ports live on it
+    pub(crate) node: iceoryx2::prelude::Node<Svc>,
+}
+
+/// `--once`: one JSON snapshot of the current tick.
+fn watch_once(
+    ports: &Ports,
+    view: &mut View,
+    cfg: &iceoryx2::config::Config,
+    wait: Duration,
+) -> Result<End> {
     let waiter = Waiter::new().map_err(|e| e.to_string())?;
     let wake = waiter
         .attach(ports.summary.listener(), ports.summary.name())
         .map_err(|e| e.to_string())?;
-    let result = if a.once {
-        let start = Instant::now();
-        loop {
-            let got = ports.poll(&mut view).map_err(|e| e.to_string())?;
-            if let Some(s) = got.last() {
-                view.on_summary(*s);
-            }
-            // The run info arrives with (or just after) the first summary.
-            if view.last.is_some() && (view.info.is_some() || start.elapsed() > a.wait) {
-                println!("{}", view.json());
-                break Ok(End::Finished);
-            }
-            if start.elapsed() > a.wait {
-                break Err(format!(
-                    "run {}: no tick summary within {:?} (is the run still starting?)",
-                    run.env_value(),
-                    a.wait
-                ));
-            }
-            if !supervisor_alive(&cfg) {
-                break Err(format!(
-                    "run {} ended before a tick arrived",
-                    run.env_value()
-                ));
-            }
-            let _ = wake
-                .wait(Duration::from_millis(100))
-                .map_err(|e| e.to_string())?;
+    let run = view.run;
+    let start = Instant::now();
+    loop {
+        let got = ports.poll(view).map_err(|e| e.to_string())?;
+        if let Some(s) = got.last() {
+            view.on_summary(*s);
         }
-    } else if a.json {
-        let mut out = std::io::stdout().lock();
-        let mut last_check = Instant::now();
-        loop {
-            for s in ports.poll(&mut view).map_err(|e| e.to_string())? {
-                if view.last.is_some_and(|l| l.tick == s.tick) {
-                    continue;
-                }
-                view.on_summary(s);
-                if writeln!(out, "{}", view.json())
-                    .and_then(|_| out.flush())
-                    .is_err()
-                {
-                    return Ok(()); // stdout closed (| head): done
-                }
+        // The run info arrives with (or just after) the first summary.
+        if view.last.is_some() && (view.info.is_some() || start.elapsed() > wait) {
+            println!("{}", view.json());
+            return Ok(End::Finished);
+        }
+        if start.elapsed() > wait {
+            return Err(format!(
+                "run {}: no tick summary within {wait:?} (is the run still starting?)",
+                run.env_value()
+            ));
+        }
+        if !supervisor_alive(cfg) {
+            return Err(format!(
+                "run {} ended before a tick arrived",
+                run.env_value()
+            ));
+        }
+        if let Wake::Interrupted | Wake::Terminated = wake
+            .wait(Duration::from_millis(100))
+            .map_err(|e| e.to_string())?
+        {
+            return Err(format!(
+                "run {}: interrupted before a tick arrived",
+                run.env_value()
+            ));
+        }
+    }
+}
+
+/// `--json`: one JSON line per tick until the run ends.
+fn watch_json(ports: &Ports, view: &mut View, cfg: &iceoryx2::config::Config) -> Result<End> {
+    let waiter = Waiter::new().map_err(|e| e.to_string())?;
+    let wake = waiter
+        .attach(ports.summary.listener(), ports.summary.name())
+        .map_err(|e| e.to_string())?;
+    let mut out = std::io::stdout().lock();
+    let mut last_check = Instant::now();
+    loop {
+        for s in ports.poll(view).map_err(|e| e.to_string())? {
+            if view.last.is_some_and(|l| l.tick == s.tick) {
+                continue;
             }
-            if let (Some(s), Some(i)) = (&view.last, &view.info)
-                && s.tick >= i.steps
+            view.on_summary(s);
+            if writeln!(out, "{}", view.json())
+                .and_then(|_| out.flush())
+                .is_err()
             {
-                break Ok(End::Finished);
-            }
-            if last_check.elapsed() > Duration::from_millis(300) {
-                last_check = Instant::now();
-                if !supervisor_alive(&cfg) {
-                    break Ok(End::Finished);
-                }
-            }
-            match wake
-                .wait(Duration::from_millis(200))
-                .map_err(|e| e.to_string())?
-            {
-                Wake::Interrupted | Wake::Terminated => break Ok(End::Quit),
-                _ => {}
+                return Ok(End::Quit); // stdout closed (| head): done
             }
         }
-    } else {
-        tui::run(&ports, &mut view, &cfg)
+        if let (Some(s), Some(i)) = (&view.last, &view.info)
+            && s.tick >= i.steps
+        {
+            return Ok(End::Finished);
+        }
+        if last_check.elapsed() > Duration::from_millis(300) {
+            last_check = Instant::now();
+            if !supervisor_alive(cfg) {
+                return Ok(End::Finished);
+            }
+        }
+        match wake
+            .wait(Duration::from_millis(200))
+            .map_err(|e| e.to_string())?
+        {
+            Wake::Interrupted | Wake::Terminated => return Ok(End::Quit),
+            _ => {}
+        }
+    }
+}
+
+fn run_monitor(mode: &Mode, want: Option<&str>, wait: Duration) -> Result<()> {
+    // Before looking for runs: without a terminal the live view cannot start at all.
+    if *mode == Mode::Live {
+        check_terminal()?;
+    }
+    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
+    let run = select(want)?;
+    let cfg = run.config().map_err(|e| e.to_string())?;
+    let node = create_node(&cfg, "monitor").map_err(|e| e.to_string())?;
+    let ports = Ports::open(&node, run).map_err(|e| format!("run {}: {e}", run.env_value()))?;
+    let attached = Attached { ports, node };
+    let mut view = View::new(run, *mode == Mode::Live);
+    let result = match mode {
+        Mode::Once => watch_once(&attached.ports, &mut view, &cfg, wait),
+        Mode::Json => watch_json(&attached.ports, &mut view, &cfg),
+        // Takes the ports and node: lets go of the run as soon as it ends.
+        _ => tui::run(attached, &mut view, &cfg),
     };
-    drop(wake);
-    drop(waiter);
-    drop(ports);
-    drop(node);
-    // The last process out removes the run's files (remove_run refuses while a node lives).
+    // Every port and node of this process is gone here. The last process out removes the
+    // run's files (remove_run refuses while a node of the run lives).
     if !supervisor_alive(&cfg) {
         let _ = remove_run(&cfg);
     }
     result.map(|_| ())
 }
 
-mod tui {
-    use super::*;
-    use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind};
-    use ratatui::layout::{Constraint, Layout};
-    use ratatui::style::{Color, Style};
-    use ratatui::symbols::Marker;
-    use ratatui::text::Line;
-    use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType, Paragraph};
-
-    pub fn run(
-        ports: &Ports,
-        view: &mut View,
-        cfg: &iceoryx2::config::Config,
-    ) -> Result<End, String> {
-        let mut term = ratatui::init();
-        let r = (|| -> Result<End, String> {
-            let mut last_check = Instant::now();
-            let mut finished = false;
-            loop {
-                for s in ports.poll(view).map_err(|e| e.to_string())? {
-                    view.on_summary(s);
-                }
-                if last_check.elapsed() > Duration::from_millis(500) {
-                    last_check = Instant::now();
-                    finished = !supervisor_alive(cfg);
-                }
-                term.draw(|f| draw(f, view, finished))
-                    .map_err(|e| e.to_string())?;
-                if event::poll(Duration::from_millis(100)).map_err(|e| e.to_string())?
-                    && let Event::Key(k) = event::read().map_err(|e| e.to_string())?
-                    && k.kind == KeyEventKind::Press
-                    && matches!(k.code, KeyCode::Char('q') | KeyCode::Esc)
-                {
-                    return Ok(End::Quit);
-                }
-            }
-        })();
-        ratatui::restore();
-        r
-    }
-
-    fn bounds(sets: &[&[[f64; 2]]], axis: usize) -> [f64; 2] {
-        let mut lo = f64::INFINITY;
-        let mut hi = f64::NEG_INFINITY;
-        for s in sets {
-            for p in s.iter() {
-                if p[axis].is_finite() {
-                    lo = lo.min(p[axis]);
-                    hi = hi.max(p[axis]);
-                }
-            }
+/// `--iox2-config`: the run named by its full id (running or not), else a running run.
+fn run_iox2(want: Option<&str>, dir: Option<&std::path::Path>, print: bool) -> Result<()> {
+    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
+    let run = match want {
+        Some(w) if w.len() == 16 && w.chars().all(|c| c.is_ascii_hexdigit()) => {
+            RunId::parse(w).map_err(|e| e.to_string())?
         }
-        if !lo.is_finite() {
-            return [-1.0, 1.0];
-        }
-        let pad = ((hi - lo) * 0.1).max(0.1);
-        [lo - pad, hi + pad]
-    }
-
-    fn draw(f: &mut ratatui::Frame, v: &View, finished: bool) {
-        let [head, body] =
-            Layout::vertical([Constraint::Length(9), Constraint::Min(5)]).areas(f.area());
-        let us = |ns: u64| ns as f64 / 1e3;
-        let fmt = |x: f64| {
-            if x.is_finite() {
-                format!("{x:.4}")
-            } else {
-                "-".into()
-            }
-        };
-        let (name, steps) = match &v.info {
-            Some(i) => (RunInfo::read_text(&i.name), i.steps.to_string()),
-            None => ("?".into(), "?".into()),
-        };
-        let mut lines = vec![Line::from(format!(
-            "run {}  scenario {name}{}   (q quits)",
-            v.run.env_value(),
-            if finished { "  [finished]" } else { "" }
-        ))];
-        match &v.last {
-            None => lines.push(Line::from("waiting for the first tick ...")),
-            Some(s) => {
-                lines.push(Line::from(format!(
-                    "tick {}/{steps}   rate {:.1} ticks/s",
-                    s.tick, v.rate
-                )));
-                lines.push(Line::from(format!(
-                    "agents: true {}  estimated {}  expected {:.2}  components {}",
-                    s.true_count, s.extracted_count, s.expected_count, s.components
-                )));
-                lines.push(Line::from(format!(
-                    "OSPA {}   cost {}",
-                    fmt(s.ospa),
-                    fmt(s.cost)
-                )));
-                lines.push(Line::from(format!(
-                    "latency us: plant {:.1}  sensor {:.1}  filter {:.1}  controller {:.1}   round trip {:.1}",
-                    us(s.stage_latency_ns[0]),
-                    us(s.stage_latency_ns[1]),
-                    us(s.stage_latency_ns[2]),
-                    us(s.stage_latency_ns[3]),
-                    us(s.round_trip_ns)
-                )));
-                lines.push(Line::from(
-                    "scatter: agents (green o), estimates (red x), targets (blue +)",
-                ));
-            }
-        }
-        f.render_widget(
-            Paragraph::new(lines).block(Block::bordered().title("rfs-swarm monitor")),
-            head,
+        w => select(w)?,
+    };
+    let dir = dir.map_or_else(|| iox2::default_dir(run), |d| d.to_path_buf());
+    if print {
+        print!("{}", iox2::toml_of(run)?);
+        eprintln!(
+            "Save it as {} and run iox2 from that directory.\n{}",
+            iox2::file_in(&dir).display(),
+            iox2::usage(&dir)
         );
-        let sets: [&[[f64; 2]]; 3] = [&v.agents, &v.estimates, &v.targets];
-        let (xb, yb) = (bounds(&sets, 0), bounds(&sets, 1));
-        let data: Vec<Vec<(f64, f64)>> = sets
-            .iter()
-            .map(|s| s.iter().map(|p| (p[0], p[1])).collect())
-            .collect();
-        let ds = vec![
-            Dataset::default()
-                .name("targets")
-                .marker(Marker::Braille)
-                .graph_type(GraphType::Scatter)
-                .style(Style::default().fg(Color::Blue))
-                .data(&data[2]),
-            Dataset::default()
-                .name("agents")
-                .marker(Marker::Dot)
-                .graph_type(GraphType::Scatter)
-                .style(Style::default().fg(Color::Green))
-                .data(&data[0]),
-            Dataset::default()
-                .name("estimates")
-                .marker(Marker::Block)
-                .graph_type(GraphType::Scatter)
-                .style(Style::default().fg(Color::Red))
-                .data(&data[1]),
-        ];
-        let lab = |b: [f64; 2]| {
-            vec![
-                Line::from(format!("{:.2}", b[0])),
-                Line::from(format!("{:.2}", b[1])),
-            ]
-        };
-        let chart = Chart::new(ds)
-            .block(Block::bordered().title("positions"))
-            .x_axis(Axis::default().bounds(xb).labels(lab(xb)))
-            .y_axis(Axis::default().bounds(yb).labels(lab(yb)));
-        f.render_widget(chart, body);
+    } else {
+        let file = iox2::write(run, &dir)?;
+        println!(
+            "wrote {}: the iceoryx2 config of run {} (prefix {})\n{}",
+            file.display(),
+            run.env_value(),
+            run.prefix(),
+            iox2::usage(&dir)
+        );
     }
+    Ok(())
 }
 
 fn main() -> ExitCode {
-    let a = match parse() {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(2);
-        }
+    // clap prints help/version (exit 0) and usage errors (exit 2) itself.
+    let cli = Cli::parse();
+    let r = match cli.mode() {
+        Mode::Iox2 { run, dir, print } => run_iox2(run.as_deref(), dir.as_deref(), print),
+        mode => run_monitor(&mode, cli.run.as_deref(), cli.wait),
     };
-    match run_monitor(&a) {
+    match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("monitor: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    fn cli(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("monitor").chain(args.iter().copied()))
+    }
+
+    #[test]
+    fn the_command_line_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn flags_keep_their_meaning() {
+        let c = cli(&[]).unwrap();
+        assert_eq!(c.mode(), Mode::Live);
+        assert_eq!(c.wait, Duration::from_secs(10));
+        assert_eq!(cli(&["--json"]).unwrap().mode(), Mode::Json);
+        assert_eq!(cli(&["--once"]).unwrap().mode(), Mode::Once);
+        assert_eq!(cli(&["--once", "--json"]).unwrap().mode(), Mode::Once);
+        let c = cli(&["--json", "--run", "cw77", "--wait", "2.5"]).unwrap();
+        assert_eq!(c.run.as_deref(), Some("cw77"));
+        assert_eq!(c.wait, Duration::from_millis(2500));
+        for bad in [
+            &["--wait", "-1"][..],
+            &["--wait", "x"],
+            &["--wait", "inf"],
+            &["--wait"],
+            &["--run"],
+            &["--bogus"],
+            &["--print"],
+            &["--iox2-dir", "/tmp"],
+            &["--iox2-config", "--json"],
+        ] {
+            assert!(cli(bad).is_err(), "{bad:?} is refused");
+        }
+    }
+
+    #[test]
+    fn iox2_config_takes_an_optional_run() {
+        let m = cli(&["--iox2-config"]).unwrap().mode();
+        assert_eq!(
+            m,
+            Mode::Iox2 {
+                run: None,
+                dir: None,
+                print: false
+            }
+        );
+        let m = cli(&["--iox2-config", "--run", "cw77"]).unwrap().mode();
+        assert!(matches!(m, Mode::Iox2 { run: Some(r), .. } if r == "cw77"));
+        let m = cli(&["--iox2-config", "abc", "--iox2-dir", "/x"])
+            .unwrap()
+            .mode();
+        assert_eq!(
+            m,
+            Mode::Iox2 {
+                run: Some("abc".into()),
+                dir: Some("/x".into()),
+                print: false
+            }
+        );
+        let m = cli(&["--iox2-config", "--print"]).unwrap().mode();
+        assert!(matches!(m, Mode::Iox2 { print: true, .. }));
+    }
+
+    #[test]
+    fn help_names_every_flag() {
+        let h = Cli::command().render_help().to_string();
+        for f in [
+            "--run",
+            "--once",
+            "--json",
+            "--wait",
+            "--iox2-config",
+            "--iox2-dir",
+            "--print",
+            "--version",
+        ] {
+            assert!(h.contains(f), "{f} in\n{h}");
+        }
+    }
+
+    #[test]
+    fn xy_never_indexes_out_of_the_state() {
+        let x = [1.0, 2.0, 3.0];
+        assert_eq!(xy(&x, &[0, 2]), [1.0, 3.0]);
+        assert_eq!(xy(&x, &[1]), [2.0, 0.0]);
+        let p = xy(&x, &[0, 7]);
+        assert_eq!(p[0], 1.0);
+        assert!(p[1].is_nan());
     }
 }

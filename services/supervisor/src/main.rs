@@ -1,9 +1,11 @@
 //! The rfs-swarm supervisor: runs scenarios, tracks recorded scans, simulates scans, plots runs.
 
 mod affinity;
+mod capacity;
 mod pipeline;
 mod plot;
 mod recorder;
+mod soak;
 mod table;
 
 use anyhow::{Context, Result};
@@ -56,9 +58,8 @@ enum Cmd {
         #[arg(long, default_value = "auto")]
         cpu: affinity::Placement,
         /// Pipeline: ticks the stages may run ahead of what the supervisor has collected, 1-16 (1: strict lock-step).
-        /// Default: 16 for swarms of up to 64 agents, 1 above.
-        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=16))]
-        window: Option<u64>,
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=16), default_value_t = 1)]
+        window: u64,
         /// Pipeline: use this run id (16 hex digits) instead of a fresh one.
         #[arg(long, hide = true)]
         run_id: Option<String>,
@@ -106,27 +107,76 @@ enum Cmd {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Run the scenario's loop over and over (laps) for a long time, optionally killing stages;
+    /// record rate, restarts, memory, /dev/shm and file descriptors; judge them flat or growing.
+    Soak(soak::SoakArgs),
     /// Write PNG and SVG figures of a run directory to DIR/figures/.
     Plot {
         /// Run directory.
         dir: PathBuf,
     },
+    /// Remove the leftovers of crashed pipeline runs (shared memory, iceoryx2 files, stage
+    /// scenario directories of runs whose processes are all gone); `run` does it as it starts.
+    Clean {
+        /// Only list what would be removed.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Print a shell completion script, e.g. `supervisor completions bash > ~/.local/share/bash-completion/completions/supervisor`.
+    Completions {
+        /// The shell to complete for.
+        shell: clap_complete::Shell,
+    },
+    /// Run one stage process of a pipeline (what `supervisor run` starts; `--attach` prints these commands).
+    #[command(hide = true)]
+    Stage {
+        /// The stage to run.
+        stage: StageName,
+        #[command(flatten)]
+        args: wire::stage::StageArgs,
+    },
 }
 
+/// The stage processes `supervisor stage` runs, from this very executable.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum StageName {
+    Plant,
+    Sensor,
+    Filter,
+    Controller,
+}
+
+/// Logs: `RUST_LOG` (default `info`, `warn` with `--quiet`) to stderr, colour only on a terminal
+/// (and never with `NO_COLOR`); lines and the progress bar share stderr through tracing-indicatif,
+/// so neither garbles the other.
 fn init_tracing(quiet: bool) {
+    use tracing_subscriber::layer::{Layer, SubscriberExt};
+    use tracing_subscriber::util::SubscriberInitExt;
     let default = if quiet { "warn" } else { "info" };
-    let filter = tracing_subscriber::EnvFilter::try_from_env("RFS_LOG")
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_target(false)
+    let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none();
+    let bars = tracing_indicatif::IndicatifLayer::new().with_span_field_formatter(
+        tracing_indicatif::filter::hide_indicatif_span_fields(
+            tracing_subscriber::fmt::format::DefaultFields::new(),
+        ),
+    );
+    tracing_subscriber::registry()
+        .with(filter)
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(bars.get_stderr_writer())
+                .with_ansi(ansi)
+                .with_target(false),
+        )
+        .with(bars.with_filter(tracing_indicatif::filter::IndicatifFilter::new(false)))
         .init();
 }
 
-/// Progress: a bar on a terminal, a tracing line every few seconds otherwise; nothing when quiet.
+/// Progress: a bar on a terminal (a tracing-indicatif span, so log lines print above it), a
+/// tracing line every few seconds otherwise; nothing when quiet.
 struct Progress {
-    bar: Option<indicatif::ProgressBar>,
+    bar: Option<tracing::Span>,
     quiet: bool,
     started: Instant,
     last_log: Instant,
@@ -134,17 +184,19 @@ struct Progress {
 
 impl Progress {
     fn new(quiet: bool, total: u64) -> Self {
+        use tracing_indicatif::span_ext::IndicatifSpanExt;
         let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
-            let b = indicatif::ProgressBar::new(total + 1);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
+            let span = tracing::info_span!("run", indicatif.pb_show = tracing::field::Empty);
+            span.pb_set_style(
+                &tracing_indicatif::style::ProgressStyle::with_template(
                     "{elapsed_precise} [{bar:40}] tick {pos}/{len} ({per_sec}, eta {eta})",
                 )
                 .expect("static template")
                 .progress_chars("=> "),
             );
-            b.enable_steady_tick(Duration::from_millis(200));
-            b
+            span.pb_set_length(total + 1);
+            span.pb_start();
+            span
         });
         let now = Instant::now();
         Self {
@@ -156,8 +208,9 @@ impl Progress {
     }
 
     fn tick(&mut self, k: u64, steps: u64) {
+        use tracing_indicatif::span_ext::IndicatifSpanExt;
         if let Some(b) = &self.bar {
-            b.set_position(k + 1);
+            b.pb_set_position(k + 1);
         } else if !self.quiet && self.last_log.elapsed() > Duration::from_secs(2) {
             self.last_log = Instant::now();
             let rate = (k + 1) as f64 / self.started.elapsed().as_secs_f64();
@@ -165,22 +218,33 @@ impl Progress {
         }
     }
 
-    fn done(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
-        }
+    fn done(&mut self) {
+        // Dropping the span removes its bar.
+        self.bar = None;
     }
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if let Cmd::Stage { stage, args } = cli.cmd {
+        return match stage {
+            StageName::Plant => plant::run(args),
+            StageName::Sensor => sensor::run(args),
+            StageName::Filter => filter::run(args),
+            StageName::Controller => controller::run(args),
+        };
+    }
     let quiet = matches!(cli.cmd, Cmd::Run { quiet: true, .. });
     init_tracing(quiet);
     match real_main(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
+            // Stopped by a signal: the shell's convention, 128 + the signal's number.
+            match wire::signals::stop_signal() {
+                Some(s) => std::process::ExitCode::from(s.exit_code()),
+                None => std::process::ExitCode::FAILURE,
+            }
         }
     }
 }
@@ -205,6 +269,8 @@ fn real_main(cli: Cli) -> Result<()> {
             window,
         } => {
             let s = Scenario::load(&scenario, &set)?;
+            // Before anything starts: `out` may be replaced, and its filesystem has room.
+            rfs::run::writer::check_run_output(&s, &out)?;
             tracing::info!(
                 "running {} ({} ticks of {} s) into {}{}",
                 s.name,
@@ -219,7 +285,12 @@ fn real_main(cli: Cli) -> Result<()> {
             );
             let mut progress = Progress::new(quiet, s.spec.steps as u64);
             let outcome = if in_process {
-                rfs::run::run_in_process(&s, &out, &mut |k, n| progress.tick(k, n))?
+                // SIGINT/SIGTERM end the loop at the next tick; the partial directory is removed.
+                wire::signals::install();
+                let stop =
+                    || wire::signals::stop_signal().map(|g| format!("stopped by {}", g.name()));
+                rfs::run::run_in_process_until(&s, &out, &mut |k, n| progress.tick(k, n), &stop)
+                    .inspect_err(|_| progress.done())?
             } else {
                 let opts = pipeline::Options {
                     attach,
@@ -240,7 +311,7 @@ fn real_main(cli: Cli) -> Result<()> {
                         .collect::<Result<_>>()?,
                     tick_delay: Duration::from_millis(tick_delay_ms),
                     cpu,
-                    window,
+                    window: Some(window),
                 };
                 pipeline::run_pipeline(&s, &out, &opts, &mut |k, n| progress.tick(k, n))
                     .inspect_err(|_| progress.done())?
@@ -283,12 +354,12 @@ fn real_main(cli: Cli) -> Result<()> {
         } => {
             let s = Scenario::load(&scenario, &set)?;
             let nz = s.model.position_indices.len();
-            let scans = rfs::phd::io::read_scans(&scans, Some(nz))?;
+            let scans = rfs::phd::io::read_scans_recorded(&scans, Some(nz))?;
             let truth = match truth {
-                Some(t) => Some(rfs::phd::io::read_truth(&t, Some(s.model.nx()))?),
+                Some(t) => Some(rfs::phd::io::read_truth_recorded(&t, Some(s.model.nx()))?),
                 None => None,
             };
-            let summary = rfs::run::tracking::track(&s, &scans, truth.as_deref(), &out)?;
+            let summary = rfs::run::tracking::track_recorded(&s, &scans, truth.as_ref(), &out)?;
             tracing::info!(
                 "{} scans: OSPA mean {}, cardinality MAE {}, {} ms per step (median)",
                 summary["scans"],
@@ -299,6 +370,33 @@ fn real_main(cli: Cli) -> Result<()> {
             println!("{}", out.display());
             Ok(())
         }
+        Cmd::Clean { dry_run } => {
+            let removed = wire::cleanup::remove_stale(dry_run)?;
+            for r in &removed {
+                println!(
+                    "{} run {:016x}: {} files",
+                    if dry_run { "stale" } else { "removed" },
+                    r.run.0,
+                    r.files
+                );
+            }
+            if removed.is_empty() {
+                println!("no stale runs");
+            }
+            Ok(())
+        }
+        Cmd::Completions { shell } => {
+            use clap::CommandFactory;
+            clap_complete::generate(
+                shell,
+                &mut Cli::command(),
+                "supervisor",
+                &mut std::io::stdout(),
+            );
+            Ok(())
+        }
+        Cmd::Soak(args) => soak::run(args),
+        Cmd::Stage { .. } => anyhow::bail!("`supervisor stage` runs before logging starts (main)"),
         Cmd::Plot { dir } => {
             let files =
                 plot::plot_run(&dir).with_context(|| format!("plotting {}", dir.display()))?;

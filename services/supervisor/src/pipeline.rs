@@ -135,7 +135,8 @@ impl From<anyhow::Error> for Fault {
 
 /// Children are killed and reaped when this drops (error paths, signals, panics).
 struct Procs {
-    dir: PathBuf,
+    /// The supervisor's own executable, which runs the stages (`supervisor stage NAME`).
+    exe: PathBuf,
     /// The CPU the stages are pinned to (inherited from the supervisor), if any.
     cpu: Option<usize>,
     run: RunId,
@@ -143,8 +144,40 @@ struct Procs {
     attach: bool,
     children: [Option<Child>; StageId::COUNT],
     restarts: [u32; StageId::COUNT],
+    /// Stages that exited with [`wire::stage::EXIT_DETERMINISTIC`]: a restart would fail again.
+    deterministic: [bool; StageId::COUNT],
+    /// The last line each stage wrote to stderr (its error, when it failed).
+    last_line: [std::sync::Arc<std::sync::Mutex<String>>; StageId::COUNT],
     /// Fault injection: the tick each stage's first start hangs at.
     hang_at: [Option<u64>; StageId::COUNT],
+}
+
+/// Forwards a stage's stderr, line by line and prefixed with its name, to the supervisor's stderr
+/// through the log writer (so lines never cut through the progress bar). Ends at the stage's exit.
+fn forward_lines(
+    stage: &'static str,
+    from: std::process::ChildStderr,
+    last: std::sync::Arc<std::sync::Mutex<String>>,
+) {
+    use std::io::{BufRead, Write};
+    let spawned = std::thread::Builder::new()
+        .name(format!("{stage}-stderr"))
+        .spawn(move || {
+            for line in std::io::BufReader::new(from).lines().map_while(|l| l.ok()) {
+                if let Ok(mut l) = last.lock() {
+                    l.clone_from(&line);
+                }
+                match tracing_indicatif::writer::get_indicatif_stderr_writer() {
+                    Some(mut w) => {
+                        let _ = writeln!(w, "[{stage}] {line}");
+                    }
+                    None => eprintln!("[{stage}] {line}"),
+                }
+            }
+        });
+    if let Err(e) = spawned {
+        tracing::warn!("cannot forward the {stage} stage's stderr: {e}");
+    }
 }
 
 impl Procs {
@@ -154,10 +187,11 @@ impl Procs {
             .map(|c| format!("taskset -c {c} "))
             .unwrap_or_default();
         format!(
-            "{}={} IOX2_LOG_LEVEL=Error {pin}{} --scenario {} --run {}",
+            "{}={} IOX2_LOG_LEVEL=Error {pin}{} stage {} --scenario {} --run {}",
             RUN_ENV,
             self.run.env_value(),
-            self.dir.join(st.name()).display(),
+            self.exe.display(),
+            st.name(),
             self.scenario.display(),
             self.run.env_value()
         )
@@ -172,12 +206,15 @@ impl Procs {
             );
             return Ok(());
         }
-        let exe = self.dir.join(st.name());
-        let mut cmd = Command::new(&exe);
+        // The stages run from this very executable (`supervisor stage NAME`), so no sibling
+        // binary can be missing, whether built by `cargo run` or installed by `cargo install`.
+        let mut cmd = Command::new(&self.exe);
         if let Some(t) = self.hang_at[st as usize].take() {
             cmd.env(wire::stage::HANG_AT_ENV, t.to_string());
         }
-        let child = cmd
+        let mut child = cmd
+            .arg("stage")
+            .arg(st.name())
             .arg("--scenario")
             .arg(&self.scenario)
             .arg("--run")
@@ -185,11 +222,23 @@ impl Procs {
             .env(RUN_ENV, self.run.env_value())
             .env("IOX2_LOG_LEVEL", "Error")
             .stdin(std::process::Stdio::null())
+            // Its log lines come back through the supervisor's log writer, above the progress bar.
+            .stderr(std::process::Stdio::piped())
             // Own process group: a Ctrl-C in the terminal reaches the supervisor alone, which then
             // stops the stages in order.
             .process_group(0)
             .spawn()
-            .with_context(|| format!("starting the {} stage ({})", st.name(), exe.display()))?;
+            .with_context(|| {
+                format!(
+                    "starting the {} stage ({} stage {})",
+                    st.name(),
+                    self.exe.display(),
+                    st.name()
+                )
+            })?;
+        if let Some(err) = child.stderr.take() {
+            forward_lines(st.name(), err, self.last_line[st as usize].clone());
+        }
         if let Some(c) = self.cpu {
             crate::affinity::pin_pid(child.id() as i32, &[c])?;
         }
@@ -201,7 +250,12 @@ impl Procs {
     fn exited(&mut self, st: StageId) -> Option<String> {
         let c = self.children[st as usize].as_mut()?;
         match c.try_wait() {
-            Ok(Some(status)) => Some(format!("exited ({status})")),
+            Ok(Some(status)) => {
+                if status.code() == Some(i32::from(wire::stage::EXIT_DETERMINISTIC)) {
+                    self.deterministic[st as usize] = true;
+                }
+                Some(format!("exited ({status})"))
+            }
             Ok(None) => None,
             Err(e) => Some(format!("cannot be waited for ({e})")),
         }
@@ -680,6 +734,18 @@ impl Sup<'_, '_> {
         loop {
             for (st, why) in &pending {
                 let i = *st as usize;
+                if self.procs.deterministic[i] {
+                    // Give the forwarding thread a moment to pass on the stage's last words.
+                    std::thread::sleep(Duration::from_millis(50));
+                    let said = self.procs.last_line[i]
+                        .lock()
+                        .map(|l| l.clone())
+                        .unwrap_or_default();
+                    bail!(
+                        "the {} stage failed at tick {k} in a way a restart would repeat ({why}): {said}; not retried, no run directory was written",
+                        st.name()
+                    );
+                }
                 self.procs.restarts[i] += 1;
                 let msg = format!(
                     "tick {k}: the {} stage {why}; restart {} of at most {}",
@@ -982,6 +1048,21 @@ pub fn run_pipeline(
 ) -> Result<RunOutcome> {
     init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     let wall = Instant::now();
+    // Before anything starts: every buffer the scenario needs fits.
+    let capacity = crate::capacity::check(s)?;
+    // Leftovers of runs that crashed (every process killed) go first.
+    match wire::cleanup::remove_stale(false) {
+        Ok(removed) => {
+            for r in removed {
+                tracing::info!(
+                    "removed {} files of stale run {:016x} (its processes are gone)",
+                    r.files,
+                    r.run.0
+                );
+            }
+        }
+        Err(e) => tracing::warn!("cannot clean up stale runs: {e}"),
+    }
     let run = opts.run_id.unwrap_or_else(RunId::unique);
     // Declared first, dropped last: removes every file of the run's prefix at the end, also on
     // errors and signals (after the stages are reaped and our node is gone).
@@ -1050,7 +1131,10 @@ pub fn run_pipeline(
         estimates: ch.estimates.reader(ReaderKind::Pipeline)?,
         controls: ch.controls.reader(ReaderKind::Pipeline)?,
         snapshot: ch.snapshot.reader(ReaderKind::Pipeline)?,
-        restore: ch.restore.sender(4096)?,
+        restore: ch
+            .restore
+            .sender(4096)?
+            .with_capacity(capacity.snapshot_bytes),
         heartbeat: ch.heartbeat.listener()?,
         info: ch.info.sender()?,
     };
@@ -1071,11 +1155,7 @@ pub fn run_pipeline(
     }
     ports.info.send(&info)?;
 
-    let dir = std::env::current_exe()
-        .context("locating the supervisor executable")?
-        .parent()
-        .ok_or_else(|| anyhow!("the supervisor executable has no directory"))?
-        .to_path_buf();
+    let exe = std::env::current_exe().context("locating the supervisor executable")?;
     let waiter = Waiter::new()?;
     let done_wait = waiter.attach(ports.done.listener(), ports.done.name())?;
     let mut sup = Sup {
@@ -1090,13 +1170,15 @@ pub fn run_pipeline(
         ch: &ch,
         ports: &ports,
         procs: Procs {
-            dir,
+            exe,
             cpu,
             run,
             scenario: scenario_file.clone(),
             attach: opts.attach,
             children: Default::default(),
             restarts: [0; StageId::COUNT],
+            deterministic: [false; StageId::COUNT],
+            last_line: Default::default(),
             hang_at: {
                 let mut h = [None; StageId::COUNT];
                 for (st, t) in &opts.hang_at {

@@ -4,7 +4,7 @@
 //! Every agent (and every mixture component) shares one `(A, B)` pair, so the swarm's dynamics are
 //! block diagonal: algorithms apply the per-agent matrices component by component.
 
-use crate::error::{Result, RfsError};
+use crate::error::{Result, RfsError, ensure_finite};
 use nalgebra::DMatrix;
 
 /// A discrete linear time-invariant agent model `x' = A x + B u`.
@@ -56,6 +56,52 @@ impl LinearModel {
         let mut out = vec![0.0; self.nx()];
         self.step_into(x, u, &mut out);
         out
+    }
+
+    /// The model over `m` steps with the control held: `A^m` and `sum_{j<m} A^j B`, with the process
+    /// noise `q` (per step, `nx x nx`) accumulated over the same steps, `sum_{j<m} A^j Q A^j^T`
+    /// (symmetrised). By repeated squaring: `O(log m)` products. `m = 0` is the identity.
+    pub fn over_steps(&self, m: u64, q: &DMatrix<f64>) -> Result<(LinearModel, DMatrix<f64>)> {
+        let n = self.nx();
+        if q.shape() != (n, n) {
+            return Err(RfsError::dimension("process noise", n * n, q.len()));
+        }
+        // (A, B, Q) over k steps; `then(first, second)` is `first` followed by `second`.
+        let then = |first: &(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>),
+                    second: &(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)| {
+            let (a1, b1, q1) = first;
+            let (a2, b2, q2) = second;
+            let qs = a2 * q1 * a2.transpose() + q2;
+            (a2 * a1, a2 * b1 + b2, (&qs + qs.transpose()) * 0.5)
+        };
+        let mut acc = (
+            DMatrix::identity(n, n),
+            DMatrix::zeros(n, self.nu()),
+            DMatrix::zeros(n, n),
+        );
+        let mut base = (self.a.clone(), self.b.clone(), (q + q.transpose()) * 0.5);
+        let mut left = m;
+        while left > 0 {
+            if left & 1 == 1 {
+                acc = then(&acc, &base);
+            }
+            left >>= 1;
+            if left > 0 {
+                base = then(&base, &base);
+            }
+        }
+        let (a, b, qm) = acc;
+        let model = LinearModel {
+            name: self.name.clone(),
+            dt: self.dt * m as f64,
+            a,
+            b,
+            position_indices: self.position_indices.clone(),
+            velocity_indices: self.velocity_indices.clone(),
+        };
+        ensure_finite("dynamics over the interval", model.a.as_slice())?;
+        ensure_finite("process noise over the interval", qm.as_slice())?;
+        Ok((model, qm))
     }
 
     /// Covariance propagation `P' = A P A^T + Sigma` (row-major slices).
@@ -295,6 +341,47 @@ mod tests {
         // Position variance grows by dt^2 * velocity variance.
         assert!((p1[0] - 2.0).abs() < 1e-14);
         assert!((p1[2] - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn over_steps_is_the_model_applied_m_times() {
+        let n = 0.00110678;
+        let m1 = clohessy_wiltshire(n, 10.0).unwrap();
+        let q = DMatrix::from_fn(
+            6,
+            6,
+            |r, c| if r == c { 1e-3 * (r + 1) as f64 } else { 0.0 },
+        );
+        for m in [0u64, 1, 2, 5, 13] {
+            let (mm, qm) = m1.over_steps(m, &q).unwrap();
+            // Step by step: x' = A x + B u, P' = A P A^T + Q, m times.
+            let (mut a, mut b, mut p) = (
+                DMatrix::<f64>::identity(6, 6),
+                DMatrix::<f64>::zeros(6, 3),
+                DMatrix::<f64>::zeros(6, 6),
+            );
+            for _ in 0..m {
+                a = &m1.a * a;
+                b = &m1.a * b + &m1.b;
+                p = &m1.a * p * m1.a.transpose() + &q;
+            }
+            assert!(max_abs(&(&mm.a - &a)) < 1e-12, "A^{m}");
+            assert!(
+                max_abs(&(&mm.b - &b)) < 1e-9 * max_abs(&b).max(1.0),
+                "B over {m}"
+            );
+            assert!(
+                max_abs(&(&qm - &p)) < 1e-9 * max_abs(&p).max(1.0),
+                "Q over {m}"
+            );
+            // And the closed-form CW transition over m dt.
+            if m > 0 {
+                let phi = cw_state_transition(n, 10.0 * m as f64);
+                assert!(max_abs(&(&mm.a - &phi)) < 1e-9, "Phi({m} dt)");
+            }
+            assert_eq!(mm.dt, 10.0 * m as f64);
+        }
+        assert!(m1.over_steps(2, &DMatrix::zeros(4, 4)).is_err());
     }
 
     #[test]

@@ -24,6 +24,12 @@ fn simulated_scans_and_truth_round_trip() {
             cardinality: 1.2,
             components: 5,
             x: vec![vec![1.0, 2.0, 3.0, 4.0]],
+            w: vec![1.2],
+            p: vec![
+                (0..4)
+                    .map(|r| (0..4).map(|c| f64::from(u8::from(r == c))).collect())
+                    .collect(),
+            ],
         },
         EstimateFrame {
             k: 1,
@@ -31,6 +37,8 @@ fn simulated_scans_and_truth_round_trip() {
             cardinality: 0.1,
             components: 2,
             x: vec![],
+            w: vec![],
+            p: vec![],
         },
     ];
     let ep = dir.path().join("est.jsonl");

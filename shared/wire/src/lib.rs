@@ -44,10 +44,12 @@
 //! # }
 //! ```
 
+pub mod cleanup;
 pub mod convert;
 pub mod error;
 pub mod payload;
 pub mod service;
+pub mod signals;
 pub mod stage;
 pub mod sync;
 pub mod tick;

@@ -29,8 +29,9 @@ pub const CONTROL_DIM: usize = 3;
 pub const MIXTURE_CAPACITY: usize = 4096;
 
 /// Upper bound on the records of one sample on any bulk topic: a sanity limit against a
-/// corrupted count, far above the scale goals (4096 components, a few thousand agents).
-pub const MAX_RECORDS: usize = 1 << 20;
+/// corrupted count (256 Mi records; a snapshot blob's records are bytes). Each sender has its
+/// own, smaller capacity sized from the scenario ([`rfs::stages::Capacity`]).
+pub const MAX_RECORDS: usize = 1 << 28;
 
 /// Header flag: the mixture is the truth converted to a mixture (perfect-information mode).
 pub const FLAG_TRUTH_AS_MIXTURE: u32 = 1 << 0;

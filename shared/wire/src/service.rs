@@ -172,6 +172,7 @@ impl RunId {
 /// name is what [`crate::list_nodes`] reports). SIGINT/SIGTERM are caught and surface as
 /// [`crate::Wake::Interrupted`]/[`crate::Wake::Terminated`] from waits.
 pub fn create_node(cfg: &Config, name: &str) -> Result<Node<Svc>> {
+    crate::signals::install();
     let node_name = NodeName::new(name).map_err(|e| WireError::Name {
         name: name.into(),
         problem: format!("{e:?}"),
@@ -437,6 +438,7 @@ impl<M: Debug + ZeroCopySend + Copy> Channel<M, ()> {
             name: self.name.clone(),
             publisher,
             notifier: self.notifier()?,
+            capacity: MAX_RECORDS,
         })
     }
 }
@@ -456,6 +458,7 @@ impl<E: Record> Channel<[E], Header> {
             name: self.name.clone(),
             publisher,
             notifier: self.notifier()?,
+            capacity: MAX_RECORDS,
         })
     }
 }
@@ -598,6 +601,8 @@ pub struct Sender<P: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopy
     name: String,
     publisher: Publisher<Svc, P, H>,
     notifier: Notifier<Svc>,
+    /// Records one sample may carry (bulk topics; [`MAX_RECORDS`] unless sized).
+    capacity: usize,
 }
 
 impl<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend> Sender<P, H> {
@@ -659,6 +664,14 @@ impl<M: Debug + ZeroCopySend + Copy> Sender<M, ()> {
 }
 
 impl<E: Record> Sender<[E], Header> {
+    /// This sender with room for `records` records a sample (the scenario's bound, from
+    /// [`rfs::stages::Capacity`]); a larger sample is refused with
+    /// [`WireError::CountOverCapacity`] naming the topic.
+    pub fn with_capacity(mut self, records: usize) -> Self {
+        self.capacity = records.clamp(1, MAX_RECORDS);
+        self
+    }
+
     /// Publishes `header.count` records written in place: `fill(i)` yields record `i`, which
     /// goes straight into the loaned shared memory. Wakes the readers. Returns the number of
     /// subscribers reached.
@@ -673,11 +686,11 @@ impl<E: Record> Sender<[E], Header> {
     /// out, so whoever is woken finds everything causally earlier already in place.
     pub fn publish_quiet(&self, header: Header, fill: impl FnMut(usize) -> E) -> Result<usize> {
         let n = header.count as usize;
-        if n > MAX_RECORDS {
+        if n > self.capacity {
             return Err(WireError::CountOverCapacity {
                 topic: self.name.clone(),
                 count: n as u64,
-                capacity: MAX_RECORDS as u64,
+                capacity: self.capacity as u64,
             });
         }
         let mut sample = self

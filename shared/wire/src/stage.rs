@@ -109,6 +109,8 @@ pub struct StageCtx {
     pub cfg: Config,
     /// This process's node.
     pub node: Node<Svc>,
+    /// What one tick of the scenario can put on each buffer, at most (sizes the senders).
+    pub capacity: rfs::stages::Capacity,
     step: StepChannel,
     done: DoneChannel,
     restore: BlobChannel,
@@ -132,12 +134,25 @@ impl Drop for StageCtx {
 /// started by hand).
 pub fn retry_open<T>(what: &str, mut f: impl FnMut() -> Result<T>) -> Result<T> {
     let start = Instant::now();
+    let mut said = false;
     loop {
+        if let Some(s) = crate::signals::stop_signal() {
+            return Err(WireError::Interrupted {
+                what: format!("{what}: {} while waiting for the supervisor", s.name()),
+            });
+        }
         match f() {
             Ok(v) => return Ok(v),
-            Err(WireError::Open { problem, .. })
+            Err(WireError::Open { service, problem })
                 if problem.contains("DoesNotExist") && start.elapsed() < CONNECT_TIMEOUT =>
             {
+                if !said {
+                    said = true;
+                    tracing::warn!(
+                        "{what}: waiting up to {} s for service {service}: is the supervisor of this run running?",
+                        CONNECT_TIMEOUT.as_secs()
+                    );
+                }
                 std::thread::sleep(Duration::from_millis(20));
             }
             Err(WireError::Open { service, problem }) if problem.contains("DoesNotExist") => {
@@ -154,7 +169,7 @@ pub fn retry_open<T>(what: &str, mut f: impl FnMut() -> Result<T>) -> Result<T> 
 impl StageCtx {
     /// Connects `stage` to `run`: creates the node, opens (never creates) the control topics,
     /// starts the heartbeat.
-    pub fn connect(run: RunId, stage: StageId) -> Result<Self> {
+    pub fn connect(run: RunId, stage: StageId, capacity: rfs::stages::Capacity) -> Result<Self> {
         let cfg = run.config()?;
         let node = crate::service::create_node(&cfg, stage.name())?;
         let step = retry_open("connect", || open_step(&node, run, OpenMode::OpenOnly))?;
@@ -175,6 +190,7 @@ impl StageCtx {
             stage,
             cfg,
             node,
+            capacity,
             step,
             done,
             restore,
@@ -328,7 +344,10 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
     let bell_listener = bell.listener()?;
     let restore = ctx.restore.reader(ReaderKind::Pipeline)?;
     let done: Sender<DoneReport, ()> = ctx.done.sender()?;
-    let snapshot: Sender<[u8], Header> = ctx.snapshot.sender(4096)?;
+    let snapshot: Sender<[u8], Header> = ctx
+        .snapshot
+        .sender(4096)?
+        .with_capacity(ctx.capacity.snapshot_bytes);
     let waiter = Waiter::new()?;
     let mut attached = vec![waiter.attach(&bell_listener, bell.name())?];
     for l in L::listeners(io) {
@@ -627,65 +646,95 @@ impl Control<'_> {
     }
 }
 
-/// Parses the common stage arguments: `--run HEX` (or `RFS_WIRE_RUN`) and `--scenario FILE`.
-pub fn parse_args(stage: StageId) -> std::result::Result<(RunId, std::path::PathBuf), String> {
-    let usage = format!(
-        "usage: {} --scenario FILE [--run RUN_ID]  (the run id may also come from {})",
-        stage.name(),
-        crate::RUN_ENV
-    );
-    let mut run = None;
-    let mut scenario = None;
-    let mut args = std::env::args().skip(1);
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--run" => {
-                run = Some(
-                    RunId::parse(&args.next().ok_or(usage.clone())?).map_err(|e| e.to_string())?,
-                )
-            }
-            "--scenario" => {
-                scenario = Some(std::path::PathBuf::from(args.next().ok_or(usage.clone())?))
-            }
-            "-h" | "--help" => return Err(usage),
-            other => return Err(format!("unknown argument {other}\n{usage}")),
-        }
-    }
-    let run = match run {
-        Some(r) => r,
-        None => RunId::from_env()
-            .map_err(|e| e.to_string())?
-            .ok_or(format!(
-                "no run id: pass --run or set {}\n{usage}",
-                crate::RUN_ENV
-            ))?,
-    };
-    Ok((run, scenario.ok_or(usage)?))
+/// The arguments every stage takes, standalone (`plant --scenario FILE --run ID`) or through the
+/// supervisor's own executable (`supervisor stage plant --scenario FILE --run ID`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct StageArgs {
+    /// The resolved scenario file the supervisor wrote for this run.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: std::path::PathBuf,
+    /// The run id (16 hex digits) printed by `supervisor run --attach`.
+    #[arg(long, value_name = "RUN_ID", env = crate::RUN_ENV)]
+    pub run: String,
 }
 
-/// The whole `main` of a stage binary: parse the arguments, load the scenario, build the stage
-/// with `build`, connect and run. Errors go to stderr as one line naming the stage; the exit code
-/// is 1 on error.
+/// `main` of a standalone stage binary: clap parsing (`--help`, `--version`) and [`stage_main`]'s
+/// work through `run`, the stage crate's library entry point.
+pub fn standalone_main(
+    stage: StageId,
+    run: fn(StageArgs) -> std::process::ExitCode,
+) -> std::process::ExitCode {
+    use clap::{Args, FromArgMatches};
+    let cmd = clap::Command::new(stage.name())
+        .version(env!("CARGO_PKG_VERSION"))
+        .about(format!(
+            "rfs-swarm {} stage: normally started by `supervisor run`; start it by hand for \
+             `supervisor run --attach`, which prints this command line",
+            stage.name()
+        ));
+    let m = StageArgs::augment_args(cmd).get_matches();
+    match StageArgs::from_arg_matches(&m) {
+        Ok(a) => run(a),
+        Err(e) => e.exit(),
+    }
+}
+
+/// Logs of a stage process: `RUST_LOG` (default `warn`) to stderr, which the supervisor reads
+/// and forwards line by line with the stage's name; colour only on a terminal.
+fn init_stage_logs() {
+    use std::io::IsTerminal;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .without_time()
+        .try_init();
+}
+
+/// The whole work of a stage process: load the scenario, build the stage with `build`, connect
+/// and run. Errors go to stderr as one line naming the stage; the exit code is 1 on error.
 pub fn stage_main<L: StageLogic>(
     stage: StageId,
+    args: StageArgs,
     build: impl FnOnce(&rfs::scenario::Scenario, &StageCtx) -> std::result::Result<(L::Io, L), String>,
 ) -> std::process::ExitCode {
     crate::init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
-    let result = (|| -> std::result::Result<(), String> {
-        let (run, path) = parse_args(stage)?;
-        let s = rfs::scenario::Scenario::load(&path, &[]).map_err(|e| e.to_string())?;
-        let ctx = StageCtx::connect(run, stage).map_err(|e| e.to_string())?;
-        let (io, mut logic) = build(&s, &ctx)?;
-        run_stage(&ctx, &io, &mut logic).map_err(|e| e.to_string())
+    init_stage_logs();
+    // A failure that a restart would repeat (the scenario, a buffer too small) exits with
+    // EXIT_DETERMINISTIC, so the supervisor stops the run instead of retrying it.
+    let result = (|| -> std::result::Result<(), (bool, String)> {
+        let run = RunId::parse(&args.run).map_err(|e| (true, e.to_string()))?;
+        let s = rfs::scenario::Scenario::load(&args.scenario, &[])
+            .map_err(|e| (true, e.to_string()))?;
+        let capacity = rfs::stages::Capacity::of(&s).map_err(|e| (true, e.to_string()))?;
+        let ctx = StageCtx::connect(run, stage, capacity).map_err(|e| (false, e.to_string()))?;
+        let (io, mut logic) = build(&s, &ctx).map_err(|e| (false, e))?;
+        run_stage(&ctx, &io, &mut logic).map_err(|e| {
+            (
+                matches!(e, WireError::CountOverCapacity { .. }),
+                e.to_string(),
+            )
+        })
     })();
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{}: error: {e}", stage.name());
-            std::process::ExitCode::FAILURE
+        Err((deterministic, e)) => {
+            // Not eprintln!: stderr is the supervisor's pipe, which may be gone.
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "{}: error: {e}", stage.name());
+            if deterministic {
+                std::process::ExitCode::from(EXIT_DETERMINISTIC)
+            } else {
+                std::process::ExitCode::FAILURE
+            }
         }
     }
 }
+
+/// Exit status of a stage whose failure a restart would repeat (bad scenario, over capacity).
+pub const EXIT_DETERMINISTIC: u8 = 3;
 
 #[cfg(test)]
 mod tests {

@@ -18,6 +18,14 @@ pub struct Waiter {
     ws: WaitSet<Svc>,
 }
 
+/// The wake-up for a stop signal received, if any.
+fn stopped() -> Option<Wake> {
+    crate::signals::stop_signal().map(|s| match s {
+        crate::signals::StopSignal::Interrupt => Wake::Interrupted,
+        crate::signals::StopSignal::Terminate => Wake::Terminated,
+    })
+}
+
 /// What a wait returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Wake {
@@ -51,10 +59,12 @@ pub struct Attached<'w, 'a> {
 }
 
 impl Waiter {
-    /// A waiter that reports SIGINT/SIGTERM instead of dying on them.
+    /// A waiter that reports SIGINT/SIGTERM instead of dying on them, and goes on waiting
+    /// through any other signal (SIGCONT, ...; see [`crate::signals`]).
     pub fn new() -> Result<Self> {
+        crate::signals::install();
         let ws = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .map_err(|e| WireError::WaitSet {
                 problem: format!("{e:?}"),
@@ -62,9 +72,25 @@ impl Waiter {
         Ok(Self { ws })
     }
 
-    /// Blocks until any of `attached` is notified, `timeout` passes or a signal arrives, and
-    /// drains the listeners that fired (only those: draining costs a system call each).
+    /// Blocks until any of `attached` is notified, `timeout` passes or a stop signal arrives,
+    /// and drains the listeners that fired (only those: draining costs a system call each).
     pub fn wait_and_drain(&self, attached: &[Attached<'_, '_>], timeout: Duration) -> Result<Wake> {
+        let start = Instant::now();
+        loop {
+            if let Some(stop) = stopped() {
+                return Ok(stop);
+            }
+            match self.wait_once(attached, timeout.saturating_sub(start.elapsed()))? {
+                // Another signal interrupted the wait: wait on for the time that is left.
+                None if start.elapsed() < timeout => {}
+                None => return Ok(Wake::TimedOut),
+                Some(w) => return Ok(w),
+            }
+        }
+    }
+
+    /// One wait; `None` when a signal other than a stop signal interrupted it.
+    fn wait_once(&self, attached: &[Attached<'_, '_>], timeout: Duration) -> Result<Option<Wake>> {
         let mut hit = false;
         let mut failed = None;
         let r = self
@@ -88,10 +114,9 @@ impl Waiter {
             return Err(e);
         }
         Ok(match r {
-            WaitSetRunResult::Interrupt => Wake::Interrupted,
-            WaitSetRunResult::TerminationRequest => Wake::Terminated,
-            _ if hit => Wake::Ready(Events::default()),
-            _ => Wake::TimedOut,
+            WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => stopped(),
+            _ if hit => Some(Wake::Ready(Events::default())),
+            _ => Some(Wake::TimedOut),
         })
     }
 
@@ -160,11 +185,11 @@ impl Attached<'_, '_> {
                 .map_err(|e| WireError::WaitSet {
                     problem: format!("wait on {}: {e:?}", self.what),
                 })?;
-            match r {
-                WaitSetRunResult::Interrupt => return Ok(Wake::Interrupted),
-                WaitSetRunResult::TerminationRequest => return Ok(Wake::Terminated),
-                _ => {}
+            if let Some(stop) = stopped() {
+                return Ok(stop);
             }
+            // Any other interrupt (or none): go on for the time that is left.
+            let _ = r;
             if hit {
                 let ev = self.drain()?;
                 if ev != Events::default() {
@@ -264,9 +289,11 @@ pub fn barrier(
         match node.wait(Duration::from_micros(500)) {
             Ok(()) => {}
             Err(NodeWaitFailure::Interrupt) | Err(NodeWaitFailure::TerminationRequest) => {
-                return Err(WireError::Interrupted {
-                    what: "start-up barrier".into(),
-                });
+                if let Some(stop) = crate::signals::stop_signal() {
+                    return Err(WireError::Interrupted {
+                        what: format!("start-up barrier ({})", stop.name()),
+                    });
+                }
             }
         }
     }

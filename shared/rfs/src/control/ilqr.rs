@@ -294,12 +294,20 @@ impl Ilqr {
                 let expected = -(alpha * dv1 + alpha * alpha * dv2);
                 let z = (cost - c) / expected;
                 if c.is_finite() && expected > 0.0 && z > o.c1 {
-                    accepted = Some(c);
+                    accepted = Some((c, alpha));
                     break;
                 }
             }
             match accepted {
-                Some(c) => {
+                Some((c, alpha)) => {
+                    tracing::debug!(
+                        iteration = iterations,
+                        cost = c,
+                        step = alpha,
+                        mu,
+                        expected = -(dv1 + dv2),
+                        "iLQR step accepted"
+                    );
                     std::mem::swap(&mut w.u, &mut w.u_new);
                     std::mem::swap(&mut w.x, &mut w.x_new);
                     let dj = cost - c;
@@ -319,12 +327,19 @@ impl Ilqr {
                 }
                 None => {
                     mu_increase(&mut mu, &mut delta, &o);
+                    tracing::debug!(
+                        iteration = iterations,
+                        cost,
+                        mu,
+                        "iLQR: no step accepted, regularisation raised"
+                    );
                     if mu > o.mu_max {
                         reason = StopReason::RegularisationLimit;
                     }
                 }
             }
         }
+        tracing::debug!(iterations, cost, restarts, reason = ?reason, "iLQR done");
         if o.refresh_gains && !gains_current {
             // Gains at the returned plan (a backward pass with the final mu, raised if needed).
             let mut m = mu;

@@ -487,6 +487,14 @@ pub fn minimize<O: Objective + ?Sized>(
         f = ls.f;
         history.push(f);
         gnorm = norm_inf(&ws.g);
+        tracing::debug!(
+            iteration = iterations,
+            cost = f,
+            step = ls.alpha,
+            gradient_inf = gnorm,
+            evaluations = ls.evaluations,
+            "L-BFGS"
+        );
         if gnorm <= opts.tol_grad_rel * g0 || gnorm <= opts.tol_grad_abs {
             return report(
                 f,

@@ -1,9 +1,11 @@
 //! JSON-lines files, one record a line: scans `{"k": 0, "t": 0.0, "z": [[x, y], ...]}`, truth
 //! `{"k": 0, "t": 0.0, "x": [[...], ...], "id": [3, 7]}` (`id` optional), estimates
-//! `{"k": 0, "t": 0.0, "cardinality": 2.9, "components": 14, "x": [[...], ...]}`.
+//! `{"k": 0, "t": 0.0, "cardinality": 2.9, "components": 14, "x": [[...], ...], "w": [...],
+//! "P": [[[...], ...], ...]}` (per extracted state its component's weight and covariance, as rows).
 //!
-//! Readers reject a line with bad JSON, a non-finite value, a vector of the wrong dimension or a `k`
-//! that does not strictly increase, with an [`RfsError::Io`] whose path is `file:line`. Writers write a
+//! Readers reject a line with bad JSON, an unknown or repeated key, a non-finite value, a vector of
+//! the wrong dimension or a `k` that does not strictly increase, with an [`RfsError::Io`] whose path
+//! is `file:line`. Writers write a
 //! temporary file in the same directory and rename it into place, so no partial file is left behind.
 //! Numbers are written in shortest round-trip form and read with a correctly rounded parser, so a
 //! written file reads back bit for bit.
@@ -53,17 +55,84 @@ pub struct EstimateFrame {
     pub components: usize,
     /// Extracted state estimates.
     pub x: Vec<Vec<f64>>,
+    /// The weight of the posterior component each estimate was extracted from (aligned with `x`;
+    /// a component of weight `w` gives `round(w)` estimates, each with weight `w`).
+    pub w: Vec<f64>,
+    /// The covariance of that component, as rows (aligned with `x`).
+    #[serde(rename = "P")]
+    pub p: Vec<Vec<Vec<f64>>>,
 }
 
 impl EstimateFrame {
-    /// The estimates line of a filter step.
-    pub fn from_report(k: u64, t: f64, report: &super::StepReport) -> Self {
-        Self {
+    /// The estimates line of a filter step: `report` is what [`super::GmPhd::step`] returned and
+    /// `filter` the filter after it (its posterior gives each estimate's weight and covariance).
+    pub fn from_step(
+        k: u64,
+        t: f64,
+        report: &super::StepReport,
+        filter: &super::GmPhd,
+    ) -> Result<Self> {
+        let post = filter.posterior();
+        let threshold = filter.params().extraction_threshold;
+        let n = post.dim();
+        let (mut x, mut w, mut p) = (Vec::new(), Vec::new(), Vec::new());
+        // The rule of `super::extract`: round(w) copies of each component above the threshold.
+        for i in 0..post.len() {
+            let wi = post.weight(i);
+            if wi > threshold {
+                let rows: Vec<Vec<f64>> = post.cov(i).chunks(n).map(<[f64]>::to_vec).collect();
+                for _ in 0..(wi.round() as usize) {
+                    x.push(post.mean(i).to_vec());
+                    w.push(wi);
+                    p.push(rows.clone());
+                }
+            }
+        }
+        if x != report.estimates {
+            return Err(RfsError::invalid(
+                format!("estimates of step k = {k}"),
+                "the filter's report does not match its posterior",
+            ));
+        }
+        Ok(Self {
             k,
             t,
             cardinality: report.expected_cardinality,
             components: report.components,
-            x: report.estimates.clone(),
+            x,
+            w,
+            p,
+        })
+    }
+}
+
+/// Records read from a file, with the line each one came from (blank lines are skipped, so the
+/// index of a record and its line differ).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recorded<T> {
+    /// The file, as named in errors.
+    pub name: String,
+    /// The records, in file order.
+    pub records: Vec<T>,
+    /// The 1-based line of each record.
+    pub lines: Vec<usize>,
+}
+
+impl<T> Recorded<T> {
+    /// Records held in memory: `name` labels them, record `i` is "line" `i + 1`.
+    pub fn in_memory(name: &str, records: Vec<T>) -> Self {
+        let lines = (1..=records.len()).collect();
+        Self {
+            name: name.into(),
+            records,
+            lines,
+        }
+    }
+    /// `file:line` of record `i`.
+    pub fn location(&self, i: usize) -> String {
+        match self.lines.get(i) {
+            Some(l) => format!("{}:{l}", self.name),
+            None => self.name.clone(),
         }
     }
 }
@@ -98,6 +167,8 @@ fn check_vectors(
 }
 
 trait Record: Sized {
+    /// The keys a line may hold.
+    const KEYS: &'static [&'static str];
     fn from_json(j: &Json) -> std::result::Result<Self, String>;
     fn k(&self) -> u64;
     fn t(&self) -> f64;
@@ -105,7 +176,9 @@ trait Record: Sized {
 }
 
 impl Record for Scan {
+    const KEYS: &'static [&'static str] = &["k", "t", "z"];
     fn from_json(j: &Json) -> std::result::Result<Self, String> {
+        j.check_keys(Self::KEYS)?;
         Ok(Self {
             k: j.field("k")?.as_index("k")?,
             t: j.field("t")?.as_f64("t")?,
@@ -124,7 +197,9 @@ impl Record for Scan {
 }
 
 impl Record for TruthFrame {
+    const KEYS: &'static [&'static str] = &["k", "t", "x", "id"];
     fn from_json(j: &Json) -> std::result::Result<Self, String> {
+        j.check_keys(Self::KEYS)?;
         let id = match j.get("id") {
             None | Some(Json::Null) => None,
             Some(v) => Some(
@@ -162,13 +237,21 @@ impl Record for TruthFrame {
 }
 
 impl Record for EstimateFrame {
+    const KEYS: &'static [&'static str] = &["k", "t", "cardinality", "components", "x", "w", "P"];
     fn from_json(j: &Json) -> std::result::Result<Self, String> {
+        j.check_keys(Self::KEYS)?;
         Ok(Self {
             k: j.field("k")?.as_index("k")?,
             t: j.field("t")?.as_f64("t")?,
             cardinality: j.field("cardinality")?.as_f64("cardinality")?,
             components: j.field("components")?.as_index("components")? as usize,
             x: j.field("x")?.as_vectors("x")?,
+            w: j.field("w")?
+                .as_array("w")?
+                .iter()
+                .map(|v| v.as_f64("w"))
+                .collect::<std::result::Result<_, _>>()?,
+            p: j.field("P")?.as_matrices("P")?,
         })
     }
     fn k(&self) -> u64 {
@@ -181,13 +264,36 @@ impl Record for EstimateFrame {
         if !(self.cardinality.is_finite() && self.cardinality >= 0.0) {
             return Err("cardinality: not a finite non-negative number".into());
         }
-        check_vectors("estimate", &self.x, dim)
+        check_vectors("estimate", &self.x, dim)?;
+        let n = self.x.len();
+        if self.w.len() != n || self.p.len() != n {
+            return Err(format!(
+                "w, P: {} weights and {} covariances for {n} estimates",
+                self.w.len(),
+                self.p.len()
+            ));
+        }
+        if let Some(i) = self.w.iter().position(|w| !(w.is_finite() && *w > 0.0)) {
+            return Err(format!("w {i}: not a finite positive weight"));
+        }
+        if let Some(d) = *dim {
+            for (i, p) in self.p.iter().enumerate() {
+                if p.len() != d || p.iter().any(|r| r.len() != d) {
+                    return Err(format!("P {i}: not a {d} x {d} matrix"));
+                }
+                if p.iter().flatten().any(|v| !v.is_finite()) {
+                    return Err(format!("P {i}: value is not finite"));
+                }
+            }
+        }
+        Ok(())
     }
 }
 
-fn parse<T: Record, R: BufRead>(name: &str, reader: R, dim: Option<usize>) -> Result<Vec<T>> {
+fn parse<T: Record, R: BufRead>(name: &str, reader: R, dim: Option<usize>) -> Result<Recorded<T>> {
     let mut dim = dim;
     let mut out: Vec<T> = Vec::new();
+    let mut lines = Vec::new();
     let mut last: Option<(u64, f64)> = None;
     for (n, line) in reader.lines().enumerate() {
         let ln = n + 1;
@@ -222,8 +328,13 @@ fn parse<T: Record, R: BufRead>(name: &str, reader: R, dim: Option<usize>) -> Re
         rec.check(&mut dim).map_err(|p| line_err(name, ln, p))?;
         last = Some((rec.k(), rec.t()));
         out.push(rec);
+        lines.push(ln);
     }
-    Ok(out)
+    Ok(Recorded {
+        name: name.to_string(),
+        records: out,
+        lines,
+    })
 }
 
 fn open(path: &Path) -> Result<(String, BufReader<File>)> {
@@ -237,17 +348,27 @@ fn open(path: &Path) -> Result<(String, BufReader<File>)> {
 
 /// Reads a scans file; `dim` is the measurement dimension (`None`: taken from the first measurement).
 pub fn read_scans(path: &Path, dim: Option<usize>) -> Result<Vec<Scan>> {
+    Ok(read_scans_recorded(path, dim)?.records)
+}
+
+/// [`read_scans`], keeping the file's name and each scan's line (for `track`'s messages).
+pub fn read_scans_recorded(path: &Path, dim: Option<usize>) -> Result<Recorded<Scan>> {
     let (name, r) = open(path)?;
     parse(&name, r, dim)
 }
 
 /// Parses scans from any reader; `name` labels errors.
 pub fn parse_scans<R: BufRead>(name: &str, reader: R, dim: Option<usize>) -> Result<Vec<Scan>> {
-    parse(name, reader, dim)
+    Ok(parse(name, reader, dim)?.records)
 }
 
 /// Reads a truth file; `dim` is the state dimension (`None`: taken from the first state).
 pub fn read_truth(path: &Path, dim: Option<usize>) -> Result<Vec<TruthFrame>> {
+    Ok(read_truth_recorded(path, dim)?.records)
+}
+
+/// [`read_truth`], keeping the file's name and each frame's line.
+pub fn read_truth_recorded(path: &Path, dim: Option<usize>) -> Result<Recorded<TruthFrame>> {
     let (name, r) = open(path)?;
     parse(&name, r, dim)
 }
@@ -258,13 +379,13 @@ pub fn parse_truth<R: BufRead>(
     reader: R,
     dim: Option<usize>,
 ) -> Result<Vec<TruthFrame>> {
-    parse(name, reader, dim)
+    Ok(parse(name, reader, dim)?.records)
 }
 
 /// Reads an estimates file.
 pub fn read_estimates(path: &Path, dim: Option<usize>) -> Result<Vec<EstimateFrame>> {
     let (name, r) = open(path)?;
-    parse(&name, r, dim)
+    Ok(parse(&name, r, dim)?.records)
 }
 
 /// A JSON-lines writer that writes `path` atomically: lines go to a temporary file next to it, which

@@ -31,6 +31,28 @@ impl Json {
         self.get(key)
             .ok_or_else(|| format!("missing field \"{key}\""))
     }
+    /// Checks that this is an object whose keys are all in `allowed`, each at most once.
+    pub(crate) fn check_keys(&self, allowed: &[&str]) -> R<()> {
+        let Json::Obj(kv) = self else {
+            return Err("not a JSON object".into());
+        };
+        for (i, (k, _)) in kv.iter().enumerate() {
+            if !allowed.contains(&k.as_str()) {
+                return Err(format!(
+                    "unknown key \"{k}\" (expected {})",
+                    allowed
+                        .iter()
+                        .map(|a| format!("\"{a}\""))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
+            }
+            if kv[..i].iter().any(|(k0, _)| k0 == k) {
+                return Err(format!("duplicate key \"{k}\""));
+            }
+        }
+        Ok(())
+    }
     pub(crate) fn as_f64(&self, what: &str) -> R<f64> {
         match self {
             Json::Num(v) => Ok(*v),
@@ -63,6 +85,14 @@ impl Json {
                     .map(|x| x.as_f64(&format!("{what}[{i}]")))
                     .collect()
             })
+            .collect()
+    }
+    /// An array of matrices, each an array of rows of numbers.
+    pub(crate) fn as_matrices(&self, what: &str) -> R<Vec<Vec<Vec<f64>>>> {
+        self.as_array(what)?
+            .iter()
+            .enumerate()
+            .map(|(i, m)| m.as_vectors(&format!("{what}[{i}]")))
             .collect()
     }
 }
@@ -290,6 +320,22 @@ mod tests {
         ] {
             assert!(parse_line(bad).is_err(), "{bad}");
         }
+        assert!(v.check_keys(&["k", "z", "s", "n"]).is_ok());
+        let e = v.check_keys(&["k", "z", "s"]).unwrap_err();
+        assert!(e.contains("unknown key \"n\""), "{e}");
+        let d = parse_line(r#"{"k": 1, "k": 2}"#).unwrap();
+        assert!(
+            d.check_keys(&["k"])
+                .unwrap_err()
+                .contains("duplicate key \"k\"")
+        );
+        assert_eq!(
+            parse_line("[[[1, 2], [3, 4]]]")
+                .unwrap()
+                .as_matrices("P")
+                .unwrap(),
+            vec![vec![vec![1.0, 2.0], vec![3.0, 4.0]]]
+        );
         // Correctly rounded: the shortest representation reads back exactly.
         let x = 0.1f64 + 0.2;
         let s = format!("[{}]", serde_json::to_string(&x).unwrap());

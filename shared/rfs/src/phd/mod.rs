@@ -192,6 +192,18 @@ impl GmPhd {
             &mut self.reduced,
             &mut self.rws,
         )?;
+        tracing::debug!(
+            step = self.state.steps,
+            measurements = scan.len(),
+            predicted = self.predicted.len(),
+            updated = self.updated.len(),
+            pruned = rst.pruned,
+            after_merge = rst.merged,
+            capped = rst.capped,
+            components = self.reduced.len(),
+            cardinality = self.reduced.total_weight(),
+            "GM-PHD step"
+        );
         std::mem::swap(&mut self.reduced, &mut self.state.posterior);
         let step = self.state.steps;
         self.state.steps += 1;

@@ -475,6 +475,25 @@ pub fn run_in_process(
     out: &Path,
     on_tick: &mut dyn FnMut(u64, u64),
 ) -> Result<RunOutcome> {
+    run_in_process_until(s, out, on_tick, &|| None)
+}
+
+/// [`run_in_process`] that asks `stop()` before every tick and before publishing: when it
+/// gives a reason (e.g. "stopped by SIGINT"), the run ends with that error, its temporary
+/// directory is removed and no run directory is written (an earlier one at `out` stays).
+pub fn run_in_process_until(
+    s: &Scenario,
+    out: &Path,
+    on_tick: &mut dyn FnMut(u64, u64),
+    stop: &dyn Fn() -> Option<String>,
+) -> Result<RunOutcome> {
+    let stopped = |reason: String| RfsError::Invalid {
+        what: reason,
+        problem: format!(
+            "no run directory was written and its temporary directory was removed (an earlier one at {} is untouched)",
+            out.display()
+        ),
+    };
     let wall = Instant::now();
     let mut st = build_stages(s)?;
     let ids: Vec<u64> = st.plant.agents().iter().map(|a| a.id).collect();
@@ -483,6 +502,9 @@ pub fn run_in_process(
     let steps = s.spec.steps as u64;
     let mut prev_controls: Vec<f64> = Vec::new();
     for k in 0..=steps {
+        if let Some(reason) = stop() {
+            return Err(stopped(reason));
+        }
         let truth = st.plant.agents().to_vec();
         let scan = match &st.sensor {
             Some(sn) => sn.scan(k, &truth),
@@ -515,6 +537,9 @@ pub fn run_in_process(
         }
         prev_controls = ctrl.controls;
         on_tick(k, steps);
+    }
+    if let Some(reason) = stop() {
+        return Err(stopped(reason));
     }
     rec.finish(s, "in-process", wall.elapsed().as_secs_f64(), json!({}))
 }

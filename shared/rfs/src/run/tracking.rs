@@ -3,17 +3,27 @@
 //!
 //! `scans` uses the closed loop's own plant and sensor with zero controls, so a scenario's births,
 //! deaths, noise and clutter mean the same thing offline and in the loop.
+//!
+//! `track` predicts over the time that really elapsed between two scans: a gap of `m` steps of `dt`
+//! (from the scans' `t`) is one prediction with the model over `m dt`, the filter's process noise
+//! accumulated over the `m` steps and survival `p_S^m` (see [`Scenario::model_over_steps`]); the
+//! birth intensity enters once per scan, as after a single step. The elapsed time must be a whole
+//! number of steps (within [`STEP_TOLERANCE`] of one). The first scan is one step after the prior.
 
 use super::closed_loop::{OspaSettings, build_plant, build_sensor};
 use super::summary::median_p99;
-use super::writer::AtomicDir;
+use super::writer::{AtomicDir, OutputKind};
 use crate::error::{Result, RfsError};
-use crate::phd::GmPhd;
-use crate::phd::io::{EstimateFrame, JsonlWriter, Scan, TruthFrame};
+use crate::phd::io::{EstimateFrame, JsonlWriter, Recorded, Scan, TruthFrame};
+use crate::phd::{GmPhd, PhdParams, PhdState};
 use crate::scenario::Scenario;
 use serde_json::json;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// How far (as a fraction of `dt`) the time between two scans may be from a whole number of steps.
+pub const STEP_TOLERANCE: f64 = 1e-3;
 
 /// Simulated truth and scans for ticks `0..=steps`.
 pub fn simulate_scans(s: &Scenario) -> Result<(Vec<Scan>, Vec<TruthFrame>)> {
@@ -50,7 +60,7 @@ pub fn simulate_scans(s: &Scenario) -> Result<(Vec<Scan>, Vec<TruthFrame>)> {
 /// Writes `scans.jsonl` and `truth.jsonl` of scenario `s` into `out` (atomically).
 pub fn write_scans(s: &Scenario, out: &Path) -> Result<PathBuf> {
     let (scans, truth) = simulate_scans(s)?;
-    let dir = AtomicDir::create(out, "scans.jsonl")?;
+    let dir = AtomicDir::create(out, OutputKind::Scans)?;
     crate::phd::io::write_scans(&dir.path().join("scans.jsonl"), &scans)?;
     crate::phd::io::write_truth(&dir.path().join("truth.jsonl"), &truth)?;
     dir.commit()
@@ -58,47 +68,154 @@ pub fn write_scans(s: &Scenario, out: &Path) -> Result<PathBuf> {
 
 /// Runs the scenario's GM-PHD filter over `scans` (and scores it against `truth` when given);
 /// writes `estimates.jsonl` and `summary.json` into `out` (atomically). Returns the summary.
+/// Errors name the scans and truth by position (`scans:3` is the third scan); [`track_recorded`]
+/// names the files and lines.
 pub fn track(
     s: &Scenario,
     scans: &[Scan],
     truth: Option<&[TruthFrame]>,
     out: &Path,
 ) -> Result<serde_json::Value> {
-    let wall = Instant::now();
-    let params = crate::stages::estimator::phd_params(s)?;
-    let mut filter = GmPhd::with_prior(params, s.initial.clone())?;
-    if let Some(t) = truth
-        && (t.len() != scans.len() || t.iter().zip(scans).any(|(a, b)| a.k != b.k))
-    {
-        return Err(RfsError::invalid(
-            "truth",
-            "truth frames must match the scans one for one (same k on every line)",
+    let scans = Recorded::in_memory("scans", scans.to_vec());
+    let truth = truth.map(|t| Recorded::in_memory("truth", t.to_vec()));
+    track_recorded(s, &scans, truth.as_ref(), out)
+}
+
+/// The number of steps of `dt` from `t0` to `t1`, or why it is not a whole positive number.
+fn steps_between(t0: f64, t1: f64, dt: f64) -> std::result::Result<u64, String> {
+    let m = (t1 - t0) / dt;
+    let whole = m.round();
+    if !(whole >= 1.0 && (m - whole).abs() <= STEP_TOLERANCE && whole < 9.0e15) {
+        return Err(format!(
+            "t = {t1} is {m} steps of dt = {dt} s after the previous scan (t = {t0}): the filter \
+             predicts whole steps, so scans must be a whole number (at least 1) of steps apart"
         ));
     }
+    Ok(whole as u64)
+}
+
+/// Checks that the truth frames match the scans one for one (same `k`), naming files and lines.
+fn check_truth(scans: &Recorded<Scan>, truth: &Recorded<TruthFrame>) -> Result<()> {
+    let at = |loc: String, problem: String| RfsError::Io {
+        path: loc,
+        problem: format!("{problem}: truth frames must match the scans one for one"),
+    };
+    let (ns, nt) = (scans.records.len(), truth.records.len());
+    for i in 0..ns.min(nt) {
+        let (a, b) = (&truth.records[i], &scans.records[i]);
+        if a.k != b.k {
+            return Err(at(
+                truth.location(i),
+                format!(
+                    "k {} does not match the scan on {} (k {})",
+                    a.k,
+                    scans.location(i),
+                    b.k
+                ),
+            ));
+        }
+    }
+    if nt > ns {
+        return Err(at(
+            truth.location(ns),
+            format!(
+                "k {} has no scan ({} ends after {ns} scans)",
+                truth.records[ns].k, scans.name
+            ),
+        ));
+    }
+    if ns > nt {
+        let last = match truth.lines.last() {
+            Some(l) => format!("ends after line {l} ({nt} frames)"),
+            None => "is empty".into(),
+        };
+        return Err(at(
+            truth.name.clone(),
+            format!(
+                "{last}, but the scan on {} (k {}) has no truth frame",
+                scans.location(nt),
+                scans.records[nt].k
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// [`track`] on scans and truth read with [`crate::phd::io::read_scans_recorded`] and
+/// [`crate::phd::io::read_truth_recorded`]: errors name the file and line.
+pub fn track_recorded(
+    s: &Scenario,
+    scans: &Recorded<Scan>,
+    truth: Option<&Recorded<TruthFrame>>,
+    out: &Path,
+) -> Result<serde_json::Value> {
+    let wall = Instant::now();
+    if scans.records.is_empty() {
+        return Err(RfsError::Io {
+            path: scans.name.clone(),
+            problem: "no scans: the scans are empty (nothing to track)".into(),
+        });
+    }
+    if let Some(t) = truth {
+        check_truth(scans, t)?;
+    }
+    let params = crate::stages::estimator::phd_params(s)?;
+    let mut filter = GmPhd::with_prior(params.clone(), s.initial.clone())?;
+    // Elapsed whole steps before each scan (the first scan is one step after the prior).
+    let mut gaps = vec![1];
+    for (i, w) in scans.records.windows(2).enumerate() {
+        let m = steps_between(w[0].t, w[1].t, s.spec.dt).map_err(|p| RfsError::Io {
+            path: scans.location(i + 1),
+            problem: p,
+        })?;
+        gaps.push(m);
+    }
+    let mut over_gap: BTreeMap<u64, (crate::dynamics::LinearModel, PhdParams)> = BTreeMap::new();
     let ospa_cfg = OspaSettings::of(s);
     let pos = &s.model.position_indices;
-    let dir = AtomicDir::create(out, "summary.json")?;
+    let dir = AtomicDir::create(out, OutputKind::Track)?;
     let mut w = JsonlWriter::create(&dir.path().join("estimates.jsonl"))?;
     let (mut step_ms, mut ospa, mut gospa, mut card) = (vec![], vec![], vec![], vec![]);
-    for (i, scan) in scans.iter().enumerate() {
+    for (i, scan) in scans.records.iter().enumerate() {
         let t0 = Instant::now();
-        let rep = filter.step(&s.model, None, &scan.z).map_err(|e| {
-            RfsError::invalid(
-                format!("scan k = {} (line {})", scan.k, i + 1),
-                e.to_string(),
-            )
-        })?;
+        let fail = |e: RfsError| RfsError::Io {
+            path: scans.location(i),
+            problem: format!("scan k = {}: {e}", scan.k),
+        };
+        let m = gaps[i];
+        let frame = if m == 1 {
+            let rep = filter.step(&s.model, None, &scan.z).map_err(fail)?;
+            EstimateFrame::from_step(scan.k, scan.t, &rep, &filter)?
+        } else {
+            // A gap: one prediction over m steps, by a filter with the interval's parameters
+            // started from this one's posterior; its posterior then continues here.
+            let (model, gp) = match over_gap.entry(m) {
+                std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::btree_map::Entry::Vacant(e) => {
+                    let (model, q) = s.model_over_steps(m, &params.q).map_err(fail)?;
+                    let mut gp = params.clone();
+                    gp.q = q;
+                    gp.p_s = params.p_s.powf(m as f64);
+                    e.insert((model, gp))
+                }
+            };
+            let mut g = GmPhd::with_prior(gp.clone(), filter.posterior().clone()).map_err(fail)?;
+            let rep = g.step(model, None, &scan.z).map_err(fail)?;
+            let frame = EstimateFrame::from_step(scan.k, scan.t, &rep, &g)?;
+            let steps = filter.state().steps + 1;
+            filter.restore(PhdState {
+                steps,
+                posterior: g.posterior().clone(),
+            })?;
+            frame
+        };
         step_ms.push(t0.elapsed().as_secs_f64() * 1e3);
-        w.write_estimate(&EstimateFrame::from_report(scan.k, scan.t, &rep))?;
+        w.write_estimate(&frame)?;
         if let Some(t) = truth {
-            let x = &t[i].x;
-            ospa.push(
-                crate::metrics::ospa(x, &rep.estimates, pos, ospa_cfg.c, ospa_cfg.p)?.distance,
-            );
-            gospa.push(
-                crate::metrics::gospa(x, &rep.estimates, pos, ospa_cfg.c, ospa_cfg.p)?.distance,
-            );
-            card.push((rep.estimates.len() as f64 - x.len() as f64).abs());
+            let x = &t.records[i].x;
+            ospa.push(crate::metrics::ospa(x, &frame.x, pos, ospa_cfg.c, ospa_cfg.p)?.distance);
+            gospa.push(crate::metrics::gospa(x, &frame.x, pos, ospa_cfg.c, ospa_cfg.p)?.distance);
+            card.push((frame.x.len() as f64 - x.len() as f64).abs());
         }
     }
     w.finish()?;
@@ -112,7 +229,7 @@ pub fn track(
     };
     let summary = json!({
         "scenario": s.name,
-        "scans": scans.len(),
+        "scans": scans.records.len(),
         "tracking": {
             "ospa_mean": mean(&ospa),
             "gospa_mean": mean(&gospa),

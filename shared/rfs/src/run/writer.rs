@@ -4,62 +4,362 @@
 //! Files: `summary.json`, `ticks.csv` (one row per tick), `agents.csv` (per tick and true agent),
 //! `estimates.csv` (per tick and extracted estimate), `targets.csv` (per tick and target point),
 //! `timing.csv` (per-tick wall times; the only file
-//! that differs between two runs of one scenario) and `scenario.toml` (the scenario as run, with
-//! overrides applied).
+//! that differs between two runs of one scenario), `scenario.toml` (the scenario as run, with
+//! overrides applied) and [`MANIFEST`] (what wrote the directory and which files).
+//!
+//! # What an output replaces
+//! Every output directory ([`AtomicDir`]: `run`, `track`, `scans`) carries a manifest,
+//! [`MANIFEST`], naming the kind of output, the program and version, and every file it wrote. An
+//! existing `--out` is replaced only when it is an empty directory, or when its manifest says it is
+//! an output of the same kind and it holds nothing but the files that manifest lists (plus, for a
+//! run, a `figures/` directory of `.png`/`.svg` files, which `supervisor plot` adds). Anything else
+//! is refused with the directory and the reason, and left as it was. Replacing removes only the
+//! files the old manifest lists (and those figures), one by one, never a whole tree.
+//!
+//! While an output is being written, `.NAME.lock` beside it is locked (`flock`): a second writer of
+//! the same `--out` is refused at once ("in use"). The lock file is removed when the writer is done.
 
 use super::record::TickRecord;
 use crate::error::{Result, RfsError};
+use crate::scenario::Scenario;
+use serde::{Deserialize, Serialize};
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 
-/// A directory written under a temporary name beside its destination and renamed into place by
-/// [`AtomicDir::commit`]; dropped without a commit, it removes itself.
+/// The manifest every output directory carries.
+pub const MANIFEST: &str = ".rfs-output.json";
+/// The program named in manifests.
+const PROGRAM: &str = "rfs-swarm";
+/// How many offending names an error lists.
+const NAMES_SHOWN: usize = 6;
+
+/// What kind of output a directory holds; an output replaces only one of its own kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputKind {
+    /// `supervisor run`: a run directory (and `figures/` from `supervisor plot`).
+    Run,
+    /// `supervisor track`: a tracker's estimates and summary.
+    Track,
+    /// `supervisor scans`: simulated scans and truth.
+    Scans,
+}
+
+impl OutputKind {
+    /// The name used in manifests and messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            OutputKind::Run => "run",
+            OutputKind::Track => "track",
+            OutputKind::Scans => "scans",
+        }
+    }
+}
+
+/// The content of [`MANIFEST`].
+#[derive(Debug, Serialize, Deserialize)]
+struct Manifest {
+    program: String,
+    version: String,
+    kind: String,
+    /// Every file of the directory as written, sorted (the manifest itself excluded).
+    files: Vec<String>,
+}
+
+/// Is `name` a plain file name (one normal path component)?
+fn plain_name(name: &str) -> bool {
+    let mut c = Path::new(name).components();
+    matches!((c.next(), c.next()), (Some(Component::Normal(n)), None) if n == name)
+}
+
+/// What is at an output's place before it is written.
+enum Existing {
+    Nothing,
+    Empty,
+    /// A previous output of the same kind: the files its manifest lists.
+    Ours(Manifest),
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> RfsError {
+    RfsError::Io {
+        path: path.display().to_string(),
+        problem: e.to_string(),
+    }
+}
+
+/// "a, b, c and 4 more".
+fn list_names(names: &[String]) -> String {
+    let shown = names[..names.len().min(NAMES_SHOWN)].join(", ");
+    if names.len() > NAMES_SHOWN {
+        format!("{shown} and {} more", names.len() - NAMES_SHOWN)
+    } else {
+        shown
+    }
+}
+
+/// A `figures/` directory as `supervisor plot` writes it: regular `.png`/`.svg` files only.
+/// Returns the entries that are not (as `figures/NAME`).
+fn foreign_figures(dir: &Path) -> Result<Vec<String>> {
+    let mut bad = Vec::new();
+    for e in fs::read_dir(dir).map_err(|e| io_err(dir, e))? {
+        let e = e.map_err(|e| io_err(dir, e))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ty = e.file_type().map_err(|err| io_err(&e.path(), err))?;
+        let figure = ty.is_file() && (name.ends_with(".png") || name.ends_with(".svg"));
+        if !figure {
+            bad.push(format!(
+                "figures/{name}{}",
+                if ty.is_dir() { "/" } else { "" }
+            ));
+        }
+    }
+    Ok(bad)
+}
+
+/// Looks at what is at `out` and decides whether an output of `kind` may replace it.
+fn inspect(out: &Path, kind: OutputKind) -> Result<Existing> {
+    let meta = match fs::symlink_metadata(out) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Existing::Nothing),
+        Err(e) => return Err(io_err(out, e)),
+    };
+    if meta.file_type().is_symlink() {
+        return Err(io_err(
+            out,
+            "is a symbolic link; refusing to replace it (give the directory itself or another --out)",
+        ));
+    }
+    if !meta.is_dir() {
+        return Err(io_err(
+            out,
+            "exists and is not a directory; refusing to replace it",
+        ));
+    }
+    let mut entries = Vec::new();
+    for e in fs::read_dir(out).map_err(|e| io_err(out, e))? {
+        let e = e.map_err(|e| io_err(out, e))?;
+        let ty = e.file_type().map_err(|err| io_err(&e.path(), err))?;
+        entries.push((e.file_name().to_string_lossy().into_owned(), ty));
+    }
+    if entries.is_empty() {
+        return Ok(Existing::Empty);
+    }
+    let refuse = |why: String| {
+        Err(io_err(
+            out,
+            format!("{why}; refusing to replace it: remove it yourself or choose another --out"),
+        ))
+    };
+    let Some((_, mty)) = entries.iter().find(|(n, _)| n == MANIFEST) else {
+        let old = ["summary.json", "scans.jsonl"]
+            .iter()
+            .any(|f| entries.iter().any(|(n, _)| n == f));
+        return refuse(format!(
+            "is not empty and has no {MANIFEST}, so it is not an output {PROGRAM} can vouch for{}",
+            if old {
+                " (outputs written before manifests have none)"
+            } else {
+                ""
+            }
+        ));
+    };
+    if !mty.is_file() {
+        return refuse(format!("{MANIFEST} is not a regular file"));
+    }
+    let mpath = out.join(MANIFEST);
+    let text = fs::read_to_string(&mpath).map_err(|e| io_err(&mpath, e))?;
+    let m: Manifest = match serde_json::from_str(&text) {
+        Ok(m) => m,
+        Err(e) => return refuse(format!("its {MANIFEST} is not a valid manifest ({e})")),
+    };
+    if m.program != PROGRAM {
+        return refuse(format!(
+            "its {MANIFEST} names another program (`{}`)",
+            m.program
+        ));
+    }
+    if let Some(bad) = m.files.iter().find(|f| !plain_name(f) || *f == MANIFEST) {
+        return refuse(format!(
+            "its {MANIFEST} lists `{bad}`, which is not a plain file name"
+        ));
+    }
+    if m.kind != kind.name() {
+        return Err(io_err(
+            out,
+            format!(
+                "holds a `{}` output, and a `{}` output never replaces it; choose another --out",
+                m.kind,
+                kind.name()
+            ),
+        ));
+    }
+    let mut foreign = Vec::new();
+    for (name, ty) in &entries {
+        if name == MANIFEST {
+            continue;
+        }
+        if kind == OutputKind::Run && name == "figures" && ty.is_dir() {
+            foreign.extend(foreign_figures(&out.join(name))?);
+        } else if !(ty.is_file() && m.files.contains(name)) {
+            foreign.push(format!("{name}{}", if ty.is_dir() { "/" } else { "" }));
+        }
+    }
+    if !foreign.is_empty() {
+        foreign.sort();
+        return refuse(format!(
+            "holds {} that {PROGRAM} did not write (not in its {MANIFEST})",
+            list_names(&foreign)
+        ));
+    }
+    Ok(Existing::Ours(m))
+}
+
+/// Checks, before anything starts, that an output of `kind` may be written at `out`: nothing is
+/// there, an empty directory, or a previous output of the same kind (see the module docs).
+/// [`AtomicDir::create`] checks again, under the lock.
+pub fn check_output(out: &Path, kind: OutputKind) -> Result<()> {
+    out.file_name()
+        .ok_or_else(|| io_err(out, "has no directory name"))?;
+    inspect(out, kind).map(|_| ())
+}
+
+/// The parent directory of `out` (`.` for a bare name).
+fn parent_of(out: &Path) -> PathBuf {
+    match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// The first name `.NAME.WHAT-PID[-N]` in `parent` that does not exist yet, created as a directory.
+fn fresh_dir(parent: &Path, name: &str, what: &str) -> Result<PathBuf> {
+    let pid = std::process::id();
+    for n in 0..1000 {
+        let p = if n == 0 {
+            parent.join(format!(".{name}.{what}-{pid}"))
+        } else {
+            parent.join(format!(".{name}.{what}-{pid}-{n}"))
+        };
+        match fs::create_dir(&p) {
+            Ok(()) => return Ok(p),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(io_err(&p, e)),
+        }
+    }
+    Err(io_err(
+        parent,
+        format!("no free name for .{name}.{what}-{pid}"),
+    ))
+}
+
+/// The lock of one output place: `.NAME.lock` beside it, `flock`ed. Removed (then unlocked) on drop.
+struct OutputLock {
+    path: PathBuf,
+    file: File,
+}
+
+impl OutputLock {
+    /// Takes the lock of `out` or says who holds it.
+    fn take(out: &Path, parent: &Path, name: &str) -> Result<Self> {
+        let path = parent.join(format!(".{name}.lock"));
+        // The lock file is removed by whoever held it, so a file opened here may be unlinked
+        // before it is locked: lock, then check that the file at `path` is still this one.
+        for _ in 0..100 {
+            let mut file = fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .map_err(|e| io_err(&path, e))?;
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(fs::TryLockError::WouldBlock) => {
+                    let holder = fs::read_to_string(&path).unwrap_or_default();
+                    let holder = holder.trim();
+                    return Err(io_err(
+                        out,
+                        format!(
+                            "in use: another {PROGRAM} process{} is writing it (lock {}); wait for it to finish or choose another --out",
+                            if holder.is_empty() {
+                                String::new()
+                            } else {
+                                format!(" (pid {holder})")
+                            },
+                            path.display()
+                        ),
+                    ));
+                }
+                Err(fs::TryLockError::Error(e)) => return Err(io_err(&path, e)),
+            }
+            if same_file(&file, &path) {
+                file.set_len(0).map_err(|e| io_err(&path, e))?;
+                writeln!(file, "{}", std::process::id()).map_err(|e| io_err(&path, e))?;
+                return Ok(Self { path, file });
+            }
+        }
+        Err(io_err(
+            &path,
+            "could not be locked (it keeps being replaced)",
+        ))
+    }
+}
+
+#[cfg(unix)]
+fn same_file(f: &File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (f.metadata(), fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_file(_: &File, path: &Path) -> bool {
+    path.exists()
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        // Unlinked while still locked, so no one can lock this file and then lose it.
+        let _ = fs::remove_file(&self.path);
+        let _ = self.file.unlock();
+    }
+}
+
+/// A directory written under a temporary name beside its destination and moved into place by
+/// [`AtomicDir::commit`]; dropped without a commit (an error, a stop, a panic), it removes itself.
+/// It holds the destination's lock from creation to commit or drop.
 pub struct AtomicDir {
     out: PathBuf,
     tmp: PathBuf,
+    kind: OutputKind,
     committed: bool,
+    /// Dropped after the temporary directory is removed.
+    _lock: OutputLock,
 }
 
 impl AtomicDir {
-    /// Starts writing `out`. An existing `out` is replaced only if it holds `marker` (a previous
-    /// output of the same kind) or is empty; anything else is refused so user data is never
-    /// overwritten.
-    pub fn create(out: &Path, marker: &str) -> Result<Self> {
-        if out.exists() {
-            let is_ours = out.join(marker).is_file();
-            let is_empty = fs::read_dir(out)
-                .map_err(|e| io_err(out, e))?
-                .next()
-                .is_none();
-            if !(is_ours || is_empty) {
-                return Err(io_err(
-                    out,
-                    format!(
-                        "exists and is not an output directory (no {marker}); refusing to overwrite it"
-                    ),
-                ));
-            }
-        }
-        let parent = match out.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        fs::create_dir_all(&parent).map_err(|e| io_err(&parent, e))?;
+    /// Starts writing an output of `kind` at `out`: takes the lock of `out` (refused "in use"
+    /// when another process holds it), checks that `out` may be replaced (see the module docs)
+    /// and creates the temporary directory `.NAME.partial-PID` beside it.
+    pub fn create(out: &Path, kind: OutputKind) -> Result<Self> {
         let name = out
             .file_name()
             .ok_or_else(|| io_err(out, "has no directory name"))?
             .to_string_lossy()
             .into_owned();
-        let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
-        if tmp.exists() {
-            fs::remove_dir_all(&tmp).map_err(|e| io_err(&tmp, e))?;
-        }
-        fs::create_dir(&tmp).map_err(|e| io_err(&tmp, e))?;
+        let parent = parent_of(out);
+        fs::create_dir_all(&parent).map_err(|e| io_err(&parent, e))?;
+        let lock = OutputLock::take(out, &parent, &name)?;
+        inspect(out, kind)?;
+        let tmp = fresh_dir(&parent, &name, "partial")?;
         Ok(Self {
             out: out.to_path_buf(),
             tmp,
+            kind,
             committed: false,
+            _lock: lock,
         })
     }
 
@@ -68,28 +368,220 @@ impl AtomicDir {
         &self.tmp
     }
 
-    /// Moves the directory into place (replacing a previous output).
+    /// Writes the manifest of what is in the temporary directory (regular files only).
+    fn write_manifest(&self) -> Result<()> {
+        let mut files = Vec::new();
+        for e in fs::read_dir(&self.tmp).map_err(|e| io_err(&self.tmp, e))? {
+            let e = e.map_err(|e| io_err(&self.tmp, e))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            let ty = e.file_type().map_err(|err| io_err(&e.path(), err))?;
+            if !ty.is_file() || !plain_name(&name) || name == MANIFEST {
+                return Err(io_err(
+                    &e.path(),
+                    "is not a regular file written by this output",
+                ));
+            }
+            files.push(name);
+        }
+        files.sort();
+        let m = Manifest {
+            program: PROGRAM.into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            kind: self.kind.name().into(),
+            files,
+        };
+        let text = serde_json::to_string_pretty(&m).map_err(|e| io_err(&self.tmp, e))?;
+        let p = self.tmp.join(MANIFEST);
+        fs::write(&p, text + "\n").map_err(|e| io_err(&p, e))
+    }
+
+    /// Writes the manifest and moves the directory into place, replacing a previous output of the
+    /// same kind (checked again here). The previous output is moved aside first, so `out` is at
+    /// every moment either the old output or the new one, and then only its own files are removed.
     pub fn commit(mut self) -> Result<PathBuf> {
-        if self.out.exists() {
-            // Move the old output aside first so the rename below cannot fail half-way.
-            let old = self.tmp.with_extension("old");
-            fs::rename(&self.out, &old).map_err(|e| io_err(&self.out, e))?;
-            fs::rename(&self.tmp, &self.out).map_err(|e| io_err(&self.out, e))?;
-            fs::remove_dir_all(&old).map_err(|e| io_err(&old, e))?;
-        } else {
-            fs::rename(&self.tmp, &self.out).map_err(|e| io_err(&self.out, e))?;
+        self.write_manifest()?;
+        let parent = parent_of(&self.out);
+        match inspect(&self.out, self.kind)? {
+            // rename(2) replaces an empty directory; one that is no longer empty makes it fail.
+            Existing::Nothing | Existing::Empty => {
+                fs::rename(&self.tmp, &self.out).map_err(|e| {
+                    // Something turned up there meanwhile: say what.
+                    inspect(&self.out, self.kind)
+                        .err()
+                        .unwrap_or_else(|| io_err(&self.out, e))
+                })?;
+            }
+            Existing::Ours(old) => {
+                let name = self
+                    .out
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let aside_slot = fresh_dir(&parent, &name, "old")?;
+                // A directory renames onto an empty one: the slot just reserved the name.
+                if let Err(e) = fs::rename(&self.out, &aside_slot) {
+                    let _ = fs::remove_dir(&aside_slot);
+                    return Err(io_err(&self.out, e));
+                }
+                if let Err(e) = fs::rename(&self.tmp, &self.out) {
+                    let _ = fs::rename(&aside_slot, &self.out);
+                    return Err(io_err(&self.out, e));
+                }
+                remove_output(&aside_slot, &old);
+            }
         }
         self.committed = true;
         Ok(self.out.clone())
     }
 }
 
+/// Removes a previous output moved aside to `dir`: the files its manifest lists, the figures,
+/// the manifest, then the (now empty) directories. Whatever else turned up there is kept, and
+/// so is `dir`, with a warning.
+fn remove_output(dir: &Path, m: &Manifest) {
+    let is_file = |p: &Path| fs::symlink_metadata(p).is_ok_and(|t| t.file_type().is_file());
+    for f in &m.files {
+        let p = dir.join(f);
+        if is_file(&p) {
+            let _ = fs::remove_file(&p);
+        }
+    }
+    let figures = dir.join("figures");
+    if m.kind == OutputKind::Run.name()
+        && fs::symlink_metadata(&figures).is_ok_and(|t| t.is_dir())
+        && let Ok(rd) = fs::read_dir(&figures)
+    {
+        for e in rd.flatten() {
+            let n = e.file_name().to_string_lossy().into_owned();
+            if e.file_type().is_ok_and(|t| t.is_file())
+                && (n.ends_with(".png") || n.ends_with(".svg"))
+            {
+                let _ = fs::remove_file(e.path());
+            }
+        }
+        let _ = fs::remove_dir(&figures);
+    }
+    let _ = fs::remove_file(dir.join(MANIFEST));
+    if let Err(e) = fs::remove_dir(dir) {
+        tracing::warn!(
+            "the previous output was moved to {} and kept: it holds files {PROGRAM} did not write ({e})",
+            dir.display()
+        );
+    }
+}
+
 impl Drop for AtomicDir {
     fn drop(&mut self) {
         if !self.committed {
+            // Our own temporary directory (created fresh by `create`), before the lock goes.
             let _ = fs::remove_dir_all(&self.tmp);
         }
     }
+}
+
+// ---- Output size ----
+
+/// Roughly how many bytes a run of `s` writes: the CSV rows per tick (about 20 bytes per number,
+/// as f64 values print at full precision) times the ticks, with every agent the scenario starts
+/// or gives birth to alive throughout (so an estimate from above, within a factor of about 1.5).
+pub fn estimate_run_bytes(s: &Scenario) -> f64 {
+    const F: f64 = 20.0; // a full-precision f64 and its comma
+    const SMALL: f64 = 5.0; // an id, a count, a flag
+    let ticks = s.spec.steps as f64 + 1.0;
+    let kw = (s.spec.steps.max(1) as f64).log10().floor() + 2.0; // k and its comma
+    let n0 = s.initial.len() as f64;
+    let births: usize = s
+        .spec
+        .plant
+        .as_ref()
+        .map(|p| p.births.iter().map(|b| b.count).sum())
+        .unwrap_or(0);
+    let agents = n0 + births as f64;
+    let nx = s.model.nx() as f64;
+    let nu = s.model.nu().max(3) as f64;
+    let npos = s.model.position_indices.len() as f64;
+    let axes = npos.min(3.0);
+    let targets = s.targets.len() as f64;
+    let row = kw + F; // k, t
+    let per_tick = (row + 6.0 * F + 4.0 * SMALL + n0 * axes * F) // ticks.csv
+        + agents * (row + 2.0 * SMALL + (nx + nu) * F) // agents.csv
+        + agents * (row + SMALL + nx * F) // estimates.csv (about one estimate per agent)
+        + targets * (row + SMALL + npos * F) // targets.csv
+        + (kw + 2.0 * F); // timing.csv
+    ticks * per_tick + 64.0 * 1024.0 // summary.json, scenario.toml, manifest
+}
+
+/// Bytes free for an unprivileged writer on the filesystem of `dir` (`None` when unknown).
+#[cfg(unix)]
+pub fn available_space(dir: &Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: `c` is a NUL-terminated path and `st` a valid statvfs to fill.
+    if unsafe { libc::statvfs(c.as_ptr(), &mut st) } != 0 {
+        return None;
+    }
+    Some((st.f_bavail as u64).saturating_mul(st.f_frsize as u64))
+}
+
+/// Bytes free on the filesystem of `dir` (unknown off Unix).
+#[cfg(not(unix))]
+pub fn available_space(_dir: &Path) -> Option<u64> {
+    None
+}
+
+/// "2.1 TB", "80 GB", "512 B" (decimal units).
+pub fn human_bytes(b: f64) -> String {
+    let units = ["B", "kB", "MB", "GB", "TB", "PB", "EB", "ZB", "YB"];
+    let mut v = b.max(0.0);
+    let mut u = 0;
+    while v >= 1000.0 && u + 1 < units.len() {
+        v /= 1000.0;
+        u += 1;
+    }
+    if v < 10.0 && u > 0 {
+        format!("{v:.1} {}", units[u])
+    } else {
+        format!("{v:.0} {}", units[u])
+    }
+}
+
+/// The nearest directory at or above `out`'s parent that exists (where the output will live).
+fn existing_ancestor(out: &Path) -> PathBuf {
+    let mut p = parent_of(out);
+    loop {
+        if p.is_dir() {
+            return p;
+        }
+        match p.parent() {
+            Some(q) if !q.as_os_str().is_empty() => p = q.to_path_buf(),
+            _ => return PathBuf::from("."),
+        }
+    }
+}
+
+/// Checks, before a run of `s` starts, that `out` may be written (see [`check_output`]) and that
+/// its filesystem has room for the run's estimated output ([`estimate_run_bytes`]).
+pub fn check_run_output(s: &Scenario, out: &Path) -> Result<()> {
+    check_output(out, OutputKind::Run)?;
+    let need = estimate_run_bytes(s);
+    let fs_dir = existing_ancestor(out);
+    let fs_dir = fs::canonicalize(&fs_dir).unwrap_or(fs_dir);
+    if let Some(free) = available_space(&fs_dir)
+        && need > free as f64
+    {
+        return Err(io_err(
+            out,
+            format!(
+                "run needs about {} for {} ticks; {} has {} free (lower `steps` or choose another --out)",
+                human_bytes(need),
+                s.spec.steps,
+                fs_dir.display(),
+                human_bytes(free as f64)
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Per agent id: the times and the positions it was seen at.
@@ -110,19 +602,12 @@ pub struct RunWriter {
     nx: usize,
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> RfsError {
-    RfsError::Io {
-        path: path.display().to_string(),
-        problem: e.to_string(),
-    }
-}
-
 impl RunWriter {
     /// Starts a run directory for `out`. `column_ids` are the agents whose positions get columns in
     /// ticks.csv; `position_indices` pick the positions out of the state; `scenario_toml` is saved.
     ///
-    /// An existing `out` is replaced only if it is a previous run directory (it holds summary.json)
-    /// or empty; anything else is refused so user data is never overwritten.
+    /// An existing `out` is replaced only if it is empty or a previous run directory by its
+    /// manifest (see the module docs); anything else is refused so user data is never touched.
     pub fn create(
         out: &Path,
         column_ids: &[u64],
@@ -130,7 +615,7 @@ impl RunWriter {
         nx: usize,
         scenario_toml: &str,
     ) -> Result<Self> {
-        let dir = AtomicDir::create(out, "summary.json")?;
+        let dir = AtomicDir::create(out, OutputKind::Run)?;
         let tmp = dir.path().to_path_buf();
         let open = |f: &str| -> Result<BufWriter<File>> {
             let p = tmp.join(f);
@@ -325,5 +810,322 @@ mod tests {
         fs::write(foreign.join("precious.txt"), "x").unwrap();
         assert!(RunWriter::create(&foreign, &[], &[0], 4, "").is_err());
         assert!(foreign.join("precious.txt").exists());
+    }
+
+    /// Every path under `dir` with its type and contents, sorted: equal before and after means
+    /// byte for byte untouched.
+    fn snapshot(dir: &Path) -> Vec<(String, String)> {
+        fn walk(base: &Path, d: &Path, out: &mut Vec<(String, String)>) {
+            for e in fs::read_dir(d).unwrap().flatten() {
+                let p = e.path();
+                let rel = p.strip_prefix(base).unwrap().display().to_string();
+                let ty = e.file_type().unwrap();
+                if ty.is_dir() {
+                    out.push((rel, "dir".into()));
+                    walk(base, &p, out);
+                } else if ty.is_symlink() {
+                    out.push((rel, format!("link {:?}", fs::read_link(&p).unwrap())));
+                } else {
+                    out.push((rel, format!("{:?}", fs::read(&p).unwrap())));
+                }
+            }
+        }
+        let mut v = Vec::new();
+        walk(dir, dir, &mut v);
+        v.sort();
+        v
+    }
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = fs::read_dir(dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    /// A finished output of `kind` at `out` holding `files`.
+    fn output(out: &Path, kind: OutputKind, files: &[&str]) {
+        let d = AtomicDir::create(out, kind).unwrap();
+        for f in files {
+            fs::write(d.path().join(f), format!("{f} of {}", kind.name())).unwrap();
+        }
+        d.commit().unwrap();
+    }
+
+    fn err_of<T>(r: Result<T>) -> String {
+        match r {
+            Ok(_) => panic!("expected an error"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn a_user_directory_with_a_summary_is_refused_and_left_byte_for_byte() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path().join("D");
+        fs::create_dir_all(d.join("sub")).unwrap();
+        fs::write(d.join("notes.txt"), "x\n").unwrap();
+        fs::write(d.join("summary.json"), "{}\n").unwrap();
+        fs::write(d.join("sub/keep.bin"), [0u8, 1, 2]).unwrap();
+        let before = snapshot(dir.path());
+        for kind in [OutputKind::Run, OutputKind::Track, OutputKind::Scans] {
+            let e = err_of(AtomicDir::create(&d, kind));
+            assert!(e.contains(&d.display().to_string()), "{e}");
+            assert!(e.contains(MANIFEST) && e.contains("refusing"), "{e}");
+            assert!(check_output(&d, kind).is_err());
+        }
+        let e = err_of(RunWriter::create(&d, &[0], &[0, 1], 4, ""));
+        assert!(e.contains("refusing"), "{e}");
+        assert_eq!(
+            snapshot(dir.path()),
+            before,
+            "nothing changed, nothing left beside it"
+        );
+    }
+
+    #[test]
+    fn a_previous_output_is_replaced_with_its_figures_and_only_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        output(
+            &out,
+            OutputKind::Run,
+            &["summary.json", "ticks.csv", "old.csv"],
+        );
+        let m: Manifest =
+            serde_json::from_str(&fs::read_to_string(out.join(MANIFEST)).unwrap()).unwrap();
+        assert_eq!(m.kind, "run");
+        assert_eq!(m.program, PROGRAM);
+        assert_eq!(m.version, env!("CARGO_PKG_VERSION"));
+        assert_eq!(m.files, ["old.csv", "summary.json", "ticks.csv"]);
+        // `supervisor plot` adds figures/.
+        fs::create_dir(out.join("figures")).unwrap();
+        fs::write(out.join("figures/positions.png"), "png").unwrap();
+        fs::write(out.join("figures/positions.svg"), "svg").unwrap();
+        output(&out, OutputKind::Run, &["summary.json", "ticks.csv"]);
+        assert_eq!(names(&out), [MANIFEST, "summary.json", "ticks.csv"]);
+        assert_eq!(
+            names(dir.path()),
+            ["run"],
+            "no lock, partial or old directory left"
+        );
+        // An empty directory is replaced too.
+        let empty = dir.path().join("empty");
+        fs::create_dir(&empty).unwrap();
+        output(&empty, OutputKind::Track, &["summary.json"]);
+        assert_eq!(names(&empty), [MANIFEST, "summary.json"]);
+    }
+
+    #[test]
+    fn anything_not_in_the_manifest_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        type Spoil = Box<dyn Fn(&Path)>;
+        let cases: Vec<(&str, Spoil, &str)> = vec![
+            (
+                "an extra file",
+                Box::new(|o| fs::write(o.join("notes.txt"), "mine").unwrap()),
+                "notes.txt",
+            ),
+            (
+                "an extra directory",
+                Box::new(|o| fs::create_dir(o.join("sub")).unwrap()),
+                "sub/",
+            ),
+            (
+                "a listed name that is a directory now",
+                Box::new(|o| {
+                    fs::remove_file(o.join("ticks.csv")).unwrap();
+                    fs::create_dir(o.join("ticks.csv")).unwrap();
+                }),
+                "ticks.csv/",
+            ),
+            (
+                "a non-figure in figures/",
+                Box::new(|o| {
+                    fs::create_dir(o.join("figures")).unwrap();
+                    fs::write(o.join("figures/a.png"), "png").unwrap();
+                    fs::write(o.join("figures/notes.txt"), "mine").unwrap();
+                }),
+                "figures/notes.txt",
+            ),
+            (
+                "a directory in figures/",
+                Box::new(|o| fs::create_dir_all(o.join("figures/mine")).unwrap()),
+                "figures/mine/",
+            ),
+            (
+                "a manifest of another kind",
+                Box::new(|o| {
+                    let p = o.join(MANIFEST);
+                    let t = fs::read_to_string(&p)
+                        .unwrap()
+                        .replace("\"run\"", "\"scans\"");
+                    fs::write(p, t).unwrap();
+                }),
+                "holds a `scans` output",
+            ),
+            (
+                "a manifest naming a path outside",
+                Box::new(|o| {
+                    let p = o.join(MANIFEST);
+                    let t = fs::read_to_string(&p)
+                        .unwrap()
+                        .replace("\"ticks.csv\"", "\"../ticks.csv\"");
+                    fs::write(p, t).unwrap();
+                }),
+                "not a plain file name",
+            ),
+            (
+                "a broken manifest",
+                Box::new(|o| fs::write(o.join(MANIFEST), "{").unwrap()),
+                "not a valid manifest",
+            ),
+            (
+                "a manifest of another program",
+                Box::new(|o| {
+                    let p = o.join(MANIFEST);
+                    let t = fs::read_to_string(&p).unwrap().replace(PROGRAM, "other");
+                    fs::write(p, t).unwrap();
+                }),
+                "another program",
+            ),
+        ];
+        for (what, spoil, needle) in cases {
+            if out.exists() {
+                fs::remove_dir_all(&out).unwrap();
+            }
+            output(&out, OutputKind::Run, &["summary.json", "ticks.csv"]);
+            spoil(&out);
+            let before = snapshot(dir.path());
+            let e = err_of(AtomicDir::create(&out, OutputKind::Run));
+            assert!(e.contains(needle), "{what}: {e}");
+            assert!(e.contains(&out.display().to_string()), "{what}: {e}");
+            assert_eq!(snapshot(dir.path()), before, "{what}: left as it was");
+        }
+    }
+
+    #[test]
+    fn an_output_never_replaces_one_of_another_kind() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("D");
+        output(&out, OutputKind::Run, &["summary.json"]);
+        let before = snapshot(dir.path());
+        for kind in [OutputKind::Track, OutputKind::Scans] {
+            let e = err_of(AtomicDir::create(&out, kind));
+            assert!(e.contains("holds a `run` output"), "{e}");
+            assert!(
+                e.contains(&format!("a `{}` output never replaces it", kind.name())),
+                "{e}"
+            );
+        }
+        assert_eq!(snapshot(dir.path()), before);
+    }
+
+    #[test]
+    fn symlinks_and_files_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("file");
+        fs::write(&file, "x").unwrap();
+        assert!(err_of(AtomicDir::create(&file, OutputKind::Run)).contains("not a directory"));
+        #[cfg(unix)]
+        {
+            let real = dir.path().join("real");
+            output(&real, OutputKind::Run, &["summary.json"]);
+            let link = dir.path().join("link");
+            std::os::unix::fs::symlink(&real, &link).unwrap();
+            let before = snapshot(dir.path());
+            let e = err_of(AtomicDir::create(&link, OutputKind::Run));
+            assert!(e.contains("symbolic link"), "{e}");
+            assert_eq!(snapshot(dir.path()), before);
+        }
+    }
+
+    #[test]
+    fn a_second_writer_is_refused_while_the_first_writes() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let first = AtomicDir::create(&out, OutputKind::Run).unwrap();
+        let e = err_of(AtomicDir::create(&out, OutputKind::Run));
+        assert!(e.contains("in use"), "{e}");
+        assert!(e.contains(&format!("pid {}", std::process::id())), "{e}");
+        // Another place in the same parent is not affected.
+        drop(AtomicDir::create(&dir.path().join("other"), OutputKind::Run).unwrap());
+        fs::write(first.path().join("summary.json"), "{}").unwrap();
+        first.commit().unwrap();
+        assert_eq!(names(dir.path()), ["run"], "the lock file is gone");
+        // Free again.
+        output(&out, OutputKind::Run, &["summary.json"]);
+    }
+
+    #[test]
+    fn errors_and_panics_remove_the_partial_directory_and_the_lock() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        output(&out, OutputKind::Run, &["summary.json"]);
+        let before = snapshot(dir.path());
+        let r = std::panic::catch_unwind(|| {
+            let d = AtomicDir::create(&out, OutputKind::Run).unwrap();
+            fs::write(d.path().join("ticks.csv"), "half").unwrap();
+            assert_eq!(
+                names(dir.path()).len(),
+                3,
+                "run, its lock, the partial directory"
+            );
+            panic!("mid-run");
+        });
+        assert!(r.is_err());
+        assert_eq!(
+            snapshot(dir.path()),
+            before,
+            "the previous output is untouched"
+        );
+        // A commit that is refused (the place changed meanwhile) leaves nothing either.
+        let d = AtomicDir::create(&out, OutputKind::Run).unwrap();
+        fs::write(out.join("notes.txt"), "written during the run").unwrap();
+        let before = snapshot(dir.path());
+        let e = err_of(d.commit());
+        assert!(e.contains("notes.txt"), "{e}");
+        assert_ne!(snapshot(dir.path()), before);
+        let mut left = names(dir.path());
+        left.retain(|n| n != "run");
+        assert!(left.is_empty(), "{left:?}");
+        assert!(out.join("notes.txt").exists() && out.join("summary.json").exists());
+    }
+
+    #[test]
+    fn the_size_estimate_is_close_from_above_and_reads_well() {
+        let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/case1_l2q_qn.toml");
+        let s = Scenario::load(&cfg, &[]).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        crate::run::run_in_process(&s, &out, &mut |_, _| {}).unwrap();
+        let written: u64 = fs::read_dir(&out)
+            .unwrap()
+            .flatten()
+            .map(|e| e.metadata().unwrap().len())
+            .sum();
+        let est = estimate_run_bytes(&s);
+        assert!(
+            est >= written as f64 && est < 3.0 * written as f64 + 65536.0,
+            "estimate {est} for {written} bytes written"
+        );
+        let big = Scenario::load(&cfg, &["steps=1000000000000".into()]).unwrap();
+        let e = estimate_run_bytes(&big);
+        assert!(e > 1e14, "{e}");
+        assert_eq!(human_bytes(2.1e12), "2.1 TB");
+        assert_eq!(human_bytes(80.4e9), "80 GB");
+        assert_eq!(human_bytes(512.0), "512 B");
+        assert_eq!(human_bytes(999.6e3), "1000 kB");
+        assert!(available_space(dir.path()).is_some_and(|b| b > 0));
+        let e = err_of(check_run_output(&big, &out));
+        assert!(
+            e.contains("run needs about") && e.contains("for 1000000000000 ticks"),
+            "{e}"
+        );
+        assert!(e.contains("free"), "{e}");
     }
 }

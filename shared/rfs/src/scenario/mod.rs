@@ -72,6 +72,24 @@ pub enum ModelSpec {
     },
     /// 2-D constant velocity, state `[x, vx, y, vy]` (Vo & Ma's tracking model), control `[ax, ay]`.
     ConstantVelocity,
+    /// A user-given discrete model `x' = F x + B u`, used as written (no zero-order hold): the
+    /// matrices are already discretised for `dt`.
+    Linear {
+        /// The state transition `F` over one step, as rows (square, at most 6 states).
+        transition: Vec<Vec<f64>>,
+        /// The input matrix `B`, as rows (one per state); omitted: no control input.
+        control: Option<Vec<Vec<f64>>>,
+        /// Indices of the state entries the sensor measures (the positions), 0-based.
+        positions: Vec<usize>,
+    },
+}
+
+impl ModelSpec {
+    /// True for the built-in models, which are discretised from continuous time with a zero-order
+    /// hold (so they can be rediscretised for any interval); false for `linear`.
+    pub fn is_zoh(&self) -> bool {
+        !matches!(self, ModelSpec::Linear { .. })
+    }
 }
 
 /// One explicitly listed initial component.
@@ -392,11 +410,13 @@ impl Scenario {
         let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
             err(&location(text, e.span()), e.message().to_string())
         })?;
+        let mut steps_overridden = false;
         for o in overrides {
             let (key, value) = overrides::parse_assignment(o).map_err(|p| err("--set", p))?;
+            steps_overridden |= key == "steps";
             overrides::apply(&mut table, &key, value).map_err(|p| err(&key, p))?;
         }
-        let spec: ScenarioSpec = serde_path_to_error::deserialize(toml::Value::Table(table))
+        let mut spec: ScenarioSpec = serde_path_to_error::deserialize(toml::Value::Table(table))
             .map_err(|e| {
                 let path = e.path().to_string();
                 let inner = e.into_inner().to_string();
@@ -404,6 +424,16 @@ impl Scenario {
                 let first = inner.lines().next().unwrap_or_default().to_string();
                 err(if path == "." { "(top level)" } else { &path }, first)
             })?;
+        if steps_overridden {
+            // `--set steps=N` shortens a run: what the file schedules after tick N does not happen
+            // in it, and is dropped here (and from the scenario.toml of the run) instead of being an
+            // error. In the file itself, an event after the last step is an error (see from_spec).
+            if let Some(p) = spec.plant.as_mut() {
+                let last = spec.steps as u64;
+                p.births.retain(|b| b.k <= last);
+                p.deaths.retain(|d| d.k <= last);
+            }
+        }
         Self::from_spec(file, spec, default_name)
     }
 
@@ -424,7 +454,15 @@ impl Scenario {
         if spec.steps == 0 {
             return Err(err("steps", "must be at least 1".into()));
         }
-        let model = build_model(&spec.model, spec.dt).map_err(|e| wrap("model", e))?;
+        let model = match &spec.model {
+            ModelSpec::Linear {
+                transition,
+                control,
+                positions,
+            } => linear_model(transition, control.as_deref(), positions, spec.dt)
+                .map_err(|(key, problem)| err(&key, problem))?,
+            other => build_model(other, spec.dt).map_err(|e| wrap("model", e))?,
+        };
         let (nx, np) = (model.nx(), model.position_indices.len());
 
         // Initial components.
@@ -467,6 +505,15 @@ impl Scenario {
             if !(r.position_box[0] < r.position_box[1]) {
                 return Err(err("initial.random.position_box", "needs lo < hi".into()));
             }
+            if r.drift_free && n_motion <= 0.0 {
+                return Err(err(
+                    "initial.random.drift_free",
+                    format!(
+                        "the drift-free velocity is a Clohessy-Wiltshire condition; the model is {}",
+                        model.name
+                    ),
+                ));
+            }
             for _ in 0..r.count {
                 let mut x = vec![0.0; nx];
                 for (a, &pi) in model.position_indices.iter().enumerate() {
@@ -494,6 +541,10 @@ impl Scenario {
             ));
         }
         check_position_block(&initial, &model).map_err(|e| wrap("initial.cov", e))?;
+        if let Some(p) = &spec.plant {
+            check_schedule(p, spec.steps as u64, initial.len() as u64)
+                .map_err(|(key, problem)| err(&key, problem))?;
+        }
 
         // Desired mixture.
         let mut targets: Vec<Vec<f64>> = Vec::new();
@@ -515,6 +566,14 @@ impl Scenario {
             }
             if let Some(pat) = &desired.pattern {
                 match pat.as_str() {
+                    "star77" if np < 2 => {
+                        return Err(err(
+                            "desired.pattern",
+                            format!(
+                                "star77 is planar: it needs 2 or 3 position axes, the model has {np}"
+                            ),
+                        ));
+                    }
                     "star77" => {
                         for [x, y] in patterns::star77(desired.pattern_scale) {
                             let mut p = vec![0.0; np];
@@ -631,8 +690,260 @@ impl Scenario {
                 });
             }
         }
+        if self.model.nu() == 0 {
+            return Err(RfsError::Scenario {
+                file: self.file.clone(),
+                key: "model.control".into(),
+                problem: "the model has no control input: `supervisor run` needs one (give model.control)".into(),
+            });
+        }
         Ok(())
     }
+
+    /// The model over `m` steps of `dt` (a gap in recorded scans), with the filter's per-step process
+    /// noise `q` accumulated over them (`sum_{j<m} A^j Q A^j^T`). The built-in models are
+    /// rediscretised (zero-order hold) for `m dt`; a `linear` model's fixed `F` is raised to the
+    /// power `m` (and `B` summed). `m = 1` is the scenario's own model and `q` itself.
+    pub fn model_over_steps(
+        &self,
+        m: u64,
+        q: &nalgebra::DMatrix<f64>,
+    ) -> Result<(LinearModel, nalgebra::DMatrix<f64>)> {
+        if m == 1 {
+            return Ok((self.model.clone(), q.clone()));
+        }
+        let (powered, qm) = self.model.over_steps(m, q)?;
+        if self.spec.model.is_zoh() {
+            let model = build_model(&self.spec.model, m as f64 * self.spec.dt)?;
+            Ok((model, qm))
+        } else {
+            Ok((powered, qm))
+        }
+    }
+}
+
+/// Checks the scheduled births and deaths against the run and each other, as the plant will carry
+/// them out (tick by tick: that tick's deaths in file order, then its births in file order; ids
+/// 0..n for the initial agents, then counting on at each birth). Returns the key and the problem.
+fn check_schedule(
+    p: &PlantSection,
+    steps: u64,
+    n_initial: u64,
+) -> std::result::Result<(), (String, String)> {
+    for (i, b) in p.births.iter().enumerate() {
+        if b.k > steps {
+            return Err((
+                format!("plant.births[{i}].k"),
+                format!(
+                    "tick {} is after the last step ({steps}): the birth would never happen",
+                    b.k
+                ),
+            ));
+        }
+    }
+    for (i, d) in p.deaths.iter().enumerate() {
+        if d.k > steps {
+            return Err((
+                format!("plant.deaths[{i}].k"),
+                format!(
+                    "tick {} is after the last step ({steps}): the death would never happen",
+                    d.k
+                ),
+            ));
+        }
+        if d.ids.is_empty() && d.count == 0 {
+            return Err((
+                format!("plant.deaths[{i}]"),
+                "names no agent: give ids or a count".into(),
+            ));
+        }
+    }
+    let mut ticks: Vec<u64> = p
+        .births
+        .iter()
+        .map(|b| b.k)
+        .chain(p.deaths.iter().map(|d| d.k))
+        .collect();
+    ticks.sort_unstable();
+    ticks.dedup();
+    let (mut alive, mut next_id) = (n_initial, n_initial);
+    // Explicitly killed ids and the death entry that killed them.
+    let mut dead: std::collections::BTreeMap<u64, usize> = Default::default();
+    for k in ticks {
+        for (i, d) in p.deaths.iter().enumerate().filter(|(_, d)| d.k == k) {
+            for (j, &id) in d.ids.iter().enumerate() {
+                let key = format!("plant.deaths[{i}].ids");
+                if id >= next_id {
+                    let born = if next_id == 0 {
+                        "no agent exists yet".to_string()
+                    } else {
+                        format!("the agents by then are ids 0..={}", next_id - 1)
+                    };
+                    return Err((
+                        key,
+                        format!(
+                            "agent {id} does not exist at tick {k}: {born} (agents born at tick {k} cannot die at tick {k})"
+                        ),
+                    ));
+                }
+                if d.ids[..j].contains(&id) {
+                    return Err((key, format!("agent {id} is listed twice")));
+                }
+                if let Some(&e) = dead.get(&id) {
+                    return Err((
+                        key,
+                        format!(
+                            "agent {id} does not exist at tick {k}: it died at tick {} (plant.deaths[{e}])",
+                            p.deaths[e].k
+                        ),
+                    ));
+                }
+                dead.insert(id, i);
+            }
+            let listed = d.ids.len() as u64;
+            if listed > alive {
+                return Err((
+                    format!("plant.deaths[{i}].ids"),
+                    format!(
+                        "lists {listed} agents, but only {alive} are alive at tick {k} (earlier random deaths took the others)"
+                    ),
+                ));
+            }
+            alive -= listed;
+            if d.count as u64 > alive {
+                return Err((
+                    format!("plant.deaths[{i}].count"),
+                    format!(
+                        "{} agents cannot die at tick {k}: {alive} are alive then{}",
+                        d.count,
+                        if d.ids.is_empty() {
+                            String::new()
+                        } else {
+                            " besides the listed ids".into()
+                        }
+                    ),
+                ));
+            }
+            alive -= d.count as u64;
+        }
+        for b in p.births.iter().filter(|b| b.k == k) {
+            alive += b.count as u64;
+            next_id += b.count as u64;
+        }
+    }
+    Ok(())
+}
+
+/// The discrete model of a `[model] kind = "linear"` section, or the key and the problem.
+fn linear_model(
+    transition: &[Vec<f64>],
+    control: Option<&[Vec<f64>]>,
+    positions: &[usize],
+    dt: f64,
+) -> std::result::Result<LinearModel, (String, String)> {
+    let bad = |key: &str, p: String| Err((key.to_string(), p));
+    let nx = transition.len();
+    if nx == 0 {
+        return bad(
+            "model.transition",
+            "is empty: give F as a list of rows".into(),
+        );
+    }
+    if nx > crate::mixture::MAX_DIM {
+        return bad(
+            "model.transition",
+            format!(
+                "has {nx} rows: at most {} states are supported",
+                crate::mixture::MAX_DIM
+            ),
+        );
+    }
+    let rows = |key: &str,
+                m: &[Vec<f64>],
+                ncols: usize|
+     -> std::result::Result<Vec<f64>, (String, String)> {
+        let mut v = Vec::with_capacity(m.len() * ncols);
+        for (r, row) in m.iter().enumerate() {
+            if row.len() != ncols {
+                return Err((
+                    key.to_string(),
+                    format!("row {r} has {} entries, expected {ncols}", row.len()),
+                ));
+            }
+            if let Some(c) = row.iter().position(|x| !x.is_finite()) {
+                return Err((
+                    key.to_string(),
+                    format!(
+                        "row {r}, entry {c} is {}: every entry must be finite",
+                        row[c]
+                    ),
+                ));
+            }
+            v.extend_from_slice(row);
+        }
+        Ok(v)
+    };
+    let a = rows("model.transition", transition, nx)?;
+    let (nu, b) = match control {
+        None => (0, Vec::new()),
+        Some(c) => {
+            if c.len() != nx {
+                return bad(
+                    "model.control",
+                    format!(
+                        "has {} rows, expected {nx} (one per state of the transition)",
+                        c.len()
+                    ),
+                );
+            }
+            let nu = c[0].len();
+            if nu == 0 {
+                return bad(
+                    "model.control",
+                    "has no columns: omit model.control for a model without control input".into(),
+                );
+            }
+            (nu, rows("model.control", c, nu)?)
+        }
+    };
+    if positions.is_empty() {
+        return bad(
+            "model.positions",
+            "is empty: list the indices of the state entries the sensor measures".into(),
+        );
+    }
+    let max_np = crate::phd::params::MAX_MEAS_DIM;
+    if positions.len() > max_np {
+        return bad(
+            "model.positions",
+            format!(
+                "lists {} indices: at most {max_np} measured axes are supported",
+                positions.len()
+            ),
+        );
+    }
+    for (j, &p) in positions.iter().enumerate() {
+        if p >= nx {
+            return bad(
+                "model.positions",
+                format!(
+                    "index {p} is out of range: the transition has {nx} states (indices 0..={})",
+                    nx - 1
+                ),
+            );
+        }
+        if positions[..j].contains(&p) {
+            return bad("model.positions", format!("index {p} is listed twice"));
+        }
+    }
+    Ok(LinearModel {
+        name: "linear".into(),
+        dt,
+        a: nalgebra::DMatrix::from_row_slice(nx, nx, &a),
+        b: nalgebra::DMatrix::from_row_slice(nx, nu, &b),
+        position_indices: positions.to_vec(),
+        velocity_indices: Vec::new(),
+    })
 }
 
 /// Mean motion of a Clohessy-Wiltshire model spec.
@@ -662,6 +973,12 @@ pub fn build_model(spec: &ModelSpec, dt: f64) -> Result<LinearModel> {
             dynamics::clohessy_wiltshire(cw_mean_motion(spec)?, dt)
         }
         ModelSpec::ConstantVelocity => dynamics::constant_velocity(dt),
+        ModelSpec::Linear {
+            transition,
+            control,
+            positions,
+        } => linear_model(transition, control.as_deref(), positions, dt)
+            .map_err(|(key, problem)| RfsError::invalid(key, problem)),
     }
 }
 

@@ -112,6 +112,24 @@ pub fn distance_spec(s: &crate::scenario::DistanceSection) -> Result<DistanceSpe
 }
 
 impl ControllerStage {
+    /// The largest plan this stage keeps for `components` components in a run of `steps` ticks:
+    /// (horizon steps, cost-history entries, components per gain block). Sizes its snapshot.
+    pub fn plan_shape(&self, components: usize, steps: usize) -> (usize, usize, usize) {
+        let group = |s: &crate::control::Ilqr| match s.options.hessian {
+            crate::control::HessianMode::Dense => components.max(1),
+            crate::control::HessianMode::Blocks => 1,
+        };
+        match &self.policy {
+            Policy::QnMpc {
+                solver, horizon, ..
+            } => (*horizon, solver.options.lbfgs.max_iter + 2, 1),
+            Policy::IlqrWhole { solver } => (steps, solver.options.max_iter + 2, group(solver)),
+            Policy::IlqrReceding { solver, horizon } => {
+                (*horizon, solver.options.max_iter + 2, group(solver))
+            }
+        }
+    }
+
     /// The stage of a scenario.
     pub fn from_scenario(s: &crate::scenario::Scenario) -> Result<Self> {
         s.require_control()?;

@@ -4,12 +4,14 @@
 //! estimated mixture). No stage reads a clock or global randomness, so the in-process loop and the
 //! pipeline, which call the very same `step`s, give bit-identical results.
 
+pub mod capacity;
 pub mod controller;
 pub mod estimator;
 pub mod plant;
 pub mod sensor;
 pub mod snapshot;
 
+pub use capacity::Capacity;
 pub use controller::{ControlStep, ControllerStage};
 pub use estimator::{Estimate, Estimator};
 pub use plant::{Agent, Plant};

@@ -101,7 +101,7 @@ impl Plant {
                 next_id: initial.len() as u64,
             },
         };
-        p.apply_schedule(0);
+        p.apply_schedule(0)?;
         Ok(p)
     }
 
@@ -156,15 +156,27 @@ impl Plant {
             a.x.copy_from_slice(&next);
         }
         self.state.k = k + 1;
-        self.apply_schedule(k + 1);
-        Ok(())
+        self.apply_schedule(k + 1)
     }
 
-    fn apply_schedule(&mut self, k: u64) {
+    /// Scenario loading checks the schedule; what it cannot know (a listed id taken earlier by a
+    /// random death) is an error here, never skipped.
+    fn apply_schedule(&mut self, k: u64) -> Result<()> {
         let mut rng = TickRng::new(self.cfg.seed ^ 0x5eed, Stream::Plant, k);
-        for d in self.cfg.deaths.iter().filter(|d| d.k == k) {
+        for (i, d) in self.cfg.deaths.iter().enumerate().filter(|(_, d)| d.k == k) {
+            let before = self.state.agents.len();
             self.state.agents.retain(|a| !d.ids.contains(&a.id));
-            for _ in 0..d.count.min(self.state.agents.len()) {
+            if before - self.state.agents.len() != d.ids.len() || d.count > self.state.agents.len()
+            {
+                return Err(RfsError::invalid(
+                    format!("plant.deaths[{i}]"),
+                    format!(
+                        "at tick {k}, ids {:?} and {} more cannot die: not all of them are alive",
+                        d.ids, d.count
+                    ),
+                ));
+            }
+            for _ in 0..d.count {
                 let i = (rng.next_u64() % self.state.agents.len() as u64) as usize;
                 self.state.agents.remove(i);
             }
@@ -185,6 +197,7 @@ impl Plant {
                 self.state.next_id += 1;
             }
         }
+        Ok(())
     }
 
     /// The state to restore after a crash.

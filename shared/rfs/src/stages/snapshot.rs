@@ -446,6 +446,30 @@ pub fn decode_controller(b: &[u8]) -> Result<ControllerState> {
     Ok(ControllerState { plan })
 }
 
+/// Upper bound of [`encode_plant`]'s size for `agents` agents with `nx` states each.
+pub fn plant_bytes(agents: usize, nx: usize) -> usize {
+    32 + agents * (8 + 8 + 8 * nx)
+}
+
+/// Upper bound of [`encode_estimator`]'s size for a posterior of `components` components.
+pub fn estimator_bytes(components: usize, nx: usize) -> usize {
+    64 + components * 8 * (1 + nx + nx * nx)
+}
+
+/// Upper bound of [`encode_controller`]'s size for a plan over `t` steps of `n` components
+/// (gains in blocks of `group` components, at most `history` cost-history entries).
+pub fn controller_bytes(
+    n: usize,
+    nx: usize,
+    nu: usize,
+    t: usize,
+    group: usize,
+    history: usize,
+) -> usize {
+    let floats = t * n * nu + (t + 1) * n * nx + t * n * group * nu * nx + history;
+    256 + 8 * floats
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,91 @@
+//! Upper bounds on what the stages of a scenario can produce in one tick: the sizes the
+//! pipeline's shared-memory buffers must hold. Computed before anything starts, so a scenario
+//! that does not fit fails at once with the buffer and the size it needs, not after the stages
+//! have started.
+//!
+//! - agents: the initial agents plus every scheduled birth (deaths only lower it);
+//! - measurements: every agent detected plus the clutter count, Poisson(`lambda`), bounded by
+//!   `lambda + 12 sqrt(lambda) + 40` (exceeded with probability below 1e-30);
+//! - estimated components: the agents under perfect information; for the GM-PHD the cap at the
+//!   largest expected cardinality the update allows. Each measurement adds at most 1 to it and
+//!   the missed-detection part keeps `(1 - p_D)` of the prediction, so with births `b` and
+//!   survival `p_S`: `N <= (m + (1 - p_D) b) / (1 - (1 - p_D) p_S)` (and at most the prior's
+//!   weight at tick 0);
+//! - snapshot bytes: the largest encoding of each stage's state (see [`super::snapshot`]).
+
+use super::controller::ControllerStage;
+use super::estimator::Estimator;
+use super::sensor::SensorConfig;
+use super::snapshot;
+use crate::error::Result;
+use crate::scenario::Scenario;
+
+/// What one tick of a scenario can put on each kind of buffer, at most.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Capacity {
+    /// True agents alive at once.
+    pub agents: usize,
+    /// Measurements in one scan (detections and clutter).
+    pub measurements: usize,
+    /// Components of the estimated mixture (and of the controls, one row each).
+    pub components: usize,
+    /// Bytes of the largest stage snapshot (plant, filter or controller).
+    pub snapshot_bytes: usize,
+}
+
+/// The clutter count that a Poisson(`lambda`) draw exceeds with negligible probability.
+pub fn clutter_bound(lambda: f64) -> usize {
+    if lambda <= 0.0 {
+        return 0;
+    }
+    (lambda + 12.0 * lambda.sqrt() + 40.0).ceil() as usize
+}
+
+impl Capacity {
+    /// The bounds for scenario `s` (builds its stages, which validates it).
+    pub fn of(s: &Scenario) -> Result<Self> {
+        let st = crate::run::closed_loop::build_stages(s)?;
+        let births: usize = s
+            .spec
+            .plant
+            .as_ref()
+            .map_or(0, |p| p.births.iter().map(|b| b.count).sum());
+        let agents = st.plant.agents().len() + births;
+        let measurements = st.sensor.as_ref().map_or(0, |c| max_scan(c, agents));
+        let components = match &st.estimator {
+            Estimator::Perfect { .. } => agents,
+            Estimator::Phd { filter, .. } => {
+                let p = filter.params();
+                let b = p.birth.total_weight() + p.spawn.len() as f64 * agents as f64;
+                let keep = (1.0 - p.p_d) * p.p_s;
+                let n_max = if keep < 1.0 {
+                    (measurements as f64 + (1.0 - p.p_d) * b) / (1.0 - keep)
+                } else {
+                    f64::INFINITY
+                }
+                .max(filter.expected_cardinality());
+                p.cap.cap(n_max.max(agents as f64))
+            }
+        };
+        let nx = s.model.nx();
+        let snapshot_bytes = snapshot::plant_bytes(agents, nx)
+            .max(snapshot::estimator_bytes(components, nx))
+            .max(controller_bytes(&st.controller, components, s));
+        Ok(Self {
+            agents,
+            measurements,
+            components,
+            snapshot_bytes,
+        })
+    }
+}
+
+fn max_scan(c: &SensorConfig, agents: usize) -> usize {
+    let detections = if c.p_detect > 0.0 { agents } else { 0 };
+    detections + clutter_bound(c.clutter_rate)
+}
+
+fn controller_bytes(c: &ControllerStage, components: usize, s: &Scenario) -> usize {
+    let (t, iterations, group) = c.plan_shape(components, s.spec.steps);
+    snapshot::controller_bytes(components, s.model.nx(), s.model.nu(), t, group, iterations)
+}

@@ -1,0 +1,77 @@
+//! The buffer bounds of `rfs::stages::Capacity` hold on real runs: every scan, estimated mixture
+//! and stage snapshot of a closed loop fits the bound computed before the loop starts.
+
+use rfs::run::closed_loop::{build_stages, make_record};
+use rfs::scenario::Scenario;
+use rfs::stages::{Capacity, snapshot};
+
+fn config(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../config")
+        .join(name)
+}
+
+fn check_bounds(file: &str, set: &[&str]) {
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    let s = Scenario::load(&config(file), &set).unwrap();
+    let cap = Capacity::of(&s).unwrap();
+    let mut st = build_stages(&s).unwrap();
+    let mut prev: Vec<f64> = Vec::new();
+    let (mut scans, mut comps, mut snap) = (0usize, 0usize, 0usize);
+    for k in 0..=s.spec.steps as u64 {
+        let truth = st.plant.agents().to_vec();
+        assert!(truth.len() <= cap.agents, "{file}: {} agents", truth.len());
+        let scan = st.sensor.as_ref().map_or(vec![], |sn| sn.scan(k, &truth));
+        scans = scans.max(scan.len());
+        let est = st.estimator.step(k, &truth, &scan, &prev).unwrap();
+        comps = comps.max(est.mixture.len());
+        let ctrl = st.controller.step(k, &est.mixture).unwrap();
+        let targets = st.controller.desired().points_at(k as f64 * s.spec.dt);
+        let (_, agent_u) =
+            make_record(&s, k, &truth, &est, &ctrl, targets, None, (0.0, 0.0)).unwrap();
+        snap = snap
+            .max(snapshot::encode_plant(&st.plant.snapshot()).len())
+            .max(snapshot::encode_estimator(&st.estimator.snapshot()).len())
+            .max(snapshot::encode_controller(&st.controller.snapshot()).len());
+        if k < s.spec.steps as u64 {
+            st.plant.step(k, &agent_u).unwrap();
+        }
+        prev = ctrl.controls;
+    }
+    assert!(scans <= cap.measurements, "{file}: scan {scans} > {cap:?}");
+    assert!(comps <= cap.components, "{file}: mixture {comps} > {cap:?}");
+    assert!(
+        snap <= cap.snapshot_bytes,
+        "{file}: snapshot {snap} > {cap:?}"
+    );
+    // The bounds are bounds, not guesses far off: within 50x of what the run used.
+    assert!(
+        cap.snapshot_bytes < 50 * snap.max(1),
+        "{file}: {snap} vs {cap:?}"
+    );
+}
+
+#[test]
+fn imperfect_information_fits_its_bounds() {
+    check_bounds("cw77_imperfect.toml", &["steps=6"]);
+}
+
+#[test]
+fn perfect_information_and_whole_horizon_ilqr_fit_their_bounds() {
+    check_bounds("cw77_perfect.toml", &["steps=4"]);
+    check_bounds("case1_l2q_ilqr.toml", &["steps=5"]);
+    check_bounds("case2_qn.toml", &["steps=5"]);
+}
+
+#[test]
+fn births_count_towards_the_agents() {
+    let s = Scenario::load(&config("cw77_imperfect.toml"), &[]).unwrap();
+    let births: usize = s
+        .spec
+        .plant
+        .as_ref()
+        .map_or(0, |p| p.births.iter().map(|b| b.count).sum());
+    let cap = Capacity::of(&s).unwrap();
+    assert_eq!(cap.agents, 77 + births);
+    assert!(cap.measurements >= cap.agents);
+}
