@@ -171,6 +171,10 @@ pub struct DistanceSection {
     /// Weight of the log term `- alpha sum w w ln N` (l2q only).
     #[serde(default)]
     pub alpha: f64,
+    /// Divide the log term by the desired mixture's total weight (l2q only), so that one `alpha`
+    /// balances the cost the same way at 77 and at 10,000 agents (default false: the paper's).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub normalise_log: bool,
     /// Include the desired self term J_gg (constant in the controls) in reported values.
     #[serde(default)]
     pub include_desired_self: bool,

@@ -257,12 +257,29 @@ impl ControllerStage {
             "assignment" => true,
             other => return Err(bad("init", format!("unknown `{other}` (zero, assignment)"))),
         };
+        let desired = s.desired().expect("checked by require_control");
+        let mut spec = distance_spec(dist).map_err(|e| bad("distance", e.to_string()))?;
+        if dist.normalise_log {
+            // The log term sums over every desired component: per unit of desired weight, its
+            // pull on an agent does not grow with the swarm.
+            let total = desired.weight * desired.points.len() as f64;
+            if !(total > 0.0 && total.is_finite()) {
+                return Err(RfsError::Scenario {
+                    file: s.file.clone(),
+                    key: "distance.normalise_log".into(),
+                    problem: format!(
+                        "the desired mixture's total weight is {total}: nothing to normalise by"
+                    ),
+                });
+            }
+            spec.alpha /= total;
+        }
         Ok(Self {
             assignment_init,
             model: s.model.clone(),
             r: s.r.clone(),
-            spec: distance_spec(dist).map_err(|e| bad("distance", e.to_string()))?,
-            desired: s.desired().expect("checked by require_control"),
+            spec,
+            desired,
             dt: s.spec.dt,
             steps: s.spec.steps as u64,
             policy,
