@@ -147,11 +147,14 @@ pub struct DesiredSpec {
     /// Listed target points (position dimension each).
     #[serde(default)]
     pub points: Vec<Vec<f64>>,
-    /// A named pattern appended to the points: `"star77"` (the authors' filled pentagram).
+    /// A named pattern appended to the points: `"star77"` (the authors' filled pentagram) or
+    /// `"star"` (the same fill at star77's spacing with `pattern_count` points).
     pub pattern: Option<String>,
     /// Scale of the pattern (star77: 10 is the authors' size, about 20 m across).
     #[serde(default = "ten")]
     pub pattern_scale: f64,
+    /// Points of the `"star"` pattern.
+    pub pattern_count: Option<usize>,
     /// Counter-clockwise rotation rate about the z axis (rad/s): p(t) = Rot_z(rate t) p(0).
     #[serde(default)]
     pub rotation_rate: f64,
@@ -568,15 +571,58 @@ impl Scenario {
                     .map_err(|e| wrap(&format!("desired.points[{i}]"), e))?;
                 targets.push(p.clone());
             }
+            if desired.pattern_count.is_some() && desired.pattern.as_deref() != Some("star") {
+                return Err(err(
+                    "desired.pattern_count",
+                    "only the \"star\" pattern takes a point count".into(),
+                ));
+            }
             if let Some(pat) = &desired.pattern {
                 match pat.as_str() {
-                    "star77" if np < 2 => {
+                    "star77" | "star" if np < 2 => {
                         return Err(err(
                             "desired.pattern",
                             format!(
-                                "star77 is planar: it needs 2 or 3 position axes, the model has {np}"
+                                "{pat} is planar: it needs 2 or 3 position axes, the model has {np}"
                             ),
                         ));
+                    }
+                    "star" => {
+                        let n = match desired.pattern_count {
+                            Some(n) if n > 0 => n,
+                            Some(_) => {
+                                return Err(err(
+                                    "desired.pattern_count",
+                                    "must be at least 1".into(),
+                                ));
+                            }
+                            None => {
+                                return Err(err(
+                                    "desired.pattern_count",
+                                    "pattern \"star\" needs pattern_count (the number of points)"
+                                        .into(),
+                                ));
+                            }
+                        };
+                        let agents = initial.len()
+                            + spec
+                                .plant
+                                .as_ref()
+                                .map_or(0, |p| p.births.iter().map(|b| b.count).sum());
+                        if n > agents {
+                            return Err(err(
+                                "desired.pattern_count",
+                                format!(
+                                    "{n} target points but the swarm has at most {agents} agents to cover them"
+                                ),
+                            ));
+                        }
+                        for [x, y] in patterns::star(n, desired.pattern_scale) {
+                            let mut p = vec![0.0; np];
+                            p[0] = x;
+                            p[1] = y;
+                            targets.push(p);
+                        }
                     }
                     "star77" => {
                         for [x, y] in patterns::star77(desired.pattern_scale) {
@@ -589,7 +635,7 @@ impl Scenario {
                     other => {
                         return Err(err(
                             "desired.pattern",
-                            format!("unknown pattern `{other}` (known: star77)"),
+                            format!("unknown pattern `{other}` (known: star77, star)"),
                         ));
                     }
                 }

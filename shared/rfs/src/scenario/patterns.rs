@@ -26,6 +26,70 @@ pub fn star77(scale: f64) -> Vec<[f64; 2]> {
     pts
 }
 
+/// The authors' pentagram filled at star77's density with exactly `n` points: the pentagram is
+/// grown by the smallest factor whose fill on the same 1.25 grid (x = -10 + 1.25 i,
+/// y = -8 + 1.25 j at scale 10) holds at least `n` points, and the points beyond `n` farthest from
+/// the centre (ties by grid order) are left out. `star(77, s)` is `star77(s)`. Scaled by
+/// `scale / 10` like [`star77`].
+pub fn star(n: usize, scale: f64) -> Vec<[f64; 2]> {
+    if n == 0 {
+        return Vec::new();
+    }
+    let fill = |f: f64| -> Vec<[f64; 2]> {
+        let vx: Vec<f64> = [0.5, 0.2, 1.0, 0.0, 0.8, 0.5]
+            .iter()
+            .map(|v| (v * 20.0 - 10.0) * f)
+            .collect();
+        let vy: Vec<f64> = [1.0, 0.1, 0.7, 0.7, 0.1, 1.0]
+            .iter()
+            .map(|v| (v * 20.0 - 10.0) * f)
+            .collect();
+        // The grid of star77, extended over the grown pentagram's bounding box.
+        let (i0, i1) = ((-10.0 * f + 10.0) / 1.25, (10.0 * f + 10.0) / 1.25);
+        let (j0, j1) = ((-8.0 * f + 8.0) / 1.25, (10.0 * f + 8.0) / 1.25);
+        let mut pts = Vec::new();
+        for i in i0.floor() as i64..=i1.ceil() as i64 {
+            for j in j0.floor() as i64..=j1.ceil() as i64 {
+                let (x, y) = (-10.0 + 1.25 * i as f64, -8.0 + 1.25 * j as f64);
+                if winding_number(x, y, &vx, &vy) != 0 {
+                    pts.push([x, y]);
+                }
+            }
+        }
+        pts
+    };
+    // Bisection on the growth factor: the count grows with it (area ~ f^2, 77 points at f = 1).
+    let (mut lo, mut hi) = (0.0f64, (n as f64 / 77.0).sqrt().max(1.0) * 1.5 + 1.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if fill(mid).len() >= n {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let mut pts = fill(hi);
+    if pts.len() > n {
+        // Keep the n nearest the centroid; a stable sort keeps the grid order among ties.
+        let c = pts
+            .iter()
+            .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+        let c = [c[0] / pts.len() as f64, c[1] / pts.len() as f64];
+        let d = |p: &[f64; 2]| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2);
+        let mut order: Vec<usize> = (0..pts.len()).collect();
+        order.sort_by(|&a, &b| d(&pts[a]).total_cmp(&d(&pts[b])));
+        let mut keep = vec![false; pts.len()];
+        for &i in &order[..n] {
+            keep[i] = true;
+        }
+        let mut k = keep.iter();
+        pts.retain(|_| *k.next().unwrap_or(&false));
+    }
+    pts.iter()
+        .map(|[x, y]| [x * scale / 10.0, y * scale / 10.0])
+        .collect()
+}
+
 /// Winding number of the closed polygon (vx, vy) around (x, y). Points on an edge count as inside.
 fn winding_number(x: f64, y: f64, vx: &[f64], vy: &[f64]) -> i32 {
     let mut w = 0;
@@ -54,6 +118,26 @@ fn winding_number(x: f64, y: f64, vx: &[f64], vy: &[f64]) -> i32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn star_of_n_has_n_points_at_the_spacing_of_star77() {
+        assert_eq!(star(77, 10.0), star77(10.0));
+        for n in [1, 10, 300, 1000, 3000] {
+            let s = star(n, 10.0);
+            assert_eq!(s.len(), n);
+            // Grid points 1.25 apart: the nearest neighbour of every point is 1.25 away.
+            if n >= 10 {
+                let p = s[n / 2];
+                let nearest = s
+                    .iter()
+                    .filter(|q| **q != p)
+                    .map(|q| ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt())
+                    .fold(f64::INFINITY, f64::min);
+                assert!((nearest - 1.25).abs() < 1e-12, "n = {n}: {nearest}");
+            }
+        }
+        assert!(star(0, 10.0).is_empty());
+    }
 
     #[test]
     fn the_star_has_77_points() {
