@@ -242,6 +242,9 @@ fn a_gap_in_vo_scans_is_predicted_over_the_time_that_elapsed() {
         ospa_mean(&sum),
         ospa_mean(&old_sum)
     );
+    assert_eq!(sum["gaps"]["count"], 1);
+    assert_eq!(sum["gaps"]["missing_steps"], 5);
+    assert_eq!(old_sum["gaps"]["count"], 0);
     // Three targets are present throughout k = 0..18.
     for k in 15..19 {
         assert!(

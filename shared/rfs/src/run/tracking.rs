@@ -230,6 +230,12 @@ pub fn track_recorded(
     let summary = json!({
         "scenario": s.name,
         "scans": scans.records.len(),
+        // Scans that followed a gap (more than one step after the previous scan), and the steps
+        // without a scan in those gaps.
+        "gaps": {
+            "count": gaps.iter().filter(|&&m| m > 1).count(),
+            "missing_steps": gaps.iter().map(|&m| m - 1).sum::<u64>(),
+        },
         "tracking": {
             "ospa_mean": mean(&ospa),
             "gospa_mean": mean(&gospa),
