@@ -41,11 +41,11 @@ fn bad_arguments_are_usage_errors() {
         &["--print"],
     ] {
         let o = monitor(args);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o.stderr));
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(
-            text(&o.stderr).contains("Usage"),
-            "{args:?}: {}",
-            text(&o.stderr)
+            err.contains("error:") && err.contains("--help"),
+            "{args:?}: {err}"
         );
     }
 }
@@ -117,20 +117,37 @@ fn iox2_config_writes_the_runs_prefix_where_iox2_looks() {
     );
 }
 
-/// Pid of the process started with `<exe> --run <id>` (the monitor inside `script`).
-fn pid_of(exe: &str, id: &str) -> Option<u32> {
+/// Pid of the process started as `<exe> --run <run>` (the monitor inside `script`).
+fn pid_of(exe: &str, run: &str) -> Option<u32> {
     for e in std::fs::read_dir("/proc").ok()?.flatten() {
         let cmdline = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
         let args: Vec<&[u8]> = cmdline.split(|&b| b == 0).collect();
         if args.first().is_some_and(|a| a.ends_with(exe.as_bytes()))
             && args
                 .windows(2)
-                .any(|w| w[0] == b"--run" && w[1] == id.as_bytes())
+                .any(|w| w[0] == b"--run" && w[1] == run.as_bytes())
         {
             return e.file_name().to_string_lossy().parse().ok();
         }
     }
     None
+}
+
+/// `script` running the live view; kills it (and the monitor in it) when dropped, also when
+/// the test fails.
+struct Tui {
+    script: std::process::Child,
+    run: String,
+}
+
+impl Drop for Tui {
+    fn drop(&mut self) {
+        if let Some(pid) = pid_of("monitor", &self.run) {
+            let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+        }
+        let _ = self.script.kill();
+        let _ = self.script.wait();
+    }
 }
 
 #[test]
@@ -156,11 +173,14 @@ fn a_live_view_open_at_the_end_of_a_run_lets_go_of_it() {
     // The live view on a pseudo-terminal (util-linux `script`), 100 x 40 cells.
     let mon = bin("monitor");
     let log = tmp.path().join("tui.out");
+    // A unique prefix of the id: the run's guard (PipelineRun's drop, at `run.wait()`) kills
+    // whatever was started with `--run <id>`, and this monitor must outlive the run.
+    let short = &id[..15];
     let shell = format!(
-        "stty cols 100 rows 40; exec {} --run {id}",
+        "stty cols 100 rows 40; exec {} --run {short}",
         mon.to_str().unwrap()
     );
-    let mut tui = Command::new("script")
+    let script = Command::new("script")
         .args(["-qfec", &shell, "/dev/null"])
         .env("IOX2_LOG_LEVEL", "Error")
         .env("TERM", "xterm-256color")
@@ -169,6 +189,10 @@ fn a_live_view_open_at_the_end_of_a_run_lets_go_of_it() {
         .stderr(Stdio::null())
         .spawn()
         .expect("script (util-linux) runs the live view on a pseudo-terminal");
+    let mut tui = Tui {
+        script,
+        run: short.to_string(),
+    };
     let o = run.wait();
     let err = text(&o.stderr);
     assert!(o.status.success(), "{err}");
@@ -178,11 +202,13 @@ fn a_live_view_open_at_the_end_of_a_run_lets_go_of_it() {
     );
     assert!(run_files(&id).is_empty(), "{:?}", run_files(&id));
     // The monitor is still open (it shows the finished run) ...
-    assert!(
-        tui.try_wait().unwrap().is_none(),
-        "the live view stays open"
-    );
-    let pid = pid_of("monitor", &id).expect("the monitor's pid");
+    if let Some(st) = tui.script.try_wait().unwrap() {
+        panic!(
+            "the live view stays open, but it ended ({st:?}):\n{}",
+            String::from_utf8_lossy(&std::fs::read(&log).unwrap_or_default())
+        );
+    }
+    let pid = pid_of("monitor", short).expect("the monitor's pid");
     let start = Instant::now();
     while !String::from_utf8_lossy(&std::fs::read(&log).unwrap_or_default()).contains("[finished]")
     {
@@ -200,7 +226,7 @@ fn a_live_view_open_at_the_end_of_a_run_lets_go_of_it() {
     assert!(st.success());
     let start = Instant::now();
     let status = loop {
-        if let Some(s) = tui.try_wait().unwrap() {
+        if let Some(s) = tui.script.try_wait().unwrap() {
             break s;
         }
         assert!(

@@ -170,16 +170,21 @@ fn draw(f: &mut ratatui::Frame, v: &View, sc: &mut ScatterState, finished: bool)
         None => ("?".into(), "?".into()),
     };
     let mut lines = vec![Line::from(format!(
-        "run {}  scenario {name}{}   (q quits, r refits the scatter)",
+        "run {}  scenario {name}{}   (q quits, r refits)",
         v.run.env_value(),
         if finished { "  [finished]" } else { "" }
     ))];
     match &v.last {
         None => lines.push(Line::from("waiting for the first tick ...")),
         Some(s) => {
+            let rate = if v.rate.is_finite() {
+                format!("{:.1}", v.rate)
+            } else {
+                "-".into()
+            };
             lines.push(Line::from(format!(
-                "tick {}/{steps}   rate {:.1} ticks/s",
-                s.tick, v.rate
+                "tick {}/{steps}   rate {rate} ticks/s",
+                s.tick
             )));
             lines.push(Line::from(format!(
                 "agents: true {}  estimated {}  expected {:.2}  components {}",
