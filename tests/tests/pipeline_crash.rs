@@ -12,7 +12,14 @@ const SLOW: [&str; 4] = ["--set", "steps=40", "--tick-delay-ms", "50"];
 fn killed_run(out: &std::path::Path) -> String {
     let run = PipelineRun::spawn(&config(SCENARIO), out, &SLOW);
     let id = run.id.clone();
-    std::thread::sleep(Duration::from_millis(1500));
+    // Under way: the run's stage scenario directory and shared memory exist, and a few ticks ran.
+    let start = std::time::Instant::now();
+    while (run_files(&id).len() < 20 || !scenario_dir(&id).exists())
+        && start.elapsed() < Duration::from_secs(60)
+    {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
     let pid = run.pid();
     let children =
         std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();

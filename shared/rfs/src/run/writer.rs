@@ -232,6 +232,41 @@ fn parent_of(out: &Path) -> PathBuf {
 }
 
 /// The first name `.NAME.WHAT-PID[-N]` in `parent` that does not exist yet, created as a directory.
+/// Removes the temporary directories `.NAME.partial-PID[-N]` that a killed writer of `NAME`
+/// left (SIGKILL, the OOM killer): those whose process is gone. Called under the lock of
+/// `NAME`, so no live writer of it can own one; a live process's partial directory is kept.
+fn remove_dead_partials(parent: &Path, name: &str) {
+    let prefix = format!(".{name}.partial-");
+    let Ok(rd) = fs::read_dir(parent) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(rest) = file.strip_prefix(&prefix) else {
+            continue;
+        };
+        let Ok(pid) = rest.split('-').next().unwrap_or("").parse::<u32>() else {
+            continue;
+        };
+        // A zombie (killed, not yet reaped by its parent) is gone too.
+        let alive = fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+            s.rsplit_once(") ")
+                .and_then(|(_, r)| r.chars().next())
+                .is_some_and(|state| state != 'Z' && state != 'X')
+        });
+        let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
+        if !alive && is_dir {
+            match fs::remove_dir_all(e.path()) {
+                Ok(()) => tracing::info!(
+                    "removed {} (left by a writer that was killed)",
+                    e.path().display()
+                ),
+                Err(err) => tracing::warn!("cannot remove {}: {err}", e.path().display()),
+            }
+        }
+    }
+}
+
 fn fresh_dir(parent: &Path, name: &str, what: &str) -> Result<PathBuf> {
     let pid = std::process::id();
     for n in 0..1000 {
@@ -352,6 +387,7 @@ impl AtomicDir {
         let parent = parent_of(out);
         fs::create_dir_all(&parent).map_err(|e| io_err(&parent, e))?;
         let lock = OutputLock::take(out, &parent, &name)?;
+        remove_dead_partials(&parent, &name);
         inspect(out, kind)?;
         let tmp = fresh_dir(&parent, &name, "partial")?;
         Ok(Self {
