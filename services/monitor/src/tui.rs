@@ -83,7 +83,7 @@ fn watch(
         }
         // The node's signal handling (wire::create_node) catches SIGINT and SIGTERM, so the
         // live view has to look for them itself, also after it let go of the run.
-        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+        if wire::signals::stop_signal().is_some() {
             return Ok(End::Quit);
         }
         term.draw(|f| draw(f, view, &mut sc, finished))
