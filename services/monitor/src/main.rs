@@ -181,7 +181,7 @@ fn discover() -> Vec<Found> {
             let name = if alive {
                 id.config()
                     .ok()
-                    .and_then(|c| create_node(&c, "monitor").ok())
+                    .and_then(|c| create_node(&c, wire::stage::MONITOR_NODE).ok())
                     .and_then(|n| read_info(&n, id, Duration::from_millis(500)))
                     .map(|i| RunInfo::read_text(&i.name))
             } else {
@@ -520,7 +520,7 @@ fn run_monitor(mode: &Mode, want: Option<&str>, wait: Duration) -> Result<()> {
     init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     let run = select(want)?;
     let cfg = run.config().map_err(|e| e.to_string())?;
-    let node = create_node(&cfg, "monitor").map_err(|e| e.to_string())?;
+    let node = create_node(&cfg, wire::stage::MONITOR_NODE).map_err(|e| e.to_string())?;
     let ports = Ports::open(&node, run).map_err(|e| format!("run {}: {e}", run.env_value()))?;
     let attached = Attached { ports, node };
     let mut view = View::new(run, *mode == Mode::Live);

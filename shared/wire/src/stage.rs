@@ -60,6 +60,8 @@ pub const IDLE_CHECK: Duration = Duration::from_millis(500);
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// Node name of the supervisor (what stages look for in the node list).
 pub const SUPERVISOR_NODE: &str = "supervisor";
+/// The node name of every monitor (read-only).
+pub const MONITOR_NODE: &str = "monitor";
 
 /// What a stage produced for one tick.
 #[derive(Debug, Clone, Default)]

@@ -565,7 +565,24 @@ impl Drop for RunGuard {
                     std::thread::sleep(Duration::from_millis(20));
                 }
                 Err(e) => {
-                    eprintln!("wire: run {:016x} not fully removed: {e}", self.run.0);
+                    // Monitors still attached (an old or suspended one) are not a failure: the
+                    // last monitor out removes what is left.
+                    let only_monitors = list_nodes(&self.cfg).is_ok_and(|nodes| {
+                        let alive: Vec<_> = nodes
+                            .iter()
+                            .filter(|n| n.health == NodeHealth::Alive)
+                            .collect();
+                        !alive.is_empty()
+                            && alive.iter().all(|n| n.name == crate::stage::MONITOR_NODE)
+                    });
+                    if only_monitors {
+                        tracing::debug!(
+                            "run {:016x}: monitors still attached remove its resources",
+                            self.run.0
+                        );
+                    } else {
+                        eprintln!("wire: run {:016x} not fully removed: {e}", self.run.0);
+                    }
                     return;
                 }
             }
