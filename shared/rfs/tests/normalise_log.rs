@@ -5,7 +5,9 @@ use rfs::run::closed_loop::build_stages;
 use rfs::scenario::Scenario;
 
 fn config(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config").join(name)
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../config")
+        .join(name)
 }
 
 /// The first tick's controls and distance of `cw77_perfect` with the given overrides.
@@ -47,5 +49,8 @@ fn normalise_log_with_a_zero_weight_desired_mixture_is_an_error_naming_the_key()
         Err(e) => e.to_string(),
         Ok(s) => build_stages(&s).err().expect("refused").to_string(),
     };
-    assert!(err.contains("desired.weight") || err.contains("distance.normalise_log"), "{err}");
+    assert!(
+        err.contains("desired.weight") || err.contains("distance.normalise_log"),
+        "{err}"
+    );
 }

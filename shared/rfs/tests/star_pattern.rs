@@ -3,7 +3,9 @@
 use rfs::scenario::Scenario;
 
 fn config(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config").join(name)
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../config")
+        .join(name)
 }
 
 fn load(set: &[&str]) -> Result<Scenario, String> {
@@ -28,6 +30,9 @@ fn bad_pattern_counts_name_the_key() {
         ),
     ] {
         let e = load(&set).expect_err("refused");
-        assert!(e.contains("desired.pattern_count") && e.contains(want), "{set:?}: {e}");
+        assert!(
+            e.contains("desired.pattern_count") && e.contains(want),
+            "{set:?}: {e}"
+        );
     }
 }
