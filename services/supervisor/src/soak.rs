@@ -8,18 +8,20 @@
 //! | file | content |
 //! |---|---|
 //! | `soak.csv` | one row per sample, columns [`COLUMNS`] (empty cell: no such process at the time) |
-//! | `laps.csv` | one row per finished lap: lap, run id, start, wall time, ticks, ticks/s, kills, restarts, digest, match |
+//! | `laps.csv` | one row per finished lap: lap, run id, start, wall time, ticks, ticks/s, kills, restarts, digest, match, and the lap's peak of every measured column |
 //! | `soak.json` | laps, ticks, kills, restarts, lap 1's digest, mismatching laps, verdicts, problems |
 //! | `laps/1/` | lap 1's run directory (the reference); `laps/N/` of a lap whose digest differs; `laps/current/` the last lap |
 //! | `figures/` | `rss`, `rate`, `shm_fds` (PNG and SVG) |
 //!
 //! # Verdict
-//! Within every lap the values swing as its processes start and stop, so a resource is judged by
-//! its highs: the 90th percentile of the first quarter of the soak (by time) against that of the
-//! last quarter, growing if the last exceeds the first by more than 10 % plus a small absolute
-//! margin ([`SERIES`]). Fewer than three samples in a quarter give "too short". Throughput
-//! (`ticks_per_s`, medians) is judged the other way round, flat or falling, and reported only: the
-//! machine's load moves it. A least-squares slope per hour is reported beside every verdict.
+//! Within a lap the values swing as its processes start and stop, so every lap's peaks are
+//! measured (every 100 ms) and kept in laps.csv. With at least [`MIN_LAPS`] laps a series is
+//! growing if the median of the peaks of the last quarter of the laps exceeds that of the first
+//! quarter by more than 10 % plus a small absolute margin ([`SERIES`]). A soak of one lap is
+//! judged on its samples instead (90th percentiles of the first and last quarter of the time);
+//! two to seven laps are "too short". Throughput (`ticks_per_s`, medians) is judged the other way
+//! round, flat or falling, and reported only: the machine's load moves it. A least-squares slope
+//! per hour (per lap, when judged by lap) is reported beside every verdict.
 //!
 //! The lap's supervisor keeps per-tick history for its summary, so within one lap its memory grows
 //! by design: laps of the scenario's length show leaks across laps; one very long lap
@@ -162,7 +164,13 @@ pub const COLUMNS: [&str; 17] = [
     "shm_bytes",
 ];
 
-/// Judged series of soak.csv: (column, relative tolerance, absolute margin, more is bad).
+/// The measured columns of soak.csv (COLUMNS[6..]); laps.csv holds their peaks per lap.
+const MEASURED: usize = 11;
+
+/// How often a lap's peaks are measured (more often if --sample-every is shorter).
+const PEAK_EVERY: Duration = Duration::from_millis(100);
+
+/// Judged series: (column, relative tolerance, absolute margin, more is bad).
 const SERIES: [(&str, f64, f64, bool); 12] = [
     ("rss_kb_soak", 0.10, 2048.0, true),
     ("rss_kb_supervisor", 0.10, 2048.0, true),
@@ -177,6 +185,9 @@ const SERIES: [(&str, f64, f64, bool); 12] = [
     ("shm_bytes", 0.10, 1048576.0, true),
     ("ticks_per_s", 0.10, 0.0, false),
 ];
+
+/// Laps needed to judge by lap (two in each quarter); one lap is judged by its samples.
+const MIN_LAPS: u64 = 8;
 
 /// The window ticks_per_s is measured over (at least one sample interval).
 const RATE_WINDOW: Duration = Duration::from_secs(10);
@@ -322,9 +333,12 @@ struct Soak<'a> {
     kills: u64,
     restarts: u64,
     restarts_by_stage: [u64; StageId::COUNT],
-    lap_wall_s: Vec<f64>,
+    /// Wall times of the laps: count, sum, min, max, last (constant memory over days).
+    walls: Walls,
     digest: Option<String>,
     mismatched: Vec<u64>,
+    /// Laps that left files in /dev/shm, /tmp/iceoryx2 or the temporary directory.
+    leaky_laps: Vec<u64>,
     failed: Option<serde_json::Value>,
     samples: u64,
     next_kill: Option<Instant>,
@@ -346,7 +360,8 @@ impl<'a> Soak<'a> {
         let mut laps_csv = create("laps.csv")?;
         writeln!(
             laps_csv,
-            "lap,run_id,start_s,wall_s,ticks,ticks_per_s,kills,restarts,digest,match"
+            "lap,run_id,start_s,wall_s,ticks,ticks_per_s,kills,restarts,digest,match,{}",
+            COLUMNS[COLUMNS.len() - MEASURED..].join(",")
         )?;
         let started = Instant::now();
         Ok(Self {
@@ -363,9 +378,10 @@ impl<'a> Soak<'a> {
             kills: 0,
             restarts: 0,
             restarts_by_stage: [0; StageId::COUNT],
-            lap_wall_s: Vec::new(),
+            walls: Walls::default(),
             digest: None,
             mismatched: Vec::new(),
+            leaky_laps: Vec::new(),
             failed: None,
             samples: 0,
             next_kill: a.kill_every.map(|k| started + k),
@@ -395,7 +411,10 @@ impl<'a> Soak<'a> {
         }
         let planned = self.plan_kills();
         for (st, k) in &planned {
-            tracing::info!("lap {n}: the {} stage will be killed at tick {k}", st.name());
+            tracing::info!(
+                "lap {n}: the {} stage will be killed at tick {k}",
+                st.name()
+            );
             cmd.args(["--kill-at", &format!("{}:{k}", st.name())]);
         }
         // Our kills must not make the lap give up; anything else gets the usual 3 restarts.
@@ -437,6 +456,8 @@ impl<'a> Soak<'a> {
         let mut lap_kills = 0;
         let mut forwarded = None;
         let mut next_sample = Instant::now();
+        let mut next_peak = next_sample;
+        let mut peaks = [None; MEASURED];
         let status = loop {
             if let Some(st) = child.0.try_wait().context("waiting for the lap")? {
                 break st;
@@ -464,21 +485,23 @@ impl<'a> Soak<'a> {
                 // No burst of kills after a long lap start: the next one an interval away.
                 self.next_kill = Some((at + every).max(now + every / 2));
             }
-            if now >= next_sample {
-                let (tick, restarts, kills) = {
-                    let l = log.lock().unwrap_or_else(|e| e.into_inner());
-                    (l.tick, l.restarts, l.kills)
-                };
-                self.sample(
-                    n,
-                    pid,
-                    self.ticks + tick,
-                    self.kills + lap_kills + kills,
-                    self.restarts + restarts,
-                )?;
-                next_sample += self.a.sample_every;
-                if next_sample < now {
-                    next_sample = now + self.a.sample_every;
+            if now >= next_peak || now >= next_sample {
+                let m = self.measure(pid);
+                for (p, v) in peaks.iter_mut().zip(m) {
+                    *p = (*p).max(v);
+                }
+                next_peak = now + PEAK_EVERY.min(self.a.sample_every);
+                if now >= next_sample {
+                    let (tick, restarts, kills) = {
+                        let l = log.lock().unwrap_or_else(|e| e.into_inner());
+                        (l.tick, l.restarts, l.kills)
+                    };
+                    let (ticks, kills) = (self.ticks + tick, self.kills + lap_kills + kills);
+                    self.sample(n, ticks, kills, self.restarts + restarts, &m)?;
+                    next_sample += self.a.sample_every;
+                    if next_sample < now {
+                        next_sample = now + self.a.sample_every;
+                    }
                 }
             }
             std::thread::sleep(Duration::from_millis(10));
@@ -487,6 +510,16 @@ impl<'a> Soak<'a> {
         if let Some(r) = reader {
             let _ = r.join();
         }
+        // The lap's supervisor removes every file of its run before it exits.
+        let left = leftovers(&id);
+        if !left.is_empty() {
+            tracing::error!(
+                "lap {n} left {} files behind, e.g. {}",
+                left.len(),
+                left[0].display()
+            );
+            self.leaky_laps.push(n);
+        }
         let tail = {
             let l = log.lock().unwrap_or_else(|e| e.into_inner());
             lap_kills += l.kills;
@@ -494,7 +527,12 @@ impl<'a> Soak<'a> {
         };
         self.kills += lap_kills;
         if let Some(sig) = forwarded {
-            tracing::info!("lap {n} stopped by {sig} ({status}); not counted");
+            // It may have finished just before the signal reached it.
+            if status.success() {
+                self.finish_lap(n, &id, lap_start, lap_kills, &out, &peaks)?;
+            } else {
+                tracing::info!("lap {n} stopped by {sig} ({status}); not counted");
+            }
             return Ok(LapEnd::Stopped(sig));
         }
         if !status.success() {
@@ -510,12 +548,20 @@ impl<'a> Soak<'a> {
             );
             return Ok(LapEnd::Failed);
         }
-        self.finish_lap(n, &id, lap_start, lap_kills, &out)?;
+        self.finish_lap(n, &id, lap_start, lap_kills, &out, &peaks)?;
         Ok(LapEnd::Done)
     }
 
     /// Reads lap `n`'s summary, compares its digest and records it.
-    fn finish_lap(&mut self, n: u64, id: &str, start_s: f64, kills: u64, out: &Path) -> Result<()> {
+    fn finish_lap(
+        &mut self,
+        n: u64,
+        id: &str,
+        start_s: f64,
+        kills: u64,
+        out: &Path,
+        peaks: &[Option<u64>; MEASURED],
+    ) -> Result<()> {
         let p = out.join("summary.json");
         let text =
             std::fs::read_to_string(&p).with_context(|| format!("lap {n}: {}", p.display()))?;
@@ -533,7 +579,7 @@ impl<'a> Soak<'a> {
         self.laps = n;
         self.ticks += ticks;
         self.restarts += restarts;
-        self.lap_wall_s.push(wall);
+        self.walls.add(wall);
         let rate = ticks as f64 / wall;
         let matches = match &self.digest {
             None => {
@@ -543,12 +589,19 @@ impl<'a> Soak<'a> {
             }
             Some(d) => *d == digest,
         };
+        let peaks: Vec<String> = peaks.iter().map(|p| cell(*p)).collect();
         writeln!(
             self.laps_csv,
-            "{n},{id},{start_s:.3},{wall:.3},{ticks},{rate:.3},{kills},{restarts},{digest},{}",
-            u8::from(matches)
+            "{n},{id},{start_s:.3},{wall:.3},{ticks},{rate:.3},{kills},{restarts},{digest},{},{}",
+            u8::from(matches),
+            peaks.join(",")
         )?;
         self.laps_csv.flush()?;
+        if restarts > kills {
+            tracing::warn!(
+                "lap {n}: {restarts} restarts but {kills} kills: a stage died or stalled by itself"
+            );
+        }
         let short = digest.get(..16).unwrap_or(&digest);
         if matches {
             tracing::info!(
@@ -580,9 +633,10 @@ impl<'a> Soak<'a> {
         let (Some(every), false) = (self.a.kill_every, self.a.kill_anytime) else {
             return out;
         };
-        let Some(&wall) = self.lap_wall_s.last().filter(|w| **w > 0.0) else {
+        let wall = self.walls.last;
+        if !(self.walls.n > 0 && wall > 0.0) {
             return out;
-        };
+        }
         let now = Instant::now();
         let end = now + Duration::from_secs_f64(wall);
         while let Some(at) = self.next_kill
@@ -620,8 +674,43 @@ impl<'a> Soak<'a> {
         true
     }
 
+    /// The measured columns now (see [`MEASURED`]) for the lap run by `sup`.
+    fn measure(&self, sup: i32) -> [Option<u64>; MEASURED] {
+        let me = std::process::id() as i32;
+        let mut rss = [None; 1 + StageId::COUNT];
+        rss[0] = rss_kb(sup);
+        let mut stage_fds = None;
+        for (i, pid) in lap_stages(sup) {
+            if let Some(r) = rss_kb(pid) {
+                rss[1 + i] = Some(rss[1 + i].unwrap_or(0) + r);
+                stage_fds = Some(stage_fds.unwrap_or(0) + fd_count(pid).unwrap_or(0));
+            }
+        }
+        let (files, bytes) = shm_usage(&self.prefix());
+        [
+            rss_kb(me),
+            rss[0],
+            rss[1],
+            rss[2],
+            rss[3],
+            rss[4],
+            fd_count(me),
+            fd_count(sup),
+            stage_fds,
+            Some(files),
+            Some(bytes),
+        ]
+    }
+
     /// Writes one row of soak.csv.
-    fn sample(&mut self, lap: u64, sup: i32, ticks: u64, kills: u64, restarts: u64) -> Result<()> {
+    fn sample(
+        &mut self,
+        lap: u64,
+        ticks: u64,
+        kills: u64,
+        restarts: u64,
+        m: &[Option<u64>; MEASURED],
+    ) -> Result<()> {
         let t = self.started.elapsed().as_secs_f64();
         let window = RATE_WINDOW.max(self.a.sample_every).as_secs_f64();
         while self.recent.len() > 1 && self.recent[1].0 <= t - window {
@@ -634,18 +723,6 @@ impl<'a> Soak<'a> {
             f64::NAN
         };
         self.recent.push_back((t, ticks));
-        let me = std::process::id() as i32;
-        let mut rss = [None; 1 + StageId::COUNT];
-        rss[0] = rss_kb(sup);
-        let mut stage_fds = None;
-        for (i, pid) in lap_stages(sup) {
-            if let Some(r) = rss_kb(pid) {
-                rss[1 + i] = Some(rss[1 + i].unwrap_or(0) + r);
-                stage_fds = Some(stage_fds.unwrap_or(0) + fd_count(pid).unwrap_or(0));
-            }
-        }
-        let (files, bytes) = shm_usage(&self.prefix());
-        let cell = |v: Option<u64>| v.map(|x| x.to_string()).unwrap_or_default();
         let mut row = vec![
             format!("{t:.3}"),
             lap.to_string(),
@@ -657,16 +734,8 @@ impl<'a> Soak<'a> {
             },
             kills.to_string(),
             restarts.to_string(),
-            cell(rss_kb(me)),
         ];
-        row.extend(rss.iter().map(|r| cell(*r)));
-        row.extend([
-            cell(fd_count(me)),
-            cell(fd_count(sup)),
-            cell(stage_fds),
-            files.to_string(),
-            bytes.to_string(),
-        ]);
+        row.extend(m.iter().map(|v| cell(*v)));
         writeln!(self.csv, "{}", row.join(","))?;
         self.csv.flush()?;
         self.samples += 1;
@@ -677,8 +746,6 @@ impl<'a> Soak<'a> {
     fn finish(mut self, ended: &str) -> Result<()> {
         self.csv.flush()?;
         self.laps_csv.flush()?;
-        let csv = self.a.out.join("soak.csv");
-        let table = crate::table::Table::read(&csv)?;
         let mut problems = Vec::new();
         if let Some(f) = &self.failed {
             problems.push(format!("lap {} failed: {}", f["lap"], f["error"]));
@@ -690,30 +757,48 @@ impl<'a> Soak<'a> {
             ));
         }
         let mut verdicts = serde_json::Map::new();
-        if let Some(ti) = table.col("t_s") {
-            let t: Vec<f64> = table.rows.iter().map(|r| r[ti]).collect();
-            for (name, rel, abs, rising_bad) in SERIES {
-                let Ok(v) = table.column(name) else { continue };
-                let tr = trend(&t, &v, rel, abs, rising_bad);
-                if tr.verdict == "growing" {
-                    problems.push(format!(
-                        "{name} is growing ({:.0} -> {:.0}, limit {:.0})",
-                        tr.first, tr.last, tr.limit
-                    ));
-                }
-                if tr.verdict == "falling" {
-                    tracing::warn!(
-                        "{name} is falling ({:.1} -> {:.1}); reported, not failed (the machine's load moves it)",
-                        tr.first,
-                        tr.last
-                    );
-                }
-                verdicts.insert(name.to_string(), tr.to_json());
+        // Within a lap the values swing as its processes start and stop: with laps, each lap's
+        // peaks are compared (laps.csv); one long lap is judged on its samples (soak.csv).
+        let by_lap = self.walls.n >= MIN_LAPS;
+        let (file, time) = if by_lap {
+            ("laps.csv", "lap")
+        } else {
+            ("soak.csv", "t_s")
+        };
+        let cols = read_columns(&self.a.out.join(file))?;
+        let t = cols.get(time).cloned().unwrap_or_default();
+        for (name, rel, abs, rising_bad) in SERIES {
+            let v = cols.get(name).cloned().unwrap_or_default();
+            let tr = if by_lap || self.walls.n <= 1 {
+                let (p, min) = if by_lap { (0.5, 2) } else { (0.9, 3) };
+                trend(&t, &v, p, min, rel, abs, rising_bad)
+            } else {
+                trend(&[], &[], 0.5, 1, rel, abs, rising_bad)
+            };
+            if tr.verdict == "growing" {
+                problems.push(format!(
+                    "{name} is growing ({:.0} -> {:.0}, limit {:.0})",
+                    tr.first, tr.last, tr.limit
+                ));
             }
+            if tr.verdict == "falling" {
+                tracing::warn!(
+                    "{name} is falling ({:.1} -> {:.1}); reported, not failed (the machine's load moves it)",
+                    tr.first,
+                    tr.last
+                );
+            }
+            verdicts.insert(name.to_string(), tr.to_json());
         }
         // Let the last lap's guards finish, then nothing of the soak may be left.
         std::thread::sleep(Duration::from_millis(200));
-        let left = leftovers(&self.prefix(), self.tag);
+        let left = leftovers(&format!("{:08x}", self.tag >> 32));
+        if !self.leaky_laps.is_empty() {
+            problems.push(format!(
+                "laps {:?} left files behind after they ended",
+                self.leaky_laps
+            ));
+        }
         if !left.is_empty() {
             problems.push(format!(
                 "{} files of the soak's runs left behind, e.g. {}",
@@ -721,11 +806,9 @@ impl<'a> Soak<'a> {
                 left[0].display()
             ));
         }
-        let wall_sum: f64 = self.lap_wall_s.iter().filter(|w| w.is_finite()).sum();
-        let stat = |f: fn(f64, f64) -> f64, init: f64| {
-            let v = self.lap_wall_s.iter().copied().fold(init, f);
-            v.is_finite().then_some(v)
-        };
+        let w = &self.walls;
+        let wall_sum = w.sum;
+        let num = |x: f64| (w.n > 0 && x.is_finite()).then_some(x);
         let summary = json!({
             "scenario": self.name,
             "file": self.a.scenario.display().to_string(),
@@ -739,8 +822,7 @@ impl<'a> Soak<'a> {
             "laps": self.laps,
             "ticks": self.ticks,
             "ticks_per_s": if wall_sum > 0.0 { Some(self.ticks as f64 / wall_sum) } else { None },
-            "lap_wall_s": { "min": stat(f64::min, f64::INFINITY), "max": stat(f64::max, f64::NEG_INFINITY),
-                "mean": (!self.lap_wall_s.is_empty()).then(|| wall_sum / self.lap_wall_s.len() as f64) },
+            "lap_wall_s": { "min": num(w.min), "max": num(w.max), "mean": num(w.sum / w.n as f64) },
             "kills": self.kills,
             "restarts": self.restarts,
             "restarts_by_stage": StageId::ALL.iter().enumerate()
@@ -749,8 +831,10 @@ impl<'a> Soak<'a> {
             "digest": self.digest,
             "mismatched_laps": self.mismatched,
             "failed_lap": self.failed,
+            "leaky_laps": self.leaky_laps,
             "leftover_files": left.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
             "samples": self.samples,
+            "verdicts_by": if by_lap { "laps.csv: each lap's peaks" } else { "soak.csv: the samples" },
             "verdicts": verdicts,
             "verdict": if problems.is_empty() { "pass" } else { "fail" },
             "problems": problems,
@@ -793,6 +877,65 @@ impl<'a> Soak<'a> {
     }
 }
 
+/// A CSV cell: the number, or empty.
+fn cell(v: Option<u64>) -> String {
+    v.map(|x| x.to_string()).unwrap_or_default()
+}
+
+/// The columns of a CSV file by name; cells that are not numbers are NaN.
+fn read_columns(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
+    for l in lines {
+        let cells: Vec<&str> = l.split(',').collect();
+        for (i, c) in cols.iter_mut().enumerate() {
+            c.push(
+                cells
+                    .get(i)
+                    .and_then(|x| x.parse().ok())
+                    .unwrap_or(f64::NAN),
+            );
+        }
+    }
+    Ok(header.into_iter().map(str::to_string).zip(cols).collect())
+}
+
+/// Running statistics of the laps' wall times.
+struct Walls {
+    n: u64,
+    sum: f64,
+    min: f64,
+    max: f64,
+    last: f64,
+}
+
+impl Default for Walls {
+    fn default() -> Self {
+        Self {
+            n: 0,
+            sum: 0.0,
+            min: f64::INFINITY,
+            max: 0.0,
+            last: f64::NAN,
+        }
+    }
+}
+
+impl Walls {
+    fn add(&mut self, w: f64) {
+        if w.is_finite() {
+            self.n += 1;
+            self.sum += w;
+            self.min = self.min.min(w);
+            self.max = self.max.max(w);
+            self.last = w;
+        }
+    }
+}
+
 /// Renames `from` to `to` (replacing a directory there).
 fn rename(from: &Path, to: &Path) -> Result<()> {
     if to.exists() {
@@ -822,7 +965,11 @@ fn read_lap_log(n: u64, from: std::process::ChildStderr, log: &Mutex<LapLog>) {
         }
         l.tail.push_back(line.clone());
         drop(l);
-        if warn {
+        // Kills and restarts are expected in a soak (more restarts than kills are reported at
+        // the lap's end); everything else of warning level and above is passed on as it is.
+        if line.contains(" WARN fault injection: ") || line.contains("; restart ") {
+            tracing::info!("lap {n}: {}", strip_log_prefix(&line));
+        } else if warn {
             tracing::warn!("lap {n}: {}", strip_log_prefix(&line));
         }
     }
@@ -923,25 +1070,31 @@ fn shm_usage(prefix: &str) -> (u64, u64) {
     (files, bytes)
 }
 
-/// What the soak's runs left in /dev/shm, /tmp/iceoryx2 and the temporary directory.
-fn leftovers(prefix: &str, tag: u64) -> Vec<PathBuf> {
-    let tmp_prefix = format!("rfs-run-{:08x}", tag >> 32);
+/// Files of runs whose id starts with `id` (hex digits) in /dev/shm, iceoryx2's directories
+/// (also inside the per-node directories of /tmp/iceoryx2/nodes) and the temporary directory.
+fn leftovers(id: &str) -> Vec<PathBuf> {
+    let (ipc, tmp) = (format!("rfs_{id}"), format!("rfs-run-{id}"));
     let mut out = Vec::new();
-    let dirs = [
-        (PathBuf::from("/dev/shm"), prefix.to_string()),
-        (PathBuf::from("/tmp/iceoryx2/services"), prefix.to_string()),
-        (PathBuf::from("/tmp/iceoryx2/nodes"), prefix.to_string()),
-        (std::env::temp_dir(), tmp_prefix),
-    ];
-    for (dir, pre) in dirs {
-        if let Ok(rd) = std::fs::read_dir(&dir) {
-            out.extend(
-                rd.flatten()
-                    .filter(|e| e.file_name().to_string_lossy().starts_with(&pre))
-                    .map(|e| e.path()),
-            );
+    let mut scan = |dir: &Path, pre: &str, depth: u32| {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return Vec::new();
+        };
+        let mut subdirs = Vec::new();
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(pre) {
+                out.push(e.path());
+            } else if depth > 0 && e.file_type().is_ok_and(|t| t.is_dir()) {
+                subdirs.push(e.path());
+            }
         }
+        subdirs
+    };
+    scan(Path::new("/dev/shm"), &ipc, 0);
+    scan(Path::new("/tmp/iceoryx2/services"), &ipc, 0);
+    for d in scan(Path::new("/tmp/iceoryx2/nodes"), &ipc, 1) {
+        scan(&d, &ipc, 0);
     }
+    scan(&std::env::temp_dir(), &tmp, 0);
     out
 }
 
@@ -973,10 +1126,11 @@ impl Trend {
     }
 }
 
-/// Judges `v` over times `t` (NaN: no value): growing if the last quarter's 90th percentile
+/// Judges `v` over times `t` (NaN: no value): growing if the `p` quantile of the last quarter
 /// exceeds the first quarter's by more than `rel` of it plus `abs`; with `!rising_bad`, falling
-/// if the last quarter's median is below the first's by as much.
-fn trend(t: &[f64], v: &[f64], rel: f64, abs: f64, rising_bad: bool) -> Trend {
+/// if the last quarter's median is below the first's by as much. "too short" if a quarter holds
+/// fewer than `min` values.
+fn trend(t: &[f64], v: &[f64], p: f64, min: usize, rel: f64, abs: f64, rising_bad: bool) -> Trend {
     let pts: Vec<(f64, f64)> = t
         .iter()
         .zip(v)
@@ -997,12 +1151,10 @@ fn trend(t: &[f64], v: &[f64], rel: f64, abs: f64, rising_bad: bool) -> Trend {
     let q = (t1 - t0) / 4.0;
     let first: Vec<f64> = pts.iter().filter(|p| p.0 <= t0 + q).map(|p| p.1).collect();
     let last: Vec<f64> = pts.iter().filter(|p| p.0 >= t1 - q).map(|p| p.1).collect();
-    if first.len() < 3 || last.len() < 3 {
+    if first.len() < min || last.len() < min {
         return tr;
     }
-    // Within every lap the values swing (processes start and stop): a resource is judged by its
-    // highs, the 90th percentile of each quarter; throughput by its median.
-    let p = if rising_bad { 0.9 } else { 0.5 };
+    let p = if rising_bad { p } else { 0.5 };
     tr.first = quantile(first, p);
     tr.last = quantile(last, p);
     if rising_bad {
@@ -1211,6 +1363,8 @@ fn line_chart<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc(format!("time [{}]", d.unit))
         .y_desc(ydesc)
+        .x_label_formatter(&|v| short_number(*v))
+        .y_label_formatter(&|v| short_number(*v))
         .label_style((FONT, 14))
         .axis_desc_style((FONT, 16))
         .bold_line_style(RGBColor(210, 210, 210))
@@ -1224,15 +1378,17 @@ fn line_chart<DB: DrawingBackend>(
                 .map_err(plot_err)?;
         }
     }
-    // Events (kills, restarts): a vertical line where their cumulative count rises.
-    for (_, v, c) in marks {
+    // Events where their cumulative count rises: kills as lines across the chart, restarts as
+    // ticks along its top edge (they mostly coincide).
+    for (i, (_, v, c)) in marks.iter().enumerate() {
+        let from = if i == 0 { 0.0 } else { 0.92 * ymax };
         let mut prev = 0.0;
         for (&t, &k) in d.t.iter().zip(v) {
             if k.is_finite() && k > prev {
                 chart
                     .draw_series(LineSeries::new(
-                        [(t, 0.0), (t, ymax)],
-                        c.mix(0.5).stroke_width(1),
+                        [(t, from), (t, ymax)],
+                        c.mix(0.6).stroke_width(if i == 0 { 1 } else { 3 }),
                     ))
                     .map_err(plot_err)?;
                 prev = k;
@@ -1240,6 +1396,13 @@ fn line_chart<DB: DrawingBackend>(
         }
     }
     Ok(())
+}
+
+/// `v` with at most three decimals and no trailing zeros: 20, 2.5, 0.125.
+fn short_number(v: f64) -> String {
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.into() }
 }
 
 /// Kill and restart markers, if any happened.
@@ -1367,15 +1530,16 @@ mod tests {
     fn verdicts() {
         let t: Vec<f64> = (0..100).map(f64::from).collect();
         let flat: Vec<f64> = t.iter().map(|i| 1000.0 + (i % 3.0)).collect();
-        assert_eq!(trend(&t, &flat, 0.1, 10.0, true).verdict, "flat");
+        assert_eq!(trend(&t, &flat, 0.9, 3, 0.1, 10.0, true).verdict, "flat");
         let grow: Vec<f64> = t.iter().map(|i| 1000.0 + 10.0 * i).collect();
-        let g = trend(&t, &grow, 0.1, 10.0, true);
+        let g = trend(&t, &grow, 0.9, 3, 0.1, 10.0, true);
         assert_eq!(g.verdict, "growing");
         assert!((g.slope_per_h - 36000.0).abs() < 1e-6, "{g:?}");
+        let steep: Vec<f64> = t.iter().map(|i| 1000.0 + 100.0 * i).collect();
         let fall: Vec<f64> = t.iter().map(|i| 1000.0 - 5.0 * i).collect();
-        assert_eq!(trend(&t, &fall, 0.1, 0.0, false).verdict, "falling");
+        assert_eq!(trend(&t, &fall, 0.9, 3, 0.1, 0.0, false).verdict, "falling");
         assert_eq!(
-            trend(&t[..5], &flat[..5], 0.1, 0.0, true).verdict,
+            trend(&t[..5], &flat[..5], 0.9, 3, 0.1, 0.0, true).verdict,
             "too short"
         );
         let gaps: Vec<f64> = flat
@@ -1383,7 +1547,11 @@ mod tests {
             .enumerate()
             .map(|(i, v)| if i % 2 == 0 { f64::NAN } else { *v })
             .collect();
-        assert_eq!(trend(&t, &gaps, 0.1, 10.0, true).verdict, "flat");
+        assert_eq!(trend(&t, &gaps, 0.9, 3, 0.1, 10.0, true).verdict, "flat");
+        assert_eq!(
+            trend(&t[..8], &steep[..8], 0.5, 2, 0.1, 10.0, true).verdict,
+            "growing"
+        );
     }
 
     #[test]
