@@ -110,7 +110,7 @@ enum Cmd {
     /// Run the scenario's loop over and over (laps) for a long time, optionally killing stages;
     /// record rate, restarts, memory, /dev/shm and file descriptors; judge them flat or growing.
     Soak(soak::SoakArgs),
-    /// Write PNG and SVG figures of a run directory to DIR/figures/.
+    /// Write PNG and SVG figures of a run (or soak) directory to DIR/figures/.
     Plot {
         /// Run directory.
         dir: PathBuf,
@@ -398,8 +398,13 @@ fn real_main(cli: Cli) -> Result<()> {
         Cmd::Soak(args) => soak::run(args),
         Cmd::Stage { .. } => anyhow::bail!("`supervisor stage` runs before logging starts (main)"),
         Cmd::Plot { dir } => {
-            let files =
-                plot::plot_run(&dir).with_context(|| format!("plotting {}", dir.display()))?;
+            // A soak directory (soak.csv) gets the soak's figures, a run directory the run's.
+            let files = if dir.join("soak.csv").is_file() {
+                soak::plot_soak(&dir)
+            } else {
+                plot::plot_run(&dir)
+            }
+            .with_context(|| format!("plotting {}", dir.display()))?;
             for f in files {
                 println!("{}", f.display());
             }
