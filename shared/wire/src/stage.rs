@@ -720,6 +720,14 @@ pub fn stage_main<L: StageLogic>(
             )
         })
     })();
+    // A stage that outlives every other process of its run (started by hand with no supervisor,
+    // or the last one out) removes what its node left, down to the prefix's management segment;
+    // while any other node of the run lives this does nothing.
+    if let Ok(run) = RunId::parse(&args.run)
+        && let Ok(cfg) = run.config()
+    {
+        let _ = crate::sync::remove_run(&cfg);
+    }
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err((deterministic, e)) => {
