@@ -17,11 +17,13 @@
 //! Within a lap the values swing as its processes start and stop, so every lap's peaks are
 //! measured (every 100 ms) and kept in laps.csv. With at least [`MIN_LAPS`] laps a series is
 //! growing if the median of the peaks of the last quarter of the laps exceeds that of the first
-//! quarter by more than 10 % plus a small absolute margin ([`SERIES`]). A soak of one lap is
+//! quarter by more than a tolerance: 10 % plus a small margin for what outlives a lap (the soak's
+//! own memory and descriptors, /dev/shm, the supervisor's descriptors), 25 % plus 4 MiB for the
+//! memory of the lap's processes, whose peaks move with the load ([`SERIES`]). A soak of one lap is
 //! judged on its samples instead (90th percentiles of the first and last quarter of the time);
 //! two to seven laps are "too short". Throughput (`ticks_per_s`, medians) is judged the other way
 //! round, flat or falling, and reported only: the machine's load moves it. A least-squares slope
-//! per hour (per lap, when judged by lap) is reported beside every verdict.
+//! (per lap, or per hour for one lap) is reported beside every verdict.
 //!
 //! The lap's supervisor keeps per-tick history for its summary, so within one lap its memory grows
 //! by design: laps of the scenario's length show leaks across laps; one very long lap
@@ -170,14 +172,17 @@ const MEASURED: usize = 11;
 /// How often a lap's peaks are measured (more often if --sample-every is shorter).
 const PEAK_EVERY: Duration = Duration::from_millis(100);
 
-/// Judged series: (column, relative tolerance, absolute margin, more is bad).
+/// Judged series: (column, relative tolerance, absolute margin, more is bad). Every lap starts
+/// fresh processes, so their memory cannot leak from lap to lap; their peaks also move with the
+/// load (a starved recording thread holds more ticks): a wide band. What outlives a lap (the soak
+/// itself, files in /dev/shm, descriptors) is held to 10 %.
 const SERIES: [(&str, f64, f64, bool); 12] = [
     ("rss_kb_soak", 0.10, 2048.0, true),
-    ("rss_kb_supervisor", 0.10, 2048.0, true),
-    ("rss_kb_plant", 0.10, 2048.0, true),
-    ("rss_kb_sensor", 0.10, 2048.0, true),
-    ("rss_kb_filter", 0.10, 2048.0, true),
-    ("rss_kb_controller", 0.10, 2048.0, true),
+    ("rss_kb_supervisor", 0.25, 4096.0, true),
+    ("rss_kb_plant", 0.25, 4096.0, true),
+    ("rss_kb_sensor", 0.25, 4096.0, true),
+    ("rss_kb_filter", 0.25, 4096.0, true),
+    ("rss_kb_controller", 0.25, 4096.0, true),
     ("fds_soak", 0.10, 2.0, true),
     ("fds_supervisor", 0.10, 4.0, true),
     ("fds_stages", 0.10, 4.0, true),
@@ -788,7 +793,7 @@ impl<'a> Soak<'a> {
                     tr.last
                 );
             }
-            verdicts.insert(name.to_string(), tr.to_json());
+            verdicts.insert(name.to_string(), tr.to_json(by_lap));
         }
         // Let the last lap's guards finish, then nothing of the soak may be left.
         std::thread::sleep(Duration::from_millis(200));
@@ -1108,19 +1113,22 @@ struct Trend {
     first: f64,
     last: f64,
     limit: f64,
-    slope_per_h: f64,
+    /// Least-squares slope per unit of the time axis (a second or a lap).
+    slope: f64,
     samples: usize,
 }
 
 impl Trend {
-    fn to_json(&self) -> serde_json::Value {
+    /// As JSON; the slope per hour when `t` was seconds, else per lap.
+    fn to_json(&self, by_lap: bool) -> serde_json::Value {
         let num = |x: f64| x.is_finite().then_some(x);
         json!({
             "verdict": self.verdict,
             "first_quarter": num(self.first),
             "last_quarter": num(self.last),
             "limit": num(self.limit),
-            "slope_per_h": num(self.slope_per_h),
+            "slope": num(if by_lap { self.slope } else { self.slope * 3600.0 }),
+            "slope_per": if by_lap { "lap" } else { "hour" },
             "samples": self.samples,
         })
     }
@@ -1142,7 +1150,7 @@ fn trend(t: &[f64], v: &[f64], p: f64, min: usize, rel: f64, abs: f64, rising_ba
         first: f64::NAN,
         last: f64::NAN,
         limit: f64::NAN,
-        slope_per_h: slope(&pts) * 3600.0,
+        slope: slope(&pts),
         samples: pts.len(),
     };
     let (Some(t0), Some(t1)) = (pts.first().map(|p| p.0), pts.last().map(|p| p.0)) else {
@@ -1222,6 +1230,8 @@ fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
 /// The soak's data for its figures.
 struct SoakData {
     name: String,
+    /// The window of ticks_per_s [s].
+    window: f64,
     table: crate::table::Table,
     /// Time column in `unit`s.
     t: Vec<f64>,
@@ -1253,13 +1263,21 @@ pub fn plot_soak(dir: &Path) -> Result<Vec<PathBuf>> {
     } else {
         (1.0, "s")
     };
-    let name = std::fs::read_to_string(dir.join("soak.json"))
+    let json = std::fs::read_to_string(dir.join("soak.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v["scenario"].as_str().map(str::to_string))
+        .unwrap_or_default();
+    let name = json["scenario"]
+        .as_str()
+        .map(str::to_string)
         .unwrap_or_else(|| dir.display().to_string());
+    let window = json["sample_every_s"]
+        .as_f64()
+        .unwrap_or(0.0)
+        .max(RATE_WINDOW.as_secs_f64());
     let d = SoakData {
         name,
+        window,
         t: secs.iter().map(|s| s / scale).collect(),
         table,
         unit,
@@ -1460,7 +1478,11 @@ fn rate_figure<DB: DrawingBackend>(d: &SoakData, area: &DrawingArea<DB, Shift>) 
     line_chart(
         d,
         area,
-        &format!("{}: throughput (ticks/s over the last 10 s)", d.name),
+        &format!(
+            "{}: throughput (ticks/s over the last {} s)",
+            d.name,
+            short_number(d.window)
+        ),
         "ticks per second",
         &series,
         &event_marks(d),
@@ -1534,7 +1556,7 @@ mod tests {
         let grow: Vec<f64> = t.iter().map(|i| 1000.0 + 10.0 * i).collect();
         let g = trend(&t, &grow, 0.9, 3, 0.1, 10.0, true);
         assert_eq!(g.verdict, "growing");
-        assert!((g.slope_per_h - 36000.0).abs() < 1e-6, "{g:?}");
+        assert!((g.slope - 10.0).abs() < 1e-9, "{g:?}");
         let steep: Vec<f64> = t.iter().map(|i| 1000.0 + 100.0 * i).collect();
         let fall: Vec<f64> = t.iter().map(|i| 1000.0 - 5.0 * i).collect();
         assert_eq!(trend(&t, &fall, 0.9, 3, 0.1, 0.0, false).verdict, "falling");
