@@ -157,8 +157,19 @@ fn short_soak_records_and_every_lap_has_the_same_digest() {
     let s = run_in_process(&config("soak_small.toml"), &tmp.path().join("ip"), &[]);
     assert_eq!(s["digest"], j["digest"]);
     // A second soak replaces the first one's directory.
-    let j2 = soak_ok(&out, &["--duration", "1s", "--sample-every", "100ms"]);
-    assert_eq!(j2["digest"], j["digest"]);
+    // (Several short laps: a single lap would be judged on its samples, start-up ramp included.)
+    let j2 = soak_ok(
+        &out,
+        &[
+            "--duration",
+            "3s",
+            "--sample-every",
+            "100ms",
+            "--set",
+            "steps=300",
+        ],
+    );
+    assert_eq!(j2["laps"].as_u64().map(|l| l >= 2), Some(true), "{j2:#}");
 }
 
 #[test]

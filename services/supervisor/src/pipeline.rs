@@ -208,7 +208,9 @@ impl Procs {
         }
         // The stages run from this very executable (`supervisor stage NAME`), so no sibling
         // binary can be missing, whether built by `cargo run` or installed by `cargo install`.
-        let mut cmd = Command::new(&self.exe);
+        // /proc/self/exe is this very binary even after a rebuild replaced the file at its path.
+        let me = Path::new("/proc/self/exe");
+        let mut cmd = Command::new(if me.exists() { me } else { self.exe.as_path() });
         if let Some(t) = self.hang_at[st as usize].take() {
             cmd.env(wire::stage::HANG_AT_ENV, t.to_string());
         }
