@@ -7,8 +7,8 @@
 //! controller that sends agent `i` to target `i`; [`assignment_tracking_plan`] does the same with an
 //! optimal assignment instead of the index order:
 //!
-//! 1. **Assignment** ([`assign_components`]): the Hungarian method ([`crate::metrics::assign`]) on
-//!    the distances (by default; [`AssignmentMetric`]) between each component's position and the target
+//! 1. **Assignment** ([`assign_components`]): the exact geometric solver
+//!    ([`crate::metrics::assign_points`]) on the distances (by default; [`AssignmentMetric`]) between each component's position and the target
 //!    points of the first step. Minimising the summed Euclidean distance gives paths that do not cross
 //!    in the plane (a crossing pair could be uncrossed for less, by the triangle inequality), which is
 //!    what the repulsion of `J_ff` prefers. Components whose weight is below
@@ -54,7 +54,7 @@ use super::problem::{Dims, FeedbackGains};
 use crate::desired::Desired;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError, ensure_finite};
-use crate::metrics::assign;
+use crate::metrics::{PointCost, assign_points};
 use serde::{Deserialize, Serialize};
 
 /// `rho = w dt^4 / r` of the authors' tracking controller (target weight 4, `R = 8 I`, `dt = 1 s`).
@@ -190,7 +190,8 @@ pub fn targets_over_horizon(
 
 /// Optimal one-to-one assignment of components (positions stacked, `n * d`) to `targets` (each of
 /// dimension `d`) under `metric`: for each component, its target, `None` for the surplus when
-/// `n > targets.len()`. Deterministic (the Hungarian method's ties go to the lowest column).
+/// `n > targets.len()`. Exact and deterministic ([`crate::metrics::assign_points`]: sparse candidate
+/// pairs from a grid, certified optimal by a dual check).
 pub fn assign_components(
     positions: &[f64],
     d: usize,
@@ -214,19 +215,13 @@ pub fn assign_components(
         }
         ensure_finite("assignment target", t)?;
     }
-    let (n, m) = (positions.len() / d, targets.len());
-    let mut cost = vec![0.0; n * m];
-    for i in 0..n {
-        let p = &positions[i * d..(i + 1) * d];
-        for (j, t) in targets.iter().enumerate() {
-            let d2: f64 = p.iter().zip(t).map(|(a, b)| (a - b) * (a - b)).sum();
-            cost[i * m + j] = match metric {
-                AssignmentMetric::Distance => d2.sqrt(),
-                AssignmentMetric::SquaredDistance => d2,
-            };
-        }
-    }
-    Ok(assign(&cost, n, m)?.row_to_col)
+    let agents: Vec<&[f64]> = positions.chunks_exact(d).collect();
+    let idx: Vec<usize> = (0..d).collect();
+    let cost = match metric {
+        AssignmentMetric::Distance => PointCost::Distance,
+        AssignmentMetric::SquaredDistance => PointCost::SquaredDistance,
+    };
+    Ok(assign_points(&agents, targets, &idx, cost)?.a_to_b)
 }
 
 /// Row-major `a (r x k) * b (k x c)`.

@@ -2,132 +2,59 @@
 //! `alpha = 2` (Rahmathullah, Garcia-Fernandez & Svensson 2017), and assignment-error helpers for the
 //! closed loop. Point sets are slices of points (`Vec<f64>`, `&[f64]`, arrays); distances are
 //! Euclidean over a chosen subset of state indices (for example the positions).
+//!
+//! # Assignment
+//!
+//! One solver, [`assign_points`], serves every metric here and the controller's warm start
+//! ([`crate::control::assign_components`]); [`assign`] remains for explicit cost matrices (the dense
+//! Hungarian method, `O(n^2 m)`, and the reference the tests compare against).
+//!
+//! [`assign_points`] exploits geometry; its cost is a non-decreasing function of the distance
+//! ([`PointCost`]: `d`, `d^2`, or `min(d, c)^p`):
+//!
+//! 1. **Candidates.** The larger set is bucketed in a uniform grid (cell size from its density,
+//!    about two points per cell). Each point of the smaller set (a *row*) lists its `k = 8` nearest
+//!    points of the larger set (*columns*). Under a cut-off only pairs with `d < c` are listed, and
+//!    each row gets a private "unpaired" column of cost `c^p`: a pair at `d >= c` costs `c^p` too
+//!    but uses up a column, so the private one is never worse and the optimum is the same as the
+//!    dense problem's.
+//! 2. **Sparse solve.** Successive shortest augmenting paths (Dijkstra on reduced costs, stopped at
+//!    the first free column) with row and column potentials `u`, `v` — the Jonker-Volgenant
+//!    shortest-path method on the listed pairs. When a search finds no free column (Hall's
+//!    condition fails on the listed pairs) the rows it explored list twice as many neighbours.
+//! 3. **Dual check.** The potentials satisfy `c_ij - u_i - v_j >= 0` on the listed pairs, `= 0` on
+//!    the matched ones, `v <= 0` and `v = 0` on free columns. If every *other* pair also has a
+//!    non-negative reduced cost, `(u, v)` is a feasible dual of the full problem with the primal's
+//!    value, so the assignment is optimal for the full (dense) problem. A pair can be negative
+//!    only if `c_ij < u_i + max v`; the grid visits just the cells within that radius, skipping a
+//!    cell when a lower bound of its costs is at least `u_i` plus the largest `v` in it. Negative
+//!    pairs are added, the potentials repaired (rows whose matched pair is no longer tight are
+//!    freed) and the solve continues; it stops when a check finds nothing.
+//!
+//! **What is exact:** the result is an optimal assignment of the full problem, certified by the
+//! dual check (no tolerance: any pair with a negative reduced cost is added), in the same
+//! floating-point sense as the Hungarian method (potentials carry rounding; where two assignments
+//! differ by a few ulps either may be returned). Ties are broken by a fixed order (lowest index,
+//! then grid order), single-threaded: the same input always gives the same assignment, though not
+//! necessarily the same one as [`assign`] where several are optimal. If the listed pairs exceed a
+//! quarter of all pairs (sets that do not overlap, such as agents gathered far from their
+//! targets), the dense Hungarian method solves the problem instead ([`AssignOptions`]).
 #![allow(clippy::needless_range_loop)]
 
+mod dense;
+mod geometric;
+mod grid;
+mod sparse;
+
+pub use dense::{Assignment, assign};
+pub use geometric::{
+    AssignOptions, AssignStats, PointAssignment, PointCost, assign_points, assign_points_with,
+};
+
 use crate::error::{Result, RfsError};
+use grid::{Coords, Grid, d2};
 
-/// An optimal assignment of a rectangular cost matrix.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Assignment {
-    /// Sum of the assigned costs.
-    pub cost: f64,
-    /// For each row, its column; `None` for the rows left over when there are more rows than columns.
-    pub row_to_col: Vec<Option<usize>>,
-}
-
-/// Minimum-cost assignment of the row-major `rows x cols` matrix `cost`: `min(rows, cols)` pairs, each
-/// row and column used at most once.
-///
-/// The shortest-augmenting-path Hungarian method with row and column potentials (Kuhn-Munkres in the
-/// Jonker-Volgenant form), `O(n^2 m)` for `n = min(rows, cols)`, `m = max`. Written here rather than
-/// taken from a crate: `pathfinding::kuhn_munkres` needs an `Ord` weight (integers, not `f64`) and
-/// square-or-wide matrices, and the f64 LAP crates are thin or unmaintained; 50 lines with a pinned,
-/// deterministic tie-breaking (lowest column first) are easier to trust. Costs must be finite.
-pub fn assign(cost: &[f64], rows: usize, cols: usize) -> Result<Assignment> {
-    if cost.len() != rows * cols {
-        return Err(RfsError::dimension("cost matrix", rows * cols, cost.len()));
-    }
-    if let Some(i) = cost.iter().position(|v| !v.is_finite()) {
-        return Err(RfsError::NotFinite {
-            what: format!(
-                "cost matrix entry ({}, {})",
-                i / cols.max(1),
-                i % cols.max(1)
-            ),
-        });
-    }
-    if rows == 0 || cols == 0 {
-        return Ok(Assignment {
-            cost: 0.0,
-            row_to_col: vec![None; rows],
-        });
-    }
-    let mut row_to_col = vec![None; rows];
-    if rows <= cols {
-        let p = hungarian(|i, j| cost[i * cols + j], rows, cols);
-        for (j, &i) in p.iter().enumerate() {
-            if let Some(i) = i {
-                row_to_col[i] = Some(j);
-            }
-        }
-    } else {
-        // Transposed: columns become rows.
-        let p = hungarian(|i, j| cost[j * cols + i], cols, rows);
-        for (r, &c) in p.iter().enumerate() {
-            if let Some(c) = c {
-                row_to_col[r] = Some(c);
-            }
-        }
-    }
-    let total = row_to_col
-        .iter()
-        .enumerate()
-        .map(|(i, j)| j.map_or(0.0, |j| cost[i * cols + j]))
-        .sum();
-    Ok(Assignment {
-        cost: total,
-        row_to_col,
-    })
-}
-
-/// Hungarian method for `n <= m`; returns for each column the row assigned to it.
-fn hungarian(a: impl Fn(usize, usize) -> f64, n: usize, m: usize) -> Vec<Option<usize>> {
-    // 1-based potentials as in the classical formulation; row 0 / column 0 are sentinels.
-    let mut u = vec![0.0; n + 1];
-    let mut v = vec![0.0; m + 1];
-    let mut p = vec![0usize; m + 1];
-    let mut way = vec![0usize; m + 1];
-    let mut minv = vec![0.0; m + 1];
-    let mut used = vec![false; m + 1];
-    for i in 1..=n {
-        p[0] = i;
-        let mut j0 = 0;
-        minv.fill(f64::INFINITY);
-        used.fill(false);
-        loop {
-            used[j0] = true;
-            let i0 = p[j0];
-            let mut delta = f64::INFINITY;
-            let mut j1 = 0;
-            for j in 1..=m {
-                if !used[j] {
-                    let cur = a(i0 - 1, j - 1) - u[i0] - v[j];
-                    if cur < minv[j] {
-                        minv[j] = cur;
-                        way[j] = j0;
-                    }
-                    if minv[j] < delta {
-                        delta = minv[j];
-                        j1 = j;
-                    }
-                }
-            }
-            for j in 0..=m {
-                if used[j] {
-                    u[p[j]] += delta;
-                    v[j] -= delta;
-                } else {
-                    minv[j] -= delta;
-                }
-            }
-            j0 = j1;
-            if p[j0] == 0 {
-                break;
-            }
-        }
-        loop {
-            let j1 = way[j0];
-            p[j0] = p[j1];
-            j0 = j1;
-            if j0 == 0 {
-                break;
-            }
-        }
-    }
-    (1..=m).map(|j| (p[j] > 0).then(|| p[j] - 1)).collect()
-}
-
-/// Checks the points and returns the Euclidean distance function over `idx`.
+/// Checks that every point has the coordinates `idx` and that they are finite.
 fn check_points<P: AsRef<[f64]>>(what: &str, pts: &[P], idx: &[usize]) -> Result<()> {
     for (i, x) in pts.iter().enumerate() {
         let x = x.as_ref();
@@ -166,38 +93,6 @@ fn check_cp(c: f64, p: f64) -> Result<()> {
     Ok(())
 }
 
-/// The optimal assignment under the cost `min(d, c)^p` between the smaller and the larger set.
-/// Returns (assignment with rows = the smaller set, whether `x` is the smaller set, distances).
-fn cut_assignment<X: AsRef<[f64]>, Y: AsRef<[f64]>>(
-    x: &[X],
-    y: &[Y],
-    idx: &[usize],
-    c: f64,
-    p: f64,
-) -> Result<(Assignment, bool, Vec<f64>)> {
-    let x_small = x.len() <= y.len();
-    let (ns, nl) = if x_small {
-        (x.len(), y.len())
-    } else {
-        (y.len(), x.len())
-    };
-    let mut d = vec![0.0; ns * nl];
-    let mut cost = vec![0.0; ns * nl];
-    for i in 0..ns {
-        for j in 0..nl {
-            let (a, b) = if x_small {
-                (x[i].as_ref(), y[j].as_ref())
-            } else {
-                (y[i].as_ref(), x[j].as_ref())
-            };
-            let dij = dist(a, b, idx);
-            d[i * nl + j] = dij;
-            cost[i * nl + j] = dij.min(c).powf(p);
-        }
-    }
-    Ok((assign(&cost, ns, nl)?, x_small, d))
-}
-
 /// OSPA and its localisation and cardinality parts: `distance^p = localisation^p + cardinality^p`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ospa {
@@ -231,7 +126,7 @@ pub fn ospa<X: AsRef<[f64]>, Y: AsRef<[f64]>>(
             cardinality: 0.0,
         });
     }
-    let (a, _, _) = cut_assignment(x, y, idx, c, p)?;
+    let a = assign_points(x, y, idx, PointCost::CutOff { c, p })?;
     let nf = n as f64;
     let card = c.powf(p) * (n - m) as f64;
     Ok(Ospa {
@@ -268,13 +163,23 @@ pub fn gospa<X: AsRef<[f64]>, Y: AsRef<[f64]>>(
     check_points("point of the first set", x, idx)?;
     check_points("point of the second set", y, idx)?;
     let cp = c.powf(p);
-    let (a, _, d) = cut_assignment(x, y, idx, c, p)?;
-    let nl = x.len().max(y.len());
+    let a = assign_points(x, y, idx, PointCost::CutOff { c, p })?;
+    // Over the smaller set in index order, as the dense computation summed.
+    let (small, map): (Vec<&[f64]>, &[Option<usize>]) = if x.len() <= y.len() {
+        (x.iter().map(AsRef::as_ref).collect(), &a.a_to_b)
+    } else {
+        (y.iter().map(AsRef::as_ref).collect(), &a.b_to_a)
+    };
+    let large: Vec<&[f64]> = if x.len() <= y.len() {
+        y.iter().map(AsRef::as_ref).collect()
+    } else {
+        x.iter().map(AsRef::as_ref).collect()
+    };
     let mut loc = 0.0;
     let mut real = 0usize;
-    for (i, j) in a.row_to_col.iter().enumerate() {
-        if let Some(j) = j {
-            let dij = d[i * nl + j];
+    for (i, j) in map.iter().enumerate() {
+        if let Some(j) = *j {
+            let dij = dist(small[i], large[j], idx);
             if dij < c {
                 loc += dij.powf(p);
                 real += 1;
@@ -318,23 +223,16 @@ pub fn assignment_error<T: AsRef<[f64]>, A: AsRef<[f64]>>(
     if radius.is_nan() || radius < 0.0 {
         return Err(RfsError::invalid("radius", "must be non-negative"));
     }
-    let (nt, na) = (targets.len(), agents.len());
-    let mut cost = vec![0.0; nt * na];
-    for i in 0..nt {
-        for j in 0..na {
-            cost[i * na + j] = dist(targets[i].as_ref(), agents[j].as_ref(), idx);
-        }
-    }
-    let a = assign(&cost, nt, na)?;
+    let a = assign_points(targets, agents, idx, PointCost::Distance)?;
     let mut e = AssignmentError {
         pairs: 0,
         mean_distance: 0.0,
         max_distance: 0.0,
         within_radius: 0,
     };
-    for (i, j) in a.row_to_col.iter().enumerate() {
-        if let Some(j) = j {
-            let d = cost[i * na + j];
+    for (i, j) in a.a_to_b.iter().enumerate() {
+        if let Some(j) = *j {
+            let d = dist(targets[i].as_ref(), agents[j].as_ref(), idx);
             e.pairs += 1;
             e.mean_distance += d;
             e.max_distance = e.max_distance.max(d);
@@ -350,6 +248,7 @@ pub fn assignment_error<T: AsRef<[f64]>, A: AsRef<[f64]>>(
 }
 
 /// Number of target points with at least one agent within `radius` (no one-to-one constraint).
+/// The agents are bucketed in a grid, so only those near a target are measured.
 pub fn count_within<T: AsRef<[f64]>, A: AsRef<[f64]>>(
     targets: &[T],
     agents: &[A],
@@ -358,12 +257,22 @@ pub fn count_within<T: AsRef<[f64]>, A: AsRef<[f64]>>(
 ) -> Result<usize> {
     check_points("target", targets, idx)?;
     check_points("agent", agents, idx)?;
+    if radius.is_nan() || radius < 0.0 {
+        return Err(RfsError::invalid("radius", "must be non-negative"));
+    }
+    if agents.is_empty() {
+        return Ok(0);
+    }
+    let pts = Coords::new(agents, idx);
+    let grid = Grid::new(&pts, 2.0);
+    let mut q = Vec::with_capacity(idx.len());
     Ok(targets
         .iter()
         .filter(|t| {
-            agents
-                .iter()
-                .any(|a| dist(t.as_ref(), a.as_ref(), idx) <= radius)
+            let t = t.as_ref();
+            q.clear();
+            q.extend(idx.iter().map(|&k| t[k]));
+            grid.any_within(&q, radius, |j| d2(&q, pts.pt(j as usize)).sqrt() <= radius)
         })
         .count())
 }
