@@ -49,7 +49,10 @@
 //!   above.
 //!
 //! Warm-up: nothing is discarded (tick 0, which has no shifted plan to start from, is in the
-//! median); the table gives the number of ticks each median is over.
+//! median); the table gives the number of ticks each median is over. A step cell reads
+//! `median / p99 (ticks, iterations)`: the iLQR iterations are summed over the ticks taken (a
+//! tick stops at `controller.max_iter`, 30 in the file, or on convergence), and `budget` marks a
+//! series the time budget cut short. With a handful of ticks the p99 is the slowest tick.
 //!
 //! # Time budget
 //! `--max-seconds S` per case: each of the two tick series stops taking ticks once it has run
@@ -416,8 +419,11 @@ fn series_cell(v: &Value) -> String {
     } else {
         ""
     };
+    let iterations: u64 = v["iterations"]
+        .as_array()
+        .map_or(0, |a| a.iter().filter_map(Value::as_u64).sum());
     format!(
-        "{} / {} ({}{more})",
+        "{} / {} ({} ticks, {iterations} it{more})",
         num(&v["median_ms"]),
         num(&v["p99_ms"]),
         v["ticks"]
@@ -427,9 +433,10 @@ fn series_cell(v: &Value) -> String {
 fn table(rows: &[(usize, usize, Result<Value, String>)]) -> String {
     let mut t = String::new();
     t.push_str(
-        "| N | threads | step from box, median / p99 ms (ticks) | step formed, median / p99 ms (ticks) \
+        "| N | threads | step from box, median / p99 ms (ticks, iLQR iterations) \
+         | step formed, median / p99 ms (ticks, iLQR iterations) \
          | assign box (ms) | assign formed (ms) | value_grad (ms) | hess_blocks (ms) \
-         | step, max_iter = 1 (ms) | peak (MiB) |\n",
+         | iLQR iteration: one step at max_iter = 1 (ms) | peak (MiB) |\n",
     );
     t.push_str("|---:|---:|---|---|---:|---:|---:|---:|---:|---:|\n");
     for (n, threads, r) in rows {
