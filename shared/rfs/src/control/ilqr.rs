@@ -18,11 +18,13 @@
 //! so the backward pass splits into `n` problems of size `nx`, while `Q_x`, `Q_u` (and so the gradient
 //! that drives the step) stay exact.
 
-use super::linalg::{cholesky_in_place, cholesky_solve_in_place, dot, norm_inf};
+use super::linalg::norm_inf;
 use super::problem::{
     ControlProblem, Diagnostics, Dims, Evaluator, FeedbackGains, Solution, StopReason, check_plan,
 };
+use super::riccati::{self, BlockOut, Scratch, StepModel};
 use crate::error::{Result, RfsError};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Which Hessian of the position cost enters `l_xx`.
@@ -135,18 +137,12 @@ struct Work {
     /// Value function (n nx and groups * (g nx)^2).
     vx: Vec<f64>,
     vxx: Vec<f64>,
-    /// Per-group scratch.
-    qx: Vec<f64>,
-    qu: Vec<f64>,
-    quu: Vec<f64>,
-    lreg: Vec<f64>,
-    qux: Vec<f64>,
-    quxr: Vec<f64>,
-    qxx: Vec<f64>,
-    w: Vec<f64>,
-    y: Vec<f64>,
-    gm: Vec<f64>,
-    h: Vec<f64>,
+    /// Per-group scratch of the grouped (dense) backward pass.
+    scratch: Scratch,
+    /// Per-component outputs of the parallel blocks backward pass.
+    blocks: BlockOut,
+    /// Positions of every step (`t * n * d`), gathered for the parallel cost evaluations.
+    pos_all: Vec<f64>,
     /// B^T B and B^T A of one component.
     btb: Vec<f64>,
     bta: Vec<f64>,
@@ -171,6 +167,16 @@ pub struct Ilqr {
     pub options: IlqrOptions,
     work: Work,
 }
+
+/// Steps per rayon task when the steps' costs are evaluated in parallel: at least
+/// [`PAR_MIN_WORK`] component evaluations per task, so small problems stay on the calling thread
+/// (the result is the same either way).
+pub(crate) fn steps_per_task(n: usize) -> usize {
+    PAR_MIN_WORK.div_ceil(n.max(1))
+}
+
+/// Fewest component-cost evaluations worth a rayon task.
+pub(crate) const PAR_MIN_WORK: usize = 256;
 
 /// Tassa's schedule: increase.
 fn mu_increase(mu: &mut f64, delta: &mut f64, o: &IlqrOptions) {
@@ -379,7 +385,7 @@ impl Ilqr {
 impl Work {
     fn size(&mut self, dims: Dims, group: usize) {
         let Dims { n, nx, nu, d, t } = dims;
-        let (gn, gm, gp) = (group * nx, group * nu, group * d);
+        let (gn, gp) = (group * nx, group * d);
         let groups = n / group;
         let (s, m) = (n * nx, n * nu);
         self.u.resize(t * m, 0.0);
@@ -391,17 +397,8 @@ impl Work {
         self.hess.resize(t * groups * gp * gp, 0.0);
         self.vx.resize(s, 0.0);
         self.vxx.resize(groups * gn * gn, 0.0);
-        self.qx.resize(gn, 0.0);
-        self.qu.resize(gm, 0.0);
-        self.quu.resize(gm * gm, 0.0);
-        self.lreg.resize(gm * gm, 0.0);
-        self.qux.resize(gm * gn, 0.0);
-        self.quxr.resize(gm * gn, 0.0);
-        self.qxx.resize(gn * gn, 0.0);
-        self.w.resize(gn * gm, 0.0);
-        self.y.resize(gn * gn, 0.0);
-        self.gm.resize(gm * gn, 0.0);
-        self.h.resize(gm, 0.0);
+        self.scratch.size(group, nx, nu);
+        self.pos_all.resize(t * n * d, 0.0);
         self.kff.resize(t * m, 0.0);
         self.grad.resize(t * m, 0.0);
         self.lam.resize(s, 0.0);
@@ -429,10 +426,11 @@ impl Work {
     }
 
     /// Rolls out `u^ = u + alpha k + K (x^ - x)` (with `feedback`; else the nominal plan `u`) into
-    /// `u_new`, `x_new`; returns the total cost (infinite when not finite).
+    /// `u_new`, `x_new`; returns the total cost (infinite when not finite). The rollout is
+    /// sequential; the steps' costs are then evaluated in parallel and summed in step order.
     fn forward(&mut self, p: &ControlProblem, alpha: f64, feedback: bool) -> f64 {
         let dims = self.ev.dims.expect("prepared");
-        let Dims { n, nx, nu, t, .. } = dims;
+        let Dims { n, nx, nu, d, t } = dims;
         let (s, m) = (n * nx, n * nu);
         self.x_new[..s].copy_from_slice(p.x0);
         let gains = self.gains.as_ref().expect("sized");
@@ -450,14 +448,26 @@ impl Work {
             }
             let (head, tail) = self.x_new.split_at_mut((k + 1) * s);
             self.ev.step(&head[k * s..], un, &mut tail[..s]);
-            Evaluator::gather(&self.ev.pidx, nx, &tail[..s], &mut self.ev.pos);
-            self.step_cost[k] = self.ev.control_cost(un) + p.costs[k].value(&self.ev.pos);
+            Evaluator::gather(
+                &self.ev.pidx,
+                nx,
+                &tail[..s],
+                &mut self.pos_all[k * n * d..(k + 1) * n * d],
+            );
         }
+        let (ev, costs) = (&self.ev, p.costs);
+        self.step_cost
+            .par_iter_mut()
+            .zip(self.pos_all.par_chunks(n * d))
+            .zip(self.u_new.par_chunks(m))
+            .enumerate()
+            .with_min_len(steps_per_task(n))
+            .for_each(|(k, ((c, pos), un))| *c = ev.control_cost(un) + costs[k].value(pos));
         let c: f64 = self.step_cost.iter().sum();
         if c.is_finite() { c } else { f64::INFINITY }
     }
 
-    /// Gradients and Hessians of every `D_k` at the nominal `x_{k+1}`.
+    /// Gradients and Hessians of every `D_k` at the nominal `x_{k+1}`, the steps in parallel.
     fn derivatives(&mut self, p: &ControlProblem, group: usize) {
         let Dims { n, nx, d, t, .. } = self.ev.dims.expect("prepared");
         let s = n * nx;
@@ -467,17 +477,24 @@ impl Work {
                 &self.ev.pidx,
                 nx,
                 &self.x[(k + 1) * s..(k + 2) * s],
-                &mut self.ev.pos,
+                &mut self.pos_all[k * n * d..(k + 1) * n * d],
             );
-            let g = &mut self.grads[k * n * d..(k + 1) * n * d];
-            p.costs[k].value_grad(&self.ev.pos, g);
-            let h = &mut self.hess[k * hs..(k + 1) * hs];
-            if group == 1 {
-                p.costs[k].hess_blocks(&self.ev.pos, h);
-            } else {
-                p.costs[k].hess_dense(&self.ev.pos, h);
-            }
         }
+        let costs = p.costs;
+        self.grads
+            .par_chunks_mut(n * d)
+            .zip(self.hess.par_chunks_mut(hs))
+            .zip(self.pos_all.par_chunks(n * d))
+            .enumerate()
+            .with_min_len(steps_per_task(n))
+            .for_each(|(k, ((g, h), pos))| {
+                costs[k].value_grad(pos, g);
+                if group == 1 {
+                    costs[k].hess_blocks(pos, h);
+                } else {
+                    costs[k].hess_dense(pos, h);
+                }
+            });
     }
 
     /// The exact open-loop gradient of J at the nominal plan (adjoint, from the stored position
@@ -549,175 +566,99 @@ impl Work {
     }
 
     /// One backward pass with regularisation `mu`; `None` when some `Q~_uu` is not positive definite.
-    /// Returns `(dV_1, dV_2) = (sum k^T Q_u, sum 0.5 k^T Q_uu k)`.
+    /// Returns `(dV_1, dV_2) = (sum k^T Q_u, sum 0.5 k^T Q_uu k)`, summed from step `T - 1` down
+    /// and over the groups in order. With one component per group the components' recursions run
+    /// in parallel ([`riccati::backward_blocks`]) with the same result.
     fn backward(&mut self, dims: Dims, group: usize, mu: f64) -> Option<(f64, f64)> {
         let Dims { n, nx, nu, t, .. } = dims;
         let (gn, gmu) = (group * nx, group * nu);
         let groups = n / group;
         let m = n * nu;
-        self.vx.iter_mut().for_each(|v| *v = 0.0);
-        self.vxx.iter_mut().for_each(|v| *v = 0.0);
-        self.add_cost_terms(dims, group, t - 1);
+        let md = StepModel {
+            a: &self.ev.a,
+            b: &self.ev.b,
+            r2: &self.ev.r2,
+            btb: &self.btb,
+            bta: &self.bta,
+            nx,
+            nu,
+        };
         let (mut dv1, mut dv2) = (0.0, 0.0);
         let mut gains = self.gains.take().expect("sized");
         let per_step = gains.per_step();
         let mut ok = true;
-        'steps: for k in (0..t).rev() {
-            for grp in 0..groups {
-                let (a, b, r2) = (&self.ev.a, &self.ev.b, &self.ev.r2);
-                let vx = &mut self.vx[grp * gn..(grp + 1) * gn];
-                let vxx = &mut self.vxx[grp * gn * gn..(grp + 1) * gn * gn];
-                // W = V_xx' B and Y = V_xx' A, block by block (block-diagonal A, B).
-                for r in 0..gn {
-                    let vr = &vxx[r * gn..(r + 1) * gn];
-                    for jj in 0..group {
-                        let vb = &vr[jj * nx..(jj + 1) * nx];
-                        for c in 0..nu {
-                            let mut s = 0.0;
-                            for (q, vq) in vb.iter().enumerate() {
-                                s += vq * b[q * nu + c];
-                            }
-                            self.w[r * gmu + jj * nu + c] = s;
-                        }
-                        for c in 0..nx {
-                            let mut s = 0.0;
-                            for (q, vq) in vb.iter().enumerate() {
-                                s += vq * a[q * nx + c];
-                            }
-                            self.y[r * gn + jj * nx + c] = s;
-                        }
+        if group == 1 {
+            let out = &mut self.blocks;
+            ok = riccati::backward_blocks(
+                md,
+                &self.ev.pidx,
+                n,
+                t,
+                mu,
+                &self.u,
+                &self.grads,
+                &self.hess,
+                out,
+            );
+            if ok {
+                let (kn, fln) = (nu * nx, nu);
+                for i in 0..n {
+                    for k in 0..t {
+                        gains.k[k * per_step + i * kn..k * per_step + (i + 1) * kn]
+                            .copy_from_slice(&out.k[(i * t + k) * kn..(i * t + k + 1) * kn]);
+                        self.kff[k * m + i * fln..k * m + (i + 1) * fln]
+                            .copy_from_slice(&out.kf[(i * t + k) * fln..(i * t + k + 1) * fln]);
                     }
                 }
-                let uk = &self.u[k * m + grp * gmu..k * m + (grp + 1) * gmu];
-                for ii in 0..group {
-                    let vi = &vx[ii * nx..(ii + 1) * nx];
-                    for c in 0..nu {
-                        let mut s = 0.0;
-                        for e in 0..nu {
-                            s += r2[c * nu + e] * uk[ii * nu + e];
-                        }
-                        for (q, vq) in vi.iter().enumerate() {
-                            s += b[q * nu + c] * vq;
-                        }
-                        self.qu[ii * nu + c] = s;
-                    }
-                    for c in 0..nx {
-                        let mut s = 0.0;
-                        for (q, vq) in vi.iter().enumerate() {
-                            s += a[q * nx + c] * vq;
-                        }
-                        self.qx[ii * nx + c] = s;
-                    }
-                    // Rows of Q_uu, Q_ux (B^T times rows of W, Y) and Q_xx (A^T times rows of Y).
-                    for c in 0..nu {
-                        let row = ii * nu + c;
-                        for col in 0..gmu {
-                            let mut s = 0.0;
-                            for q in 0..nx {
-                                s += b[q * nu + c] * self.w[(ii * nx + q) * gmu + col];
-                            }
-                            self.quu[row * gmu + col] = s;
-                        }
-                        for col in 0..gn {
-                            let mut s = 0.0;
-                            for q in 0..nx {
-                                s += b[q * nu + c] * self.y[(ii * nx + q) * gn + col];
-                            }
-                            self.qux[row * gn + col] = s;
-                        }
-                        for e in 0..nu {
-                            self.quu[row * gmu + ii * nu + e] += r2[c * nu + e];
-                        }
-                    }
-                    for c in 0..nx {
-                        let row = ii * nx + c;
-                        for col in 0..gn {
-                            let mut s = 0.0;
-                            for q in 0..nx {
-                                s += a[q * nx + c] * self.y[(ii * nx + q) * gn + col];
-                            }
-                            self.qxx[row * gn + col] = s;
-                        }
-                    }
-                }
-                // Symmetrise Q_uu against round-off, then regularise: mu B^T B, mu B^T A on the
-                // diagonal blocks.
-                for r in 0..gmu {
-                    for c in 0..r {
-                        let v = 0.5 * (self.quu[r * gmu + c] + self.quu[c * gmu + r]);
-                        self.quu[r * gmu + c] = v;
-                        self.quu[c * gmu + r] = v;
-                    }
-                }
-                self.lreg.copy_from_slice(&self.quu);
-                self.quxr.copy_from_slice(&self.qux);
-                if mu != 0.0 {
-                    for ii in 0..group {
-                        for c in 0..nu {
-                            let row = ii * nu + c;
-                            for e in 0..nu {
-                                self.lreg[row * gmu + ii * nu + e] += mu * self.btb[c * nu + e];
-                            }
-                            for e in 0..nx {
-                                self.quxr[row * gn + ii * nx + e] += mu * self.bta[c * nx + e];
-                            }
-                        }
-                    }
-                }
-                if !cholesky_in_place(&mut self.lreg, gmu) {
-                    ok = false;
-                    break 'steps;
-                }
-                // K = -Q~_uu^-1 Q~_ux, k = -Q~_uu^-1 Q_u.
-                let kblk = &mut gains.k
-                    [k * per_step + grp * gmu * gn..k * per_step + (grp + 1) * gmu * gn];
-                kblk.copy_from_slice(&self.quxr);
-                cholesky_solve_in_place(&self.lreg, gmu, kblk, gn);
-                kblk.iter_mut().for_each(|v| *v = -*v);
-                let kf = &mut self.kff[k * m + grp * gmu..k * m + (grp + 1) * gmu];
-                kf.copy_from_slice(&self.qu);
-                cholesky_solve_in_place(&self.lreg, gmu, kf, 1);
-                kf.iter_mut().for_each(|v| *v = -*v);
-                // h = Q_uu k + Q_u, G = Q_uu K + Q_ux.
-                for r in 0..gmu {
-                    let qr = &self.quu[r * gmu..(r + 1) * gmu];
-                    self.h[r] = dot(qr, kf) + self.qu[r];
-                    for col in 0..gn {
-                        let mut s = self.qux[r * gn + col];
-                        for (c, qrc) in qr.iter().enumerate() {
-                            s += qrc * kblk[c * gn + col];
-                        }
-                        self.gm[r * gn + col] = s;
-                    }
-                }
-                dv1 += dot(kf, &self.qu);
-                dv2 += 0.5 * (dot(kf, &self.h) - dot(kf, &self.qu));
-                // V_x = Q_x + K^T h + Q_ux^T k; V_xx = Q_xx + K^T G + Q_ux^T K (symmetrised).
-                for r in 0..gn {
-                    let mut s = self.qx[r];
-                    for c in 0..gmu {
-                        s += kblk[c * gn + r] * self.h[c] + self.qux[c * gn + r] * kf[c];
-                    }
-                    vx[r] = s;
-                }
-                for r in 0..gn {
-                    for col in 0..gn {
-                        let mut s = self.qxx[r * gn + col];
-                        for c in 0..gmu {
-                            s += kblk[c * gn + r] * self.gm[c * gn + col]
-                                + self.qux[c * gn + r] * kblk[c * gn + col];
-                        }
-                        self.y[r * gn + col] = s;
-                    }
-                }
-                for r in 0..gn {
-                    for col in 0..gn {
-                        vxx[r * gn + col] = 0.5 * (self.y[r * gn + col] + self.y[col * gn + r]);
+                for k in (0..t).rev() {
+                    for i in 0..n {
+                        dv1 += out.dv[(i * t + k) * 2];
+                        dv2 += out.dv[(i * t + k) * 2 + 1];
                     }
                 }
             }
-            if k >= 1 {
-                self.add_cost_terms(dims, group, k - 1);
+        } else {
+            self.vx.iter_mut().for_each(|v| *v = 0.0);
+            self.vxx.iter_mut().for_each(|v| *v = 0.0);
+            self.add_cost_terms(dims, group, t - 1);
+            'steps: for k in (0..t).rev() {
+                for grp in 0..groups {
+                    let md = StepModel {
+                        a: &self.ev.a,
+                        b: &self.ev.b,
+                        r2: &self.ev.r2,
+                        btb: &self.btb,
+                        bta: &self.bta,
+                        nx,
+                        nu,
+                    };
+                    let kblk = &mut gains.k
+                        [k * per_step + grp * gmu * gn..k * per_step + (grp + 1) * gmu * gn];
+                    let kf = &mut self.kff[k * m + grp * gmu..k * m + (grp + 1) * gmu];
+                    match riccati::step_group(
+                        md,
+                        group,
+                        mu,
+                        &self.u[k * m + grp * gmu..k * m + (grp + 1) * gmu],
+                        &mut self.vx[grp * gn..(grp + 1) * gn],
+                        &mut self.vxx[grp * gn * gn..(grp + 1) * gn * gn],
+                        kblk,
+                        kf,
+                        &mut self.scratch,
+                    ) {
+                        Some((a, b)) => {
+                            dv1 += a;
+                            dv2 += b;
+                        }
+                        None => {
+                            ok = false;
+                            break 'steps;
+                        }
+                    }
+                }
+                if k >= 1 {
+                    self.add_cost_terms(dims, group, k - 1);
+                }
             }
         }
         self.gains = Some(gains);

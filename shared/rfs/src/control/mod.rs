@@ -43,6 +43,7 @@ pub mod lbfgs;
 mod linalg;
 pub mod problem;
 pub mod qn_mpc;
+mod riccati;
 pub mod testcost;
 pub mod tick;
 pub mod warm_start;

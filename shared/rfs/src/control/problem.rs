@@ -1,10 +1,12 @@
 //! The control problem over a horizon, its validation, rollouts, the total cost and its exact adjoint
 //! gradient, and the result types shared by the solvers.
 
+use super::ilqr::steps_per_task;
 use super::linalg::{cholesky_in_place, norm_inf};
 use crate::cost::PositionCost;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError, ensure_finite};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// One finite-horizon problem: `n` components sharing the model `x' = A x + B u`, starting from the
@@ -336,6 +338,9 @@ pub struct Evaluator {
     pub(crate) xs: Vec<f64>,
     pub(crate) pos: Vec<f64>,
     pub(crate) gpos: Vec<f64>,
+    /// Positions and position gradients of every step, `t * n * d`.
+    pub(crate) pos_all: Vec<f64>,
+    pub(crate) gpos_all: Vec<f64>,
     pub(crate) lam: Vec<f64>,
     pub(crate) lam2: Vec<f64>,
     pub(crate) step_cost: Vec<f64>,
@@ -374,6 +379,8 @@ impl Evaluator {
         self.xs.resize((t + 1) * n * nx, 0.0);
         self.pos.resize(n * d, 0.0);
         self.gpos.resize(n * d, 0.0);
+        self.pos_all.resize(t * n * d, 0.0);
+        self.gpos_all.resize(t * n * d, 0.0);
         self.lam.resize(n * nx, 0.0);
         self.lam2.resize(n * nx, 0.0);
         self.step_cost.resize(t, 0.0);
@@ -447,50 +454,76 @@ impl Evaluator {
         self.xs = xs;
     }
 
-    /// The total cost of a plan (rollout included), summed step by step in forward order.
-    pub(crate) fn cost(&mut self, p: &ControlProblem, u: &[f64]) -> f64 {
-        let dims = self.dims.expect("prepared");
-        self.rollout(p.x0, u);
-        let (s, m) = (dims.n * dims.nx, dims.n * dims.nu);
-        let mut total = 0.0;
-        for k in 0..dims.t {
+    /// Gathers the positions of every step's state `x_{k+1}` into `pos_all` (`t * n * d`).
+    fn gather_all(&mut self) {
+        let Dims { n, nx, d, t, .. } = self.dims.expect("prepared");
+        let s = n * nx;
+        for k in 0..t {
             Self::gather(
                 &self.pidx,
-                dims.nx,
+                nx,
                 &self.xs[(k + 1) * s..(k + 2) * s],
-                &mut self.pos,
+                &mut self.pos_all[k * n * d..(k + 1) * n * d],
             );
-            let c = self.control_cost(&u[k * m..(k + 1) * m]) + p.costs[k].value(&self.pos);
-            total += c;
         }
+    }
+
+    /// The total cost of a plan (rollout included): the steps' costs in parallel, summed in
+    /// forward order.
+    pub(crate) fn cost(&mut self, p: &ControlProblem, u: &[f64]) -> f64 {
+        let Dims { n, nu, d, .. } = self.dims.expect("prepared");
+        self.rollout(p.x0, u);
+        self.gather_all();
+        let mut step_cost = std::mem::take(&mut self.step_cost);
+        let this = &*self;
+        step_cost
+            .par_iter_mut()
+            .zip(this.pos_all.par_chunks(n * d))
+            .zip(u.par_chunks(n * nu))
+            .enumerate()
+            .with_min_len(steps_per_task(n))
+            .for_each(|(k, ((c, pos), uk))| *c = this.control_cost(uk) + p.costs[k].value(pos));
+        let total = step_cost.iter().fold(0.0, |acc, c| acc + c);
+        self.step_cost = step_cost;
         total
     }
 
     /// The total cost and its exact gradient with respect to the plan, by the adjoint (costate)
     /// recursion `lambda_T = P^T grad D_{T-1}(x_T)`, `g_k = (R + R^T) u_k + B^T lambda_{k+1}`,
-    /// `lambda_k = A^T lambda_{k+1} + P^T grad D_{k-1}(x_k)`.
+    /// `lambda_k = A^T lambda_{k+1} + P^T grad D_{k-1}(x_k)`. The steps' position gradients are
+    /// computed in parallel, the recursion is sequential.
     pub(crate) fn cost_grad(&mut self, p: &ControlProblem, u: &[f64], grad: &mut [f64]) -> f64 {
         let dims = self.dims.expect("prepared");
         self.rollout(p.x0, u);
+        self.gather_all();
         let Dims { n, nx, nu, d, t } = dims;
-        let (s, m) = (n * nx, n * nu);
+        let m = n * nu;
+        let mut step_cost = std::mem::take(&mut self.step_cost);
+        let mut gpos = std::mem::take(&mut self.gpos_all);
+        {
+            let this = &*self;
+            step_cost
+                .par_iter_mut()
+                .zip(gpos.par_chunks_mut(n * d))
+                .zip(this.pos_all.par_chunks(n * d))
+                .zip(u.par_chunks(m))
+                .enumerate()
+                .with_min_len(steps_per_task(n))
+                .for_each(|(k, (((c, g), pos), uk))| {
+                    let dk = p.costs[k].value_grad(pos, g);
+                    *c = this.control_cost(uk) + dk;
+                });
+        }
         self.lam.iter_mut().for_each(|v| *v = 0.0);
         for k in (0..t).rev() {
             // lambda_{k+1} += P^T grad D_k(x_{k+1}).
-            Self::gather(
-                &self.pidx,
-                nx,
-                &self.xs[(k + 1) * s..(k + 2) * s],
-                &mut self.pos,
-            );
-            let dk = p.costs[k].value_grad(&self.pos, &mut self.gpos);
-            let uk = &u[k * m..(k + 1) * m];
-            self.step_cost[k] = self.control_cost(uk) + dk;
+            let gk = &gpos[k * n * d..(k + 1) * n * d];
             for i in 0..n {
                 for (a, &pi) in self.pidx.iter().enumerate() {
-                    self.lam[i * nx + pi] += self.gpos[i * d + a];
+                    self.lam[i * nx + pi] += gk[i * d + a];
                 }
             }
+            let uk = &u[k * m..(k + 1) * m];
             // g_k and lambda_k = A^T lambda_{k+1}.
             for i in 0..n {
                 let li = &self.lam[i * nx..(i + 1) * nx];
@@ -515,7 +548,10 @@ impl Evaluator {
             }
             std::mem::swap(&mut self.lam, &mut self.lam2);
         }
-        self.step_cost.iter().sum()
+        let total = step_cost.iter().sum();
+        self.step_cost = step_cost;
+        self.gpos_all = gpos;
+        total
     }
 }
 
