@@ -21,6 +21,13 @@ pub trait PositionCost: Send + Sync {
     fn hess_blocks(&self, pos: &[f64], out: &mut [f64]);
     /// The dense Hessian, row-major `(len*dim) x (len*dim)`.
     fn hess_dense(&self, pos: &[f64], out: &mut [f64]);
+    /// [`PositionCost::value_grad`] and [`PositionCost::hess_blocks`] at once, with the same
+    /// results bit for bit; an implementation may share the work of the two.
+    fn value_grad_hess_blocks(&self, pos: &[f64], grad: &mut [f64], blocks: &mut [f64]) -> f64 {
+        let v = self.value_grad(pos, grad);
+        self.hess_blocks(pos, blocks);
+        v
+    }
 }
 
 /// A separable quadratic `sum_i 0.5 (p_i - c_i)^T W (p_i - c_i)`: for solver tests with known optima.

@@ -488,10 +488,10 @@ impl Work {
             .enumerate()
             .with_min_len(steps_per_task(n))
             .for_each(|(k, ((g, h), pos))| {
-                costs[k].value_grad(pos, g);
                 if group == 1 {
-                    costs[k].hess_blocks(pos, h);
+                    costs[k].value_grad_hess_blocks(pos, g, h);
                 } else {
+                    costs[k].value_grad(pos, g);
                     costs[k].hess_dense(pos, h);
                 }
             });

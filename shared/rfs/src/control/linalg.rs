@@ -6,6 +6,7 @@
 /// zeroed. Fails (returns `false`) when a pivot is not finite or not clearly positive: a pivot below
 /// `n * eps` times the original diagonal entry counts as a failure, so numerically singular matrices
 /// are rejected rather than producing huge gains.
+#[inline]
 pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
     debug_assert!(a.len() >= n * n);
     let tol = n.max(1) as f64 * f64::EPSILON;
@@ -36,6 +37,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 
 /// Solves `L L^T X = B` in place for `B` row-major `n x m` (`m` right-hand sides as columns), with `l`
 /// the factor from [`cholesky_in_place`].
+#[inline]
 pub(crate) fn cholesky_solve_in_place(l: &[f64], n: usize, b: &mut [f64], m: usize) {
     debug_assert!(b.len() >= n * m);
     // Forward: L Y = B.

@@ -9,6 +9,7 @@
 
 use super::linalg::{cholesky_in_place, cholesky_solve_in_place, dot};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The model and weights one step reads: `A` (`nx x nx`), `B` (`nx x nu`), `R + R^T`, `B^T B`,
 /// `B^T A`, all row-major, for one component.
@@ -67,6 +68,7 @@ impl Scratch {
 /// writes the gains `kblk` (`gm x gn`) and feedforward `kf` (`gm`). Returns the step's terms of the
 /// expected reduction `(k^T Q_u, 0.5 k^T Q_uu k)`, or `None` when `Q~_uu` is not positive definite.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub(super) fn step_group(
     md: StepModel,
     group: usize,
@@ -263,12 +265,43 @@ pub(super) fn backward_blocks(
     hess: &[f64],
     out: &mut BlockOut,
 ) -> bool {
+    // The common models with their sizes as constants: the same code, unrolled.
+    match (md.nx, md.nu) {
+        (6, 3) => blocks_sized::<6, 3>(md, pidx, n, t, mu, u, grads, hess, out),
+        (4, 2) => blocks_sized::<4, 2>(md, pidx, n, t, mu, u, grads, hess, out),
+        _ => blocks_sized::<0, 0>(md, pidx, n, t, mu, u, grads, hess, out),
+    }
+}
+
+/// [`backward_blocks`] with `nx = NX`, `nu = NU` known at compile time (`0`: read from `md`).
+#[allow(clippy::too_many_arguments)]
+fn blocks_sized<const NX: usize, const NU: usize>(
+    md: StepModel,
+    pidx: &[usize],
+    n: usize,
+    t: usize,
+    mu: f64,
+    u: &[f64],
+    grads: &[f64],
+    hess: &[f64],
+    out: &mut BlockOut,
+) -> bool {
+    let md = if NX > 0 {
+        StepModel {
+            nx: NX,
+            nu: NU,
+            ..md
+        }
+    } else {
+        md
+    };
     let (nx, nu, d) = (md.nx, md.nu, pidx.len());
     let (kn, fn_) = (t * nu * nx, t * nu);
     out.k.resize(n * kn, 0.0);
     out.kf.resize(n * fn_, 0.0);
     out.dv.resize(n * t * 2, 0.0);
     out.ok.resize(n, false);
+    let failed = AtomicBool::new(false);
     let add_cost = |k: usize, i: usize, vx: &mut [f64], vxx: &mut [f64]| {
         for (a, &pa) in pidx.iter().enumerate() {
             vx[pa] += grads[k * n * d + i * d + a];
@@ -290,6 +323,11 @@ pub(super) fn backward_blocks(
         .for_each_init(
             || (Scratch::sized(1, nx, nu), vec![0.0; nx], vec![0.0; nx * nx]),
             |(s, vx, vxx), (i, (((kb, fb), dvb), ok))| {
+                // Once a component has failed the pass is void (its outputs are discarded): skip.
+                if failed.load(Ordering::Relaxed) {
+                    *ok = false;
+                    return;
+                }
                 vx.iter_mut().for_each(|v| *v = 0.0);
                 vxx.iter_mut().for_each(|v| *v = 0.0);
                 add_cost(t - 1, i, vx, vxx);
@@ -305,6 +343,7 @@ pub(super) fn backward_blocks(
                         }
                         None => {
                             *ok = false;
+                            failed.store(true, Ordering::Relaxed);
                             return;
                         }
                     }

@@ -1007,6 +1007,20 @@ impl PositionCost for DistanceCost {
     fn hess_dense(&self, pos: &[f64], out: &mut [f64]) {
         self.eval(pos, None, Hess::Dense(out));
     }
+    fn value_grad_hess_blocks(&self, pos: &[f64], grad: &mut [f64], blocks: &mut [f64]) -> f64 {
+        match self.spec.kind {
+            // One pass over the pairs: each pair's gradient and Hessian terms come from the same
+            // kernel value, computed as in the separate passes.
+            DistanceKind::L2 | DistanceKind::L2Quadratic => {
+                self.eval(pos, Some(grad), Hess::Blocks(blocks))
+            }
+            DistanceKind::CauchySchwarz => {
+                let v = self.value_grad(pos, grad);
+                self.hess_blocks(pos, blocks);
+                v
+            }
+        }
+    }
 }
 
 fn check_pair(f: &Mixture, g: &Mixture) -> Result<()> {

@@ -181,6 +181,10 @@ pub struct DistanceSection {
     /// Include the desired self term J_gg (constant in the controls) in reported values.
     #[serde(default)]
     pub include_desired_self: bool,
+    /// Squared Mahalanobis distance beyond which a pair's Gaussian terms are skipped (default 80:
+    /// `exp(-40)` of the term's peak). A smaller cut-off visits fewer pairs at scale.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_cut: Option<f64>,
 }
 
 /// `[controller]`: the controller and its options. Unused options of the other kind are rejected.

@@ -16,7 +16,7 @@ use crate::control::{
 use crate::control::{TrackingOptions, assignment_tracking_plan, targets_over_horizon, total_cost};
 use crate::cost::PositionCost;
 use crate::desired::Desired;
-use crate::distance::{DistanceCost, DistanceKind, DistanceSpec};
+use crate::distance::{DistanceCost, DistanceKind, DistanceSpec, EvalOptions};
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
@@ -75,6 +75,8 @@ pub struct ControllerStage {
     model: LinearModel,
     r: Vec<f64>,
     spec: DistanceSpec,
+    /// Evaluation options of the distance (its pair cut-off).
+    eval: EvalOptions,
     desired: Desired,
     dt: f64,
     steps: u64,
@@ -274,7 +276,19 @@ impl ControllerStage {
             }
             spec.alpha /= total;
         }
+        let mut eval = EvalOptions::default();
+        if let Some(q) = dist.q_cut {
+            if !(q.is_finite() && q > 0.0) {
+                return Err(RfsError::Scenario {
+                    file: s.file.clone(),
+                    key: "distance.q_cut".into(),
+                    problem: format!("{q} is not a positive finite number"),
+                });
+            }
+            eval.q_cut = q;
+        }
         Ok(Self {
+            eval,
             assignment_init,
             model: s.model.clone(),
             r: s.r.clone(),
@@ -285,6 +299,18 @@ impl ControllerStage {
             policy,
             state: ControllerState::default(),
         })
+    }
+
+    /// The distance cost between the positions `pos` and the desired mixture `g`.
+    fn cost(&self, pos: &Mixture, g: &Mixture) -> Result<DistanceCost> {
+        if pos.dim() != g.dim() {
+            return Err(RfsError::dimension(
+                "current vs desired mixture",
+                g.dim(),
+                pos.dim(),
+            ));
+        }
+        DistanceCost::with_options(&self.spec, pos.weights(), pos.covs(), g, self.eval)
     }
 
     /// The desired mixture.
@@ -298,11 +324,7 @@ impl ControllerStage {
         if pos.is_empty() {
             return Ok(f64::NAN);
         }
-        let cost = DistanceCost::new(
-            &self.spec,
-            &pos,
-            &self.desired.mixture_at(k as f64 * self.dt),
-        )?;
+        let cost = self.cost(&pos, &self.desired.mixture_at(k as f64 * self.dt))?;
         Ok(cost.value(pos.means()))
     }
 
@@ -358,10 +380,10 @@ impl ControllerStage {
                 });
             }
         }
+        let t_start = std::time::Instant::now();
         let costs: Vec<DistanceCost> = (0..horizon)
             .map(|j| {
-                DistanceCost::new(
-                    &self.spec,
+                self.cost(
                     &pos,
                     &self.desired.mixture_at((k + j as u64 + 1) as f64 * self.dt),
                 )
@@ -370,6 +392,7 @@ impl ControllerStage {
         let cost_refs: Vec<&dyn PositionCost> =
             costs.iter().map(|c| c as &dyn PositionCost).collect();
         let problem = ControlProblem::new(&self.model, x0, &self.r, &cost_refs)?;
+        let t_costs = t_start.elapsed();
         let shifted = self.warm_start(k, n, horizon, nu);
         let warm = if self.assignment_init {
             // An optimal assignment of components to target points, then the LQ plan tracking them.
@@ -391,6 +414,7 @@ impl ControllerStage {
         } else {
             shifted
         };
+        let t_warm = t_start.elapsed();
         let sol = match &mut self.policy {
             Policy::QnMpc { solver, .. } => solver.solve(&problem, warm.as_deref())?,
             Policy::IlqrWhole { solver } | Policy::IlqrReceding { solver, .. } => {
@@ -398,6 +422,14 @@ impl ControllerStage {
             }
         };
         let _ = nx;
+        tracing::debug!(
+            tick = k,
+            costs_ms = t_costs.as_secs_f64() * 1e3,
+            warm_start_ms = (t_warm - t_costs).as_secs_f64() * 1e3,
+            solve_ms = (t_start.elapsed() - t_warm).as_secs_f64() * 1e3,
+            iterations = sol.diagnostics.iterations,
+            "control step"
+        );
         let u = sol.first_controls().to_vec();
         let effort = self.effort(&u);
         let step = ControlStep {
