@@ -570,9 +570,10 @@ impl Work {
     /// and over the groups in order. With one component per group the components' recursions run
     /// in parallel ([`riccati::backward_blocks`]) with the same result.
     fn backward(&mut self, dims: Dims, group: usize, mu: f64) -> Option<(f64, f64)> {
+        if group != 1 {
+            return self.backward_grouped(dims, group, mu);
+        }
         let Dims { n, nx, nu, t, .. } = dims;
-        let (gn, gmu) = (group * nx, group * nu);
-        let groups = n / group;
         let m = n * nu;
         let md = StepModel {
             a: &self.ev.a,
@@ -583,41 +584,52 @@ impl Work {
             nx,
             nu,
         };
+        let out = &mut self.blocks;
+        if !riccati::backward_blocks(
+            md,
+            &self.ev.pidx,
+            n,
+            t,
+            mu,
+            &self.u,
+            &self.grads,
+            &self.hess,
+            out,
+        ) {
+            return None;
+        }
+        let gains = self.gains.as_mut().expect("sized");
+        let per_step = gains.per_step();
+        let (kn, fln) = (nu * nx, nu);
+        for i in 0..n {
+            for k in 0..t {
+                gains.k[k * per_step + i * kn..k * per_step + (i + 1) * kn]
+                    .copy_from_slice(&out.k[(i * t + k) * kn..(i * t + k + 1) * kn]);
+                self.kff[k * m + i * fln..k * m + (i + 1) * fln]
+                    .copy_from_slice(&out.kf[(i * t + k) * fln..(i * t + k + 1) * fln]);
+            }
+        }
+        let (mut dv1, mut dv2) = (0.0, 0.0);
+        for k in (0..t).rev() {
+            for i in 0..n {
+                dv1 += out.dv[(i * t + k) * 2];
+                dv2 += out.dv[(i * t + k) * 2 + 1];
+            }
+        }
+        (dv1.is_finite() && dv2.is_finite()).then_some((dv1, dv2))
+    }
+
+    /// [`Work::backward`] group by group on the calling thread (any `group`, also 1).
+    fn backward_grouped(&mut self, dims: Dims, group: usize, mu: f64) -> Option<(f64, f64)> {
+        let Dims { n, nx, nu, t, .. } = dims;
+        let (gn, gmu) = (group * nx, group * nu);
+        let groups = n / group;
+        let m = n * nu;
         let (mut dv1, mut dv2) = (0.0, 0.0);
         let mut gains = self.gains.take().expect("sized");
         let per_step = gains.per_step();
         let mut ok = true;
-        if group == 1 {
-            let out = &mut self.blocks;
-            ok = riccati::backward_blocks(
-                md,
-                &self.ev.pidx,
-                n,
-                t,
-                mu,
-                &self.u,
-                &self.grads,
-                &self.hess,
-                out,
-            );
-            if ok {
-                let (kn, fln) = (nu * nx, nu);
-                for i in 0..n {
-                    for k in 0..t {
-                        gains.k[k * per_step + i * kn..k * per_step + (i + 1) * kn]
-                            .copy_from_slice(&out.k[(i * t + k) * kn..(i * t + k + 1) * kn]);
-                        self.kff[k * m + i * fln..k * m + (i + 1) * fln]
-                            .copy_from_slice(&out.kf[(i * t + k) * fln..(i * t + k + 1) * fln]);
-                    }
-                }
-                for k in (0..t).rev() {
-                    for i in 0..n {
-                        dv1 += out.dv[(i * t + k) * 2];
-                        dv2 += out.dv[(i * t + k) * 2 + 1];
-                    }
-                }
-            }
-        } else {
+        {
             self.vx.iter_mut().for_each(|v| *v = 0.0);
             self.vxx.iter_mut().for_each(|v| *v = 0.0);
             self.add_cost_terms(dims, group, t - 1);
@@ -675,6 +687,67 @@ mod tests {
     use super::*;
     use crate::cost::{PositionCost, QuadraticCost};
     use crate::dynamics::double_integrator;
+
+    /// The parallel per-component backward pass gives the sequential group-by-group pass's
+    /// gains, feedforward and expected reduction bit for bit (on an indefinite cost, at a mu where
+    /// it factors and at one where it does not).
+    #[test]
+    fn blocks_backward_matches_the_sequential_pass_bit_for_bit() {
+        use crate::control::testcost::AttractRepelCost;
+        let model = crate::dynamics::clohessy_wiltshire(0.00110678, 30.0).unwrap();
+        let (n, t) = (40, 6);
+        let owned: Vec<AttractRepelCost> = (0..t)
+            .map(|k| AttractRepelCost {
+                dim: 3,
+                centres: (0..n * 3)
+                    .map(|i| ((i * 7 + k) % 11) as f64 * 0.3)
+                    .collect(),
+                attract: 1.0,
+                repel: 2.0,
+                s2: 0.5,
+            })
+            .collect();
+        let costs: Vec<&dyn PositionCost> = owned.iter().map(|c| c as &dyn PositionCost).collect();
+        let x0: Vec<f64> = (0..n * 6).map(|i| ((i * 13) % 17) as f64 * 0.1).collect();
+        let r = [1e4, 0.0, 0.0, 0.0, 1e4, 0.0, 0.0, 0.0, 1e4];
+        let p = ControlProblem::new(&model, &x0, &r, &costs).unwrap();
+        let mut s = Ilqr::new(IlqrOptions {
+            hessian: HessianMode::Blocks,
+            ..Default::default()
+        })
+        .unwrap();
+        let w = &mut s.work;
+        let dims = w.ev.prepare(&p).unwrap();
+        w.size(dims, 1);
+        for (i, v) in w.u.iter_mut().enumerate() {
+            *v = 1e-4 * (i as f64 * 0.37).sin();
+        }
+        w.forward(&p, 0.0, false);
+        std::mem::swap(&mut w.u, &mut w.u_new);
+        std::mem::swap(&mut w.x, &mut w.x_new);
+        w.derivatives(&p, 1);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        let mut factored = 0;
+        for mu in [0.0, 1e-3, 10.0, 1e6] {
+            let par = pool.install(|| w.backward(dims, 1, mu));
+            let (gains, kff) = (w.gains.clone(), w.kff.clone());
+            let seq = w.backward_grouped(dims, 1, mu);
+            assert_eq!(par.is_some(), seq.is_some(), "mu {mu}");
+            if let (Some(a), Some(b)) = (par, seq) {
+                factored += 1;
+                assert_eq!(
+                    (a.0.to_bits(), a.1.to_bits()),
+                    (b.0.to_bits(), b.1.to_bits())
+                );
+                assert_eq!(gains, w.gains, "mu {mu}");
+                assert_eq!(kff, w.kff, "mu {mu}");
+            }
+        }
+        assert!(factored >= 1);
+    }
 
     /// On a linear-quadratic problem with mu = 0 the quadratic model of DDP is exact, so the
     /// predicted reduction `-(alpha dV_1 + alpha^2 dV_2)` equals the actual one for every alpha.

@@ -699,3 +699,68 @@ fn receding_warm_start_shifts_the_plan() {
     let d2 = Dims { n: 2, ..dims };
     assert!(tick::shifted_plan(&state, 4, &d2).is_none());
 }
+
+/// The parallel paths (the steps' costs and derivatives over rayon, the per-component backward
+/// pass) give the same solutions bit for bit on 1, 2 and 3 threads, in both Hessian modes and for
+/// QN-MPC, on problems large enough to split (48 and 24 components, 12 steps, indefinite Hessians).
+#[test]
+fn solves_are_identical_on_any_number_of_threads() {
+    let model = cw();
+    let (n, t) = (48, 12);
+    let x0: Vec<f64> = lcg(21, n * 6)
+        .iter()
+        .enumerate()
+        .map(|(i, v)| if i % 6 < 3 { 2.0 * v } else { 1e-3 * v })
+        .collect();
+    let owned: Vec<AttractRepelCost> = (0..t)
+        .map(|k| repel_cost(3, n, 100 + k as u64, 0.8))
+        .collect();
+    let costs: Vec<&dyn PositionCost> = owned.iter().map(|c| c as &dyn PositionCost).collect();
+    let r = eye(3, 1e4);
+    let p = ControlProblem::new(&model, &x0, &r, &costs).unwrap();
+    // The dense mode on the first 24 components (two tasks of steps; its backward pass is serial).
+    let owned24: Vec<AttractRepelCost> = (0..t)
+        .map(|k| repel_cost(3, 24, 100 + k as u64, 0.8))
+        .collect();
+    let costs24: Vec<&dyn PositionCost> = owned24.iter().map(|c| c as &dyn PositionCost).collect();
+    let p24 = ControlProblem::new(&model, &x0[..24 * 6], &r, &costs24).unwrap();
+    let solve_all = || {
+        let mut out = Vec::new();
+        for (hessian, p, max_iter) in [(HessianMode::Blocks, &p, 8), (HessianMode::Dense, &p24, 3)]
+        {
+            let o = IlqrOptions {
+                hessian,
+                max_iter,
+                ..Default::default()
+            };
+            out.push(Ilqr::new(o).unwrap().solve(p, None).unwrap());
+        }
+        let q = QnMpcOptions {
+            horizon: t,
+            ..Default::default()
+        };
+        out.push(QnMpc::new(q).unwrap().solve(&p, None).unwrap());
+        out
+    };
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(solve_all)
+    };
+    let one = on(1);
+    assert!(
+        one[0].diagnostics.iterations > 1,
+        "{:?}",
+        one[0].diagnostics
+    );
+    for threads in [2, 3] {
+        let other = on(threads);
+        for (a, b) in one.iter().zip(&other) {
+            assert_eq!(a, b, "{threads} threads");
+            let bits = |s: &Solution| s.plan.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(a), bits(b));
+        }
+    }
+}
