@@ -647,17 +647,15 @@ impl Work {
                     let kblk = &mut gains.k
                         [k * per_step + grp * gmu * gn..k * per_step + (grp + 1) * gmu * gn];
                     let kf = &mut self.kff[k * m + grp * gmu..k * m + (grp + 1) * gmu];
-                    match riccati::step_group(
-                        md,
-                        group,
-                        mu,
-                        &self.u[k * m + grp * gmu..k * m + (grp + 1) * gmu],
-                        &mut self.vx[grp * gn..(grp + 1) * gn],
-                        &mut self.vxx[grp * gn * gn..(grp + 1) * gn * gn],
-                        kblk,
-                        kf,
-                        &mut self.scratch,
-                    ) {
+                    let uk = &self.u[k * m + grp * gmu..k * m + (grp + 1) * gmu];
+                    let vx = &mut self.vx[grp * gn..(grp + 1) * gn];
+                    let vxx = &mut self.vxx[grp * gn * gn..(grp + 1) * gn * gn];
+                    let step = if gn >= riccati::DENSE_GEMM_MIN {
+                        riccati::step_dense(md, group, mu, uk, vx, vxx, kblk, kf)
+                    } else {
+                        riccati::step_group(md, group, mu, uk, vx, vxx, kblk, kf, &mut self.scratch)
+                    };
+                    match step {
                         Some((a, b)) => {
                             dv1 += a;
                             dv2 += b;

@@ -355,3 +355,215 @@ fn blocks_sized<const NX: usize, const NU: usize>(
         );
     out.ok.iter().all(|&v| v)
 }
+
+/// Coupled groups at least this large (`group * nx` states) take [`step_dense`]: blocked
+/// matrix products instead of the scalar loops of [`step_group`], which stay for the paper's
+/// small Cases (their results unchanged bit for bit).
+pub(super) const DENSE_GEMM_MIN: usize = 64;
+
+/// [`step_group`] for one large coupled group (the dense Hessian), with the same inputs, outputs
+/// and equations, on nalgebra matrices: the products with the block-diagonal `A` and `B` go block
+/// by block, the `gm x gm x gn` and `gn x gm x gn` products through nalgebra's blocked GEMM.
+/// Rounding differs from [`step_group`] (another summation order), not the algorithm.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn step_dense(
+    md: StepModel,
+    group: usize,
+    mu: f64,
+    uk: &[f64],
+    vx: &mut [f64],
+    vxx: &mut [f64],
+    kblk: &mut [f64],
+    kf: &mut [f64],
+) -> Option<(f64, f64)> {
+    use nalgebra::{DMatrix, DVector};
+    let StepModel {
+        a,
+        b,
+        r2,
+        btb,
+        bta,
+        nx,
+        nu,
+    } = md;
+    let (gn, gmu) = (group * nx, group * nu);
+    let am = DMatrix::from_row_slice(nx, nx, a);
+    let bm = DMatrix::from_row_slice(nx, nu, b);
+    let r2m = DMatrix::from_row_slice(nu, nu, r2);
+    // V_xx' is symmetric: its row-major buffer is its column-major one.
+    let v = DMatrix::from_column_slice(gn, gn, vxx);
+    let vxv = DVector::from_column_slice(vx);
+    // W = V B_d (gn x gm), Y = V A_d (gn x gn), block column by block column.
+    let mut w = DMatrix::zeros(gn, gmu);
+    let mut y = DMatrix::zeros(gn, gn);
+    for j in 0..group {
+        let vc = v.columns(j * nx, nx);
+        w.columns_mut(j * nu, nu).copy_from(&(vc * &bm));
+        y.columns_mut(j * nx, nx).copy_from(&(vc * &am));
+    }
+    // Q_uu = B_d^T W + blockdiag(R + R^T), Q_ux = B_d^T Y, Q_xx = A_d^T Y, by block rows.
+    let bt = bm.transpose();
+    let at = am.transpose();
+    let mut quu = DMatrix::zeros(gmu, gmu);
+    let mut qux = DMatrix::zeros(gmu, gn);
+    let mut qxx = DMatrix::zeros(gn, gn);
+    let mut qu = DVector::zeros(gmu);
+    let mut qx = DVector::zeros(gn);
+    for i in 0..group {
+        quu.rows_mut(i * nu, nu)
+            .copy_from(&(&bt * w.rows(i * nx, nx)));
+        qux.rows_mut(i * nu, nu)
+            .copy_from(&(&bt * y.rows(i * nx, nx)));
+        qxx.rows_mut(i * nx, nx)
+            .copy_from(&(&at * y.rows(i * nx, nx)));
+        let vi = vxv.rows(i * nx, nx);
+        let ui = DVector::from_column_slice(&uk[i * nu..(i + 1) * nu]);
+        qu.rows_mut(i * nu, nu).copy_from(&(&r2m * &ui + &bt * vi));
+        qx.rows_mut(i * nx, nx).copy_from(&(&at * vi));
+        let mut blk = quu.view_mut((i * nu, i * nu), (nu, nu));
+        blk += &r2m;
+    }
+    let quu = (&quu + quu.transpose()) * 0.5;
+    // Regularised Q~_uu and Q~_ux.
+    let mut lreg = quu.clone();
+    let mut quxr = qux.clone();
+    if mu != 0.0 {
+        for i in 0..group {
+            for c in 0..nu {
+                for e in 0..nu {
+                    lreg[(i * nu + c, i * nu + e)] += mu * btb[c * nu + e];
+                }
+                for e in 0..nx {
+                    quxr[(i * nu + c, i * nx + e)] += mu * bta[c * nx + e];
+                }
+            }
+        }
+    }
+    // The same acceptance as the solvers' own Cholesky: every pivot finite and above
+    // `gm eps` times its diagonal entry.
+    let diag: Vec<f64> = (0..gmu).map(|j| lreg[(j, j)]).collect();
+    let chol = nalgebra::Cholesky::new(lreg)?;
+    let tol = gmu as f64 * f64::EPSILON;
+    let l = chol.l_dirty();
+    for (j, d) in diag.iter().enumerate() {
+        let p = l[(j, j)] * l[(j, j)];
+        if !(p.is_finite() && p > tol * d.abs() && p > 0.0) {
+            return None;
+        }
+    }
+    // K = -Q~_uu^-1 Q~_ux, k = -Q~_uu^-1 Q_u.
+    let mut km = quxr;
+    chol.solve_mut(&mut km);
+    km.neg_mut();
+    let mut kv = qu.clone();
+    chol.solve_mut(&mut kv);
+    kv.neg_mut();
+    for r in 0..gmu {
+        for c in 0..gn {
+            kblk[r * gn + c] = km[(r, c)];
+        }
+    }
+    kf.copy_from_slice(kv.as_slice());
+    // h = Q_uu k + Q_u, G = Q_uu K + Q_ux.
+    let h = &quu * &kv + &qu;
+    let g = &quu * &km + &qux;
+    let dv = (kv.dot(&qu), 0.5 * (kv.dot(&h) - kv.dot(&qu)));
+    // V_x = Q_x + K^T h + Q_ux^T k; V_xx = Q_xx + K^T G + Q_ux^T K (symmetrised).
+    let vxn = &qx + km.tr_mul(&h) + qux.tr_mul(&kv);
+    vx.copy_from_slice(vxn.as_slice());
+    // (Explicit transposes: `tr_mul` is a dot-product loop, `*` nalgebra's blocked GEMM.)
+    let (kt, quxt) = (km.transpose(), qux.transpose());
+    let yn = &qxx + &kt * &g + &quxt * &km;
+    let sym = (&yn + yn.transpose()) * 0.5;
+    // Symmetric: its column-major buffer is the row-major one.
+    vxx.copy_from_slice(sym.as_slice());
+    Some(dv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The blocked dense step computes what the scalar step computes (to rounding), on a random
+    /// coupled group of 12 Clohessy-Wiltshire components (72 states), at several `mu`, including
+    /// the verdict on positive definiteness.
+    #[test]
+    fn dense_step_matches_the_scalar_step() {
+        let model = crate::dynamics::clohessy_wiltshire(0.00110678, 30.0).unwrap();
+        let (nx, nu, group) = (6, 3, 12);
+        let (gn, gm) = (group * nx, group * nu);
+        let a: Vec<f64> = (0..nx * nx).map(|i| model.a[(i / nx, i % nx)]).collect();
+        let b: Vec<f64> = (0..nx * nu).map(|i| model.b[(i / nu, i % nu)]).collect();
+        let r2 = [2e4, 0.0, 0.0, 0.0, 2e4, 0.0, 0.0, 0.0, 2e4];
+        let mut btb = vec![0.0; nu * nu];
+        let mut bta = vec![0.0; nu * nx];
+        for c in 0..nu {
+            for e in 0..nu {
+                btb[c * nu + e] = (0..nx).map(|r| b[r * nu + c] * b[r * nu + e]).sum();
+            }
+            for e in 0..nx {
+                bta[c * nx + e] = (0..nx).map(|r| b[r * nu + c] * a[r * nx + e]).sum();
+            }
+        }
+        let md = StepModel {
+            a: &a,
+            b: &b,
+            r2: &r2,
+            btb: &btb,
+            bta: &bta,
+            nx,
+            nu,
+        };
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        // A symmetric V_xx' with a strong positive diagonal and indefinite coupling.
+        let mut vxx = vec![0.0; gn * gn];
+        for r in 0..gn {
+            for c in 0..=r {
+                let v = if r == c {
+                    50.0 + 10.0 * rnd()
+                } else {
+                    5.0 * rnd()
+                };
+                vxx[r * gn + c] = v;
+                vxx[c * gn + r] = v;
+            }
+        }
+        let vx: Vec<f64> = (0..gn).map(|_| rnd()).collect();
+        let uk: Vec<f64> = (0..gm).map(|_| 1e-4 * rnd()).collect();
+        let mut verdicts = Vec::new();
+        for mu in [0.0, 1e2, 1e6] {
+            let (mut vx1, mut vxx1) = (vx.clone(), vxx.clone());
+            let (mut vx2, mut vxx2) = (vx.clone(), vxx.clone());
+            let (mut k1, mut f1) = (vec![0.0; gm * gn], vec![0.0; gm]);
+            let (mut k2, mut f2) = (vec![0.0; gm * gn], vec![0.0; gm]);
+            let mut s = Scratch::sized(group, nx, nu);
+            let one = step_group(
+                md, group, mu, &uk, &mut vx1, &mut vxx1, &mut k1, &mut f1, &mut s,
+            );
+            let two = step_dense(md, group, mu, &uk, &mut vx2, &mut vxx2, &mut k2, &mut f2);
+            assert_eq!(one.is_some(), two.is_some(), "mu {mu}");
+            verdicts.push(one.is_some());
+            let (Some(d1), Some(d2)) = (one, two) else {
+                continue;
+            };
+            let close = |x: &[f64], y: &[f64], what: &str| {
+                let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+                for (p, q) in x.iter().zip(y) {
+                    assert!((p - q).abs() <= 1e-9 * scale, "mu {mu} {what}: {p} vs {q}");
+                }
+            };
+            close(&[d1.0, d1.1], &[d2.0, d2.1], "dV");
+            close(&k1, &k2, "K");
+            close(&f1, &f2, "k");
+            close(&vx1, &vx2, "V_x");
+            close(&vxx1, &vxx2, "V_xx");
+        }
+        assert!(verdicts.iter().any(|v| *v), "no mu factored: {verdicts:?}");
+    }
+}
