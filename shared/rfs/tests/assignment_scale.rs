@@ -581,7 +581,15 @@ fn measure() {
         let gathered: Vec<Vec<f64>> = (0..t.len())
             .map(|_| vec![2.0 * r.next() - 1.0, 2.0 * r.next() - 1.0, 0.0])
             .collect();
+        // The star a control step later (rotated by n dt = 0.033 rad about the origin): the warm
+        // start's case for a formed swarm.
+        let (c, sn) = (0.0332f64.cos(), 0.0332f64.sin());
+        let rotated: Vec<Vec<f64>> = t
+            .iter()
+            .map(|p| vec![c * p[0] - sn * p[1], sn * p[0] + c * p[1], p[2]])
+            .collect();
         let cases = [
+            ("rotated", t.clone(), rotated),
             ("star +-0.1", perturbed(&t, 0.1, 2), t.clone()),
             ("star +-1", perturbed(&t, 1.0, 2), t.clone()),
             ("uniform", uni_a, uni_t),

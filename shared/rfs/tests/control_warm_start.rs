@@ -597,3 +597,52 @@ fn the_distance_optimum_sits_on_the_star_only_with_a_narrow_kernel() {
     assert!(results[0].0 < 70 && results[0].1 > 0.5, "{:?}", results[0]);
     assert!(results[5].0 == 77 && results[5].1 < 0.1, "{:?}", results[5]);
 }
+
+/// The assignment can be made against other points than the first step's targets (the pattern
+/// where it is now): two agents, two targets that swap places between now and the first step.
+/// Against the first step each agent takes the target in front of it; against "now" each keeps
+/// its own point and tracks it through the swap. A count that differs from the targets' is an
+/// error naming the argument.
+#[test]
+fn assignment_against_the_current_pattern() {
+    let model = clohessy_wiltshire(0.00110678, 30.0).unwrap();
+    let x0 = [
+        0.0, 1.0, 0.0, 0.0, 0.0, 0.0, //
+        0.0, -1.0, 0.0, 0.0, 0.0, 0.0,
+    ];
+    let r = [6.48e6, 0.0, 0.0, 0.0, 6.48e6, 0.0, 0.0, 0.0, 6.48e6];
+    let o = TrackingOptions::default();
+    let swapped = vec![vec![vec![0.0, -1.0, 0.0], vec![0.0, 1.0, 0.0]]; 10];
+    let now = vec![vec![0.0, 1.0, 0.0], vec![0.0, -1.0, 0.0]];
+    let first = assignment_tracking_plan(&model, &x0, &[1.0, 1.0], &swapped, &r, &o).unwrap();
+    assert_eq!(first.assignment, vec![Some(1), Some(0)]);
+    let same = rfs::control::assignment_tracking_plan_to(
+        &model,
+        &x0,
+        &[1.0, 1.0],
+        &swapped[0],
+        &swapped,
+        &r,
+        &o,
+    )
+    .unwrap();
+    assert_eq!(same, first);
+    let ws =
+        rfs::control::assignment_tracking_plan_to(&model, &x0, &[1.0, 1.0], &now, &swapped, &r, &o)
+            .unwrap();
+    assert_eq!(ws.assignment, vec![Some(0), Some(1)]);
+    let err = rfs::control::assignment_tracking_plan_to(
+        &model,
+        &x0,
+        &[1.0, 1.0],
+        &now[..1],
+        &swapped,
+        &r,
+        &o,
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("tracking assignment targets"),
+        "{err}"
+    );
+}

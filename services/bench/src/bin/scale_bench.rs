@@ -111,6 +111,9 @@ struct Args {
     /// Run one case with N agents in this process and print its JSON line (used by the parent).
     #[arg(long, hide = true, value_name = "N")]
     one: Option<usize>,
+    /// With `--one`: only the formed step series (for profiling one phase).
+    #[arg(long, hide = true)]
+    formed_only: bool,
 }
 
 fn fail(msg: impl std::fmt::Display) -> ! {
@@ -257,6 +260,11 @@ fn run_one(n: usize, args: &Args, scenario: &Path) -> Value {
     let overrides = size_overrides(n, &args.set);
     let s = load(scenario, &overrides);
     let f = formed(&s);
+    if args.formed_only {
+        let ticks = args.ticks.min(s.spec.steps as u64);
+        let budget = Duration::from_secs_f64(args.max_seconds.max(0.0));
+        return json!({ "n": n, "threads": threads, "step_formed": step_series("formed", &f, ticks, budget) });
+    }
     let desired = s
         .desired()
         .unwrap_or_else(|| fail("the scenario has no [desired]"));
@@ -468,6 +476,11 @@ fn default_scenario() -> PathBuf {
 
 fn main() {
     let args: Args = clap::Parser::parse();
+    // RUST_LOG=rfs::stages=debug shows the phases of every control step.
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
     let scenario = args.scenario.clone().unwrap_or_else(default_scenario);
     if !scenario.is_file() {
         fail(format!("no scenario at {}", scenario.display()));

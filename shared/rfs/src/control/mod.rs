@@ -59,7 +59,7 @@ pub use testcost::AttractRepelCost;
 pub use tick::{ControllerState, IlqrController, IlqrMode, StepOutput, TickController};
 pub use warm_start::{
     AUTHORS_RHO, AssignmentMetric, TrackingOptions, TrackingPlan, TrackingWeight, Unassigned,
-    assign_components, assignment_tracking_plan, targets_over_horizon,
+    assign_components, assignment_tracking_plan, assignment_tracking_plan_to, targets_over_horizon,
 };
 
 #[cfg(test)]

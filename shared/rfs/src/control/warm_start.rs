@@ -8,8 +8,10 @@
 //! optimal assignment instead of the index order:
 //!
 //! 1. **Assignment** ([`assign_components`]): the exact geometric solver
-//!    ([`crate::metrics::assign_points`]) on the distances (by default; [`AssignmentMetric`]) between each component's position and the target
-//!    points of the first step. Minimising the summed Euclidean distance gives paths that do not cross
+//!    ([`crate::metrics::assign_points`]) on the distances (by default; [`AssignmentMetric`])
+//!    between each component's position and the target points of the first step, or of another
+//!    time ([`assignment_tracking_plan_to`]; the controller stage assigns to the pattern where it is
+//!    now, so the assignment does not also see one step of the pattern's motion). Minimising the summed Euclidean distance gives paths that do not cross
 //!    in the plane (a crossing pair could be uncrossed for less, by the triangle inequality), which is
 //!    what the repulsion of `J_ff` prefers. Components whose weight is below
 //!    [`TrackingOptions::min_weight`] take no part, nor do the components left over when there are
@@ -266,6 +268,25 @@ pub fn assignment_tracking_plan(
     r: &[f64],
     opts: &TrackingOptions,
 ) -> Result<TrackingPlan> {
+    let first = targets_per_step.first().map_or(&[][..], |v| v.as_slice());
+    assignment_tracking_plan_to(model, x0, weights, first, targets_per_step, r, opts)
+}
+
+/// [`assignment_tracking_plan`] with the assignment made against `assign_to` (one point per
+/// target, the same indices as every step of `targets_per_step`) instead of the targets of the
+/// first step. A moving pattern is best assigned where it is now (the targets at the current
+/// time, in the pattern's own frame), so the assignment does not see one step of the pattern's
+/// own motion: a star rotating at the orbital rate moves up to 3 m per 30 s step at its tips at
+/// 10,000 points, more than its spacing.
+pub fn assignment_tracking_plan_to(
+    model: &LinearModel,
+    x0: &[f64],
+    weights: &[f64],
+    assign_to: &[Vec<f64>],
+    targets_per_step: &[Vec<Vec<f64>>],
+    r: &[f64],
+    opts: &TrackingOptions,
+) -> Result<TrackingPlan> {
     let (nx, nu) = (model.nx(), model.nu());
     let pidx = &model.position_indices;
     let d = pidx.len();
@@ -328,14 +349,24 @@ pub fn assignment_tracking_plan(
         pos.extend(pidx.iter().map(|&p| x0[i * nx + p]));
     }
     let mut assignment = vec![None; n];
-    for (e, a) in eligible.iter().zip(assign_components(
-        &pos,
-        d,
-        &targets_per_step[0],
-        opts.metric,
-    )?) {
+    let t_assign = std::time::Instant::now();
+    if assign_to.len() != m {
+        return Err(RfsError::dimension(
+            "tracking assignment targets",
+            m,
+            assign_to.len(),
+        ));
+    }
+    for (e, a) in eligible
+        .iter()
+        .zip(assign_components(&pos, d, assign_to, opts.metric)?)
+    {
         assignment[*e] = a;
     }
+    tracing::debug!(
+        assign_ms = t_assign.elapsed().as_secs_f64() * 1e3,
+        "warm start assignment"
+    );
 
     // 2. Shared Riccati recursion: V_k(x) = 0.5 x^T S_k x + s_k^T x, V_T = 0; the cost of step k is
     // w |C x_{k+1} - ref|^2, so W_{k+1} = w |C x - ref|^2 + V_{k+1} has Hessian H_k = S_{k+1} + 2 w C^T C.

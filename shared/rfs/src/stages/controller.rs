@@ -13,7 +13,9 @@
 use crate::control::{
     ControlProblem, HessianMode, Ilqr, IlqrOptions, QnMpc, QnMpcOptions, Solution, WarmStart,
 };
-use crate::control::{TrackingOptions, assignment_tracking_plan, targets_over_horizon, total_cost};
+use crate::control::{
+    TrackingOptions, assignment_tracking_plan_to, targets_over_horizon, total_cost,
+};
 use crate::cost::PositionCost;
 use crate::desired::Desired;
 use crate::distance::{DistanceCost, DistanceKind, DistanceSpec, EvalOptions};
@@ -398,19 +400,29 @@ impl ControllerStage {
             // An optimal assignment of components to target points, then the LQ plan tracking them.
             // A filter's component order is not stable from tick to tick, so a shifted plan may pair
             // components with the wrong controls: keep whichever start is cheaper.
+            // The assignment is made against the pattern where it is now (its own frame).
             let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
-            let ws = assignment_tracking_plan(
+            let now = self.desired.points_at(k as f64 * self.dt);
+            let ws = assignment_tracking_plan_to(
                 &self.model,
                 x0,
                 est.weights(),
+                &now,
                 &targets,
                 &self.r,
                 &TrackingOptions::default(),
             )?;
-            match shifted {
+            let t_plan = t_start.elapsed();
+            let pick = match shifted {
                 Some(p) if total_cost(&problem, &p)? <= total_cost(&problem, &ws.plan)? => Some(p),
                 _ => Some(ws.plan),
-            }
+            };
+            tracing::debug!(
+                tracking_plan_ms = (t_plan - t_costs).as_secs_f64() * 1e3,
+                compare_ms = (t_start.elapsed() - t_plan).as_secs_f64() * 1e3,
+                "warm start"
+            );
+            pick
         } else {
             shifted
         };
