@@ -157,23 +157,42 @@ impl QnMpc {
     }
 }
 
+impl QnMpc {
+    /// The tick the stored plan was made at (`None`: no plan kept).
+    pub fn plan_tick(&self) -> Option<u64> {
+        self.state.plan.as_ref().map(|p| p.0)
+    }
+}
+
 impl TickController for QnMpc {
-    fn control(&mut self, tick: u64, problem: &ControlProblem) -> Result<StepOutput> {
-        let p = problem.truncated(self.options.horizon);
-        let dims = p.validate()?;
-        let init = match self.options.warm_start {
+    fn will_solve(&self, _tick: u64, _n: usize, _nx: usize, _nu: usize) -> bool {
+        true
+    }
+
+    fn default_init(&self, tick: u64, problem: &ControlProblem) -> Option<Vec<f64>> {
+        match self.options.warm_start {
             WarmStart::Zero => None,
-            WarmStart::Shift => shifted_plan(&self.state, tick, &dims),
-        };
-        let sol = self.solve(&p, init.as_deref())?;
+            WarmStart::Shift => {
+                let dims = problem.truncated(self.options.horizon).validate().ok()?;
+                shifted_plan(&self.state, tick, &dims)
+            }
+        }
+    }
+
+    fn control_from(
+        &mut self,
+        tick: u64,
+        problem: &ControlProblem,
+        init: Option<&[f64]>,
+    ) -> Result<StepOutput> {
+        let p = problem.truncated(self.options.horizon);
+        p.validate()?;
+        let sol = self.solve(&p, init)?;
         let out = StepOutput::from_solution(&sol, true);
+        // Keep the plan only where a later tick reads it (a shifted warm start): a stateless
+        // controller has nothing to snapshot.
         self.state = ControllerState {
-            last_tick: Some(tick),
-            dims: Some(dims),
-            plan_start: tick,
-            plan: sol.plan,
-            states: sol.states,
-            gains: None,
+            plan: (self.options.warm_start == WarmStart::Shift).then_some((tick, sol)),
         };
         Ok(out)
     }

@@ -585,9 +585,10 @@ fn whole_horizon_follows_the_plan_and_resolves_on_count_change() {
     assert!(outs[0].solved && outs[1..].iter().all(|o| !o.solved));
     // Without disturbances the closed loop reproduces the plan exactly (dx = 0).
     let snap = ctl.snapshot();
-    let dims = snap.dims.unwrap();
+    let (_, sol) = snap.plan.as_ref().unwrap();
+    let dims = sol.dims;
     let s = dims.n * dims.nx;
-    assert_eq!(&snap.states[6 * s..7 * s], &x[..]);
+    assert_eq!(&sol.states[6 * s..7 * s], &x[..]);
     // A disturbance is corrected by the feedback gains: the control differs from the plan.
     let mut xd = x.clone();
     xd[0] += 0.05;
@@ -599,7 +600,7 @@ fn whole_horizon_follows_the_plan_and_resolves_on_count_change() {
     let out = ctl.control(6, &p).unwrap();
     assert!(!out.solved);
     let m = dims.n * dims.nu;
-    assert!(out.controls != snap.plan[6 * m..7 * m]);
+    assert!(out.controls != sol.plan[6 * m..7 * m]);
     // Component count changes: re-solve.
     let mut x4 = x_start[..8].to_vec();
     let outs = run_ticks(&mut ctl, 7..8, &mut x4, t);
@@ -666,19 +667,34 @@ fn snapshot_restore_continues_bit_for_bit() {
 
 #[test]
 fn receding_warm_start_shifts_the_plan() {
+    let dims = Dims {
+        n: 1,
+        nx: 4,
+        nu: 2,
+        d: 2,
+        t: 3,
+    };
     let state = ControllerState {
-        last_tick: Some(3),
-        dims: Some(Dims {
-            n: 1,
-            nx: 4,
-            nu: 2,
-            d: 2,
-            t: 3,
-        }),
-        plan_start: 3,
-        plan: vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
-        states: vec![],
-        gains: None,
+        plan: Some((
+            3,
+            Solution {
+                dims,
+                plan: vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+                states: vec![0.0; 16],
+                gains: None,
+                cost: 0.0,
+                diagnostics: Diagnostics {
+                    iterations: 0,
+                    evaluations: 0,
+                    cost_history: vec![0.0],
+                    converged: true,
+                    grad_norm: 0.0,
+                    mu: None,
+                    cholesky_restarts: 0,
+                    reason: StopReason::Empty,
+                },
+            },
+        )),
     };
     let dims = Dims {
         n: 1,

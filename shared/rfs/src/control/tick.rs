@@ -3,27 +3,18 @@
 //! whole state is a [`ControllerState`] that can be snapshot and restored exactly.
 
 use super::ilqr::Ilqr;
-use super::problem::{ControlProblem, Diagnostics, Dims, FeedbackGains, Solution};
+use super::problem::{ControlProblem, Diagnostics, Dims, Solution};
 use crate::error::{Result, RfsError};
 use serde::{Deserialize, Serialize};
 
-/// The persistent state of a tick controller: the last plan, where it starts and, for iLQR, its
-/// nominal states and gains. Restoring a snapshot makes the controller continue bit for bit as if it
-/// had never stopped. (Through JSON, enable serde_json's `float_roundtrip` for exact floats.)
+/// The persistent state of a tick controller: the plan in force and the tick its step 0 applies
+/// at (for iLQR with its nominal states and gains, inside the [`Solution`]). Restoring a snapshot
+/// makes the controller continue bit for bit as if it had never stopped. (Through JSON, enable
+/// serde_json's `float_roundtrip` for exact floats.)
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ControllerState {
-    /// The last tick served.
-    pub last_tick: Option<u64>,
-    /// Sizes of the stored plan.
-    pub dims: Option<Dims>,
-    /// Tick at which the stored plan's step 0 applies.
-    pub plan_start: u64,
-    /// The stored plan, `T * n * nu`.
-    pub plan: Vec<f64>,
-    /// Its nominal states, `(T + 1) * n * nx`.
-    pub states: Vec<f64>,
-    /// Its feedback gains (iLQR).
-    pub gains: Option<FeedbackGains>,
+    /// The plan in force and the tick it was made at; `None` when later ticks read no plan.
+    pub plan: Option<(u64, Solution)>,
 }
 
 /// What a controller returns for one tick.
@@ -37,6 +28,8 @@ pub struct StepOutput {
     pub solved: bool,
     /// The optimisation's diagnostics when one ran.
     pub diagnostics: Option<Diagnostics>,
+    /// The total cost of the optimised plan, when an optimisation ran.
+    pub objective: Option<f64>,
 }
 
 impl StepOutput {
@@ -47,15 +40,35 @@ impl StepOutput {
             next_state: sol.states[s..2 * s].to_vec(),
             solved,
             diagnostics: Some(sol.diagnostics.clone()),
+            objective: Some(sol.cost),
         }
     }
 }
 
-/// A controller driven tick by tick.
+/// A controller driven tick by tick. A caller with its own warm start (the controller stage's
+/// assignment-tracking plan) asks [`TickController::will_solve`] and
+/// [`TickController::default_init`], chooses, and calls [`TickController::control_from`].
 pub trait TickController {
-    /// The controls for `tick`, given the problem over the remaining horizon from the current state.
-    /// On error the controller's state is unchanged.
-    fn control(&mut self, tick: u64, problem: &ControlProblem) -> Result<StepOutput>;
+    /// Whether [`TickController::control`] at `tick` for `n` components of sizes `nx`, `nu` runs
+    /// an optimisation (false when it follows a stored plan).
+    fn will_solve(&self, tick: u64, n: usize, nx: usize, nu: usize) -> bool;
+    /// The plan this tick's optimisation starts from by default (the shifted previous plan, or
+    /// `None`: zero controls), over the horizon the controller solves `problem` on.
+    fn default_init(&self, tick: u64, problem: &ControlProblem) -> Option<Vec<f64>>;
+    /// The controls for `tick`, the optimisation (if one runs) started from `init` (`None`: zero
+    /// controls; over the horizon the controller solves on). On error the state is unchanged.
+    fn control_from(
+        &mut self,
+        tick: u64,
+        problem: &ControlProblem,
+        init: Option<&[f64]>,
+    ) -> Result<StepOutput>;
+    /// The controls for `tick`, given the problem over the remaining horizon from the current
+    /// state, from the default start. On error the controller's state is unchanged.
+    fn control(&mut self, tick: u64, problem: &ControlProblem) -> Result<StepOutput> {
+        let init = self.default_init(tick, problem);
+        self.control_from(tick, problem, init.as_deref())
+    }
     /// A copy of the whole persistent state.
     fn snapshot(&self) -> ControllerState;
     /// Replaces the persistent state (from [`TickController::snapshot`]).
@@ -65,17 +78,18 @@ pub trait TickController {
 /// The stored plan shifted to start at `tick`, zero-padded to `dims.t` steps; `None` when there is
 /// no plan for the same component count and sizes, or `tick` precedes it.
 pub(crate) fn shifted_plan(state: &ControllerState, tick: u64, dims: &Dims) -> Option<Vec<f64>> {
-    let old = state.dims?;
-    if (old.n, old.nx, old.nu) != (dims.n, dims.nx, dims.nu) || tick < state.plan_start {
+    let (start, sol) = state.plan.as_ref()?;
+    let old = sol.dims;
+    if (old.n, old.nx, old.nu) != (dims.n, dims.nx, dims.nu) || tick < *start {
         return None;
     }
-    let shift = usize::try_from(tick - state.plan_start).ok()?;
+    let shift = usize::try_from(tick - start).ok()?;
     let m = dims.n * dims.nu;
     let mut u = vec![0.0; dims.plan_len()];
     for k in 0..dims.t {
         let src = k + shift;
         if src < old.t {
-            u[k * m..(k + 1) * m].copy_from_slice(&state.plan[src * m..(src + 1) * m]);
+            u[k * m..(k + 1) * m].copy_from_slice(&sol.plan[src * m..(src + 1) * m]);
         }
     }
     Some(u)
@@ -121,44 +135,66 @@ impl IlqrController {
         })
     }
 
+    /// The tick the stored plan was made at (`None`: no plan).
+    pub fn plan_tick(&self) -> Option<u64> {
+        self.state.plan.as_ref().map(|p| p.0)
+    }
+
     fn store(&mut self, tick: u64, sol: Solution) {
         self.state = ControllerState {
-            last_tick: Some(tick),
-            dims: Some(sol.dims),
-            plan_start: tick,
-            plan: sol.plan,
-            states: sol.states,
-            gains: sol.gains,
+            plan: Some((tick, sol)),
         };
+    }
+
+    /// The stored whole-horizon plan's step for `tick`, when it covers `tick` for these sizes.
+    fn plan_step(&self, tick: u64, n: usize, nx: usize, nu: usize) -> Option<usize> {
+        let (start, sol) = self.state.plan.as_ref()?;
+        let old = sol.dims;
+        (self.mode == IlqrMode::WholeHorizon
+            && sol.gains.is_some()
+            && (old.n, old.nx, old.nu) == (n, nx, nu)
+            && tick >= *start
+            && ((tick - start) as u128) < old.t as u128)
+            .then(|| (tick - start) as usize)
     }
 }
 
 impl TickController for IlqrController {
-    fn control(&mut self, tick: u64, problem: &ControlProblem) -> Result<StepOutput> {
-        let dims = problem.validate()?;
+    fn will_solve(&self, tick: u64, n: usize, nx: usize, nu: usize) -> bool {
+        self.plan_step(tick, n, nx, nu).is_none()
+    }
+
+    fn default_init(&self, tick: u64, problem: &ControlProblem) -> Option<Vec<f64>> {
         match self.mode {
+            IlqrMode::WholeHorizon => None,
+            IlqrMode::Receding { horizon } => {
+                let dims = problem.truncated(horizon).validate().ok()?;
+                shifted_plan(&self.state, tick, &dims)
+            }
+        }
+    }
+
+    fn control_from(
+        &mut self,
+        tick: u64,
+        problem: &ControlProblem,
+        init: Option<&[f64]>,
+    ) -> Result<StepOutput> {
+        let dims = problem.validate()?;
+        let p = match self.mode {
             IlqrMode::WholeHorizon => {
-                let st = &self.state;
-                let reuse = match (st.dims, &st.gains) {
-                    (Some(old), Some(_)) => {
-                        (old.n, old.nx, old.nu) == (dims.n, dims.nx, dims.nu)
-                            && tick >= st.plan_start
-                            && ((tick - st.plan_start) as u128) < old.t as u128
-                    }
-                    _ => false,
-                };
-                if reuse {
-                    let old = st.dims.expect("checked");
-                    let idx = (tick - st.plan_start) as usize;
+                if let Some(idx) = self.plan_step(tick, dims.n, dims.nx, dims.nu) {
+                    let (_, sol) = self.state.plan.as_ref().expect("checked");
+                    let old = sol.dims;
                     let (s, m) = (old.n * old.nx, old.n * old.nu);
-                    let mut u = st.plan[idx * m..(idx + 1) * m].to_vec();
+                    let mut u = sol.plan[idx * m..(idx + 1) * m].to_vec();
                     let dx: Vec<f64> = problem
                         .x0
                         .iter()
-                        .zip(&st.states[idx * s..(idx + 1) * s])
+                        .zip(&sol.states[idx * s..(idx + 1) * s])
                         .map(|(a, b)| a - b)
                         .collect();
-                    st.gains.as_ref().expect("checked").apply(idx, &dx, &mut u);
+                    sol.gains.as_ref().expect("checked").apply(idx, &dx, &mut u);
                     let mut next = vec![0.0; s];
                     for i in 0..old.n {
                         problem.model.step_into(
@@ -167,29 +203,22 @@ impl TickController for IlqrController {
                             &mut next[i * old.nx..(i + 1) * old.nx],
                         );
                     }
-                    self.state.last_tick = Some(tick);
                     return Ok(StepOutput {
                         controls: u,
                         next_state: next,
                         solved: false,
                         diagnostics: None,
+                        objective: None,
                     });
                 }
-                let sol = self.solver.solve(problem, None)?;
-                let out = StepOutput::from_solution(&sol, true);
-                self.store(tick, sol);
-                Ok(out)
+                *problem
             }
-            IlqrMode::Receding { horizon } => {
-                let p = problem.truncated(horizon);
-                let pd = p.validate()?;
-                let init = shifted_plan(&self.state, tick, &pd);
-                let sol = self.solver.solve(&p, init.as_deref())?;
-                let out = StepOutput::from_solution(&sol, true);
-                self.store(tick, sol);
-                Ok(out)
-            }
-        }
+            IlqrMode::Receding { horizon } => problem.truncated(horizon),
+        };
+        let sol = self.solver.solve(&p, init)?;
+        let out = StepOutput::from_solution(&sol, true);
+        self.store(tick, sol);
+        Ok(out)
     }
 
     fn snapshot(&self) -> ControllerState {

@@ -11,7 +11,8 @@
 //! - iLQR `receding`: a solve over `horizon` steps at every tick, warm-started from the shifted plan.
 
 use crate::control::{
-    ControlProblem, HessianMode, Ilqr, IlqrOptions, QnMpc, QnMpcOptions, Solution, WarmStart,
+    ControlProblem, HessianMode, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions,
+    TickController, WarmStart,
 };
 use crate::control::{
     TrackingOptions, assignment_tracking_plan_to, targets_over_horizon, total_cost,
@@ -23,38 +24,46 @@ use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
 
-/// How the stage plans.
+/// How the stage plans: one of the tick controllers of [`crate::control`], which hold the plan
+/// between ticks.
 #[derive(Debug, Clone)]
 pub enum Policy {
-    /// Quasi-Newton MPC.
-    QnMpc {
-        /// The solver.
-        solver: QnMpc,
-        /// Prediction horizon, steps.
-        horizon: usize,
-        /// Warm-start from the previous plan shifted by one step.
-        shift: bool,
-    },
-    /// iLQR over the whole remaining run.
-    IlqrWhole {
-        /// The solver.
-        solver: Ilqr,
-    },
-    /// iLQR over a receding horizon.
-    IlqrReceding {
-        /// The solver.
-        solver: Ilqr,
-        /// Prediction horizon, steps.
-        horizon: usize,
-    },
+    /// Quasi-Newton MPC (receding horizon, from zero controls or the shifted plan).
+    QnMpc(Box<QnMpc>),
+    /// iLQR over the whole remaining run or over a receding horizon.
+    Ilqr(Box<IlqrController>),
 }
 
-/// What the stage remembers between ticks (snapshot/restore holds exactly this).
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct ControllerState {
-    /// The plan in force and the tick it was made at.
-    pub plan: Option<(u64, Solution)>,
+impl Policy {
+    fn ctl(&mut self) -> &mut dyn TickController {
+        match self {
+            Policy::QnMpc(c) => c.as_mut(),
+            Policy::Ilqr(c) => c.as_mut(),
+        }
+    }
+
+    fn ctl_ref(&self) -> &dyn TickController {
+        match self {
+            Policy::QnMpc(c) => c.as_ref(),
+            Policy::Ilqr(c) => c.as_ref(),
+        }
+    }
+
+    /// The horizon the policy solves over at a tick with `remaining` steps left.
+    fn horizon(&self, remaining: usize) -> usize {
+        match self {
+            Policy::QnMpc(c) => c.options.horizon,
+            Policy::Ilqr(c) => match c.mode {
+                IlqrMode::WholeHorizon => remaining,
+                IlqrMode::Receding { horizon } => horizon,
+            },
+        }
+    }
 }
+
+/// What the stage remembers between ticks (snapshot/restore holds exactly this): the tick
+/// controller's state.
+pub use crate::control::ControllerState;
 
 /// One tick's output.
 #[derive(Debug, Clone, PartialEq)]
@@ -85,7 +94,6 @@ pub struct ControllerStage {
     policy: Policy,
     /// Initialise solves from the assignment-tracking plan (`init = "assignment"`).
     assignment_init: bool,
-    state: ControllerState,
 }
 
 /// Builds the distance spec of a scenario's `[distance]` section.
@@ -124,13 +132,12 @@ impl ControllerStage {
             crate::control::HessianMode::Blocks => 1,
         };
         match &self.policy {
-            Policy::QnMpc {
-                solver, horizon, ..
-            } => (*horizon, solver.options.lbfgs.max_iter + 2, 1),
-            Policy::IlqrWhole { solver } => (steps, solver.options.max_iter + 2, group(solver)),
-            Policy::IlqrReceding { solver, horizon } => {
-                (*horizon, solver.options.max_iter + 2, group(solver))
-            }
+            Policy::QnMpc(q) => (q.options.horizon, q.options.lbfgs.max_iter + 2, 1),
+            Policy::Ilqr(c) => (
+                self.policy.horizon(steps),
+                c.solver.options.max_iter + 2,
+                group(&c.solver),
+            ),
         }
     }
 
@@ -194,12 +201,9 @@ impl ControllerStage {
                     return Err(bad("horizon", "must be at least 1".into()));
                 }
                 o.horizon = horizon;
-                let shift = o.warm_start == WarmStart::Shift;
-                Policy::QnMpc {
-                    solver: QnMpc::new(o).map_err(|e| bad("kind", e.to_string()))?,
-                    horizon,
-                    shift,
-                }
+                Policy::QnMpc(Box::new(
+                    QnMpc::new(o).map_err(|e| bad("kind", e.to_string()))?,
+                ))
             }
             "ilqr" => {
                 let mut o = IlqrOptions::default();
@@ -238,8 +242,8 @@ impl ControllerStage {
                     ));
                 }
                 let solver = Ilqr::new(o).map_err(|e| bad("kind", e.to_string()))?;
-                match c.mode.as_deref().unwrap_or("whole") {
-                    "whole" => Policy::IlqrWhole { solver },
+                let mode = match c.mode.as_deref().unwrap_or("whole") {
+                    "whole" => IlqrMode::WholeHorizon,
                     "receding" => {
                         let horizon = c.horizon.ok_or_else(|| {
                             bad("horizon", "receding iLQR needs a horizon".into())
@@ -247,12 +251,15 @@ impl ControllerStage {
                         if horizon == 0 {
                             return Err(bad("horizon", "must be at least 1".into()));
                         }
-                        Policy::IlqrReceding { solver, horizon }
+                        IlqrMode::Receding { horizon }
                     }
                     other => {
                         return Err(bad("mode", format!("unknown `{other}` (whole, receding)")));
                     }
-                }
+                };
+                Policy::Ilqr(Box::new(
+                    IlqrController::new(solver, mode).map_err(|e| bad("kind", e.to_string()))?,
+                ))
             }
             other => return Err(bad("kind", format!("unknown `{other}` (qn_mpc, ilqr)"))),
         };
@@ -299,7 +306,6 @@ impl ControllerStage {
             dt: s.spec.dt,
             steps: s.spec.steps as u64,
             policy,
-            state: ControllerState::default(),
         })
     }
 
@@ -347,7 +353,7 @@ impl ControllerStage {
             });
         }
         if n == 0 {
-            self.state.plan = None;
+            self.policy.ctl().restore(ControllerState::default());
             return Ok(ControlStep {
                 controls: vec![],
                 distance,
@@ -359,29 +365,13 @@ impl ControllerStage {
         let pos = est.marginal(&self.model.position_indices)?;
         let x0 = est.means();
         let remaining = self.steps.saturating_sub(k).max(1) as usize;
-        let horizon = match &self.policy {
-            Policy::QnMpc { horizon, .. } | Policy::IlqrReceding { horizon, .. } => *horizon,
-            Policy::IlqrWhole { .. } => remaining,
+        let solves = self.policy.ctl_ref().will_solve(k, n, nx, nu);
+        // A tick that follows a stored plan needs only the current state: one step of cost.
+        let horizon = if solves {
+            self.policy.horizon(remaining)
+        } else {
+            1
         };
-        // Follow the whole-horizon plan when it fits this tick.
-        if let (Policy::IlqrWhole { .. }, Some((k0, sol))) = (&self.policy, &self.state.plan) {
-            let j = (k - k0) as usize;
-            if sol.dims.n == n && j < sol.dims.t {
-                let mut u = sol.controls(j).to_vec();
-                if let Some(g) = &sol.gains {
-                    let dx: Vec<f64> = x0.iter().zip(sol.state(j)).map(|(a, b)| a - b).collect();
-                    g.apply(j, &dx, &mut u);
-                }
-                let effort = self.effort(&u);
-                return Ok(ControlStep {
-                    controls: u,
-                    distance,
-                    effort,
-                    iterations: 0,
-                    objective: f64::NAN,
-                });
-            }
-        }
         let t_start = std::time::Instant::now();
         let costs: Vec<DistanceCost> = (0..horizon)
             .map(|j| {
@@ -395,93 +385,64 @@ impl ControllerStage {
             costs.iter().map(|c| c as &dyn PositionCost).collect();
         let problem = ControlProblem::new(&self.model, x0, &self.r, &cost_refs)?;
         let t_costs = t_start.elapsed();
-        let shifted = self.warm_start(k, n, horizon, nu);
-        let warm = if self.assignment_init {
-            // An optimal assignment of components to target points, then the LQ plan tracking them.
-            // A filter's component order is not stable from tick to tick, so a shifted plan may pair
-            // components with the wrong controls: keep whichever start is cheaper.
-            // The assignment is made against the pattern where it is now (its own frame).
-            let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
-            let now = self.desired.points_at(k as f64 * self.dt);
-            let ws = assignment_tracking_plan_to(
-                &self.model,
-                x0,
-                est.weights(),
-                &now,
-                &targets,
-                &self.r,
-                &TrackingOptions::default(),
-            )?;
-            let t_plan = t_start.elapsed();
-            let pick = match shifted {
-                Some(p) if total_cost(&problem, &p)? <= total_cost(&problem, &ws.plan)? => Some(p),
-                _ => Some(ws.plan),
-            };
-            tracing::debug!(
-                tracking_plan_ms = (t_plan - t_costs).as_secs_f64() * 1e3,
-                compare_ms = (t_start.elapsed() - t_plan).as_secs_f64() * 1e3,
-                "warm start"
-            );
-            pick
+        let out = if !solves {
+            self.policy.ctl().control(k, &problem)?
         } else {
-            shifted
+            let own = self.policy.ctl_ref().default_init(k, &problem);
+            let init = if self.assignment_init {
+                // An optimal assignment of components to target points, then the LQ plan
+                // tracking them. A filter's component order is not stable from tick to tick, so
+                // a shifted plan may pair components with the wrong controls: keep whichever
+                // start is cheaper. The assignment is made against the pattern where it is now
+                // (its own frame).
+                let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
+                let now = self.desired.points_at(k as f64 * self.dt);
+                let ws = assignment_tracking_plan_to(
+                    &self.model,
+                    x0,
+                    est.weights(),
+                    &now,
+                    &targets,
+                    &self.r,
+                    &TrackingOptions::default(),
+                )?;
+                let t_plan = t_start.elapsed();
+                let pick = match own {
+                    Some(p) if total_cost(&problem, &p)? <= total_cost(&problem, &ws.plan)? => p,
+                    _ => ws.plan,
+                };
+                tracing::debug!(
+                    tracking_plan_ms = (t_plan - t_costs).as_secs_f64() * 1e3,
+                    compare_ms = (t_start.elapsed() - t_plan).as_secs_f64() * 1e3,
+                    "warm start"
+                );
+                Some(pick)
+            } else {
+                own
+            };
+            let t_warm = t_start.elapsed();
+            let out = self
+                .policy
+                .ctl()
+                .control_from(k, &problem, init.as_deref())?;
+            tracing::debug!(
+                tick = k,
+                costs_ms = t_costs.as_secs_f64() * 1e3,
+                warm_start_ms = (t_warm - t_costs).as_secs_f64() * 1e3,
+                solve_ms = (t_start.elapsed() - t_warm).as_secs_f64() * 1e3,
+                iterations = out.diagnostics.as_ref().map_or(0, |d| d.iterations),
+                "control step"
+            );
+            out
         };
-        let t_warm = t_start.elapsed();
-        let sol = match &mut self.policy {
-            Policy::QnMpc { solver, .. } => solver.solve(&problem, warm.as_deref())?,
-            Policy::IlqrWhole { solver } | Policy::IlqrReceding { solver, .. } => {
-                solver.solve(&problem, warm.as_deref())?
-            }
-        };
-        let _ = nx;
-        tracing::debug!(
-            tick = k,
-            costs_ms = t_costs.as_secs_f64() * 1e3,
-            warm_start_ms = (t_warm - t_costs).as_secs_f64() * 1e3,
-            solve_ms = (t_start.elapsed() - t_warm).as_secs_f64() * 1e3,
-            iterations = sol.diagnostics.iterations,
-            "control step"
-        );
-        let u = sol.first_controls().to_vec();
-        let effort = self.effort(&u);
-        let step = ControlStep {
-            controls: u,
+        let effort = self.effort(&out.controls);
+        Ok(ControlStep {
+            iterations: out.diagnostics.as_ref().map_or(0, |d| d.iterations as u64),
+            objective: out.objective.unwrap_or(f64::NAN),
+            controls: out.controls,
             distance,
             effort,
-            iterations: sol.diagnostics.iterations as u64,
-            objective: sol.cost,
-        };
-        // Keep the plan only where a later tick reads it: a stateless policy has nothing to
-        // snapshot, so the pipeline's controller publishes no state every tick.
-        self.state.plan = self.uses_plan().then_some((k, sol));
-        Ok(step)
-    }
-
-    /// Whether later ticks read the plan in force (shifted warm starts, whole-horizon plans).
-    fn uses_plan(&self) -> bool {
-        !matches!(self.policy, Policy::QnMpc { shift: false, .. })
-    }
-
-    /// The previous plan shifted to start at tick `k` (zero-padded), when warm starts apply.
-    fn warm_start(&self, k: u64, n: usize, horizon: usize, nu: usize) -> Option<Vec<f64>> {
-        let shift = match &self.policy {
-            Policy::QnMpc { shift, .. } => *shift,
-            Policy::IlqrReceding { .. } => true,
-            Policy::IlqrWhole { .. } => false,
-        };
-        let (k0, sol) = self.state.plan.as_ref()?;
-        if !shift || sol.dims.n != n {
-            return None;
-        }
-        let skip = (k - k0) as usize;
-        let m = n * nu;
-        let mut plan = vec![0.0; horizon * m];
-        for j in 0..horizon {
-            if j + skip < sol.dims.t {
-                plan[j * m..(j + 1) * m].copy_from_slice(sol.controls(j + skip));
-            }
-        }
-        Some(plan)
+        })
     }
 
     fn effort(&self, u: &[f64]) -> f64 {
@@ -501,17 +462,20 @@ impl ControllerStage {
 
     /// The state to restore after a crash.
     pub fn snapshot(&self) -> ControllerState {
-        self.state.clone()
+        self.policy.ctl_ref().snapshot()
     }
 
-    /// The tick the plan in force was made at (`None`: no plan), without copying the plan: a
-    /// caller that publishes snapshots only when the plan changed compares this.
+    /// The tick the plan in force was made at (`None`: no plan): a caller that publishes
+    /// snapshots only when the plan changed compares this.
     pub fn plan_tick(&self) -> Option<u64> {
-        self.state.plan.as_ref().map(|p| p.0)
+        match &self.policy {
+            Policy::QnMpc(c) => c.plan_tick(),
+            Policy::Ilqr(c) => c.plan_tick(),
+        }
     }
 
     /// Restores a snapshot.
     pub fn restore(&mut self, s: ControllerState) {
-        self.state = s;
+        self.policy.ctl().restore(s);
     }
 }
