@@ -9,6 +9,10 @@
 //! - iLQR `whole`: one solve over the remaining run at the first tick (or whenever the number of
 //!   components changes), then `u_k = u*_k + K_k (x_k - x*_k)` from that plan;
 //! - iLQR `receding`: a solve over `horizon` steps at every tick, warm-started from the shifted plan.
+//!
+//! The modes are the tick controllers of [`crate::control`] ([`QnMpc`], [`IlqrController`]), which
+//! keep the plan between ticks; the stage builds the problem and, with `init = "assignment"`,
+//! offers them the assignment-tracking plan when it is cheaper than their own start.
 
 use crate::control::{
     ControlProblem, HessianMode, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions,
