@@ -30,10 +30,10 @@
 //!   (under perfect information component `i` is agent `i`, so agent `i` applies control `i`,
 //!   which is what `assign_controls` gives; it is not called, because it costs O(N^2) and is not
 //!   what is measured). Estimator and plant are not timed. Median and p99 over the ticks taken.
-//! - **step formed**: the same, with the swarm starting on the star: agent `i` at the desired
-//!   mixture's mean `i` at t = 0, moved by a deterministic offset in [-0.05, 0.05] m on each planar
-//!   axis, with the scenario's drift-free velocity `(0, -2 n x, 0)`. This is the steady state of a
-//!   formed swarm.
+//! - **step formed**: the same, with the swarm starting on the star and moving with it: agent `i`
+//!   at the desired mixture's mean `i` at t = 0, moved by a deterministic offset in [-0.05, 0.05] m
+//!   on each planar axis, with the pattern's own velocity there (a central difference of the
+//!   desired means over 1 s). This is the steady state of a formed swarm.
 //! - **assign box / assign formed**: one `rfs::metrics::assign_points` (`PointCost::Distance`) of
 //!   the N positions (box; formed) to the N star points at t = 0.
 //! - **value_grad / hess_blocks**: one `PositionCost::value_grad` and one `hess_blocks` of a
@@ -153,28 +153,24 @@ fn offset(i: usize, a: usize) -> f64 {
 }
 
 /// `s` with its initial agents replaced by a formed swarm: on the star points at t = 0, offset,
-/// with the drift-free velocity when the scenario asks for it.
+/// moving with the pattern (its velocity by a central difference over 1 s), so that a formed swarm
+/// stays formed without control.
 fn formed(s: &Scenario) -> Scenario {
     let desired = s
         .desired()
         .unwrap_or_else(|| fail("the scenario has no [desired]"));
     let stars = desired.points_at(0.0);
+    let (before, after) = (desired.points_at(-0.5), desired.points_at(0.5));
     let m = &s.model;
     let nx = m.nx();
-    let drift_free = s.spec.initial.random.as_ref().is_some_and(|r| r.drift_free);
-    let n_motion = if drift_free {
-        rfs::scenario::cw_mean_motion(&s.spec.model).unwrap_or_else(|e| fail(e))
-    } else {
-        0.0
-    };
     let mut initial = Mixture::new(nx).unwrap_or_else(|e| fail(e));
     for (i, p) in stars.iter().enumerate() {
         let mut x = vec![0.0; nx];
         for (a, &pi) in m.position_indices.iter().enumerate() {
             x[pi] = p[a] + if a < 2 { offset(i, a) } else { 0.0 };
         }
-        if drift_free {
-            x[m.velocity_indices[1]] = -2.0 * n_motion * x[m.position_indices[0]];
+        for (a, &vi) in m.velocity_indices.iter().enumerate() {
+            x[vi] = after[i][a] - before[i][a];
         }
         let cov = s.initial.cov(i.min(s.initial.len() - 1)).to_vec();
         initial.push(1.0, &x, &cov).unwrap_or_else(|e| fail(e));
