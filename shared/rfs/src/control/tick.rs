@@ -99,9 +99,11 @@ pub(crate) fn shifted_plan(state: &ControllerState, tick: u64, dims: &Dims) -> O
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum IlqrMode {
     /// Solve once over the whole remaining horizon; on later ticks apply `u_k + K_k (x_k - xbar_k)`.
-    /// Re-solves (from zero controls) when the component count changes or the plan is used up.
+    /// Re-solves (from zero controls, or the caller's start through
+    /// [`TickController::control_from`]) when the component count changes or the plan is used up.
     WholeHorizon,
-    /// Re-solve every tick over the next `horizon` steps, warm-started from the shifted plan.
+    /// Re-solve every tick over the next `horizon` steps, warm-started from the shifted plan (or
+    /// the caller's start).
     Receding {
         /// Prediction horizon.
         horizon: usize,
