@@ -156,8 +156,11 @@ fn short_soak_records_and_every_lap_has_the_same_digest() {
     // The laps are the scenario's run: the in-process digest.
     let s = run_in_process(&config("soak_small.toml"), &tmp.path().join("ip"), &[]);
     assert_eq!(s["digest"], j["digest"]);
-    // A second soak replaces the first one's directory.
-    // (Several short laps: a single lap would be judged on its samples, start-up ramp included.)
+    // A second soak replaces the first one's directory. Two to seven laps of about 0.7 s: a
+    // single lap would be judged on its samples (start-up ramp included), and eight or more laps
+    // of 0.2 s are judged on peaks of only two samples per lap, which swing with the sampling
+    // phase under load (a lap's supervisor holds about 100 or 146 descriptors depending on
+    // whether a sample falls in its start-up or its run).
     let j2 = soak_ok(
         &out,
         &[
@@ -166,7 +169,7 @@ fn short_soak_records_and_every_lap_has_the_same_digest() {
             "--sample-every",
             "100ms",
             "--set",
-            "steps=300",
+            "steps=1000",
         ],
     );
     assert_eq!(j2["laps"].as_u64().map(|l| l >= 2), Some(true), "{j2:#}");
