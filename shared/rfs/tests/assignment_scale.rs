@@ -560,24 +560,14 @@ fn measure() {
     for &n in &sizes {
         let t = star(n);
         let mut r = Rng(1);
-        let uni_t: Vec<Vec<f64>> = (0..t.len())
-            .map(|_| {
-                vec![
-                    r.next() * 1.25 * (t.len() as f64).sqrt(),
-                    r.next() * 1.25 * (t.len() as f64).sqrt(),
-                    0.0,
-                ]
-            })
-            .collect();
-        let uni_a: Vec<Vec<f64>> = (0..t.len())
-            .map(|_| {
-                vec![
-                    r.next() * 1.25 * (t.len() as f64).sqrt(),
-                    r.next() * 1.25 * (t.len() as f64).sqrt(),
-                    0.0,
-                ]
-            })
-            .collect();
+        let side = 1.25 * (t.len() as f64).sqrt();
+        let uniform = |r: &mut Rng| -> Vec<Vec<f64>> {
+            (0..t.len())
+                .map(|_| vec![r.next() * side, r.next() * side, 0.0])
+                .collect()
+        };
+        let uni_t = uniform(&mut r);
+        let uni_a = uniform(&mut r);
         let gathered: Vec<Vec<f64>> = (0..t.len())
             .map(|_| vec![2.0 * r.next() - 1.0, 2.0 * r.next() - 1.0, 0.0])
             .collect();

@@ -37,10 +37,10 @@
 //! - **assign box / assign formed**: one `rfs::metrics::assign_points` (`PointCost::Distance`) of
 //!   the N positions (box; formed) to the N star points at t = 0.
 //! - **value_grad / hess_blocks**: one `PositionCost::value_grad` and one `hess_blocks` of a
-//!   `DistanceCost` built as the controller stage builds it (`DistanceCost::new(&spec, &positions,
-//!   &desired)`, the scenario's spec with the log term normalised by the desired weight) between
-//!   the box swarm's position marginal and the desired mixture at t = 0, at the box positions.
-//!   The construction (`DistanceCost::new`) is timed too and is in the JSON (`dist_new_ms`).
+//!   `DistanceCost` as the controller stage builds it (`ControllerStage::distance_cost`: the
+//!   scenario's spec, the log term normalised, its `q_cut`) between the box swarm's position
+//!   marginal and the desired mixture at t = 0, at the box positions. The construction is timed
+//!   too and is in the JSON (`dist_new_ms`).
 //! - **step, max_iter = 1**: one `ControllerStage::step(0, ..)` from the box with
 //!   `controller.max_iter = 1`: the receding solve's whole tick (horizon-10 cost construction, the
 //!   assignment-tracking warm start, one iLQR iteration), i.e. the cost of one iteration plus the
@@ -66,7 +66,6 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use rfs::cost::PositionCost;
-use rfs::distance::DistanceCost;
 use rfs::metrics::{PointCost, assign_points};
 use rfs::mixture::Mixture;
 use rfs::run::closed_loop::{build_estimator, build_plant};
@@ -271,23 +270,15 @@ fn run_one(n: usize, args: &Args, scenario: &Path) -> Value {
         stars.len()
     );
 
-    // Distance derivatives at the box positions, the cost built as the controller stage builds it.
-    let dist = s
-        .spec
-        .distance
-        .as_ref()
-        .unwrap_or_else(|| fail("no [distance]"));
-    let mut spec = rfs::stages::controller::distance_spec(dist).unwrap_or_else(|e| fail(e));
-    if dist.normalise_log {
-        spec.alpha /= desired.weight * desired.points.len() as f64;
-    }
+    // Distance derivatives at the box positions, the cost the controller stage optimises.
+    let stage = ControllerStage::from_scenario(&s).unwrap_or_else(|e| fail(e));
     let pos = s
         .initial
         .marginal(&s.model.position_indices)
         .unwrap_or_else(|e| fail(e));
     let g = desired.mixture_at(0.0);
     let t = Instant::now();
-    let cost = DistanceCost::new(&spec, &pos, &g).unwrap_or_else(|e| fail(e));
+    let cost = stage.distance_cost(&pos, &g).unwrap_or_else(|e| fail(e));
     let dist_new_ms = ms(t.elapsed());
     let mut grad = vec![0.0; pos.means().len()];
     let t = Instant::now();

@@ -178,6 +178,19 @@ pub(crate) fn steps_per_task(n: usize) -> usize {
 /// Fewest component-cost evaluations worth a rayon task.
 pub(crate) const PAR_MIN_WORK: usize = 256;
 
+/// The per-component model of one backward step, from the evaluator's copies and `B^T B`, `B^T A`.
+fn step_model<'a>(ev: &'a Evaluator, btb: &'a [f64], bta: &'a [f64]) -> StepModel<'a> {
+    StepModel {
+        a: &ev.a,
+        b: &ev.b,
+        r2: &ev.r2,
+        btb,
+        bta,
+        nx: ev.nx,
+        nu: ev.nu,
+    }
+}
+
 /// Tassa's schedule: increase.
 fn mu_increase(mu: &mut f64, delta: &mut f64, o: &IlqrOptions) {
     *delta = (*delta * o.delta0).max(o.delta0);
@@ -224,16 +237,7 @@ impl Ilqr {
                 states: Vec::new(),
                 gains: Some(FeedbackGains::zeros(dims, group)),
                 cost: 0.0,
-                diagnostics: Diagnostics {
-                    iterations: 0,
-                    evaluations: 0,
-                    cost_history: vec![0.0],
-                    converged: true,
-                    grad_norm: 0.0,
-                    mu: Some(o.mu0),
-                    cholesky_restarts: 0,
-                    reason: StopReason::Empty,
-                },
+                diagnostics: Diagnostics::empty(Some(o.mu0)),
             });
         }
         w.size(dims, group);
@@ -575,15 +579,7 @@ impl Work {
         }
         let Dims { n, nx, nu, t, .. } = dims;
         let m = n * nu;
-        let md = StepModel {
-            a: &self.ev.a,
-            b: &self.ev.b,
-            r2: &self.ev.r2,
-            btb: &self.btb,
-            bta: &self.bta,
-            nx,
-            nu,
-        };
+        let md = step_model(&self.ev, &self.btb, &self.bta);
         let out = &mut self.blocks;
         if !riccati::backward_blocks(
             md,
@@ -635,15 +631,7 @@ impl Work {
             self.add_cost_terms(dims, group, t - 1);
             'steps: for k in (0..t).rev() {
                 for grp in 0..groups {
-                    let md = StepModel {
-                        a: &self.ev.a,
-                        b: &self.ev.b,
-                        r2: &self.ev.r2,
-                        btb: &self.btb,
-                        bta: &self.bta,
-                        nx,
-                        nu,
-                    };
+                    let md = step_model(&self.ev, &self.btb, &self.bta);
                     let kblk = &mut gains.k
                         [k * per_step + grp * gmu * gn..k * per_step + (grp + 1) * gmu * gn];
                     let kf = &mut self.kff[k * m + grp * gmu..k * m + (grp + 1) * gmu];

@@ -238,6 +238,22 @@ pub struct Diagnostics {
     pub reason: StopReason,
 }
 
+impl Diagnostics {
+    /// The diagnostics of a problem with nothing to optimise ([`StopReason::Empty`]).
+    pub fn empty(mu: Option<f64>) -> Self {
+        Self {
+            iterations: 0,
+            evaluations: 0,
+            cost_history: vec![0.0],
+            converged: true,
+            grad_norm: 0.0,
+            mu,
+            cholesky_restarts: 0,
+            reason: StopReason::Empty,
+        }
+    }
+}
+
 /// Time-varying feedback gains `K_k` of an iLQR solution. Step `k` holds `n / group` blocks, each a
 /// row-major `(group * nu) x (group * nx)` matrix acting on the states of `group` consecutive
 /// components: `group = n` for the dense (coupled) Hessian, `group = 1` for per-component blocks.
@@ -336,8 +352,6 @@ pub struct Evaluator {
     pub(crate) pidx: Vec<usize>,
     /// States (T+1) * n * nx.
     pub(crate) xs: Vec<f64>,
-    pub(crate) pos: Vec<f64>,
-    pub(crate) gpos: Vec<f64>,
     /// Positions and position gradients of every step, `t * n * d`.
     pub(crate) pos_all: Vec<f64>,
     pub(crate) gpos_all: Vec<f64>,
@@ -377,8 +391,6 @@ impl Evaluator {
         self.pidx.clear();
         self.pidx.extend_from_slice(&p.model.position_indices);
         self.xs.resize((t + 1) * n * nx, 0.0);
-        self.pos.resize(n * d, 0.0);
-        self.gpos.resize(n * d, 0.0);
         self.pos_all.resize(t * n * d, 0.0);
         self.gpos_all.resize(t * n * d, 0.0);
         self.lam.resize(n * nx, 0.0);

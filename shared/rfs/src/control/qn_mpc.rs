@@ -3,7 +3,7 @@
 
 use super::lbfgs::{LbfgsOptions, LbfgsWorkspace, minimize};
 use super::problem::{ControlProblem, Diagnostics, Dims, Evaluator, Solution, check_plan};
-use super::tick::{ControllerState, StepOutput, TickController, shifted_plan};
+use super::tick::{ControllerState, StepOutput, TickController, shifted_over};
 use crate::error::{Result, RfsError};
 use serde::{Deserialize, Serialize};
 
@@ -135,16 +135,7 @@ impl QnMpc {
                 cholesky_restarts: 0,
                 reason: r.reason,
             },
-            None => Diagnostics {
-                iterations: 0,
-                evaluations: 0,
-                cost_history: vec![0.0],
-                converged: true,
-                grad_norm: 0.0,
-                mu: None,
-                cholesky_restarts: 0,
-                reason: super::problem::StopReason::Empty,
-            },
+            None => Diagnostics::empty(None),
         };
         Ok(Solution {
             dims,
@@ -172,10 +163,7 @@ impl TickController for QnMpc {
     fn default_init(&self, tick: u64, problem: &ControlProblem) -> Option<Vec<f64>> {
         match self.options.warm_start {
             WarmStart::Zero => None,
-            WarmStart::Shift => {
-                let dims = problem.truncated(self.options.horizon).validate().ok()?;
-                shifted_plan(&self.state, tick, &dims)
-            }
+            WarmStart::Shift => shifted_over(&self.state, tick, problem, self.options.horizon),
         }
     }
 

@@ -683,16 +683,7 @@ fn receding_warm_start_shifts_the_plan() {
                 states: vec![0.0; 16],
                 gains: None,
                 cost: 0.0,
-                diagnostics: Diagnostics {
-                    iterations: 0,
-                    evaluations: 0,
-                    cost_history: vec![0.0],
-                    converged: true,
-                    grad_norm: 0.0,
-                    mu: None,
-                    cholesky_restarts: 0,
-                    reason: StopReason::Empty,
-                },
+                diagnostics: Diagnostics::empty(None),
             },
         )),
     };

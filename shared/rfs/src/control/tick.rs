@@ -95,6 +95,17 @@ pub(crate) fn shifted_plan(state: &ControllerState, tick: u64, dims: &Dims) -> O
     Some(u)
 }
 
+/// [`shifted_plan`] over the first `horizon` steps of `problem` (the horizon a controller solves).
+pub(crate) fn shifted_over(
+    state: &ControllerState,
+    tick: u64,
+    problem: &ControlProblem,
+    horizon: usize,
+) -> Option<Vec<f64>> {
+    let dims = problem.truncated(horizon).validate().ok()?;
+    shifted_plan(state, tick, &dims)
+}
+
 /// How [`IlqrController`] uses iLQR over time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum IlqrMode {
@@ -169,10 +180,7 @@ impl TickController for IlqrController {
     fn default_init(&self, tick: u64, problem: &ControlProblem) -> Option<Vec<f64>> {
         match self.mode {
             IlqrMode::WholeHorizon => None,
-            IlqrMode::Receding { horizon } => {
-                let dims = problem.truncated(horizon).validate().ok()?;
-                shifted_plan(&self.state, tick, &dims)
-            }
+            IlqrMode::Receding { horizon } => shifted_over(&self.state, tick, problem, horizon),
         }
     }
 

@@ -313,8 +313,9 @@ impl ControllerStage {
         })
     }
 
-    /// The distance cost between the positions `pos` and the desired mixture `g`.
-    fn cost(&self, pos: &Mixture, g: &Mixture) -> Result<DistanceCost> {
+    /// The distance cost this stage optimises between the positions `pos` and the desired
+    /// mixture `g` (the scenario's spec, the log term normalised if asked, its pair cut-off).
+    pub fn distance_cost(&self, pos: &Mixture, g: &Mixture) -> Result<DistanceCost> {
         if pos.dim() != g.dim() {
             return Err(RfsError::dimension(
                 "current vs desired mixture",
@@ -336,7 +337,7 @@ impl ControllerStage {
         if pos.is_empty() {
             return Ok(f64::NAN);
         }
-        let cost = self.cost(&pos, &self.desired.mixture_at(k as f64 * self.dt))?;
+        let cost = self.distance_cost(&pos, &self.desired.mixture_at(k as f64 * self.dt))?;
         Ok(cost.value(pos.means()))
     }
 
@@ -379,7 +380,7 @@ impl ControllerStage {
         let t_start = std::time::Instant::now();
         let costs: Vec<DistanceCost> = (0..horizon)
             .map(|j| {
-                self.cost(
+                self.distance_cost(
                     &pos,
                     &self.desired.mixture_at((k + j as u64 + 1) as f64 * self.dt),
                 )
