@@ -61,6 +61,8 @@ pub struct IlqrOptions {
     /// Hessian of the position cost in `l_xx`.
     pub hessian: HessianMode,
     /// Recompute the gains at the returned plan when the last backward pass was at an older one.
+    /// When false and the iteration budget is spent, the derivatives at the returned plan are not
+    /// evaluated either (the diagnostics' `grad_norm` is then the previous plan's).
     pub refresh_gains: bool,
 }
 
@@ -218,6 +220,17 @@ impl Ilqr {
 
     /// Solves `problem` from `init` (a plan, `T * n * nu`; zeros when `None`).
     pub fn solve(&mut self, problem: &ControlProblem, init: Option<&[f64]>) -> Result<Solution> {
+        self.solve_from_cheapest(problem, init.as_slice())
+    }
+
+    /// Solves `problem` from the cheapest of the candidate starts `inits` (plans, `T * n * nu`;
+    /// the first on ties; zeros when empty). Each candidate costs one rollout, which for the
+    /// chosen one is the solve's nominal rollout.
+    pub fn solve_from_cheapest(
+        &mut self,
+        problem: &ControlProblem,
+        inits: &[&[f64]],
+    ) -> Result<Solution> {
         self.options.validate()?;
         let o = self.options.clone();
         let w = &mut self.work;
@@ -227,7 +240,7 @@ impl Ilqr {
             HessianMode::Dense => n.max(1),
             HessianMode::Blocks => 1,
         };
-        if let Some(u0) = init {
+        for u0 in inits {
             check_plan(&dims, u0)?;
         }
         if n == 0 {
@@ -241,23 +254,37 @@ impl Ilqr {
             });
         }
         w.size(dims, group);
-        match init {
-            Some(u0) => w.u.copy_from_slice(u0),
-            None => w.u.iter_mut().for_each(|v| *v = 0.0),
-        }
         // Regularisation scale: mu |B^T B| against |R + R^T|.
         let reg_small = |mu: f64, w: &Work| mu * norm_inf(&w.btb) <= norm_inf(&w.ev.r2);
 
-        // Nominal rollout (value only, forward summation, like every later rollout).
-        let mut cost = w.forward(problem, 0.0, false);
-        std::mem::swap(&mut w.u, &mut w.u_new);
-        std::mem::swap(&mut w.x, &mut w.x_new);
+        // Nominal rollout (value only, forward summation, like every later rollout) of each
+        // candidate; the cheapest one's states stay in `x`.
+        let mut cost = f64::INFINITY;
+        let mut evaluations = 0;
+        let mut best = None;
+        if inits.is_empty() {
+            w.u.iter_mut().for_each(|v| *v = 0.0);
+            cost = w.forward(problem, 0.0, false);
+            std::mem::swap(&mut w.x, &mut w.x_new);
+            evaluations += 1;
+        }
+        for (i, u0) in inits.iter().enumerate() {
+            w.u.copy_from_slice(u0);
+            let c = w.forward(problem, 0.0, false);
+            evaluations += 1;
+            if best.is_none() || c < cost {
+                (cost, best) = (c, Some(i));
+                std::mem::swap(&mut w.x, &mut w.x_new);
+            }
+        }
+        if let Some(i) = best {
+            w.u.copy_from_slice(inits[i]);
+        }
         if !cost.is_finite() {
             return Err(RfsError::NotFinite {
                 what: "iLQR initial cost".into(),
             });
         }
-        let mut evaluations = 1;
         w.derivatives(problem, group);
         let g0 = w.gradient();
         let mut gnorm = g0;
@@ -326,9 +353,18 @@ impl Ilqr {
                     cost = c;
                     history.push(c);
                     gains_current = false;
+                    mu_decrease(&mut mu, &mut delta, &o);
+                    if iterations == o.max_iter && !o.refresh_gains {
+                        // The budget is spent and nothing reads the derivatives at the returned
+                        // plan (no gains refresh): skip their evaluation, the costliest pass;
+                        // `gnorm` stays the previous plan's.
+                        if small && dj <= o.tol_cost_rel * scale {
+                            reason = StopReason::CostChange;
+                        }
+                        continue;
+                    }
                     w.derivatives(problem, group);
                     gnorm = w.gradient();
-                    mu_decrease(&mut mu, &mut delta, &o);
                     if gnorm <= o.tol_grad_rel * g0 {
                         reason = StopReason::Gradient;
                     } else if small && dj <= o.tol_cost_rel * scale {

@@ -228,7 +228,8 @@ pub struct Diagnostics {
     pub cost_history: Vec<f64>,
     /// True when a convergence criterion was met.
     pub converged: bool,
-    /// Infinity norm of the exact gradient of `J` with respect to the plan, at the returned plan.
+    /// Infinity norm of the exact gradient of `J` with respect to the plan, at the returned plan
+    /// (iLQR without `refresh_gains` that spent its iteration budget: at the plan before it).
     pub grad_norm: f64,
     /// iLQR: the final Levenberg-Marquardt parameter; `None` for L-BFGS.
     pub mu: Option<f64>,

@@ -2,7 +2,9 @@
 //! from zero controls), exact gradients by the adjoint; the first control is applied.
 
 use super::lbfgs::{LbfgsOptions, LbfgsWorkspace, minimize};
-use super::problem::{ControlProblem, Diagnostics, Dims, Evaluator, Solution, check_plan};
+use super::problem::{
+    ControlProblem, Diagnostics, Dims, Evaluator, Solution, check_plan, total_cost,
+};
 use super::tick::{ControllerState, StepOutput, TickController, shifted_over};
 use crate::error::{Result, RfsError};
 use serde::{Deserialize, Serialize};
@@ -171,10 +173,23 @@ impl TickController for QnMpc {
         &mut self,
         tick: u64,
         problem: &ControlProblem,
-        init: Option<&[f64]>,
+        starts: &[&[f64]],
     ) -> Result<StepOutput> {
         let p = problem.truncated(self.options.horizon);
         p.validate()?;
+        let mut init = None;
+        if let [only] = starts {
+            init = Some(*only);
+        } else if !starts.is_empty() {
+            let mut best = f64::INFINITY;
+            for &u in starts {
+                let c = total_cost(&p, u)?;
+                let c = if c.is_finite() { c } else { f64::INFINITY };
+                if init.is_none() || c < best {
+                    (best, init) = (c, Some(u));
+                }
+            }
+        }
         let sol = self.solve(&p, init)?;
         let out = StepOutput::from_solution(&sol, true);
         // Keep the plan only where a later tick reads it (a shifted warm start): a stateless

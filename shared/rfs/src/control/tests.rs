@@ -771,3 +771,83 @@ fn solves_are_identical_on_any_number_of_threads() {
         }
     }
 }
+
+#[test]
+fn the_cheapest_start_is_taken_and_the_result_equals_a_solve_from_it() {
+    let model = di();
+    let n = 4;
+    let t = 12;
+    let x0: Vec<f64> = lcg(9, n * 4).iter().map(|v| 0.2 * v).collect();
+    let owned = repel_problem_costs(n, t, 5.0);
+    let costs: Vec<&dyn PositionCost> = owned.iter().map(|c| c as &dyn PositionCost).collect();
+    let r = eye(2, 1e-3);
+    let p = ControlProblem::new(&model, &x0, &r, &costs).unwrap();
+    let a: Vec<f64> = lcg(4, t * n * 2).iter().map(|v| 2.0 * v).collect();
+    let b: Vec<f64> = lcg(5, t * n * 2).iter().map(|v| 2.0 * v).collect();
+    let (ca, cb) = (total_cost(&p, &a).unwrap(), total_cost(&p, &b).unwrap());
+    assert_ne!(ca, cb);
+    let (good, bad) = if ca < cb { (a, b) } else { (b, a) };
+    for hessian in [HessianMode::Dense, HessianMode::Blocks] {
+        let o = IlqrOptions {
+            hessian,
+            max_iter: 5,
+            ..Default::default()
+        };
+        let alone = Ilqr::new(o.clone()).unwrap().solve(&p, Some(&good)).unwrap();
+        for starts in [[&bad[..], &good[..]], [&good[..], &bad[..]]] {
+            let mut s = Ilqr::new(o.clone()).unwrap();
+            let got = s.solve_from_cheapest(&p, &starts).unwrap();
+            assert_eq!(got.plan, alone.plan, "{hessian:?}");
+            assert_eq!(got.diagnostics.cost_history, alone.diagnostics.cost_history);
+            assert_eq!(got.diagnostics.evaluations, alone.diagnostics.evaluations + 1);
+        }
+        // A start that is not finite is an error, not a candidate.
+        let nan = vec![f64::NAN; t * n * 2];
+        let err = Ilqr::new(o.clone())
+            .unwrap()
+            .solve_from_cheapest(&p, &[&good, &nan])
+            .unwrap_err();
+        assert!(err.to_string().contains("control plan"), "{err}");
+        // The QN-MPC controller picks the same way.
+        let mut q = QnMpc::new(QnMpcOptions {
+            horizon: t,
+            ..Default::default()
+        })
+        .unwrap();
+        let qa = q.control_from(0, &p, &[&good]).unwrap();
+        let qb = q.control_from(0, &p, &[&bad, &good]).unwrap();
+        assert_eq!(qa, qb);
+    }
+}
+
+#[test]
+fn a_spent_budget_without_gains_refresh_changes_only_the_gains() {
+    let model = di();
+    let n = 4;
+    let x0: Vec<f64> = lcg(9, n * 4).iter().map(|v| 0.2 * v).collect();
+    let owned = repel_problem_costs(n, 15, 5.0);
+    let costs: Vec<&dyn PositionCost> = owned.iter().map(|c| c as &dyn PositionCost).collect();
+    let r = eye(2, 1e-3);
+    let p = ControlProblem::new(&model, &x0, &r, &costs).unwrap();
+    for hessian in [HessianMode::Dense, HessianMode::Blocks] {
+        let o = IlqrOptions {
+            hessian,
+            max_iter: 3,
+            ..Default::default()
+        };
+        let full = Ilqr::new(o.clone()).unwrap().solve(&p, None).unwrap();
+        let lean = Ilqr::new(IlqrOptions {
+            refresh_gains: false,
+            ..o
+        })
+        .unwrap()
+        .solve(&p, None)
+        .unwrap();
+        assert_eq!(full.diagnostics.iterations, 3, "{:?}", full.diagnostics);
+        assert_eq!(lean.plan, full.plan);
+        assert_eq!(lean.states, full.states);
+        assert_eq!(lean.cost, full.cost);
+        assert_eq!(lean.diagnostics.cost_history, full.diagnostics.cost_history);
+        assert!(lean.diagnostics.grad_norm.is_finite());
+    }
+}

@@ -55,19 +55,20 @@ pub trait TickController {
     /// The plan this tick's optimisation starts from by default (the shifted previous plan, or
     /// `None`: zero controls), over the horizon the controller solves `problem` on.
     fn default_init(&self, tick: u64, problem: &ControlProblem) -> Option<Vec<f64>>;
-    /// The controls for `tick`, the optimisation (if one runs) started from `init` (`None`: zero
-    /// controls; over the horizon the controller solves on). On error the state is unchanged.
+    /// The controls for `tick`, the optimisation (if one runs) started from the cheapest of the
+    /// candidate plans `starts` (the first on ties; zero controls when empty; over the horizon the
+    /// controller solves on). On error the state is unchanged.
     fn control_from(
         &mut self,
         tick: u64,
         problem: &ControlProblem,
-        init: Option<&[f64]>,
+        starts: &[&[f64]],
     ) -> Result<StepOutput>;
     /// The controls for `tick`, given the problem over the remaining horizon from the current
     /// state, from the default start. On error the controller's state is unchanged.
     fn control(&mut self, tick: u64, problem: &ControlProblem) -> Result<StepOutput> {
         let init = self.default_init(tick, problem);
-        self.control_from(tick, problem, init.as_deref())
+        self.control_from(tick, problem, init.as_deref().as_slice())
     }
     /// A copy of the whole persistent state.
     fn snapshot(&self) -> ControllerState;
@@ -132,9 +133,14 @@ pub struct IlqrController {
 }
 
 impl IlqrController {
-    /// A controller; fails on invalid options or a zero receding horizon.
-    pub fn new(solver: Ilqr, mode: IlqrMode) -> Result<Self> {
+    /// A controller; fails on invalid options or a zero receding horizon. In receding mode the
+    /// gains of a plan are never applied (every tick solves anew), so the solver skips the final
+    /// backward pass that would refresh them (`refresh_gains = false`).
+    pub fn new(mut solver: Ilqr, mode: IlqrMode) -> Result<Self> {
         solver.options.validate()?;
+        if matches!(mode, IlqrMode::Receding { .. }) {
+            solver.options.refresh_gains = false;
+        }
         if mode == (IlqrMode::Receding { horizon: 0 }) {
             return Err(RfsError::invalid(
                 "iLQR receding horizon",
@@ -188,7 +194,7 @@ impl TickController for IlqrController {
         &mut self,
         tick: u64,
         problem: &ControlProblem,
-        init: Option<&[f64]>,
+        starts: &[&[f64]],
     ) -> Result<StepOutput> {
         let dims = problem.validate()?;
         let p = match self.mode {
@@ -225,7 +231,7 @@ impl TickController for IlqrController {
             }
             IlqrMode::Receding { horizon } => problem.truncated(horizon),
         };
-        let sol = self.solver.solve(&p, init)?;
+        let sol = self.solver.solve_from_cheapest(&p, starts)?;
         let out = StepOutput::from_solution(&sol, true);
         self.store(tick, sol);
         Ok(out)

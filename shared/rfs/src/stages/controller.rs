@@ -18,9 +18,7 @@ use crate::control::{
     ControlProblem, HessianMode, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions,
     TickController, WarmStart,
 };
-use crate::control::{
-    TrackingOptions, assignment_tracking_plan_to, targets_over_horizon, total_cost,
-};
+use crate::control::{TrackingOptions, assignment_tracking_plan_to, targets_over_horizon};
 use crate::cost::PositionCost;
 use crate::desired::Desired;
 use crate::distance::{DistanceCost, DistanceKind, DistanceSpec, EvalOptions};
@@ -394,12 +392,13 @@ impl ControllerStage {
             self.policy.ctl().control(k, &problem)?
         } else {
             let own = self.policy.ctl_ref().default_init(k, &problem);
-            let init = if self.assignment_init {
+            let mut starts: Vec<Vec<f64>> = own.into_iter().collect();
+            if self.assignment_init {
                 // An optimal assignment of components to target points, then the LQ plan
                 // tracking them. A filter's component order is not stable from tick to tick, so
-                // a shifted plan may pair components with the wrong controls: keep whichever
-                // start is cheaper. The assignment is made against the pattern where it is now
-                // (its own frame).
+                // a shifted plan may pair components with the wrong controls: the controller
+                // starts from whichever is cheaper. The assignment is made against the pattern
+                // where it is now (its own frame).
                 let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
                 let now = self.desired.points_at(k as f64 * self.dt);
                 let ws = assignment_tracking_plan_to(
@@ -411,25 +410,11 @@ impl ControllerStage {
                     &self.r,
                     &TrackingOptions::default(),
                 )?;
-                let t_plan = t_start.elapsed();
-                let pick = match own {
-                    Some(p) if total_cost(&problem, &p)? <= total_cost(&problem, &ws.plan)? => p,
-                    _ => ws.plan,
-                };
-                tracing::debug!(
-                    tracking_plan_ms = (t_plan - t_costs).as_secs_f64() * 1e3,
-                    compare_ms = (t_start.elapsed() - t_plan).as_secs_f64() * 1e3,
-                    "warm start"
-                );
-                Some(pick)
-            } else {
-                own
-            };
+                starts.push(ws.plan);
+            }
             let t_warm = t_start.elapsed();
-            let out = self
-                .policy
-                .ctl()
-                .control_from(k, &problem, init.as_deref())?;
+            let refs: Vec<&[f64]> = starts.iter().map(Vec::as_slice).collect();
+            let out = self.policy.ctl().control_from(k, &problem, &refs)?;
             tracing::debug!(
                 tick = k,
                 costs_ms = t_costs.as_secs_f64() * 1e3,
