@@ -13,18 +13,9 @@
 use rfs::Mixture;
 use rfs::stages::plant::PlantState;
 use rfs::stages::{Plant, snapshot};
-use wire::stage::{
-    Outcome, StageArgs, StageCtx, StageListener, StageLogic, StageResult, stage_main,
-};
+use wire::stage::{Outcome, Ports, StageArgs, StageError, StageLogic, StageResult, stage_main};
 use wire::tick::{decode_restore, read_controls, recv_tick, states_records};
 use wire::*;
-
-struct Io {
-    truth: Sender<[AgentState], Header>,
-    /// Read without a wake-up: mixture(k) is sent before controls(k) can exist.
-    mixture: Reader<[Component], Header>,
-    controls: Receiver<[Control], Header>,
-}
 
 struct PlantLogic {
     run: u64,
@@ -44,23 +35,17 @@ struct PlantLogic {
 }
 
 impl StageLogic for PlantLogic {
-    type Io = Io;
-
-    fn listeners(io: &Io) -> Vec<&StageListener<Svc>> {
-        vec![io.controls.listener()]
-    }
-
     fn begin(&mut self, _k: u64) {
         self.have_mixture = false;
         self.controls = None;
     }
 
-    fn poll(&mut self, io: &Io, k: u64) -> StageResult<Option<Outcome>> {
+    fn poll(&mut self, io: &Ports, k: u64) -> StageResult<Option<Outcome>> {
         if self.plant.tick() != k {
-            return Err(format!(
+            return Err(StageError::Mismatch(format!(
                 "asked for tick {k}, the plant is at tick {}",
                 self.plant.tick()
-            ));
+            )));
         }
         if self.truth_for != Some(k) {
             // Tick 0 (or a tick not announced at the end of the previous one): wake the
@@ -74,22 +59,19 @@ impl StageLogic for PlantLogic {
                 ..Outcome::default()
             }));
         }
+        // Read without a wake-up: mixture(k) is sent before controls(k) can exist.
+        let mixture_in = io.mixture_in()?.reader();
         if !self.have_mixture
-            && let Some(s) = recv_tick(&io.mixture, self.run, k).map_err(|e| e.to_string())?
+            && let Some(s) = recv_tick(mixture_in, self.run, k)?
         {
-            read_mixture_into(
-                io.mixture.name(),
-                s.user_header(),
-                s.payload(),
-                &Expect::tick(self.run, k),
-                &mut self.mixture,
-            )
-            .map_err(|e| e.to_string())?;
+            let expect = Expect::tick(self.run, k);
+            let (h, p) = (s.user_header(), s.payload());
+            read_mixture_into(mixture_in.name(), h, p, &expect, &mut self.mixture)?;
             self.have_mixture = true;
         }
+        let controls_in = io.controls_in()?.reader();
         if self.controls.is_none()
-            && let Some(s) =
-                recv_tick(io.controls.reader(), self.run, k).map_err(|e| e.to_string())?
+            && let Some(s) = recv_tick(controls_in, self.run, k)?
         {
             self.controls = Some(read_controls(s.user_header(), s.payload()));
         }
@@ -102,15 +84,15 @@ impl StageLogic for PlantLogic {
         self.have_mixture = false;
         let mixture = &self.mixture;
         if controls.len() != mixture.len() * self.nu {
-            return Err(format!(
+            return Err(StageError::Mismatch(format!(
                 "{}: {} controls for the {} components of {} (expected {} of dimension {})",
-                io.controls.name(),
+                controls_in.name(),
                 controls.len() / self.nu.max(1),
                 mixture.len(),
-                io.mixture.name(),
+                mixture_in.name(),
                 mixture.len(),
                 self.nu
-            ));
+            )));
         }
         // The very rule the recorded tick applies (`make_record` calls it on the same inputs).
         let agent_u = rfs::stages::assign_controls(
@@ -119,11 +101,10 @@ impl StageLogic for PlantLogic {
             &controls,
             self.nu,
             &self.position_indices,
-        )
-        .map_err(|e| e.to_string())?;
-        self.plant.step(k, &agent_u).map_err(|e| e.to_string())?;
-        // Announce the truth of tick k + 1 now, quietly: the supervisor's step of k + 1 wakes its
-        // reader, so a tick needs no wake-up of the plant before its controls arrive.
+        )?;
+        self.plant.step(k, &agent_u)?;
+        // Announce the truth of tick k + 1 now, quietly: the supervisor's step of k + 1 (or the
+        // runner, if that step is granted already) wakes its reader.
         self.publish_truth(io, false)?;
         let snap = snapshot::encode_plant(&self.plant.snapshot());
         Ok(Some(Outcome {
@@ -133,28 +114,18 @@ impl StageLogic for PlantLogic {
         }))
     }
 
-    fn wake(&self, io: &Io, next: bool) -> wire::Result<()> {
-        // The plant's done report ends the chain. When the next tick is granted already, the
-        // truth announced for it starts that tick now; otherwise the supervisor's step wakes
-        // its reader.
-        if next && self.truth_for.is_some_and(|t| t <= self.steps) {
-            io.truth.notify()?;
-        }
-        Ok(())
-    }
-
-    fn restore(&mut self, io: &Io, tick: u64, blob: &[u8]) -> StageResult<()> {
+    fn restore(&mut self, io: &Ports, tick: u64, blob: &[u8]) -> StageResult<()> {
         let (_, state) = decode_restore(blob)?;
         let s = if state.is_empty() {
             self.initial.clone()
         } else {
-            snapshot::decode_plant(state).map_err(|e| e.to_string())?
+            snapshot::decode_plant(state)?
         };
         if s.k != tick {
-            return Err(format!(
+            return Err(StageError::Mismatch(format!(
                 "snapshot is for tick {}, the restore for tick {tick}",
                 s.k
-            ));
+            )));
         }
         self.plant.restore(s);
         self.begin(tick);
@@ -164,24 +135,23 @@ impl StageLogic for PlantLogic {
 
 impl PlantLogic {
     /// Publishes the truth of the plant's current tick (`wake`: notify its reader).
-    fn publish_truth(&mut self, io: &Io, wake: bool) -> StageResult<()> {
+    fn publish_truth(&mut self, io: &Ports, wake: bool) -> StageResult<()> {
         let k = self.plant.tick();
         let agents = self.plant.agents();
+        let out = io.truth_out()?;
         let h = states_records(
-            io.truth.name(),
+            out.name(),
             self.run,
             k,
             self.nx,
             agents.iter().map(|a| (a.id, a.x.as_slice())),
             &mut self.recs,
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         if wake {
-            io.truth.publish_slice(h, &self.recs)
+            out.publish_slice(h, &self.recs)?;
         } else {
-            io.truth.publish_slice_quiet(h, &self.recs)
+            out.publish_slice_quiet(h, &self.recs)?;
         }
-        .map_err(|e| e.to_string())?;
         self.truth_for = Some(k);
         Ok(())
     }
@@ -190,26 +160,9 @@ impl PlantLogic {
 /// The stage process's work: the library entry point that both the standalone binary and
 /// `supervisor stage plant` call.
 pub fn run(args: StageArgs) -> std::process::ExitCode {
-    stage_main::<PlantLogic>(StageId::Plant, args, |s, ctx: &StageCtx| {
-        let e = |e: WireError| e.to_string();
-        let node = &ctx.node;
-        let run = ctx.run;
-        let plant = rfs::run::closed_loop::build_plant(s).map_err(|e| e.to_string())?;
-        let truth_ch =
-            stage::retry_open("plant", || open_truth(node, run, OpenMode::OpenOnly)).map_err(e)?;
-        let mix_ch = stage::retry_open("plant", || open_mixture(node, run, OpenMode::OpenOnly))
-            .map_err(e)?;
-        let ctl_ch = stage::retry_open("plant", || open_controls(node, run, OpenMode::OpenOnly))
-            .map_err(e)?;
-        let io = Io {
-            truth: truth_ch
-                .sender(plant.agents().len().max(16))
-                .map_err(e)?
-                .with_capacity(ctx.capacity.agents),
-            mixture: mix_ch.reader(ReaderKind::Pipeline).map_err(e)?,
-            controls: ctl_ch.receiver(ReaderKind::Pipeline).map_err(e)?,
-        };
-        let logic = PlantLogic {
+    stage_main(StageId::Plant, args, |s, run| {
+        let plant = rfs::run::closed_loop::build_plant(s)?;
+        Ok(PlantLogic {
             run: run.0,
             initial: plant.snapshot(),
             steps: s.spec.steps as u64,
@@ -218,11 +171,10 @@ pub fn run(args: StageArgs) -> std::process::ExitCode {
             position_indices: s.model.position_indices.clone(),
             plant,
             truth_for: None,
-            mixture: Mixture::new(s.model.nx()).map_err(|e| e.to_string())?,
+            mixture: Mixture::new(s.model.nx())?,
             have_mixture: false,
             controls: None,
             recs: Vec::new(),
-        };
-        Ok((io, logic))
+        })
     })
 }

@@ -342,55 +342,27 @@ struct Ports {
 }
 
 /// What every stage must have connected before a tick is sent (the start-up barrier, held again
-/// after every restart).
+/// after every restart): each topic's ports as the topology declares them
+/// ([`wire::topology::need`]; topics only monitors read are not waited for), the heartbeat and
+/// the stages' doorbells.
 fn needs<'a>(
     ch: &'a RunChannels,
     bells: &'a [Doorbell],
     perfect: bool,
 ) -> Vec<(&'a dyn Counted, Need)> {
-    let stages = StageId::COUNT;
-    // Readers of the supervisor have no listener (it reads them after the done reports).
-    let read = |with_listener: usize, without: usize| Need {
-        subscribers: with_listener + without,
-        listeners: with_listener,
-        ..Need::default()
-    };
-    let w1 = Need::writers(1);
-    // Who listens (wakes) and who only reads, per topic: see the module documentation.
-    let mut v: Vec<(&'a dyn Counted, Need)> = vec![
-        (&ch.step as &dyn Counted, read(0, stages).and(w1)),
-        (&ch.done, Need::writers(stages).and(Need::readers(1))),
-        // Truth wakes the sensor (GM-PHD) or the filter (perfect information).
-        (&ch.truth, w1.and(read(1, 1))),
-        (&ch.scan, w1.and(read(if perfect { 0 } else { 1 }, 0))),
-        (&ch.mixture, w1.and(read(1, 2))),
-        (&ch.estimates, w1.and(read(0, 1))),
-        (&ch.controls, w1.and(read(1, if perfect { 1 } else { 2 }))),
-        (
-            &ch.snapshot,
-            Need {
-                publishers: stages,
-                ..Need::default()
-            }
-            .and(read(0, 1)),
-        ),
-        (
-            &ch.restore,
-            Need {
-                publishers: 1,
-                subscribers: stages,
-                ..Need::default()
-            },
-        ),
-        (
-            &ch.heartbeat,
-            Need {
-                notifiers: stages,
-                listeners: 1,
-                ..Need::default()
-            },
-        ),
-    ];
+    let mut v: Vec<(&'a dyn Counted, Need)> = Topic::ALL
+        .into_iter()
+        .map(|t| (ch.counted(t), wire::topology::need(t, perfect)))
+        .filter(|(_, n)| n.subscribers > 0)
+        .collect();
+    v.push((
+        &ch.heartbeat,
+        Need {
+            notifiers: StageId::COUNT,
+            listeners: 1,
+            ..Need::default()
+        },
+    ));
     for b in bells {
         v.push((
             b as &dyn Counted,
@@ -827,20 +799,12 @@ impl Sup<'_, '_> {
 
     /// The stage that reads the truth first (and so begins a tick).
     fn first_stage(&self) -> StageId {
-        if self.perfect {
-            StageId::Filter
-        } else {
-            StageId::Sensor
-        }
+        wire::topology::first_stage(self.perfect)
     }
 
-    /// The stages a tick steps: all but the sensor under perfect information (nothing reads
-    /// its scans there; it stays connected, is watched and restarted like the others).
+    /// The stages a tick steps (see [`wire::topology::stepped`]).
     fn stepped(&self) -> impl Iterator<Item = StageId> + use<> {
-        let perfect = self.perfect;
-        StageId::ALL
-            .into_iter()
-            .filter(move |st| !(perfect && *st == StageId::Sensor))
+        wire::topology::stepped(self.perfect)
     }
 
     /// Grants the steps up to `limit` (at most the run's last tick) that are not granted yet.

@@ -7,6 +7,7 @@
 //! - [`sync`]: blocking waits ([`Waiter`]), the start-up [`barrier`], dead nodes and clean-up.
 //! - [`tick`]: the per-tick protocol (receiving one tick's sample, duplicates of a redone tick)
 //!   and conversions of truth, scans, controls and estimates.
+//! - [`topology`]: who writes, reads and is woken by each topic; everything else derives from it.
 //! - [`stage`]: the common shell of the four stage processes ([`stage::run_stage`]).
 //!
 //! ## A stage process
@@ -48,11 +49,13 @@ pub mod cleanup;
 pub mod convert;
 pub mod error;
 pub mod payload;
+pub mod ports;
 pub mod service;
 pub mod signals;
 pub mod stage;
 pub mod sync;
 pub mod tick;
+pub mod topology;
 
 pub use convert::{
     Expect, check_done, check_stamp, check_step, component_of, mixture_header, read_mixture,

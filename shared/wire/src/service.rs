@@ -10,15 +10,14 @@
 //! # QoS (every value, and why)
 //! All processes derive the QoS from [`Topic::qos`] alone, never from run-time arguments, so
 //! every process asks for exactly the same service and none fails with a QoS mismatch.
-//! - `max_subscribers` = [`PROCESSES`] + [`MAX_MONITORS`] + [`RESTART_SPARE`] = 15: the
-//!   supervisor and any stage may subscribe, plus 8 monitors, plus 2 ports of restarted processes
-//!   that may coexist with their dead predecessors until those are cleaned up.
-//! - `max_publishers`: 1 + [`RESTART_SPARE`] = 3 for topics with one writer (the architecture's
-//!   one publisher per topic; spares for a restart before stale cleanup), [`STAGES`] +
-//!   [`RESTART_SPARE`] = 6 for `done` and `snapshot`, which several stages write.
-//!   `snapshot` has 1 + [`RESTART_SPARE`] readers (the supervisor), `restore` [`STAGES`] +
-//!   [`RESTART_SPARE`] (the stages): neither is for monitors, and a snapshot may be megabytes.
-//! - `max_nodes` = `max_subscribers`: one node per process.
+//! - `max_subscribers` and `max_publishers` come from the topology table
+//!   ([`crate::topology::ROUTES`]): a topic's readers (every process that may read it, a stage
+//!   counted once) or writers, plus [`RESTART_SPARE`] = 2 ports of restarted processes that may
+//!   coexist with their dead predecessors until those are cleaned up. A topic monitors read
+//!   allows [`PROCESSES`] + [`MAX_MONITORS`] + [`RESTART_SPARE`] = 15 subscribers; the others
+//!   allow no monitor (a snapshot may be megabytes; a stage's input is never held by a viewer).
+//!   `done` and `snapshot` allow [`STAGES`] + [`RESTART_SPARE`] = 6 publishers.
+//! - `max_nodes` = 15 everywhere: one node per process, monitors included.
 //! - `history_size(1)` everywhere: a late-joining monitor (subscriber with history request 1)
 //!   gets the last sample at once. Pipeline subscribers request no history, so a restarted stage
 //!   never sees a stale step or input as new.
@@ -270,33 +269,25 @@ impl Topic {
         }
     }
 
-    /// The QoS of the topic (see the module documentation for the reasons).
+    /// The QoS of the topic (see the module documentation for the reasons). The reader and writer
+    /// limits come from the topology ([`crate::topology`]).
     pub const fn qos(self) -> Qos {
         let subs = PROCESSES + MAX_MONITORS + RESTART_SPARE;
         // A window of ticks in flight: a tick's outputs, done reports and snapshots wait in the
         // supervisor's buffers until it collects them; a leftover of an abandoned attempt and
         // the truth announced for the next tick come on top.
-        let (pubs, buffer) = match self {
-            Topic::Done | Topic::Snapshot => (STAGES + RESTART_SPARE, STAGES * (MAX_WINDOW + 2)),
-            Topic::Summary => (1 + RESTART_SPARE, 4),
-            Topic::Restore => (1 + RESTART_SPARE, 2 * STAGES),
+        let buffer = match self {
+            Topic::Done | Topic::Snapshot => STAGES * (MAX_WINDOW + 2),
+            Topic::Summary => 4,
+            Topic::Restore => 2 * STAGES,
             // A window of steps, and bursts after a restart (restore, then step).
-            Topic::Step => (1 + RESTART_SPARE, MAX_WINDOW + 2 * STAGES),
-            Topic::Targets | Topic::Info => (1 + RESTART_SPARE, 3),
-            _ => (1 + RESTART_SPARE, MAX_WINDOW + 4),
-        };
-        // Snapshots (possibly MBs) go to the supervisor alone; restores to the stages alone;
-        // mixtures, scans and controls to pipeline processes alone (monitors read the truth,
-        // the estimates and the summaries).
-        let readers = match self {
-            Topic::Snapshot => 1 + RESTART_SPARE,
-            Topic::Restore => STAGES + RESTART_SPARE,
-            Topic::Mixture | Topic::Scan | Topic::Controls => PROCESSES + RESTART_SPARE,
-            _ => subs,
+            Topic::Step => MAX_WINDOW + 2 * STAGES,
+            Topic::Targets | Topic::Info => 3,
+            _ => MAX_WINDOW + 4,
         };
         Qos {
-            max_publishers: pubs,
-            max_subscribers: readers,
+            max_publishers: crate::topology::max_writers(self),
+            max_subscribers: crate::topology::max_readers(self),
             max_nodes: subs,
             buffer,
             history: 1,
@@ -397,12 +388,16 @@ impl<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend> Channel<P, H> {
     /// A subscriber and its wake-up listener.
     pub fn receiver(&self, kind: ReaderKind) -> Result<Receiver<P, H>> {
         let reader = self.reader(kind)?;
-        let listener = self
-            .event
+        let listener = self.listener()?;
+        Ok(Receiver { reader, listener })
+    }
+
+    /// A wake-up listener alone (its subscriber made by [`Channel::reader`]).
+    pub fn listener(&self) -> Result<Listener<Svc>> {
+        self.event
             .listener_builder()
             .create()
-            .map_err(|e| port_error(&self.name, "listener", e))?;
-        Ok(Receiver { reader, listener })
+            .map_err(|e| port_error(&self.name, "listener", e))
     }
 
     /// A subscriber without a wake-up listener.
@@ -1131,6 +1126,24 @@ pub struct RunChannels {
 }
 
 impl RunChannels {
+    /// The channel of `topic`, for its port counts.
+    pub fn counted(&self, topic: Topic) -> &dyn Counted {
+        match topic {
+            Topic::Step => &self.step,
+            Topic::Done => &self.done,
+            Topic::Truth => &self.truth,
+            Topic::Scan => &self.scan,
+            Topic::Mixture => &self.mixture,
+            Topic::Controls => &self.controls,
+            Topic::Summary => &self.summary,
+            Topic::Estimates => &self.estimates,
+            Topic::Targets => &self.targets,
+            Topic::Snapshot => &self.snapshot,
+            Topic::Restore => &self.restore,
+            Topic::Info => &self.info,
+        }
+    }
+
     /// Opens (or creates) every topic and the heartbeat service.
     pub fn open(node: &Node<Svc>, run: RunId, mode: OpenMode) -> Result<Self> {
         Ok(Self {

@@ -1,8 +1,9 @@
 //! The common shell of a stage process: connect to a run, wait for commands without spinning,
 //! step, publish, report, restore, send heartbeats, leave when the supervisor is gone.
 //!
-//! A stage binary supplies a [`StageLogic`] (its library stage plus its ports) and calls
-//! [`run_stage`]. The protocol, from the stage's side:
+//! A stage binary supplies a [`StageLogic`] (its library stage) and calls [`stage_main`]; the
+//! runner opens the stage's ports from the topology ([`crate::ports::Ports`]), waits on the inputs
+//! that wake it and wakes the readers of its outputs. The protocol, from the stage's side:
 //! - `Step(k, seq)` whose mask includes the stage: forget anything collected for an earlier
 //!   attempt of a tick and work on tick `k` (poll inputs until all of tick `k` arrived, compute,
 //!   publish outputs and, if the state changed, a snapshot), then `done(k, seq)`.
@@ -24,7 +25,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
-use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 
 use crate::convert::check_step;
@@ -36,11 +36,34 @@ use crate::service::{
 };
 use crate::sync::{NodeHealth, Waiter, Wake, list_nodes};
 
-/// The listener type stages hand to [`StageLogic::listeners`].
-pub use iceoryx2::port::listener::Listener as StageListener;
+pub use crate::ports::Ports;
 
-/// Results of stage logic: errors are messages (they name the topic or the stage's problem).
-pub type StageResult<T> = std::result::Result<T, String>;
+/// Why a stage's tick, restore or set-up failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// The wire: a port, a transfer, an input that failed validation (names the topic).
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    /// The algorithm or the scenario.
+    #[error(transparent)]
+    Rfs(#[from] rfs::RfsError),
+    /// The stage was asked for a port its topology does not give it.
+    #[error("the {stage} stage has no {dir} `{topic}` in this run's topology")]
+    NoPort {
+        /// The stage.
+        stage: &'static str,
+        /// The topic.
+        topic: &'static str,
+        /// "input" or "output".
+        dir: &'static str,
+    },
+    /// Inputs that do not fit together or a state that does not fit the command.
+    #[error("{0}")]
+    Mismatch(String),
+}
+
+/// Results of stage logic.
+pub type StageResult<T> = std::result::Result<T, StageError>;
 
 /// Tick and sequence number of the "hello" done report a stage sends once all its ports exist
 /// (the supervisor waits for it after a start or restart: port counts alone may still include a
@@ -74,31 +97,19 @@ pub struct Outcome {
     pub snapshot: Option<Vec<u8>>,
 }
 
-/// A stage's behaviour; its ports live in `Self::Io`, borrowed while the runtime waits on them.
+/// A stage's behaviour. The runner owns the ports ([`Ports`], opened from the topology): it
+/// waits on the inputs that wake the stage and, once the tick's snapshot and done report are
+/// sent, wakes the readers of its outputs ([`Ports::wake`]), so the chain goes on only when
+/// everything this stage owes the supervisor is in, and only just before the stage blocks (the
+/// stage it wakes does not pre-empt it). The logic reads its inputs and publishes its outputs
+/// quietly ([`crate::Sender::publish_quiet`]).
 pub trait StageLogic {
-    /// The stage's ports.
-    type Io;
-    /// The input listeners to wake on.
-    fn listeners(io: &Self::Io) -> Vec<&Listener<Svc>>;
     /// Start tick `k`: forget inputs collected for an abandoned attempt.
-    fn begin(&mut self, k: u64);
+    fn begin(&mut self, _k: u64) {}
     /// Poll the inputs of tick `k`; once all are in, compute and publish: `Some(outcome)`.
-    /// Outputs that wake another stage are published quietly ([`crate::Sender::publish_quiet`]):
-    /// the wake-up is [`StageLogic::wake`], after the snapshot and the done report.
-    fn poll(&mut self, io: &Self::Io, k: u64) -> std::result::Result<Option<Outcome>, String>;
-    /// Wake the readers of this tick's outputs. Called once the tick's snapshot and done report
-    /// are sent, so the chain goes on only when everything this stage owes the supervisor is in:
-    /// the supervisor, woken by the last stage, never has to poll for a report still on its way;
-    /// and only just before the stage blocks, so the stage it wakes does not pre-empt it. `next`
-    /// (plant only):
-    /// the step of the next tick was granted when the plant reported, so the plant wakes the
-    /// reader of the truth it just announced; otherwise the supervisor does.
-    /// An error ends the stage process (the supervisor restarts it): a stage that cannot wake the
-    /// next one would stall the run with a live heartbeat.
-    fn wake(&self, io: &Self::Io, next: bool) -> Result<()>;
+    fn poll(&mut self, io: &Ports, k: u64) -> StageResult<Option<Outcome>>;
     /// Restore the state for running tick `tick` next from `blob` (empty: the initial state).
-    fn restore(&mut self, io: &Self::Io, tick: u64, blob: &[u8])
-    -> std::result::Result<(), String>;
+    fn restore(&mut self, io: &Ports, tick: u64, blob: &[u8]) -> StageResult<()>;
 }
 
 /// A stage's connection to its run.
@@ -113,6 +124,10 @@ pub struct StageCtx {
     pub node: Node<Svc>,
     /// What one tick of the scenario can put on each buffer, at most (sizes the senders).
     pub capacity: rfs::stages::Capacity,
+    /// Perfect information (the topology's mode).
+    pub perfect: bool,
+    /// Agents at the start (pre-sizes the data ports).
+    pub initial_agents: usize,
     step: StepChannel,
     done: DoneChannel,
     restore: BlobChannel,
@@ -171,7 +186,13 @@ pub fn retry_open<T>(what: &str, mut f: impl FnMut() -> Result<T>) -> Result<T> 
 impl StageCtx {
     /// Connects `stage` to `run`: creates the node, opens (never creates) the control topics,
     /// starts the heartbeat.
-    pub fn connect(run: RunId, stage: StageId, capacity: rfs::stages::Capacity) -> Result<Self> {
+    pub fn connect(
+        run: RunId,
+        stage: StageId,
+        capacity: rfs::stages::Capacity,
+        perfect: bool,
+        initial_agents: usize,
+    ) -> Result<Self> {
         let cfg = run.config()?;
         let node = crate::service::create_node(&cfg, stage.name())?;
         let step = retry_open("connect", || open_step(&node, run, OpenMode::OpenOnly))?;
@@ -193,6 +214,8 @@ impl StageCtx {
             cfg,
             node,
             capacity,
+            perfect,
+            initial_agents,
             step,
             done,
             restore,
@@ -335,7 +358,7 @@ pub fn supervisor_alive(cfg: &Config) -> bool {
 }
 
 /// Runs the stage until shutdown. Returns `Ok` on a shutdown command or signal.
-pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Result<()> {
+pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &Ports, logic: &mut L) -> Result<()> {
     let run = ctx.run;
     let me = ctx.stage;
     // Commands are read from the step topic without its wake-up; the supervisor rings this
@@ -352,7 +375,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
         .with_capacity(ctx.capacity.snapshot_bytes);
     let waiter = Waiter::new()?;
     let mut attached = vec![waiter.attach(&bell_listener, bell.name())?];
-    for l in L::listeners(io) {
+    for l in io.listeners() {
         attached.push(waiter.attach(l, "input")?);
     }
     let mut cmds = Commands {
@@ -363,7 +386,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
     };
     let mut backoff = Duration::from_micros(250);
     // Wake-ups still due for a finished tick: the next stage's (`Some(next)`, see
-    // `StageLogic::wake`) and, for the plant, the supervisor's.
+    // `Ports::wake`) and, for the stage that ends the chain, the supervisor's.
     let mut pending_wake: Option<bool> = None;
     let mut wake_supervisor = false;
     let mut hello = DoneReport::new(run.0, HELLO, me, DoneStatus::Ok);
@@ -412,7 +435,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
                     }
                     cmds.current = None;
                     let took = t0.elapsed();
-                    if me == StageId::Plant {
+                    if me == crate::topology::chain_end() {
                         // The plant ends the chain; its done goes to the supervisor, which is
                         // not what `wake` wakes. If the next tick is granted already, the plant
                         // wakes its first reader (below, before it blocks) and says so in its
@@ -461,7 +484,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &L::Io, logic: &mut L) -> Re
         // Wake-ups go out as the last thing before blocking: whoever they wake (on this CPU)
         // then does not pre-empt a stage that still has its loop to finish.
         if let Some(next) = pending_wake.take() {
-            logic.wake(io, next)?;
+            io.wake(next)?;
         }
         if wake_supervisor {
             wake_supervisor = false;
@@ -547,7 +570,7 @@ impl Control<'_> {
     /// Reads every pending command: steps for this stage join the queue; a restore abandons the
     /// queue and the tick in progress (they belong to the attempt being undone) and is carried
     /// out at once. True on shutdown.
-    fn read<L: StageLogic>(&self, cmds: &mut Commands, io: &L::Io, logic: &mut L) -> Result<bool> {
+    fn read<L: StageLogic>(&self, cmds: &mut Commands, io: &Ports, logic: &mut L) -> Result<bool> {
         let (run, me) = (self.ctx.run, self.ctx.stage);
         while let Some(cmd) = self.steps.try_recv()? {
             cmds.idle_since = Instant::now();
@@ -591,7 +614,7 @@ impl Control<'_> {
     fn restore<L: StageLogic>(
         &self,
         cmd: &crate::StepCommand,
-        io: &L::Io,
+        io: &Ports,
         logic: &mut L,
     ) -> Result<()> {
         let (run, me) = (self.ctx.run, self.ctx.stage);
@@ -612,11 +635,11 @@ impl Control<'_> {
         self.ctx.busy.store(true, Ordering::Relaxed);
         let result = match blob {
             Some(b) => logic.restore(io, cmd.tick, &b),
-            None => Err(format!(
+            None => Err(StageError::Mismatch(format!(
                 "{}: no restore blob for tick {}",
                 self.restore.name(),
                 cmd.tick
-            )),
+            ))),
         };
         self.ctx.busy.store(false, Ordering::Relaxed);
         let step = Step {
@@ -700,7 +723,7 @@ fn init_stage_logs() {
 pub fn stage_main<L: StageLogic>(
     stage: StageId,
     args: StageArgs,
-    build: impl FnOnce(&rfs::scenario::Scenario, &StageCtx) -> std::result::Result<(L::Io, L), String>,
+    build: impl FnOnce(&rfs::scenario::Scenario, RunId) -> StageResult<L>,
 ) -> std::process::ExitCode {
     crate::init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     init_stage_logs();
@@ -711,8 +734,19 @@ pub fn stage_main<L: StageLogic>(
         let s = rfs::scenario::Scenario::load(&args.scenario, &[])
             .map_err(|e| (true, e.to_string()))?;
         let capacity = rfs::stages::Capacity::of(&s).map_err(|e| (true, e.to_string()))?;
-        let ctx = StageCtx::connect(run, stage, capacity).map_err(|e| (false, e.to_string()))?;
-        let (io, mut logic) = build(&s, &ctx).map_err(|e| (false, e))?;
+        // The logic first: a scenario it rejects fails the same way on every restart.
+        let mut logic = build(&s, run).map_err(|e| (true, e.to_string()))?;
+        let perfect = rfs::run::closed_loop::build_estimator(&s)
+            .map_err(|e| (true, e.to_string()))?
+            .is_perfect();
+        let ctx = StageCtx::connect(run, stage, capacity, perfect, s.initial.len())
+            .map_err(|e| (false, e.to_string()))?;
+        let sizing = crate::ports::Sizing {
+            initial_agents: ctx.initial_agents,
+            capacity: ctx.capacity,
+        };
+        let io = Ports::open(&ctx.node, run, stage, perfect, sizing)
+            .map_err(|e| (false, e.to_string()))?;
         run_stage(&ctx, &io, &mut logic).map_err(|e| {
             (
                 matches!(e, WireError::CountOverCapacity { .. }),

@@ -185,11 +185,11 @@ pub fn encode_restore(prev_controls: &[f64], state: &[u8]) -> Vec<u8> {
 }
 
 /// Splits a restore blob into the previous controls and the snapshot bytes.
-pub fn decode_restore(blob: &[u8]) -> std::result::Result<(Vec<f64>, &[u8]), String> {
+pub fn decode_restore(blob: &[u8]) -> rfs::Result<(Vec<f64>, &[u8])> {
     let mut d = rfs::stages::snapshot::Decoder::new("restore blob", blob);
-    let controls = d.f64s().map_err(|e| e.to_string())?;
-    let state = d.bytes().map_err(|e| e.to_string())?;
-    d.finish().map_err(|e| e.to_string())?;
+    let controls = d.f64s()?;
+    let state = d.bytes()?;
+    d.finish()?;
     Ok((controls, state))
 }
 

@@ -373,15 +373,17 @@ fn run_ids_and_names() {
     );
     for t in Topic::ALL {
         let q = t.qos();
-        // Snapshots go to the supervisor alone, restores to the stages alone, mixtures, scans
-        // and controls to pipeline processes alone; monitors read the rest.
+        // The readers of the topology: snapshots and done reports go to the supervisor alone,
+        // steps and restores to the stages alone, mixtures (controller, plant, supervisor),
+        // scans (filter) and controls (plant, filter, supervisor) to pipeline processes alone;
+        // monitors read the rest. Each allows ports of restarted processes on top.
         let readers = match t {
-            Topic::Snapshot => 1,
-            Topic::Restore => STAGES,
-            Topic::Mixture | Topic::Scan | Topic::Controls => PROCESSES,
+            Topic::Snapshot | Topic::Done | Topic::Scan => 1,
+            Topic::Restore | Topic::Step => STAGES,
+            Topic::Mixture | Topic::Controls => 3,
             _ => PROCESSES + MAX_MONITORS,
         };
-        assert!(q.max_subscribers >= readers, "{t:?}");
+        assert!(q.max_subscribers >= readers + RESTART_SPARE, "{t:?}");
         assert!(q.buffer >= q.history && q.history == 1);
         // A window of ticks waits in the supervisor's buffers.
         let per_tick = match t {
