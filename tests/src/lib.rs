@@ -99,19 +99,7 @@ pub fn f64s(v: &serde_json::Value) -> Vec<f64> {
 
 /// A fresh run id for a pipeline test (16 hex digits), unique across tests and processes.
 pub fn unique_run_id() -> String {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static N: AtomicU64 = AtomicU64::new(0);
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0);
-    let mut z = nanos
-        ^ (u64::from(std::process::id()) << 32)
-        ^ N.fetch_add(1, Ordering::Relaxed)
-            .wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    format!("{:016x}", z ^ (z >> 31))
+    wire::RunId::unique().env_value()
 }
 
 /// The files of run `id` left in `/dev/shm` and under `/tmp/iceoryx2` (its prefix `rfs_<id>_`).

@@ -148,13 +148,9 @@ struct Found {
     name: Option<String>,
 }
 
+/// True when the run's supervisor is alive (a node list that cannot be read: not alive).
 pub(crate) fn supervisor_alive(cfg: &iceoryx2::config::Config) -> bool {
-    list_nodes(cfg)
-        .map(|n| {
-            n.iter()
-                .any(|n| n.name == wire::stage::SUPERVISOR_NODE && n.health == NodeHealth::Alive)
-        })
-        .unwrap_or(false)
+    wire::supervisor_alive(cfg).unwrap_or(false)
 }
 
 /// The run info of a live run (delivered as history by the supervisor within a tick).

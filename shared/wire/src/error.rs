@@ -39,6 +39,13 @@ pub enum WireError {
         /// The iceoryx2 reason and the type this process expected.
         problem: String,
     },
+    /// A service to be opened (never created) does not exist: its run has not started or is
+    /// over.
+    #[error("service {service}: does not exist")]
+    Missing {
+        /// The service name.
+        service: String,
+    },
     /// A service could not be opened or created for another reason.
     #[error("service {service}: cannot open ({problem})")]
     Open {

@@ -34,7 +34,7 @@ use crate::service::{
     BlobChannel, DoneChannel, OpenMode, ReaderKind, RunId, Sender, StepChannel, Svc, open_done,
     open_heartbeat, open_restore, open_snapshot, open_step,
 };
-use crate::sync::{NodeHealth, Waiter, Wake, list_nodes};
+use crate::sync::{Waiter, Wake};
 
 pub use crate::ports::Ports;
 
@@ -160,9 +160,7 @@ pub fn retry_open<T>(what: &str, mut f: impl FnMut() -> Result<T>) -> Result<T> 
         }
         match f() {
             Ok(v) => return Ok(v),
-            Err(WireError::Open { service, problem })
-                if problem.contains("DoesNotExist") && start.elapsed() < CONNECT_TIMEOUT =>
-            {
+            Err(WireError::Missing { service }) if start.elapsed() < CONNECT_TIMEOUT => {
                 if !said {
                     said = true;
                     tracing::warn!(
@@ -172,7 +170,7 @@ pub fn retry_open<T>(what: &str, mut f: impl FnMut() -> Result<T>) -> Result<T> 
                 }
                 std::thread::sleep(Duration::from_millis(20));
             }
-            Err(WireError::Open { service, problem }) if problem.contains("DoesNotExist") => {
+            Err(WireError::Missing { service }) => {
                 return Err(WireError::Timeout {
                     what: format!("{what}: service {service} (is the supervisor running?)"),
                     waited: start.elapsed(),
@@ -347,16 +345,6 @@ fn spawn_heartbeat(
     }
 }
 
-/// True when a node named [`SUPERVISOR_NODE`] is alive in the run.
-pub fn supervisor_alive(cfg: &Config) -> bool {
-    match list_nodes(cfg) {
-        Ok(nodes) => nodes
-            .iter()
-            .any(|n| n.name == SUPERVISOR_NODE && n.health == NodeHealth::Alive),
-        Err(_) => true,
-    }
-}
-
 /// Runs the stage until shutdown. Returns `Ok` on a shutdown command or signal.
 pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &Ports, logic: &mut L) -> Result<()> {
     let run = ctx.run;
@@ -496,7 +484,8 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &Ports, logic: &mut L) -> Re
                 if cmds.current.is_none()
                     && cmds.queue.is_empty()
                     && cmds.idle_since.elapsed() >= IDLE_CHECK
-                    && !supervisor_alive(&ctx.cfg)
+                    // A node list that cannot be read is no proof the supervisor is gone.
+                    && !crate::sync::supervisor_alive(&ctx.cfg).unwrap_or(true)
                 {
                     return Err(WireError::Interrupted {
                         what: format!(

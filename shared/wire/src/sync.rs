@@ -524,6 +524,14 @@ pub fn remove_run(cfg: &Config) -> Result<Removal> {
     })
 }
 
+/// True when a node named [`crate::stage::SUPERVISOR_NODE`] is alive in the run (an error when
+/// the run's node list cannot be read: the caller decides what that means).
+pub fn supervisor_alive(cfg: &Config) -> Result<bool> {
+    Ok(list_nodes(cfg)?
+        .iter()
+        .any(|n| n.name == crate::stage::SUPERVISOR_NODE && n.health == NodeHealth::Alive))
+}
+
 /// Removes a run's resources when dropped (also while unwinding from a failed test): create
 /// it before any node of the run so it drops after them.
 pub struct RunGuard {

@@ -254,7 +254,7 @@ fn foreign_type_gets_a_clear_error_naming_the_service() {
     let e = open_fixed::<TickSummary>(&other, run, Topic::Summary, OpenMode::OpenOnly)
         .err()
         .expect("missing");
-    assert!(matches!(e, WireError::Open { .. }), "{e}");
+    assert!(matches!(e, WireError::Missing { .. }), "{e}");
 }
 
 #[test]

@@ -1,0 +1,93 @@
+//! Run ids, the per-run iceoryx2 configuration and the process's node.
+
+use super::*;
+
+/// A run id: names the iceoryx2 prefix and the services of one run (or one test).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct RunId(pub u64);
+
+impl RunId {
+    /// A fresh id, unique across processes and calls (process id, clock, counter, mixed).
+    pub fn unique() -> Self {
+        static COUNTER: AtomicU64 = AtomicU64::new(0);
+        let nanos = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let mut z = nanos ^ (u64::from(std::process::id()) << 40) ^ n.wrapping_mul(0x9e37_79b9);
+        // splitmix64 finaliser
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        Self(z ^ (z >> 31))
+    }
+
+    /// Parses the 16-hex-digit form written by [`RunId::env_value`].
+    pub fn parse(s: &str) -> Result<Self> {
+        u64::from_str_radix(s.trim(), 16)
+            .map(Self)
+            .map_err(|e| WireError::Name {
+                name: s.into(),
+                problem: format!("not a hexadecimal run id: {e}"),
+            })
+    }
+
+    /// The run id handed down in [`RUN_ENV`], `None` when the variable is not set.
+    pub fn from_env() -> Result<Option<Self>> {
+        match std::env::var(RUN_ENV) {
+            Ok(v) => Self::parse(&v).map(Some),
+            Err(std::env::VarError::NotPresent) => Ok(None),
+            Err(e) => Err(WireError::Name {
+                name: RUN_ENV.into(),
+                problem: e.to_string(),
+            }),
+        }
+    }
+
+    /// The value to put into [`RUN_ENV`] for a child process.
+    pub fn env_value(&self) -> String {
+        format!("{:016x}", self.0)
+    }
+
+    /// The iceoryx2 `global.prefix` of the run: `rfs_<id>_`.
+    pub fn prefix(&self) -> String {
+        format!("rfs_{:016x}_", self.0)
+    }
+
+    /// The service name of `topic` in this run: `rfs/<id>/<topic>`.
+    pub fn service_name(&self, topic: Topic) -> String {
+        format!("rfs/{:016x}/{}", self.0, topic.name())
+    }
+
+    /// The iceoryx2 configuration of the run, built in code: defaults plus the run's prefix.
+    /// No config file is read (iceoryx2 would look in `./config/iceoryx2.toml` first, which is
+    /// this project's scenario folder).
+    pub fn config(&self) -> Result<Config> {
+        let mut cfg = Config::default();
+        cfg.global.prefix =
+            FileName::new(self.prefix().as_bytes()).map_err(|e| WireError::Config {
+                problem: format!("prefix {:?}: {e:?}", self.prefix()),
+            })?;
+        Ok(cfg)
+    }
+}
+
+/// Creates this process's node for the run, named `name` (e.g. "supervisor", "filter"; the
+/// name is what [`crate::list_nodes`] reports). SIGINT/SIGTERM are caught and surface as
+/// [`crate::Wake::Interrupted`]/[`crate::Wake::Terminated`] from waits.
+pub fn create_node(cfg: &Config, name: &str) -> Result<Node<Svc>> {
+    crate::signals::install();
+    let node_name = NodeName::new(name).map_err(|e| WireError::Name {
+        name: name.into(),
+        problem: format!("{e:?}"),
+    })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<Svc>()
+        .map_err(|e| WireError::Node {
+            node: name.into(),
+            problem: format!("{e:?}"),
+        })
+}
