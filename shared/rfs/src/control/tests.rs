@@ -793,13 +793,19 @@ fn the_cheapest_start_is_taken_and_the_result_equals_a_solve_from_it() {
             max_iter: 5,
             ..Default::default()
         };
-        let alone = Ilqr::new(o.clone()).unwrap().solve(&p, Some(&good)).unwrap();
+        let alone = Ilqr::new(o.clone())
+            .unwrap()
+            .solve(&p, Some(&good))
+            .unwrap();
         for starts in [[&bad[..], &good[..]], [&good[..], &bad[..]]] {
             let mut s = Ilqr::new(o.clone()).unwrap();
             let got = s.solve_from_cheapest(&p, &starts).unwrap();
             assert_eq!(got.plan, alone.plan, "{hessian:?}");
             assert_eq!(got.diagnostics.cost_history, alone.diagnostics.cost_history);
-            assert_eq!(got.diagnostics.evaluations, alone.diagnostics.evaluations + 1);
+            assert_eq!(
+                got.diagnostics.evaluations,
+                alone.diagnostics.evaluations + 1
+            );
         }
         // A start that is not finite is an error, not a candidate.
         let nan = vec![f64::NAN; t * n * 2];
