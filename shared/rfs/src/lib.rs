@@ -21,6 +21,7 @@ pub mod distance;
 pub mod dynamics;
 pub mod error;
 pub mod gaussian;
+mod linalg;
 pub mod metrics;
 pub mod mixture;
 pub mod phd;

@@ -18,12 +18,12 @@
 //! so the backward pass splits into `n` problems of size `nx`, while `Q_x`, `Q_u` (and so the gradient
 //! that drives the step) stay exact.
 
-use super::linalg::norm_inf;
 use super::problem::{
     ControlProblem, Diagnostics, Dims, Evaluator, FeedbackGains, Solution, StopReason, check_plan,
 };
 use super::riccati::{self, BlockOut, Scratch, StepModel};
 use crate::error::{Result, RfsError};
+use crate::linalg::slice::norm_inf;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 

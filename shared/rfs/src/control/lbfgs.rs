@@ -9,8 +9,8 @@
 //! Hessian, which the controllers need because controls range from 1e-3 to 1e4 between scenarios.
 //! All tolerances are relative: to the initial gradient and to the cost.
 
-use super::linalg::{dot, norm_inf};
 use super::problem::StopReason;
+use crate::linalg::slice::{dot, norm_inf};
 
 /// A differentiable function of a flat vector.
 pub trait Objective {

@@ -40,7 +40,6 @@
 
 pub mod ilqr;
 pub mod lbfgs;
-mod linalg;
 pub mod problem;
 pub mod qn_mpc;
 mod riccati;

@@ -2,10 +2,10 @@
 //! gradient, and the result types shared by the solvers.
 
 use super::ilqr::steps_per_task;
-use super::linalg::{cholesky_in_place, norm_inf};
 use crate::cost::PositionCost;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError, ensure_finite};
+use crate::linalg::slice::{cholesky_in_place, norm_inf};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 

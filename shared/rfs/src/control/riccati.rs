@@ -7,7 +7,8 @@
 //! afterwards in the sequential order (step `T - 1` down to 0, component 0 up), so the result is the
 //! same bit for bit on any number of threads.
 
-use super::linalg::{cholesky_in_place, cholesky_solve_in_place, dot};
+use crate::linalg::slice::{cholesky_in_place, cholesky_solve_in_place, dot};
+use crate::linalg::with_dim;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -266,11 +267,12 @@ pub(super) fn backward_blocks(
     out: &mut BlockOut,
 ) -> bool {
     // The common models with their sizes as constants: the same code, unrolled.
-    match (md.nx, md.nu) {
-        (6, 3) => blocks_sized::<6, 3>(md, pidx, n, t, mu, u, grads, hess, out),
-        (4, 2) => blocks_sized::<4, 2>(md, pidx, n, t, mu, u, grads, hess, out),
-        _ => blocks_sized::<0, 0>(md, pidx, n, t, mu, u, grads, hess, out),
-    }
+    with_dim!(
+        (md.nx, md.nu),
+        [(6, 3), (4, 2)],
+        blocks_sized::<0, 0>(md, pidx, n, t, mu, u, grads, hess, out),
+        (NX, NU) => blocks_sized::<NX, NU>(md, pidx, n, t, mu, u, grads, hess, out)
+    )
 }
 
 /// [`backward_blocks`] with `nx = NX`, `nu = NU` known at compile time (`0`: read from `md`).

@@ -51,11 +51,11 @@
 //! assert!((end[0] - 2.0).abs() < 1e-2 && (end[4] + 2.0).abs() < 1e-2);
 //! ```
 
-use super::linalg::{cholesky_in_place, cholesky_solve_in_place};
 use super::problem::{Dims, FeedbackGains};
 use crate::desired::Desired;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError, ensure_finite};
+use crate::linalg::slice::{cholesky_in_place, cholesky_solve_in_place};
 use crate::metrics::{PointCost, assign_points};
 use serde::{Deserialize, Serialize};
 

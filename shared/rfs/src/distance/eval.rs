@@ -6,8 +6,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::grid::Grid;
-use super::linalg::Mat;
 use super::pairs::PairSrc;
+use crate::linalg::fixed::Mat;
 
 /// Pair terms whose squared Mahalanobis distance exceeds this are skipped: there
 /// `exp(-q/2) = 4.2e-18` relative to the term's own peak `w_i w_j N(0; 0, S)` (itself at most the largest

@@ -56,7 +56,6 @@
 
 mod eval;
 mod grid;
-mod linalg;
 mod pairs;
 #[cfg(test)]
 mod tests;
@@ -66,10 +65,11 @@ use std::sync::OnceLock;
 
 use crate::cost::PositionCost;
 use crate::error::{Result, RfsError, ensure_finite};
+use crate::linalg::fixed::{Tri, load};
+use crate::linalg::with_dim;
 use crate::mixture::Mixture;
 use eval::{Hess, PLAIN, Side, WITH_LOG};
 use grid::Grid;
-use linalg::{Tri, load_mat};
 use pairs::{GeneralSrc, IsoSrc, PairModel, PairSrc, SharedSrc, all_equal};
 
 pub use eval::Q_CUT;
@@ -293,39 +293,6 @@ pub struct DistanceCost {
     strategy: Strategy,
 }
 
-/// Expands `$body` with `$D` bound to the run-time dimension `$d` as a constant (1..=6).
-macro_rules! with_dim {
-    ($d:expr, $fallback:expr, $D:ident => $body:expr) => {
-        match $d {
-            1 => {
-                const $D: usize = 1;
-                $body
-            }
-            2 => {
-                const $D: usize = 2;
-                $body
-            }
-            3 => {
-                const $D: usize = 3;
-                $body
-            }
-            4 => {
-                const $D: usize = 4;
-                $body
-            }
-            5 => {
-                const $D: usize = 5;
-                $body
-            }
-            6 => {
-                const $D: usize = 6;
-                $body
-            }
-            _ => $fallback,
-        }
-    };
-}
-
 /// Expands `$body` with `$p` a typed [`PairSrc`] view of the model (monomorphised per kind).
 macro_rules! with_src {
     ($model:expr, $D:ident, $cov_a:expr, $cov_b:expr, $p:ident => $body:expr) => {
@@ -345,8 +312,8 @@ macro_rules! with_src {
                 lam,
             } => {
                 let $p = SharedSrc::<$D> {
-                    t: Tri { l: load_mat(l) },
-                    prec: load_mat(prec),
+                    t: Tri { l: load(l) },
+                    prec: load(prec),
                     ln_norm: *ln_norm,
                     lam: *lam,
                 };
@@ -517,7 +484,7 @@ impl DistanceCost {
         .ok_or_else(|| not_spd("current/desired pair covariance"))?;
 
         let a_diag = if f_uniform {
-            let c = Tri::<D>::new(&load_mat::<D>(&twice(&f_covs[..dd])))
+            let c = Tri::<D>::new(&load(&twice(&f_covs[..dd])))
                 .ok_or_else(|| not_spd("current mixture covariance"))?
                 .ln_norm()
                 .exp();

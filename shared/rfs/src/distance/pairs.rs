@@ -5,7 +5,8 @@
 //! [`PairModel`] is the owned, dimension-erased form built once; [`PairSrc`] the typed view the
 //! const-generic kernels use.
 
-use super::linalg::{Mat, Tri, lambda_max_bound_dyn, load_mat, packed_len};
+use crate::linalg::fixed::{Mat, Tri, load, norm2, packed_len};
+use crate::linalg::slice::gershgorin_bound;
 
 /// How the factor of a general pair covariance is found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,7 +80,7 @@ pub(crate) fn isotropic(m: &[f64], d: usize) -> Option<f64> {
 impl PairModel {
     /// The model for one fixed pair covariance `S` (row-major `D x D`), isotropic when possible.
     pub fn shared<const D: usize>(s: &[f64]) -> Option<Self> {
-        let t = Tri::<D>::new(&load_mat::<D>(s))?;
+        let t = Tri::<D>::new(&load(s))?;
         if let Some(v) = isotropic(s, D) {
             return Some(PairModel::Iso {
                 inv_s: 1.0 / v,
@@ -117,14 +118,8 @@ impl PairModel {
     ) -> Option<Self> {
         let dd = D * D;
         let (na, nb) = (a.len() / dd, b.len() / dd);
-        let lam_a: Vec<f64> = a
-            .chunks_exact(dd)
-            .map(|c| lambda_max_bound_dyn(c, D))
-            .collect();
-        let lam_b: Vec<f64> = b
-            .chunks_exact(dd)
-            .map(|c| lambda_max_bound_dyn(c, D))
-            .collect();
+        let lam_a: Vec<f64> = a.chunks_exact(dd).map(|c| gershgorin_bound(c, D)).collect();
+        let lam_b: Vec<f64> = b.chunks_exact(dd).map(|c| gershgorin_bound(c, D)).collect();
         let stride = packed_len(D) + 1;
         let (index, entries) = if by_component && !sym && all_equal(b, D) && nb > 0 {
             (Index::ByA, na)
@@ -272,7 +267,7 @@ impl<const D: usize> PairSrc<D> for SharedSrc<D> {
     #[inline(always)]
     fn whiten(&self, _: usize, _: usize, delta: &[f64; D], _: f64) -> (f64, f64, [f64; D]) {
         let y = self.t.solve_l(delta);
-        (y.iter().map(|v| v * v).sum(), self.ln_norm, y)
+        (norm2(&y), self.ln_norm, y)
     }
     #[inline(always)]
     fn u(&self, w: &[f64; D]) -> [f64; D] {
@@ -346,7 +341,7 @@ impl<const D: usize> PairSrc<D> for GeneralSrc<'_, D> {
     fn whiten(&self, i: usize, j: usize, delta: &[f64; D], _: f64) -> (f64, f64, Self::W) {
         let (t, c) = self.factor(i, j);
         let y = t.solve_l(delta);
-        (y.iter().map(|v| v * v).sum(), c, (t, y))
+        (norm2(&y), c, (t, y))
     }
     #[inline(always)]
     fn u(&self, w: &Self::W) -> [f64; D] {

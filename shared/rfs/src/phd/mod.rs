@@ -19,7 +19,6 @@
 
 pub mod io;
 mod json;
-mod kernels;
 pub mod params;
 pub mod predict;
 pub mod reduce;

@@ -2,10 +2,11 @@
 //! survivors `p_S w, A m + B u, A P A^T + Q`, then spawned components, then the birth intensity.
 #![allow(clippy::needless_range_loop)]
 
-use super::kernels::{Mat, dispatch_n, load, mat_vec, mul, mul_bt, store, symmetrise, vload};
 use super::params::{PhdParams, to_row_major};
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
+use crate::linalg::fixed::{Mat, load, mat_vec, mul, mul_bt, store, symmetrise, vload};
+use crate::linalg::with_dim;
 use crate::mixture::Mixture;
 
 /// Checks that `model` fits the filter's state dimension and is finite.
@@ -75,10 +76,10 @@ pub fn predict(
         *out = Mixture::new(nx)?;
     }
     out.clear();
-    dispatch_n!(
+    with_dim!(
         nx,
-        predict_fixed(params, model, posterior, controls, out),
-        Err(RfsError::invalid("state dimension", "outside 1..=6"))
+        Err(RfsError::invalid("state dimension", "outside 1..=6")),
+        NX => predict_fixed::<NX>(params, model, posterior, controls, out)
     )
 }
 

@@ -11,9 +11,12 @@
 //! `O(J^2)` loop and reproducible.
 #![allow(clippy::needless_range_loop)]
 
-use super::kernels::{Mat, cholesky, dispatch_n, inv_diagonal, load, mahalanobis2, vload};
 use super::params::{ComponentCap, PhdParams};
 use crate::error::{Result, RfsError};
+use crate::linalg::fixed::{
+    Mat, cholesky, inv_diagonal, load, mahalanobis2, store, symmetrise, vload,
+};
+use crate::linalg::with_dim;
 use crate::mixture::Mixture;
 
 /// Reusable buffers of the reduction.
@@ -100,10 +103,10 @@ pub fn reduce_with(
         _ => Mixture::new(dim)?,
     };
     merged.clear();
-    let r = dispatch_n!(
+    let r = with_dim!(
         dim,
-        merge_fixed(input, merge_threshold, ws, &mut merged),
-        Err(RfsError::invalid("mixture dimension", "outside 1..=6"))
+        Err(RfsError::invalid("mixture dimension", "outside 1..=6")),
+        N => merge_fixed::<N>(input, merge_threshold, ws, &mut merged)
     );
     if let Err(e) = r {
         ws.merged = Some(merged);
@@ -150,10 +153,10 @@ pub fn merge(input: &Mixture, u: f64) -> Result<Mixture> {
     ws.keep.clear();
     ws.keep.extend(0..input.len() as u32);
     let mut out = Mixture::new(input.dim())?;
-    dispatch_n!(
+    with_dim!(
         input.dim(),
-        merge_fixed(input, u, &mut ws, &mut out),
-        Err(RfsError::invalid("mixture dimension", "outside 1..=6"))
+        Err(RfsError::invalid("mixture dimension", "outside 1..=6")),
+        N => merge_fixed::<N>(input, u, &mut ws, &mut out)
     )?;
     Ok(out)
 }
@@ -375,16 +378,11 @@ fn merge_fixed<const N: usize>(
         }
         for a in 0..N {
             for b in 0..N {
-                pbuf[a * N + b] = cov[a][b] / wsum;
+                cov[a][b] /= wsum;
             }
         }
-        for a in 0..N {
-            for b in 0..a {
-                let v = 0.5 * (pbuf[a * N + b] + pbuf[b * N + a]);
-                pbuf[a * N + b] = v;
-                pbuf[b * N + a] = v;
-            }
-        }
+        symmetrise(&mut cov);
+        store(&cov, &mut pbuf[..N * N]);
         out.push_unchecked(wsum, &mean, &pbuf[..N * N]);
     }
     Ok(())

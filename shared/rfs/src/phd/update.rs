@@ -11,13 +11,14 @@
 //! for `nu^T S^-1 nu <= g`), so the work is `O(J log M + pairs in the boxes)`, never more than `J M`.
 #![allow(clippy::needless_range_loop)]
 
-use super::kernels::{
-    Mat, backward_t, cholesky, dispatch_nx_nz, forward, inv_diagonal, load, mahalanobis2, mat_vec,
-    mul, mul_bt, store, symmetrise, vload,
-};
 use super::params::{PhdParams, to_row_major};
 use crate::error::{Result, RfsError};
 use crate::gaussian::LN_2PI;
+use crate::linalg::fixed::{
+    Mat, backward_t, cholesky, forward, inv_diagonal, ln_det, load, mahalanobis2, mat_vec, mul,
+    mul_bt, store, symmetrise, vload,
+};
+use crate::linalg::with_dim;
 use crate::mixture::Mixture;
 
 /// Reusable buffers of the update (no allocation once warm).
@@ -115,14 +116,18 @@ pub fn update<Z: AsRef<[f64]>>(
     for z in scan {
         zflat.extend_from_slice(z.as_ref());
     }
-    let r = dispatch_nx_nz!(
-        nx,
-        nz,
-        update_fixed(params, predicted, &zflat, min_weight, out, ws),
+    // Every (nx, nz) with 1 <= nz <= min(nx, 3).
+    let r = with_dim!(
+        (nx, nz),
+        [
+            (1, 1), (2, 1), (2, 2), (3, 1), (3, 2), (3, 3), (4, 1), (4, 2),
+            (4, 3), (5, 1), (5, 2), (5, 3), (6, 1), (6, 2), (6, 3),
+        ],
         Err(RfsError::invalid(
             "H (measurement matrix)",
             "unsupported dimensions"
-        ))
+        )),
+        (NX, NZ) => update_fixed::<NX, NZ>(params, predicted, &zflat, min_weight, out, ws)
     );
     ws.zflat = zflat;
     r
@@ -220,12 +225,7 @@ fn update_fixed<const NX: usize, const NZ: usize>(
         if !(w > 0.0 && p_d > 0.0) || nm == 0 {
             continue;
         }
-        let mut ln_det = 0.0;
-        for a in 0..NZ {
-            ln_det += l[a][a].ln();
-        }
-        ln_det *= 2.0;
-        let coef = ln_pd + w.ln() - 0.5 * (NZ as f64 * LN_2PI + ln_det);
+        let coef = ln_pd + w.ln() - 0.5 * (NZ as f64 * LN_2PI + ln_det(&l));
         // Beyond d^2 = 2 (coef - ln(cutoff kappa)) the term p_D w q(z) is below cutoff * kappa.
         let g = user_gate.min(2.0 * (coef - ln_cut));
         if g.is_nan() || g < 0.0 {

@@ -1,0 +1,108 @@
+//! The crate's small dense linear algebra, in one place: Cholesky factors, triangular solves,
+//! log-determinants and quadratic forms (never explicit inverses of covariances).
+//!
+//! - [`fixed`]: const-generic `R x C` arrays on the stack (dimensions up to 6), for the distance and
+//!   GM-PHD kernels; [`with_dim!`] turns a run-time dimension into the const generic.
+//! - [`slice`]: row-major slices with a run-time size, for the controllers (in-place Cholesky and
+//!   multi-right-hand-side solves, dot products, norms).
+//! - [`checked`]: validated factors of user-supplied covariances on nalgebra, public as
+//!   [`crate::gaussian::cholesky`] and friends.
+//!
+//! Results are bit for bit part of the run digests, so the kernels keep their exact operation order.
+//! Two pairs look alike but round differently, and both forms are on digest paths:
+//! - triangular solves dividing by the diagonal ([`fixed::Tri`], [`slice::cholesky_solve_in_place`])
+//!   versus multiplying by its precomputed reciprocals ([`fixed::forward`], [`fixed::backward_t`]);
+//! - `ln det` as one logarithm of the product of the diagonal ([`fixed::Tri::ln_det`]) versus the sum
+//!   of the logarithms ([`ln_det_from_diagonal`]).
+//!
+//! The Cholesky recurrence itself is one ([`fixed::cholesky_by`]); its callers differ only in which
+//! pivots they accept (the in-place [`slice::cholesky_in_place`] also rejects pivots that are small
+//! relative to the diagonal).
+
+pub(crate) mod checked;
+pub(crate) mod fixed;
+pub(crate) mod slice;
+
+/// `ln det (L L^T) = 2 sum_i ln L_ii` from the diagonal of a Cholesky factor `L`, summed in order.
+#[inline]
+pub(crate) fn ln_det_from_diagonal(diag: impl IntoIterator<Item = f64>) -> f64 {
+    2.0 * diag.into_iter().map(f64::ln).sum::<f64>()
+}
+
+/// Expands `$body` with the run-time dimension(s) bound as `const` items, one match arm per supported
+/// value, and evaluates `$fallback` for any other value.
+///
+/// - `with_dim!(d, fallback, D => body)`: `d` in `1..=6`.
+/// - `with_dim!(d, [1, 2, 3], fallback, D => body)`: `d` in the listed values.
+/// - `with_dim!((nx, nu), [(6, 3), (4, 2)], fallback, (NX, NU) => body)`: the listed pairs.
+macro_rules! with_dim {
+    (($a:expr, $b:expr), [$(($va:literal, $vb:literal)),+ $(,)?], $fallback:expr, ($A:ident, $B:ident) => $body:expr) => {
+        match ($a, $b) {
+            $(
+                ($va, $vb) => {
+                    const $A: usize = $va;
+                    const $B: usize = $vb;
+                    $body
+                }
+            )+
+            _ => $fallback,
+        }
+    };
+    ($d:expr, [$($v:literal),+ $(,)?], $fallback:expr, $D:ident => $body:expr) => {
+        match $d {
+            $(
+                $v => {
+                    const $D: usize = $v;
+                    $body
+                }
+            )+
+            _ => $fallback,
+        }
+    };
+    ($d:expr, $fallback:expr, $D:ident => $body:expr) => {
+        $crate::linalg::with_dim!($d, [1, 2, 3, 4, 5, 6], $fallback, $D => $body)
+    };
+}
+
+pub(crate) use with_dim;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pick(d: usize) -> Option<usize> {
+        with_dim!(d, None, D => Some(D))
+    }
+
+    fn pick_pair(a: usize, b: usize) -> Option<(usize, usize)> {
+        with_dim!((a, b), [(6, 3), (4, 2)], None, (A, B) => Some((A, B)))
+    }
+
+    #[test]
+    fn dispatch_binds_the_dimension() {
+        assert_eq!(
+            (0..8).map(pick).collect::<Vec<_>>(),
+            [
+                None,
+                Some(1),
+                Some(2),
+                Some(3),
+                Some(4),
+                Some(5),
+                Some(6),
+                None
+            ]
+        );
+        assert_eq!(with_dim!(2usize, [2, 3], 0, D => D * 10), 20);
+        assert_eq!(with_dim!(1usize, [2, 3], 0, D => D * 10), 0);
+        assert_eq!(pick_pair(6, 3), Some((6, 3)));
+        assert_eq!(pick_pair(4, 2), Some((4, 2)));
+        assert_eq!(pick_pair(3, 6), None);
+    }
+
+    #[test]
+    fn ln_det_sums_logs() {
+        let v = ln_det_from_diagonal([2.0, 3.0]);
+        assert_eq!(v, 2.0 * (2f64.ln() + 3f64.ln()));
+    }
+}
