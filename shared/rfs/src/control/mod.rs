@@ -43,6 +43,7 @@ pub mod lbfgs;
 pub mod problem;
 pub mod qn_mpc;
 mod riccati;
+#[cfg(any(test, feature = "testing"))]
 pub mod testcost;
 pub mod tick;
 pub mod warm_start;
@@ -54,6 +55,7 @@ pub use problem::{
     cost_gradient, rollout, total_cost,
 };
 pub use qn_mpc::{QnMpc, QnMpcOptions, WarmStart};
+#[cfg(any(test, feature = "testing"))]
 pub use testcost::AttractRepelCost;
 pub use tick::{ControllerState, IlqrController, IlqrMode, StepOutput, TickController};
 pub use warm_start::{

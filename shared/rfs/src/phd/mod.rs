@@ -7,6 +7,7 @@
 //! component above 0.5). [`GmPhd`] strings them together with its state ([`PhdState`], clonable for
 //! snapshot and restore) and reusable buffers. Everything is deterministic: same inputs, same bits.
 //!
+//! With Vo & Ma's scenario (`vo`, a test fixture: cargo feature `testing`):
 //! ```
 //! use rfs::phd::{GmPhd, vo};
 //! let model = vo::cv_model(1.0).unwrap();
@@ -22,10 +23,14 @@ mod json;
 pub mod params;
 pub mod predict;
 pub mod reduce;
+// The dense textbook filter, the tests' oracle and the benchmark's baseline (feature `testing`).
+#[cfg(feature = "testing")]
 #[doc(hidden)]
 pub mod reference;
 pub mod sim;
 pub mod update;
+// Vo & Ma's scenario as test and benchmark fixtures (feature `testing`).
+#[cfg(feature = "testing")]
 pub mod vo;
 
 pub use params::{ComponentCap, PhdParams, SpawnComponent};
