@@ -1,11 +1,13 @@
-//! Small dense kernels on row-major slices for the solvers' inner loops: Cholesky factorisation and
-//! solves, no explicit inverses, no allocation.
+//! Kernels on row-major slices with a run-time size, for the solvers' inner loops (the controllers'
+//! systems are `nu x nu` per component or coupled groups of them): Cholesky factorisation and solves,
+//! no explicit inverses, no allocation.
 
 /// In-place Cholesky factorisation of the symmetric row-major `n x n` matrix `a` (the lower triangle
 /// is read). On success the lower triangle holds `L` with `a = L L^T` and the strict upper triangle is
 /// zeroed. Fails (returns `false`) when a pivot is not finite or not clearly positive: a pivot below
 /// `n * eps` times the original diagonal entry counts as a failure, so numerically singular matrices
-/// are rejected rather than producing huge gains.
+/// are rejected rather than producing huge gains. The recurrence is that of
+/// [`super::fixed::cholesky_by`].
 #[inline]
 pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
     debug_assert!(a.len() >= n * n);
@@ -36,7 +38,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 }
 
 /// Solves `L L^T X = B` in place for `B` row-major `n x m` (`m` right-hand sides as columns), with `l`
-/// the factor from [`cholesky_in_place`].
+/// the factor from [`cholesky_in_place`]. Divides by the diagonal; zero entries of `L` are skipped.
 #[inline]
 pub(crate) fn cholesky_solve_in_place(l: &[f64], n: usize, b: &mut [f64], m: usize) {
     debug_assert!(b.len() >= n * m);
@@ -84,6 +86,14 @@ pub(crate) fn norm_inf(a: &[f64]) -> f64 {
     a.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
 }
 
+/// Gershgorin bound on the largest eigenvalue of a symmetric row-major `d x d` matrix: the largest
+/// absolute row sum.
+pub(crate) fn gershgorin_bound(a: &[f64], d: usize) -> f64 {
+    (0..d)
+        .map(|r| a[r * d..(r + 1) * d].iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -118,6 +128,10 @@ mod tests {
         for (got, want) in b.iter().zip(x) {
             assert!((got - want).abs() < 1e-12, "{got} vs {want}");
         }
+        // The same recurrence as the fixed-size factor.
+        let fixed = super::super::fixed::cholesky::<4>(&super::super::fixed::load(&a)).unwrap();
+        assert_eq!(fixed.as_flattened(), &l[..]);
+        assert!(gershgorin_bound(&a, n) >= a[0]);
     }
 
     #[test]
