@@ -16,10 +16,10 @@ use wire::RunId;
 const MARK: &str = "# iceoryx2 config of rfs-swarm run ";
 
 /// The run's iceoryx2 config as TOML (all of it, the run's prefix included), with a header.
-pub fn toml_of(run: RunId) -> Result<String, String> {
-    let cfg = run.config().map_err(|e| e.to_string())?;
+pub fn toml_of(run: RunId) -> anyhow::Result<String> {
+    let cfg = run.config()?;
     let body = toml::to_string_pretty(&cfg)
-        .map_err(|e| format!("serialising the iceoryx2 config: {e}"))?;
+        .map_err(|e| anyhow::anyhow!("serialising the iceoryx2 config: {e}"))?;
     Ok(format!(
         "{MARK}{} (prefix {}), written by `monitor --iox2-config`.\n\
          # iox2 reads it as config/iceoryx2.toml below its working directory.\n{body}",
@@ -40,12 +40,12 @@ pub fn file_in(dir: &Path) -> PathBuf {
 
 /// Writes the run's config to `dir/config/iceoryx2.toml`; returns that path. Refuses to
 /// replace a file it did not write (e.g. a project's own iceoryx2 config).
-pub fn write(run: RunId, dir: &Path) -> Result<PathBuf, String> {
+pub fn write(run: RunId, dir: &Path) -> anyhow::Result<PathBuf> {
     let file = file_in(dir);
     if file.exists() {
         let old = std::fs::read_to_string(&file).unwrap_or_default();
         if !old.starts_with(MARK) {
-            return Err(format!(
+            return Err(anyhow::anyhow!(
                 "{} exists and was not written by the monitor: not replacing it (pick another --iox2-dir)",
                 file.display()
             ));
@@ -54,9 +54,9 @@ pub fn write(run: RunId, dir: &Path) -> Result<PathBuf, String> {
     let text = toml_of(run)?;
     if let Some(parent) = file.parent() {
         std::fs::create_dir_all(parent)
-            .map_err(|e| format!("creating {}: {e}", parent.display()))?;
+            .map_err(|e| anyhow::anyhow!("creating {}: {e}", parent.display()))?;
     }
-    std::fs::write(&file, text).map_err(|e| format!("writing {}: {e}", file.display()))?;
+    std::fs::write(&file, text).map_err(|e| anyhow::anyhow!("writing {}: {e}", file.display()))?;
     Ok(file)
 }
 
@@ -127,7 +127,7 @@ mod tests {
         // A file someone else wrote stays.
         std::fs::write(&f, "[global]\nprefix = \"mine_\"\n").unwrap();
         let e = write(run, &tmp).unwrap_err();
-        assert!(e.contains("not replacing"), "{e}");
+        assert!(e.to_string().contains("not replacing"), "{e}");
         assert!(std::fs::read_to_string(&f).unwrap().contains("mine_"));
         let _ = std::fs::remove_dir_all(&tmp);
     }

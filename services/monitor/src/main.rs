@@ -33,7 +33,7 @@ use clap::Parser;
 use serde_json::{Value, json};
 use wire::*;
 
-type Result<T, E = String> = std::result::Result<T, E>;
+use anyhow::{Result, anyhow};
 
 /// Read-only view of a running rfs-swarm pipeline: live terminal view, JSON lines or one
 /// snapshot. Any number of monitors may watch a run; none slows it.
@@ -134,10 +134,9 @@ fn check_terminal() -> Result<()> {
     if std::io::stdout().is_terminal() && keys {
         Ok(())
     } else {
-        Err(
+        Err(anyhow!(
             "the live view needs a terminal; use --json (one line per tick) or --once --json"
-                .into(),
-        )
+        ))
     }
 }
 
@@ -209,7 +208,7 @@ fn describe(runs: &[Found]) -> String {
         .join("\n")
 }
 
-fn select(want: Option<&str>) -> Result<RunId, String> {
+fn select(want: Option<&str>) -> Result<RunId> {
     let runs = discover();
     let live: Vec<&Found> = runs.iter().filter(|r| r.alive).collect();
     let pick: Vec<&Found> = match want {
@@ -224,7 +223,7 @@ fn select(want: Option<&str>) -> Result<RunId, String> {
     };
     match pick.as_slice() {
         [one] => Ok(one.id),
-        [] => Err(match want {
+        [] => Err(anyhow!(match want {
             Some(w) => format!(
                 "no running run matches {w:?}. Runs on this machine:\n{}",
                 describe(&runs)
@@ -233,8 +232,8 @@ fn select(want: Option<&str>) -> Result<RunId, String> {
                 "no run found: no supervisor is running a pipeline on this machine.\nStart one with `supervisor run SCENARIO --out DIR`. Runs on this machine:\n{}",
                 describe(&runs)
             ),
-        }),
-        _ => Err(format!(
+        })),
+        _ => Err(anyhow!(
             "several runs are running; pick one with --run ID (or a scenario name):\n{}",
             describe(&runs)
         )),
@@ -426,14 +425,12 @@ fn watch_once(
     cfg: &iceoryx2::config::Config,
     wait: Duration,
 ) -> Result<End> {
-    let waiter = Waiter::new().map_err(|e| e.to_string())?;
-    let wake = waiter
-        .attach(ports.summary.listener(), ports.summary.name())
-        .map_err(|e| e.to_string())?;
+    let waiter = Waiter::new()?;
+    let wake = waiter.attach(ports.summary.listener(), ports.summary.name())?;
     let run = view.run;
     let start = Instant::now();
     loop {
-        let got = ports.poll(view).map_err(|e| e.to_string())?;
+        let got = ports.poll(view)?;
         if let Some(s) = got.last() {
             view.on_summary(*s);
         }
@@ -443,22 +440,19 @@ fn watch_once(
             return Ok(End::Finished);
         }
         if start.elapsed() > wait {
-            return Err(format!(
+            return Err(anyhow!(
                 "run {}: no tick summary within {wait:?} (is the run still starting?)",
                 run.env_value()
             ));
         }
         if !supervisor_alive(cfg) {
-            return Err(format!(
+            return Err(anyhow!(
                 "run {} ended before a tick arrived",
                 run.env_value()
             ));
         }
-        if let Wake::Interrupted | Wake::Terminated = wake
-            .wait(Duration::from_millis(100))
-            .map_err(|e| e.to_string())?
-        {
-            return Err(format!(
+        if let Wake::Interrupted | Wake::Terminated = wake.wait(Duration::from_millis(100))? {
+            return Err(anyhow!(
                 "run {}: interrupted before a tick arrived",
                 run.env_value()
             ));
@@ -468,14 +462,12 @@ fn watch_once(
 
 /// `--json`: one JSON line per tick until the run ends.
 fn watch_json(ports: &Ports, view: &mut View, cfg: &iceoryx2::config::Config) -> Result<End> {
-    let waiter = Waiter::new().map_err(|e| e.to_string())?;
-    let wake = waiter
-        .attach(ports.summary.listener(), ports.summary.name())
-        .map_err(|e| e.to_string())?;
+    let waiter = Waiter::new()?;
+    let wake = waiter.attach(ports.summary.listener(), ports.summary.name())?;
     let mut out = std::io::stdout().lock();
     let mut last_check = Instant::now();
     loop {
-        for s in ports.poll(view).map_err(|e| e.to_string())? {
+        for s in ports.poll(view)? {
             if view.last.is_some_and(|l| l.tick == s.tick) {
                 continue;
             }
@@ -498,10 +490,7 @@ fn watch_json(ports: &Ports, view: &mut View, cfg: &iceoryx2::config::Config) ->
                 return Ok(End::Finished);
             }
         }
-        match wake
-            .wait(Duration::from_millis(200))
-            .map_err(|e| e.to_string())?
-        {
+        match wake.wait(Duration::from_millis(200))? {
             Wake::Interrupted | Wake::Terminated => return Ok(End::Quit),
             _ => {}
         }
@@ -515,9 +504,10 @@ fn run_monitor(mode: &Mode, want: Option<&str>, wait: Duration) -> Result<()> {
     }
     init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     let run = select(want)?;
-    let cfg = run.config().map_err(|e| e.to_string())?;
-    let node = create_node(&cfg, wire::stage::MONITOR_NODE).map_err(|e| e.to_string())?;
-    let ports = Ports::open(&node, run).map_err(|e| format!("run {}: {e}", run.env_value()))?;
+    let cfg = run.config()?;
+    let node = create_node(&cfg, wire::stage::MONITOR_NODE)?;
+    let ports =
+        Ports::open(&node, run).map_err(|e| anyhow::anyhow!("run {}: {e}", run.env_value()))?;
     let attached = Attached { ports, node };
     let mut view = View::new(run, *mode == Mode::Live);
     let result = match mode {
@@ -538,9 +528,7 @@ fn run_monitor(mode: &Mode, want: Option<&str>, wait: Duration) -> Result<()> {
 fn run_iox2(want: Option<&str>, dir: Option<&std::path::Path>, print: bool) -> Result<()> {
     init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     let run = match want {
-        Some(w) if w.len() == 16 && w.chars().all(|c| c.is_ascii_hexdigit()) => {
-            RunId::parse(w).map_err(|e| e.to_string())?
-        }
+        Some(w) if w.len() == 16 && w.chars().all(|c| c.is_ascii_hexdigit()) => RunId::parse(w)?,
         w => select(w)?,
     };
     let dir = dir.map_or_else(|| iox2::default_dir(run), |d| d.to_path_buf());

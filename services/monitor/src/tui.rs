@@ -35,9 +35,9 @@ pub fn run(
     attached: Attached,
     view: &mut View,
     cfg: &iceoryx2::config::Config,
-) -> Result<End, String> {
+) -> anyhow::Result<End> {
     let mut term = ratatui::try_init().map_err(|e| {
-        format!(
+        anyhow::anyhow!(
             "the live view needs a terminal ({e}); use --json (one line per tick) or --once --json"
         )
     })?;
@@ -51,7 +51,7 @@ fn watch(
     attached: Attached,
     view: &mut View,
     cfg: &iceoryx2::config::Config,
-) -> Result<End, String> {
+) -> anyhow::Result<End> {
     let mut attached = Some(attached);
     let mut sc = ScatterState::default();
     let mut last_check = Instant::now();
@@ -72,7 +72,7 @@ fn watch(
                     }
                 }
                 // A run being taken down may fail a read; only a live run's failure is an error.
-                Err(e) if supervisor_alive(cfg) => return Err(e.to_string()),
+                Err(e) if supervisor_alive(cfg) => return Err(e.into()),
                 Err(_) => true,
             };
             if ended {
@@ -86,10 +86,9 @@ fn watch(
         if wire::signals::stop_signal().is_some() {
             return Ok(End::Quit);
         }
-        term.draw(|f| draw(f, view, &mut sc, finished))
-            .map_err(|e| e.to_string())?;
-        if event::poll(Duration::from_millis(100)).map_err(|e| e.to_string())?
-            && let Event::Key(k) = event::read().map_err(|e| e.to_string())?
+        term.draw(|f| draw(f, view, &mut sc, finished))?;
+        if event::poll(Duration::from_millis(100))?
+            && let Event::Key(k) = event::read()?
             && k.kind == KeyEventKind::Press
         {
             match k.code {
