@@ -10,37 +10,25 @@
 //!
 //! `plant --scenario FILE [--run RUN_ID]`; normally started by `supervisor run`.
 
-use rfs::Mixture;
 use rfs::stages::plant::PlantState;
 use rfs::stages::{Plant, snapshot};
-use wire::stage::{Outcome, Ports, StageArgs, StageError, StageLogic, StageResult, stage_main};
-use wire::tick::{decode_restore, read_controls, recv_tick, states_records};
-use wire::*;
+use wire::StageId;
+use wire::stage::{
+    Inputs, Outcome, Outputs, StageArgs, StageError, StageLogic, StageResult, stage_main,
+};
 
 struct PlantLogic {
-    run: u64,
     plant: Plant,
     initial: PlantState,
     steps: u64,
     nu: usize,
-    nx: usize,
     position_indices: Vec<usize>,
     /// The tick whose truth was published last (at the end of the tick before, or on restore).
     truth_for: Option<u64>,
-    /// The estimate of the tick being worked on (reused buffer) and whether it arrived.
-    mixture: Mixture,
-    have_mixture: bool,
-    controls: Option<Vec<f64>>,
-    recs: Vec<AgentState>,
 }
 
 impl StageLogic for PlantLogic {
-    fn begin(&mut self, _k: u64) {
-        self.have_mixture = false;
-        self.controls = None;
-    }
-
-    fn poll(&mut self, io: &Ports, k: u64) -> StageResult<Option<Outcome>> {
+    fn start(&mut self, k: u64, out: &mut Outputs) -> StageResult<()> {
         if self.plant.tick() != k {
             return Err(StageError::Mismatch(format!(
                 "asked for tick {k}, the plant is at tick {}",
@@ -50,46 +38,28 @@ impl StageLogic for PlantLogic {
         if self.truth_for != Some(k) {
             // Tick 0 (or a tick not announced at the end of the previous one): wake the
             // truth's reader now.
-            self.publish_truth(io, true)?;
+            self.publish_truth(out, true)?;
         }
+        Ok(())
+    }
+
+    fn process(&mut self, k: u64, input: &Inputs, out: &mut Outputs) -> StageResult<Outcome> {
         let n = self.plant.agents().len() as f64;
         if k >= self.steps {
-            return Ok(Some(Outcome {
+            return Ok(Outcome {
                 values: [n, 0.0, 0.0, 0.0],
                 ..Outcome::default()
-            }));
+            });
         }
-        // Read without a wake-up: mixture(k) is sent before controls(k) can exist.
-        let mixture_in = io.mixture_in()?.reader();
-        if !self.have_mixture
-            && let Some(s) = recv_tick(mixture_in, self.run, k)?
-        {
-            let expect = Expect::tick(self.run, k);
-            let (h, p) = (s.user_header(), s.payload());
-            read_mixture_into(mixture_in.name(), h, p, &expect, &mut self.mixture)?;
-            self.have_mixture = true;
-        }
-        let controls_in = io.controls_in()?.reader();
-        if self.controls.is_none()
-            && let Some(s) = recv_tick(controls_in, self.run, k)?
-        {
-            self.controls = Some(read_controls(s.user_header(), s.payload()));
-        }
-        if !self.have_mixture {
-            return Ok(None);
-        }
-        let Some(controls) = self.controls.take() else {
-            return Ok(None);
+        let (Some(mixture), controls) = (input.mixture(), input.controls()) else {
+            return Err(StageError::Mismatch("no mixture input".into()));
         };
-        self.have_mixture = false;
-        let mixture = &self.mixture;
         if controls.len() != mixture.len() * self.nu {
             return Err(StageError::Mismatch(format!(
-                "{}: {} controls for the {} components of {} (expected {} of dimension {})",
-                controls_in.name(),
+                "controls: {} controls for the {} components of the mixture (expected {} of \
+                 dimension {})",
                 controls.len() / self.nu.max(1),
                 mixture.len(),
-                mixture_in.name(),
                 mixture.len(),
                 self.nu
             )));
@@ -98,24 +68,22 @@ impl StageLogic for PlantLogic {
         let agent_u = rfs::stages::assign_controls(
             self.plant.agents(),
             mixture,
-            &controls,
+            controls,
             self.nu,
             &self.position_indices,
         )?;
         self.plant.step(k, &agent_u)?;
         // Announce the truth of tick k + 1 now, quietly: the supervisor's step of k + 1 (or the
         // runner, if that step is granted already) wakes its reader.
-        self.publish_truth(io, false)?;
-        let snap = snapshot::encode_plant(&self.plant.snapshot());
-        Ok(Some(Outcome {
+        self.publish_truth(out, false)?;
+        Ok(Outcome {
             values: [n, 0.0, 0.0, 0.0],
             iterations: 0,
-            snapshot: Some(snap),
-        }))
+            snapshot: Some(snapshot::encode_plant(&self.plant.snapshot())),
+        })
     }
 
-    fn restore(&mut self, io: &Ports, tick: u64, blob: &[u8]) -> StageResult<()> {
-        let (_, state) = decode_restore(blob)?;
+    fn restore(&mut self, tick: u64, state: &[u8], out: &mut Outputs) -> StageResult<()> {
         let s = if state.is_empty() {
             self.initial.clone()
         } else {
@@ -128,30 +96,15 @@ impl StageLogic for PlantLogic {
             )));
         }
         self.plant.restore(s);
-        self.begin(tick);
-        self.publish_truth(io, false)
+        self.publish_truth(out, false)
     }
 }
 
 impl PlantLogic {
     /// Publishes the truth of the plant's current tick (`wake`: notify its reader).
-    fn publish_truth(&mut self, io: &Ports, wake: bool) -> StageResult<()> {
+    fn publish_truth(&mut self, out: &mut Outputs, wake: bool) -> StageResult<()> {
         let k = self.plant.tick();
-        let agents = self.plant.agents();
-        let out = io.truth_out()?;
-        let h = states_records(
-            out.name(),
-            self.run,
-            k,
-            self.nx,
-            agents.iter().map(|a| (a.id, a.x.as_slice())),
-            &mut self.recs,
-        )?;
-        if wake {
-            out.publish_slice(h, &self.recs)?;
-        } else {
-            out.publish_slice_quiet(h, &self.recs)?;
-        }
+        out.truth(k, self.plant.agents(), wake)?;
         self.truth_for = Some(k);
         Ok(())
     }
@@ -160,21 +113,15 @@ impl PlantLogic {
 /// The stage process's work: the library entry point that both the standalone binary and
 /// `supervisor stage plant` call.
 pub fn run(args: StageArgs) -> std::process::ExitCode {
-    stage_main(StageId::Plant, args, |s, run| {
+    stage_main(StageId::Plant, args, |s| {
         let plant = rfs::run::closed_loop::build_plant(s)?;
         Ok(PlantLogic {
-            run: run.0,
             initial: plant.snapshot(),
             steps: s.spec.steps as u64,
             nu: s.model.nu(),
-            nx: s.model.nx(),
             position_indices: s.model.position_indices.clone(),
             plant,
             truth_for: None,
-            mixture: Mixture::new(s.model.nx())?,
-            have_mixture: false,
-            controls: None,
-            recs: Vec::new(),
         })
     })
 }

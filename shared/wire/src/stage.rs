@@ -36,7 +36,7 @@ use crate::service::{
 };
 use crate::sync::{Waiter, Wake};
 
-pub use crate::ports::Ports;
+pub use crate::ports::{Inputs, Outputs, Ports};
 
 /// Why a stage's tick, restore or set-up failed.
 #[derive(Debug, thiserror::Error)]
@@ -97,19 +97,31 @@ pub struct Outcome {
     pub snapshot: Option<Vec<u8>>,
 }
 
-/// A stage's behaviour. The runner owns the ports ([`Ports`], opened from the topology): it
-/// waits on the inputs that wake the stage and, once the tick's snapshot and done report are
-/// sent, wakes the readers of its outputs ([`Ports::wake`]), so the chain goes on only when
-/// everything this stage owes the supervisor is in, and only just before the stage blocks (the
-/// stage it wakes does not pre-empt it). The logic reads its inputs and publishes its outputs
-/// quietly ([`crate::Sender::publish_quiet`]).
+/// A stage's behaviour, free of transport: like a task of a dataflow runtime it gets the tick's
+/// typed inputs and publishes typed outputs. The runner owns the ports ([`Ports`], opened from the
+/// topology): it waits on the inputs that wake the stage, reads every input of the tick
+/// ([`Inputs`]) and, once the logic has published ([`Outputs`]) and the tick's snapshot and done
+/// report are sent, wakes the readers of the outputs ([`Ports::wake`]), so the chain goes on only
+/// when everything this stage owes the supervisor is in, and only just before the stage blocks
+/// (the stage it wakes does not pre-empt it).
 pub trait StageLogic {
-    /// Start tick `k`: forget inputs collected for an abandoned attempt.
-    fn begin(&mut self, _k: u64) {}
-    /// Poll the inputs of tick `k`; once all are in, compute and publish: `Some(outcome)`.
-    fn poll(&mut self, io: &Ports, k: u64) -> StageResult<Option<Outcome>>;
-    /// Restore the state for running tick `tick` next from `blob` (empty: the initial state).
-    fn restore(&mut self, io: &Ports, tick: u64, blob: &[u8]) -> StageResult<()>;
+    /// Outputs due as tick `k` begins, before any input arrives (the plant announces the truth
+    /// of a tick that the tick before did not).
+    fn start(&mut self, _k: u64, _out: &mut Outputs) -> StageResult<()> {
+        Ok(())
+    }
+    /// Tick `k` on its inputs (every input the topology gives this stage is in): compute and
+    /// publish through `out`.
+    fn process(&mut self, k: u64, input: &Inputs, out: &mut Outputs) -> StageResult<Outcome>;
+    /// Restore the state for running tick `tick` next from `state` (empty: the initial state).
+    fn restore(&mut self, tick: u64, state: &[u8], out: &mut Outputs) -> StageResult<()>;
+}
+
+/// The runner's side of a stage's data: its ports, the inputs gathered so far, its outputs.
+struct Io<'a> {
+    ports: &'a Ports,
+    inputs: Inputs,
+    out: Outputs<'a>,
 }
 
 /// A stage's connection to its run.
@@ -126,8 +138,8 @@ pub struct StageCtx {
     pub capacity: rfs::stages::Capacity,
     /// Perfect information (the topology's mode).
     pub perfect: bool,
-    /// Agents at the start (pre-sizes the data ports).
-    pub initial_agents: usize,
+    /// Sizes and dimensions of the data ports.
+    pub sizing: crate::ports::Sizing,
     step: StepChannel,
     done: DoneChannel,
     restore: BlobChannel,
@@ -189,7 +201,7 @@ impl StageCtx {
         stage: StageId,
         capacity: rfs::stages::Capacity,
         perfect: bool,
-        initial_agents: usize,
+        sizing: crate::ports::Sizing,
     ) -> Result<Self> {
         let cfg = run.config()?;
         let node = crate::service::create_node(&cfg, stage.name())?;
@@ -213,7 +225,7 @@ impl StageCtx {
             node,
             capacity,
             perfect,
-            initial_agents,
+            sizing,
             step,
             done,
             restore,
@@ -346,7 +358,15 @@ fn spawn_heartbeat(
 }
 
 /// Runs the stage until shutdown. Returns `Ok` on a shutdown command or signal.
-pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &Ports, logic: &mut L) -> Result<()> {
+pub fn run_stage<L: StageLogic>(ctx: &StageCtx, ports: &Ports, logic: &mut L) -> Result<()> {
+    let mut io = Io {
+        ports,
+        inputs: Inputs::new(ctx.sizing.nx).map_err(|e| WireError::Config {
+            problem: e.to_string(),
+        })?,
+        out: Outputs::new(ports),
+    };
+    let io = &mut io;
     let run = ctx.run;
     let me = ctx.stage;
     // Commands are read from the step topic without its wake-up; the supervisor rings this
@@ -363,12 +383,13 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &Ports, logic: &mut L) -> Re
         .with_capacity(ctx.capacity.snapshot_bytes);
     let waiter = Waiter::new()?;
     let mut attached = vec![waiter.attach(&bell_listener, bell.name())?];
-    for l in io.listeners() {
+    for l in ports.listeners() {
         attached.push(waiter.attach(l, "input")?);
     }
     let mut cmds = Commands {
         queue: VecDeque::new(),
         current: None,
+        started: false,
         idle_since: Instant::now(),
         trace: std::env::var_os("RFS_STAGE_TRACE").is_some(),
     };
@@ -399,7 +420,8 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &Ports, logic: &mut L) -> Re
             && let Some(step) = cmds.queue.pop_front()
         {
             backoff = Duration::from_micros(250);
-            logic.begin(step.tick);
+            io.inputs.begin(ports);
+            cmds.started = false;
             cmds.current = Some(step);
         }
         if let Some(step) = cmds.current {
@@ -412,7 +434,16 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &Ports, logic: &mut L) -> Re
                     std::thread::sleep(Duration::from_secs(3600));
                 }
             }
-            let polled = logic.poll(io, k);
+            let polled = (|| -> StageResult<Option<Outcome>> {
+                if !cmds.started {
+                    cmds.started = true;
+                    logic.start(k, &mut io.out)?;
+                }
+                if !io.inputs.poll(ports, k)? {
+                    return Ok(None);
+                }
+                logic.process(k, &io.inputs, &mut io.out).map(Some)
+            })();
             ctx.busy.store(false, Ordering::Relaxed);
             match polled {
                 Ok(Some(out)) => {
@@ -472,7 +503,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, io: &Ports, logic: &mut L) -> Re
         // Wake-ups go out as the last thing before blocking: whoever they wake (on this CPU)
         // then does not pre-empt a stage that still has its loop to finish.
         if let Some(next) = pending_wake.take() {
-            io.wake(next)?;
+            ports.wake(next)?;
         }
         if wake_supervisor {
             wake_supervisor = false;
@@ -514,6 +545,8 @@ struct Step {
 struct Commands {
     queue: VecDeque<Step>,
     current: Option<Step>,
+    /// Whether the current step's [`StageLogic::start`] ran.
+    started: bool,
     idle_since: Instant,
     trace: bool,
 }
@@ -559,7 +592,7 @@ impl Control<'_> {
     /// Reads every pending command: steps for this stage join the queue; a restore abandons the
     /// queue and the tick in progress (they belong to the attempt being undone) and is carried
     /// out at once. True on shutdown.
-    fn read<L: StageLogic>(&self, cmds: &mut Commands, io: &Ports, logic: &mut L) -> Result<bool> {
+    fn read<L: StageLogic>(&self, cmds: &mut Commands, io: &mut Io, logic: &mut L) -> Result<bool> {
         let (run, me) = (self.ctx.run, self.ctx.stage);
         while let Some(cmd) = self.steps.try_recv()? {
             cmds.idle_since = Instant::now();
@@ -603,7 +636,7 @@ impl Control<'_> {
     fn restore<L: StageLogic>(
         &self,
         cmd: &crate::StepCommand,
-        io: &Ports,
+        io: &mut Io,
         logic: &mut L,
     ) -> Result<()> {
         let (run, me) = (self.ctx.run, self.ctx.stage);
@@ -623,7 +656,11 @@ impl Control<'_> {
         let t0 = Instant::now();
         self.ctx.busy.store(true, Ordering::Relaxed);
         let result = match blob {
-            Some(b) => logic.restore(io, cmd.tick, &b),
+            Some(b) => (|| -> StageResult<()> {
+                let (prev, state) = crate::tick::decode_restore(&b)?;
+                io.inputs.restored(io.ports, cmd.tick, prev);
+                logic.restore(cmd.tick, state, &mut io.out)
+            })(),
             None => Err(StageError::Mismatch(format!(
                 "{}: no restore blob for tick {}",
                 self.restore.name(),
@@ -712,7 +749,7 @@ fn init_stage_logs() {
 pub fn stage_main<L: StageLogic>(
     stage: StageId,
     args: StageArgs,
-    build: impl FnOnce(&rfs::scenario::Scenario, RunId) -> StageResult<L>,
+    build: impl FnOnce(&rfs::scenario::Scenario) -> StageResult<L>,
 ) -> std::process::ExitCode {
     crate::init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     init_stage_logs();
@@ -724,16 +761,19 @@ pub fn stage_main<L: StageLogic>(
             .map_err(|e| (true, e.to_string()))?;
         let capacity = rfs::stages::Capacity::of(&s).map_err(|e| (true, e.to_string()))?;
         // The logic first: a scenario it rejects fails the same way on every restart.
-        let mut logic = build(&s, run).map_err(|e| (true, e.to_string()))?;
+        let mut logic = build(&s).map_err(|e| (true, e.to_string()))?;
         let perfect = rfs::run::closed_loop::build_estimator(&s)
             .map_err(|e| (true, e.to_string()))?
             .is_perfect();
-        let ctx = StageCtx::connect(run, stage, capacity, perfect, s.initial.len())
-            .map_err(|e| (false, e.to_string()))?;
         let sizing = crate::ports::Sizing {
-            initial_agents: ctx.initial_agents,
-            capacity: ctx.capacity,
+            initial_agents: s.initial.len(),
+            capacity,
+            nx: s.model.nx(),
+            nz: s.model.position_indices.len(),
+            nu: s.model.nu(),
         };
+        let ctx = StageCtx::connect(run, stage, capacity, perfect, sizing)
+            .map_err(|e| (false, e.to_string()))?;
         let io = Ports::open(&ctx.node, run, stage, perfect, sizing)
             .map_err(|e| (false, e.to_string()))?;
         run_stage(&ctx, &io, &mut logic).map_err(|e| {
