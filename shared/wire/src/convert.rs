@@ -7,9 +7,11 @@
 use rfs::Mixture;
 
 use crate::error::{Result, WireError};
+use rfs::stages::Agent;
+
 use crate::payload::{
-    Component, DoneReport, DoneStatus, Header, MAX_RECORDS, Record, SCHEMA_VERSION, STATE_DIM,
-    StageId, StepCommand, StepKind,
+    AgentState, CONTROL_DIM, Component, Control, DoneReport, DoneStatus, Header, MAX_RECORDS,
+    MEAS_DIM, Measurement, Record, SCHEMA_VERSION, STATE_DIM, StageId, StepCommand, StepKind,
 };
 
 /// What a receiver expects of a payload's header.
@@ -238,6 +240,138 @@ pub fn read_mixture_strict(
             source,
         }
     })
+}
+
+// ---- Truth, scans, controls and estimates ----
+
+fn dim_ok(topic: &str, what: &str, dim: usize, max: usize) -> Result<()> {
+    if dim == 0 || dim > max {
+        return Err(WireError::InvalidValue {
+            topic: topic.into(),
+            what: format!("{what} dimension {dim} is outside 1..={max}"),
+        });
+    }
+    Ok(())
+}
+
+/// The wire record of a true agent (control zero: the plant publishes before it knows it).
+pub fn agent_record(topic: &str, a: &Agent) -> Result<AgentState> {
+    state_record(topic, a.id, &a.x)
+}
+
+fn state_record(topic: &str, id: u64, x: &[f64]) -> Result<AgentState> {
+    dim_ok(topic, "state", x.len(), STATE_DIM)?;
+    let id = u32::try_from(id).map_err(|_| WireError::InvalidValue {
+        topic: topic.into(),
+        what: format!("agent id {id} does not fit the wire's u32"),
+    })?;
+    let mut r = AgentState {
+        id,
+        alive: 1,
+        ..AgentState::default()
+    };
+    r.x[..x.len()].copy_from_slice(x);
+    Ok(r)
+}
+
+/// The header and records of a list of states (truth or estimates; estimates take their index
+/// as id).
+pub fn states_records<'a>(
+    topic: &str,
+    run_id: u64,
+    tick: u64,
+    nx: usize,
+    states: impl ExactSizeIterator<Item = (u64, &'a [f64])>,
+    out: &mut Vec<AgentState>,
+) -> Result<Header> {
+    dim_ok(topic, "state", nx, STATE_DIM)?;
+    out.clear();
+    for (id, x) in states {
+        if x.len() != nx {
+            return Err(WireError::InvalidValue {
+                topic: topic.into(),
+                what: format!("state of {} entries, expected {nx}", x.len()),
+            });
+        }
+        out.push(state_record(topic, id, x)?);
+    }
+    Ok(Header::new(run_id, tick, nx, out.len()))
+}
+
+/// Agents from a validated truth sample.
+pub fn read_agents(header: &Header, body: &[AgentState]) -> Vec<Agent> {
+    let d = header.dim as usize;
+    body.iter()
+        .map(|r| Agent {
+            id: u64::from(r.id),
+            x: r.x[..d].to_vec(),
+        })
+        .collect()
+}
+
+/// Point estimates (full state) from a validated estimates sample.
+pub fn read_points(header: &Header, body: &[AgentState]) -> Vec<Vec<f64>> {
+    let d = header.dim as usize;
+    body.iter().map(|r| r.x[..d].to_vec()).collect()
+}
+
+/// Measurement records of a scan (`nz` entries each).
+pub fn scan_records(topic: &str, nz: usize, scan: &[Vec<f64>]) -> Result<Vec<Measurement>> {
+    dim_ok(topic, "measurement", nz, MEAS_DIM)?;
+    scan.iter()
+        .map(|z| {
+            if z.len() != nz {
+                return Err(WireError::InvalidValue {
+                    topic: topic.into(),
+                    what: format!("measurement of {} entries, expected {nz}", z.len()),
+                });
+            }
+            let mut m = Measurement::default();
+            m.z[..nz].copy_from_slice(z);
+            Ok(m)
+        })
+        .collect()
+}
+
+/// A scan from a validated scan sample.
+pub fn read_scan(header: &Header, body: &[Measurement]) -> Vec<Vec<f64>> {
+    let d = header.dim as usize;
+    body.iter().map(|m| m.z[..d].to_vec()).collect()
+}
+
+/// The stacked controls (`n * nu`) from a validated controls sample.
+pub fn read_controls(header: &Header, body: &[Control]) -> Vec<f64> {
+    let d = header.dim as usize;
+    let mut out = Vec::with_capacity(body.len() * d);
+    for c in body {
+        out.extend_from_slice(&c.u[..d]);
+    }
+    out
+}
+
+/// The header of `controls` (stacked, `nu` each) for `tick`.
+pub fn controls_header(
+    topic: &str,
+    run_id: u64,
+    tick: u64,
+    nu: usize,
+    controls: &[f64],
+) -> Result<Header> {
+    dim_ok(topic, "control", nu, CONTROL_DIM)?;
+    if !controls.len().is_multiple_of(nu) {
+        return Err(WireError::InvalidValue {
+            topic: topic.into(),
+            what: format!("{} controls do not split into rows of {nu}", controls.len()),
+        });
+    }
+    Ok(Header::new(run_id, tick, nu, controls.len() / nu))
+}
+
+/// Control record `i` of stacked controls.
+pub fn control_record(controls: &[f64], nu: usize, i: usize) -> Control {
+    let mut c = Control::default();
+    c.u[..nu].copy_from_slice(&controls[i * nu..(i + 1) * nu]);
+    c
 }
 
 #[cfg(test)]

@@ -1,14 +1,16 @@
 //! # wire: the rfs-swarm inter-process wire over iceoryx2 0.10
 //!
 //! - [`payload`]: `#[repr(C)]` payload types with versioned iceoryx2 type names.
-//! - [`convert`]: `rfs::Mixture` <-> payload, written in place, validated on receive.
+//! - [`convert`]: every conversion between `rfs` types (mixtures, agents, scans, controls,
+//!   estimates) and wire records, written in place, validated on receive.
 //! - [`service`]: run ids, the in-code iceoryx2 [`Config`](iceoryx2::config::Config) per run,
 //!   service names, QoS and the one set of functions that opens every service.
 //! - [`sync`]: blocking waits ([`Waiter`]), the start-up [`barrier`], dead nodes and clean-up.
-//! - [`tick`]: the per-tick protocol (receiving one tick's sample, duplicates of a redone tick)
-//!   and conversions of truth, scans, controls and estimates.
+//! - [`tick`]: the per-tick protocol: receiving one tick's sample (duplicates of a redone tick),
+//!   the restore blob.
 //! - [`topology`]: who writes, reads and is woken by each topic; everything else derives from it.
-//! - [`stage`]: the common shell of the four stage processes ([`stage::run_stage`]).
+//! - [`ports`]: a stage's data ports opened from the topology, its typed inputs and outputs.
+//! - [`stage`]: the runner of the four stage processes ([`stage::stage_main`]).
 //!
 //! ## A stage process
 //! ```no_run

@@ -333,7 +333,8 @@ impl Inputs {
     /// Reads what has arrived of tick `k`; true when every input of the tick is in (an input
     /// lagged by `l` ticks is needed from tick `l` on).
     pub fn poll(&mut self, io: &Ports, k: u64) -> Result<bool> {
-        use crate::tick::{read_agents, read_controls, read_scan, recv_tick};
+        use crate::convert::{read_agents, read_controls, read_scan};
+        use crate::tick::recv_tick;
         let run = io.run;
         let mut ready = true;
         if let Some(i) = &io.truth_in {
@@ -421,7 +422,7 @@ impl<'a> Outputs<'a> {
     ) -> StageResult<()> {
         let out = self.io.truth_out()?;
         let states = agents.iter().map(|a| (a.id, a.x.as_slice()));
-        let h = crate::tick::states_records(
+        let h = crate::convert::states_records(
             out.name(),
             self.io.run,
             tick,
@@ -441,7 +442,7 @@ impl<'a> Outputs<'a> {
     pub fn scan(&mut self, k: u64, scan: &[Vec<f64>]) -> StageResult<usize> {
         let out = self.io.scan_out()?;
         let nz = self.io.sizing.nz;
-        let recs = crate::tick::scan_records(out.name(), nz, scan)?;
+        let recs = crate::convert::scan_records(out.name(), nz, scan)?;
         out.publish_slice_quiet(Header::new(self.io.run, k, nz, recs.len()), &recs)?;
         Ok(recs.len())
     }
@@ -463,7 +464,7 @@ impl<'a> Outputs<'a> {
             .map(|(i, p)| (i as u64, p.as_slice()));
         let nx = self.io.sizing.nx;
         let h =
-            crate::tick::states_records(out.name(), self.io.run, k, nx, states, &mut self.recs)?;
+            crate::convert::states_records(out.name(), self.io.run, k, nx, states, &mut self.recs)?;
         out.publish_slice_quiet(h, &self.recs)?;
         Ok(())
     }
@@ -472,8 +473,8 @@ impl<'a> Outputs<'a> {
     pub fn controls(&mut self, k: u64, u: &[f64]) -> StageResult<()> {
         let out = self.io.controls_out()?;
         let nu = self.io.sizing.nu;
-        let h = crate::tick::controls_header(out.name(), self.io.run, k, nu, u)?;
-        out.publish_quiet(h, |i| crate::tick::control_record(u, nu, i))?;
+        let h = crate::convert::controls_header(out.name(), self.io.run, k, nu, u)?;
+        out.publish_quiet(h, |i| crate::convert::control_record(u, nu, i))?;
         Ok(())
     }
 }

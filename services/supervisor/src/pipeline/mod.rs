@@ -66,7 +66,8 @@ use rfs::run::summary::LogHistogram;
 use rfs::scenario::Scenario;
 use rfs::stages::{Agent, ControlStep, Estimate};
 use serde_json::json;
-use wire::tick::{encode_restore, read_agents, read_controls, read_points, recv_tick};
+use wire::convert::{read_agents, read_controls, read_points};
+use wire::tick::{encode_restore, recv_tick};
 use wire::*;
 
 use crate::recorder;
