@@ -7,7 +7,7 @@ use super::record::{AgentRecord, RunDigest, TickRecord};
 use super::summary::{LogHistogram, nearest_target_error, settling_time};
 use super::writer::RunWriter;
 use crate::error::{Result, RfsError};
-use crate::scenario::Scenario;
+use crate::scenario::{FilterKind, Scenario};
 use crate::stages::plant::{Birth, Death, PlantConfig};
 use crate::stages::{ControllerStage, Estimator, Plant, SensorConfig, assign_controls};
 use serde_json::{Value, json};
@@ -171,12 +171,12 @@ pub fn build_estimator(s: &Scenario) -> Result<Estimator> {
         .cov
         .to_matrix(nx)
         .map_err(|p| bad("initial.cov", RfsError::invalid("covariance", p)))?;
-    Ok(match s.spec.filter.as_ref().map(|f| f.kind.as_str()) {
-        None | Some("perfect") => Estimator::Perfect {
+    Ok(match s.spec.filter.as_ref().map(|f| f.kind) {
+        None | Some(FilterKind::Perfect) => Estimator::Perfect {
             cov: default_cov,
             nx,
         },
-        Some("phd") => {
+        Some(FilterKind::Phd) => {
             let params = crate::stages::estimator::phd_params(s)?;
             let filter = crate::phd::GmPhd::with_prior(params, s.initial.clone())
                 .map_err(|e| bad("filter", e))?;
@@ -184,12 +184,6 @@ pub fn build_estimator(s: &Scenario) -> Result<Estimator> {
                 filter: Box::new(filter),
                 model: s.model.clone(),
             }
-        }
-        Some(other) => {
-            return Err(bad(
-                "filter.kind",
-                RfsError::invalid("filter", format!("unknown `{other}` (perfect, phd)")),
-            ));
         }
     })
 }

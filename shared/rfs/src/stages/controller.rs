@@ -25,6 +25,7 @@ use crate::distance::{DistanceCost, DistanceKind, DistanceSpec, EvalOptions};
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
+use crate::scenario::{ControllerKind, HessianKind, IlqrModeKind, InitKind, WarmStartKind};
 
 /// How the stage plans: one of the tick controllers of [`crate::control`], which hold the plan
 /// between ticks.
@@ -100,16 +101,11 @@ pub struct ControllerStage {
 
 /// Builds the distance spec of a scenario's `[distance]` section.
 pub fn distance_spec(s: &crate::scenario::DistanceSection) -> Result<DistanceSpec> {
-    let kind = match s.kind.as_str() {
-        "l2" => DistanceKind::L2,
-        "l2q" => DistanceKind::L2Quadratic,
-        "cs" => DistanceKind::CauchySchwarz,
-        other => {
-            return Err(RfsError::invalid(
-                "distance.kind",
-                format!("unknown `{other}`"),
-            ));
-        }
+    use crate::scenario::DistanceKind as Kind;
+    let kind = match s.kind {
+        Kind::L2 => DistanceKind::L2,
+        Kind::L2q => DistanceKind::L2Quadratic,
+        Kind::Cs => DistanceKind::CauchySchwarz,
     };
     Ok(DistanceSpec {
         kind,
@@ -161,8 +157,8 @@ impl ControllerStage {
             key: format!("controller.{k}"),
             problem: p,
         };
-        let policy = match c.kind.as_str() {
-            "qn_mpc" => {
+        let policy = match c.kind {
+            ControllerKind::QnMpc => {
                 let mut o = QnMpcOptions::default();
                 if let Some(v) = c.max_iter {
                     o.lbfgs.max_iter = v;
@@ -176,19 +172,16 @@ impl ControllerStage {
                 if let Some(v) = c.memory {
                     o.lbfgs.memory = v;
                 }
-                o.warm_start = match c.warm_start.as_deref().unwrap_or("zero") {
-                    "zero" => WarmStart::Zero,
-                    "shift" => WarmStart::Shift,
-                    other => {
-                        return Err(bad(
-                            "warm_start",
-                            format!("unknown `{other}` (zero, shift)"),
-                        ));
-                    }
+                o.warm_start = match c.warm_start.unwrap_or(WarmStartKind::Zero) {
+                    WarmStartKind::Zero => WarmStart::Zero,
+                    WarmStartKind::Shift => WarmStart::Shift,
                 };
                 for (k, set) in [
                     ("mode", c.mode.is_some()),
                     ("mu0", c.mu0.is_some()),
+                    ("mu_min", c.mu_min.is_some()),
+                    ("delta0", c.delta0.is_some()),
+                    ("c1", c.c1.is_some()),
                     ("hessian", c.hessian.is_some()),
                 ] {
                     if set {
@@ -207,7 +200,7 @@ impl ControllerStage {
                     QnMpc::new(o).map_err(|e| bad("kind", e.to_string()))?,
                 ))
             }
-            "ilqr" => {
+            ControllerKind::Ilqr => {
                 let mut o = IlqrOptions::default();
                 if let Some(v) = c.mu0 {
                     o.mu0 = v;
@@ -230,12 +223,9 @@ impl ControllerStage {
                 if let Some(v) = c.tol_grad {
                     o.tol_grad_rel = v;
                 }
-                o.hessian = match c.hessian.as_deref().unwrap_or("blocks") {
-                    "dense" => HessianMode::Dense,
-                    "blocks" => HessianMode::Blocks,
-                    other => {
-                        return Err(bad("hessian", format!("unknown `{other}` (dense, blocks)")));
-                    }
+                o.hessian = match c.hessian.unwrap_or(HessianKind::Blocks) {
+                    HessianKind::Dense => HessianMode::Dense,
+                    HessianKind::Blocks => HessianMode::Blocks,
                 };
                 if c.memory.is_some() {
                     return Err(bad(
@@ -244,9 +234,9 @@ impl ControllerStage {
                     ));
                 }
                 let solver = Ilqr::new(o).map_err(|e| bad("kind", e.to_string()))?;
-                let mode = match c.mode.as_deref().unwrap_or("whole") {
-                    "whole" => IlqrMode::WholeHorizon,
-                    "receding" => {
+                let mode = match c.mode.unwrap_or(IlqrModeKind::Whole) {
+                    IlqrModeKind::Whole => IlqrMode::WholeHorizon,
+                    IlqrModeKind::Receding => {
                         let horizon = c.horizon.ok_or_else(|| {
                             bad("horizon", "receding iLQR needs a horizon".into())
                         })?;
@@ -255,21 +245,13 @@ impl ControllerStage {
                         }
                         IlqrMode::Receding { horizon }
                     }
-                    other => {
-                        return Err(bad("mode", format!("unknown `{other}` (whole, receding)")));
-                    }
                 };
                 Policy::Ilqr(Box::new(
                     IlqrController::new(solver, mode).map_err(|e| bad("kind", e.to_string()))?,
                 ))
             }
-            other => return Err(bad("kind", format!("unknown `{other}` (qn_mpc, ilqr)"))),
         };
-        let assignment_init = match c.init.as_deref().unwrap_or("zero") {
-            "zero" => false,
-            "assignment" => true,
-            other => return Err(bad("init", format!("unknown `{other}` (zero, assignment)"))),
-        };
+        let assignment_init = c.init == Some(InitKind::Assignment);
         let desired = s.desired().expect("checked by require_control");
         let mut spec = distance_spec(dist).map_err(|e| bad("distance", e.to_string()))?;
         if dist.normalise_log {

@@ -1,0 +1,450 @@
+//! The scenario file's TOML schema as serde types (documented in `config/README.md`): what the file
+//! says, before [`super::Scenario::from_spec`] checks its meaning.
+
+use serde::{Deserialize, Serialize};
+
+/// A covariance written as a scalar (times identity), a diagonal, or a full matrix (rows).
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(
+    untagged,
+    expecting = "a number (times identity), a list of numbers (diagonal) or a list of rows (full matrix)"
+)]
+pub enum CovSpec {
+    /// `s I`.
+    Scalar(f64),
+    /// `diag(v)`.
+    Diagonal(Vec<f64>),
+    /// Full matrix, row by row.
+    Full(Vec<Vec<f64>>),
+}
+
+impl CovSpec {
+    /// The row-major `d x d` matrix, or a message on a size mismatch.
+    pub fn to_matrix(&self, d: usize) -> std::result::Result<Vec<f64>, String> {
+        let mut m = vec![0.0; d * d];
+        match self {
+            CovSpec::Scalar(s) => (0..d).for_each(|i| m[i * d + i] = *s),
+            CovSpec::Diagonal(v) => {
+                if v.len() != d {
+                    return Err(format!("diagonal has {} entries, expected {d}", v.len()));
+                }
+                (0..d).for_each(|i| m[i * d + i] = v[i]);
+            }
+            CovSpec::Full(rows) => {
+                if rows.len() != d || rows.iter().any(|r| r.len() != d) {
+                    return Err(format!("matrix is not {d} x {d}"));
+                }
+                for (i, r) in rows.iter().enumerate() {
+                    m[i * d..(i + 1) * d].copy_from_slice(r);
+                }
+            }
+        }
+        Ok(m)
+    }
+}
+
+/// `desired.pattern`: a named set of target points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PatternKind {
+    /// `"star77"`: the authors' 77-point filled pentagram.
+    Star77,
+    /// `"star"`: the same fill at star77's spacing with `pattern_count` points.
+    Star,
+}
+
+impl PatternKind {
+    /// The name as written in the file.
+    pub fn name(self) -> &'static str {
+        match self {
+            PatternKind::Star77 => "star77",
+            PatternKind::Star => "star",
+        }
+    }
+}
+
+/// `distance.kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DistanceKind {
+    /// `"l2"`: L2^2.
+    L2,
+    /// `"l2q"`: L2^2 plus the quadratic log term.
+    L2q,
+    /// `"cs"`: Cauchy-Schwarz.
+    Cs,
+}
+
+/// `controller.kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// `"qn_mpc"`: quasi-Newton MPC.
+    QnMpc,
+    /// `"ilqr"`: iLQR.
+    Ilqr,
+}
+
+/// `controller.mode` (iLQR).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IlqrModeKind {
+    /// `"whole"`: one solve over the remaining run (the paper's Cases), then its plan and gains.
+    Whole,
+    /// `"receding"`: a solve over `horizon` steps at every tick.
+    Receding,
+}
+
+/// `controller.warm_start` (QN-MPC).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WarmStartKind {
+    /// `"zero"`: every solve from zero controls (the authors).
+    Zero,
+    /// `"shift"`: from the previous plan shifted by one step.
+    Shift,
+}
+
+/// `controller.hessian` (iLQR).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HessianKind {
+    /// `"dense"`: the exact, coupled cost Hessian.
+    Dense,
+    /// `"blocks"`: its per-component diagonal blocks.
+    Blocks,
+}
+
+/// `controller.init`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitKind {
+    /// `"zero"`: only the controller's own start.
+    Zero,
+    /// `"assignment"`: also the plan tracking an optimal assignment of components to target points
+    /// (for the 77-agent star).
+    Assignment,
+}
+
+/// `filter.kind`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterKind {
+    /// `"perfect"`: the truth as a mixture, weight 1 per agent.
+    Perfect,
+    /// `"phd"`: the GM-PHD filter.
+    Phd,
+}
+
+/// `[model]`: the agent dynamics.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ModelSpec {
+    /// 2-D double integrator, state `[x, y, vx, vy]`, control `[ax, ay]`.
+    DoubleIntegrator,
+    /// Clohessy-Wiltshire, state `[x, y, z, vx, vy, vz]`, control `[ax, ay, az]`; give `mean_motion`
+    /// (rad/s) or `mu` (m^3/s^2) and `orbit_radius` (m).
+    ClohessyWiltshire {
+        /// Mean motion n, rad/s.
+        mean_motion: Option<f64>,
+        /// Gravitational parameter, m^3/s^2.
+        mu: Option<f64>,
+        /// Orbit radius, m.
+        orbit_radius: Option<f64>,
+    },
+    /// 2-D constant velocity, state `[x, vx, y, vy]` (Vo & Ma's tracking model), control `[ax, ay]`.
+    ConstantVelocity,
+    /// A user-given discrete model `x' = F x + B u`, used as written (no zero-order hold): the
+    /// matrices are already discretised for `dt`.
+    Linear {
+        /// The state transition `F` over one step, as rows (square, at most 6 states).
+        transition: Vec<Vec<f64>>,
+        /// The input matrix `B`, as rows (one per state); omitted: no control input.
+        control: Option<Vec<Vec<f64>>>,
+        /// Indices of the state entries the sensor measures (the positions), 0-based.
+        positions: Vec<usize>,
+    },
+}
+
+impl ModelSpec {
+    /// True for the built-in models, which are discretised from continuous time with a zero-order
+    /// hold (so they can be rediscretised for any interval); false for `linear`.
+    pub fn is_zoh(&self) -> bool {
+        !matches!(self, ModelSpec::Linear { .. })
+    }
+}
+
+/// One explicitly listed initial component.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ComponentSpec {
+    /// Full-state mean.
+    pub mean: Vec<f64>,
+    /// Full-state covariance (defaults to `initial.cov`).
+    pub cov: Option<CovSpec>,
+    /// Weight (defaults to 1: one agent).
+    pub weight: Option<f64>,
+}
+
+/// Random initial agents: positions uniform in a box, velocities zero or drift-free.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RandomInitSpec {
+    /// Number of agents.
+    pub count: usize,
+    /// Each position coordinate uniform in `[lo, hi]` (m); with `planar` the last axis of a 3-D
+    /// model is 0.
+    pub position_box: [f64; 2],
+    /// Keep z = 0 in 3-D models.
+    #[serde(default)]
+    pub planar: bool,
+    /// Clohessy-Wiltshire drift-free velocity `vy = -2 n x` (otherwise velocities are zero).
+    #[serde(default)]
+    pub drift_free: bool,
+}
+
+/// `[initial]`: the initial swarm.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Default full-state covariance of every component (default 1: the identity).
+    #[serde(default = "unit_cov")]
+    pub cov: CovSpec,
+    /// Listed components.
+    #[serde(default)]
+    pub components: Vec<ComponentSpec>,
+    /// Random agents appended after the listed ones.
+    pub random: Option<RandomInitSpec>,
+}
+
+/// `[desired]`: the desired mixture over the positions, static or rotating.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DesiredSpec {
+    /// Position-space covariance of every desired component.
+    pub cov: CovSpec,
+    /// Weight of every desired component.
+    #[serde(default = "one")]
+    pub weight: f64,
+    /// Listed target points (position dimension each).
+    #[serde(default)]
+    pub points: Vec<Vec<f64>>,
+    /// A named pattern appended to the points.
+    pub pattern: Option<PatternKind>,
+    /// Scale of the pattern (star77: 10 is the authors' size, about 20 m across).
+    #[serde(default = "ten")]
+    pub pattern_scale: f64,
+    /// Points of the `"star"` pattern.
+    pub pattern_count: Option<usize>,
+    /// Counter-clockwise rotation rate about the z axis (rad/s): p(t) = Rot_z(rate t) p(0).
+    #[serde(default)]
+    pub rotation_rate: f64,
+}
+
+/// `[distance]`: the distance between the swarm and the desired mixture.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DistanceSection {
+    /// Which distance.
+    pub kind: DistanceKind,
+    /// Weight of the swarm's self term J_ff (default 1).
+    #[serde(default = "one")]
+    pub self_weight: f64,
+    /// Weight of the cross term: the cost has `- 2 cross_weight J_fg` (default: `self_weight`).
+    pub cross_weight: Option<f64>,
+    /// Weight of the log term `- alpha sum w w ln N` (l2q only).
+    #[serde(default)]
+    pub alpha: f64,
+    /// Divide the log term by the desired mixture's total weight (l2q only), so that one `alpha`
+    /// balances the cost the same way at 77 and at 10,000 agents (default false: the paper's).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub normalise_log: bool,
+    /// Include the desired self term J_gg (constant in the controls) in reported values.
+    #[serde(default)]
+    pub include_desired_self: bool,
+    /// Squared Mahalanobis distance beyond which a pair's Gaussian terms are skipped (default 80:
+    /// `exp(-40)` of the term's peak). A smaller cut-off visits fewer pairs at scale.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_cut: Option<f64>,
+}
+
+/// `[controller]`: the controller and its options. Unused options of the other kind are rejected.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSection {
+    /// Which controller.
+    pub kind: ControllerKind,
+    /// Control weight: `u^T R u` per component; scalar (times I), diagonal or full.
+    pub r: CovSpec,
+    /// Prediction horizon in steps (qn_mpc, ilqr receding). Default 1 for qn_mpc.
+    pub horizon: Option<usize>,
+    /// iLQR: over the whole run or a receding horizon (default whole).
+    pub mode: Option<IlqrModeKind>,
+    /// qn_mpc: where each solve starts (default zero).
+    pub warm_start: Option<WarmStartKind>,
+    /// Iteration limit per solve.
+    pub max_iter: Option<usize>,
+    /// Relative cost-change tolerance.
+    pub tol_rel: Option<f64>,
+    /// Gradient-norm tolerance (relative to the gradient at the start of the solve).
+    pub tol_grad: Option<f64>,
+    /// L-BFGS memory (qn_mpc).
+    pub memory: Option<usize>,
+    /// iLQR initial Levenberg-Marquardt parameter.
+    pub mu0: Option<f64>,
+    /// iLQR smallest non-zero mu.
+    pub mu_min: Option<f64>,
+    /// iLQR mu growth factor (Tassa's delta0).
+    pub delta0: Option<f64>,
+    /// iLQR acceptance threshold on actual / expected reduction.
+    pub c1: Option<f64>,
+    /// iLQR cost Hessian (default blocks).
+    pub hessian: Option<HessianKind>,
+    /// Where each solve may start besides the controller's own start (default zero: nowhere else).
+    pub init: Option<InitKind>,
+}
+
+/// `[plant]`: the true agents beyond the initial ones: noise, births and deaths.
+#[derive(Debug, Clone, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    /// Process-noise covariance on the full state (per step).
+    pub process_noise: Option<CovSpec>,
+    /// Scheduled births.
+    #[serde(default)]
+    pub births: Vec<BirthSpec>,
+    /// Scheduled deaths.
+    #[serde(default)]
+    pub deaths: Vec<DeathSpec>,
+}
+
+/// A scheduled birth of `count` agents at tick `k` near `position`.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BirthSpec {
+    /// Tick of the birth.
+    pub k: u64,
+    /// Number of agents born.
+    #[serde(default = "one_usize")]
+    pub count: usize,
+    /// Full-state mean of the newborn agents.
+    pub mean: Vec<f64>,
+    /// Spread of the newborn agents' states (default: 0).
+    pub cov: Option<CovSpec>,
+}
+
+/// A scheduled death of `count` agents at tick `k` (the lowest ids alive, or the listed ids).
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DeathSpec {
+    /// Tick of the death.
+    pub k: u64,
+    /// Agent ids that die (alternative to `count`).
+    #[serde(default)]
+    pub ids: Vec<u64>,
+    /// Number of agents that die, chosen by the plant's random stream.
+    #[serde(default)]
+    pub count: usize,
+}
+
+/// `[sensor]`: detections, noise and clutter.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSection {
+    /// Probability of detection.
+    pub p_detect: f64,
+    /// Measurement-noise covariance (measurement space = positions).
+    pub noise: CovSpec,
+    /// Mean number of clutter points per scan.
+    #[serde(default)]
+    pub clutter_rate: f64,
+    /// Surveillance region: `[[lo, hi], ...]` per measurement axis.
+    pub region: Vec<[f64; 2]>,
+}
+
+/// `[filter]`: the GM-PHD filter.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FilterSection {
+    /// Which estimator.
+    pub kind: FilterKind,
+    /// Probability of survival.
+    pub p_survive: Option<f64>,
+    /// Process noise assumed by the filter (full state).
+    pub process_noise: Option<CovSpec>,
+    /// Birth intensity components.
+    #[serde(default)]
+    pub births: Vec<ComponentSpec>,
+    /// Pruning threshold T.
+    pub prune_threshold: Option<f64>,
+    /// Merging threshold U (squared Mahalanobis).
+    pub merge_threshold: Option<f64>,
+    /// Largest number of components kept.
+    pub max_components: Option<usize>,
+    /// Chi-square gate (squared Mahalanobis), if any.
+    pub gate: Option<f64>,
+    /// Extraction weight threshold (default 0.5).
+    pub extract_threshold: Option<f64>,
+    /// OSPA cut-off c for the tracking figures (default 100, Vo's; in the units of the positions).
+    pub ospa_cutoff: Option<f64>,
+    /// OSPA order p (default 1).
+    pub ospa_order: Option<f64>,
+}
+
+/// The whole scenario file.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    /// Scenario name (defaults to the file stem).
+    pub name: Option<String>,
+    /// Free text.
+    pub description: Option<String>,
+    /// Seed of every random stream.
+    #[serde(default)]
+    pub seed: u64,
+    /// Time step, s.
+    pub dt: f64,
+    /// Number of control ticks.
+    pub steps: usize,
+    /// Agent dynamics.
+    pub model: ModelSpec,
+    /// Initial swarm (may be empty when every agent is a scheduled birth).
+    #[serde(default)]
+    pub initial: InitialSpec,
+    /// Desired mixture (required by `run`; tracking scenarios omit it).
+    pub desired: Option<DesiredSpec>,
+    /// Distance (required by `run`).
+    pub distance: Option<DistanceSection>,
+    /// Controller (required by `run`).
+    pub controller: Option<ControllerSection>,
+    /// True agents' noise, births and deaths.
+    pub plant: Option<PlantSection>,
+    /// Sensor.
+    pub sensor: Option<SensorSection>,
+    /// Filter.
+    pub filter: Option<FilterSection>,
+}
+
+impl Default for InitialSpec {
+    fn default() -> Self {
+        Self {
+            cov: unit_cov(),
+            components: vec![],
+            random: None,
+        }
+    }
+}
+
+fn unit_cov() -> CovSpec {
+    CovSpec::Scalar(1.0)
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn ten() -> f64 {
+    10.0
+}
+fn one_usize() -> usize {
+    1
+}
