@@ -20,8 +20,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use rfs::run::closed_loop::{OspaSettings, RunRecorder, build_stages, make_record};
+use rfs::run::closed_loop::{OspaSettings, RunRecorder, make_record};
 use rfs::scenario::Scenario;
+use rfs::stages::build::stages as build_stages;
 use serde_json::json;
 
 fn scenario_text(n: usize, ticks: u64) -> String {

@@ -96,7 +96,7 @@ pub fn run(args: StageArgs) -> std::process::ExitCode {
     stage_main::<ControllerLogic>(StageId::Controller, args, |s, ctx: &StageCtx| {
         let e = |e: WireError| e.to_string();
         let (node, run) = (&ctx.node, ctx.run);
-        let ctrl = ControllerStage::from_scenario(s).map_err(|e| e.to_string())?;
+        let ctrl = rfs::stages::build::controller(s).map_err(|e| e.to_string())?;
         let mix_ch =
             stage::retry_open("controller", || open_mixture(node, run, OpenMode::OpenOnly))
                 .map_err(e)?;

@@ -150,7 +150,7 @@ pub fn run(args: StageArgs) -> std::process::ExitCode {
     stage_main::<FilterLogic>(StageId::Filter, args, |s, ctx: &StageCtx| {
         let e = |e: WireError| e.to_string();
         let (node, run) = (&ctx.node, ctx.run);
-        let est = rfs::run::closed_loop::build_estimator(s).map_err(|e| e.to_string())?;
+        let est = rfs::stages::build::estimator(s).map_err(|e| e.to_string())?;
         let perfect = est.is_perfect();
         let mix_ch = stage::retry_open("filter", || open_mixture(node, run, OpenMode::OpenOnly))
             .map_err(e)?;

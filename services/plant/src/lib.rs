@@ -194,7 +194,7 @@ pub fn run(args: StageArgs) -> std::process::ExitCode {
         let e = |e: WireError| e.to_string();
         let node = &ctx.node;
         let run = ctx.run;
-        let plant = rfs::run::closed_loop::build_plant(s).map_err(|e| e.to_string())?;
+        let plant = rfs::stages::build::plant(s).map_err(|e| e.to_string())?;
         let truth_ch =
             stage::retry_open("plant", || open_truth(node, run, OpenMode::OpenOnly)).map_err(e)?;
         let mix_ch = stage::retry_open("plant", || open_mixture(node, run, OpenMode::OpenOnly))

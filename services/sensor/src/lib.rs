@@ -70,12 +70,12 @@ pub fn run(args: StageArgs) -> std::process::ExitCode {
     stage_main::<SensorLogic>(StageId::Sensor, args, |s, ctx: &StageCtx| {
         let e = |e: WireError| e.to_string();
         let (node, run) = (&ctx.node, ctx.run);
-        let sensor = rfs::run::closed_loop::build_sensor(s).map_err(|e| e.to_string())?;
+        let sensor = rfs::stages::build::sensor(s).map_err(|e| e.to_string())?;
         let truth_ch =
             stage::retry_open("sensor", || open_truth(node, run, OpenMode::OpenOnly)).map_err(e)?;
         let scan_ch =
             stage::retry_open("sensor", || open_scan(node, run, OpenMode::OpenOnly)).map_err(e)?;
-        let perfect = rfs::run::closed_loop::build_estimator(s)
+        let perfect = rfs::stages::build::estimator(s)
             .map_err(|e| e.to_string())?
             .is_perfect();
         let io = Io {

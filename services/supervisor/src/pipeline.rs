@@ -63,8 +63,9 @@ use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::prelude::Node;
 use rfs::Mixture;
 use rfs::run::RunOutcome;
-use rfs::run::closed_loop::{OspaSettings, RunRecorder, build_estimator};
+use rfs::run::closed_loop::{OspaSettings, RunRecorder};
 use rfs::scenario::Scenario;
+use rfs::stages::build::estimator as build_estimator;
 use rfs::stages::{Agent, ControlStep, Estimate};
 use serde_json::json;
 use wire::tick::{encode_restore, read_agents, read_controls, read_points, recv_tick};
@@ -1343,7 +1344,7 @@ fn drive(
     };
     tracing::debug!("start-up barrier passed after {waited:?}");
     // Initial ids: the plant at tick 0 (built here exactly as the plant process builds it).
-    let ids: Vec<u64> = rfs::run::closed_loop::build_plant(s)?
+    let ids: Vec<u64> = rfs::stages::build::plant(s)?
         .agents()
         .iter()
         .map(|a| a.id)

@@ -1,8 +1,9 @@
 //! The buffer bounds of `rfs::stages::Capacity` hold on real runs: every scan, estimated mixture
 //! and stage snapshot of a closed loop fits the bound computed before the loop starts.
 
-use rfs::run::closed_loop::{build_stages, make_record};
+use rfs::run::closed_loop::make_record;
 use rfs::scenario::Scenario;
+use rfs::stages::build;
 use rfs::stages::{Capacity, snapshot};
 
 fn config(name: &str) -> std::path::PathBuf {
@@ -15,7 +16,7 @@ fn check_bounds(file: &str, set: &[&str]) {
     let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
     let s = Scenario::load(&config(file), &set).unwrap();
     let cap = Capacity::of(&s).unwrap();
-    let mut st = build_stages(&s).unwrap();
+    let mut st = build::stages(&s).unwrap();
     let mut prev: Vec<f64> = Vec::new();
     let (mut scans, mut comps, mut snap) = (0usize, 0usize, 0usize);
     for k in 0..=s.spec.steps as u64 {

@@ -16,7 +16,7 @@ use rfs::distance::DistanceCost;
 use rfs::dynamics::clohessy_wiltshire;
 use rfs::metrics::{assignment_error, count_within};
 use rfs::scenario::Scenario;
-use rfs::stages::controller::distance_spec;
+use rfs::stages::build::distance_spec;
 use std::time::Instant;
 
 /// `config/cw77_perfect.toml` as of this test.
@@ -317,7 +317,7 @@ fn run_cw77_with(
     let (nx, nu) = (model.nx(), model.nu());
     let dt = s.spec.dt;
     let steps = s.spec.steps;
-    let spec = distance_spec(s.spec.distance.as_ref().unwrap()).unwrap();
+    let spec = distance_spec(s.spec.distance.as_ref().unwrap());
     let desired = s.desired().unwrap();
     let c = s.spec.controller.as_ref().unwrap();
     let cov = s.spec.initial.cov.to_matrix(nx).unwrap();
@@ -565,7 +565,7 @@ fn the_distance_optimum_sits_on_the_star_only_with_a_narrow_kernel() {
     for (name, ov) in &variants {
         let s = scenario(ov);
         let nx = s.model.nx();
-        let spec = distance_spec(s.spec.distance.as_ref().unwrap()).unwrap();
+        let spec = distance_spec(s.spec.distance.as_ref().unwrap());
         let desired = s.desired().unwrap();
         let cov = s.spec.initial.cov.to_matrix(nx).unwrap();
         let mut est = Mixture::new(nx).unwrap();

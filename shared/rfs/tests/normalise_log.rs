@@ -1,8 +1,8 @@
 //! `distance.normalise_log`: the log term divided by the desired mixture's total weight. With it,
 //! alpha means the same at any swarm size; without it (the default) the paper's numbers hold.
 
-use rfs::run::closed_loop::build_stages;
 use rfs::scenario::Scenario;
+use rfs::stages::build;
 
 fn config(name: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -15,7 +15,7 @@ fn first_step(set: &[&str]) -> (Vec<f64>, f64) {
     let mut set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
     set.push("steps=2".into());
     let s = Scenario::load(&config("cw77_perfect.toml"), &set).unwrap();
-    let mut st = build_stages(&s).unwrap();
+    let mut st = build::stages(&s).unwrap();
     let truth = st.plant.agents().to_vec();
     let est = st.estimator.step(0, &truth, &[], &[]).unwrap();
     let c = st.controller.step(0, &est.mixture).unwrap();
@@ -47,7 +47,7 @@ fn normalise_log_with_a_zero_weight_desired_mixture_is_an_error_naming_the_key()
     ];
     let err = match Scenario::load(&config("cw77_perfect.toml"), &set) {
         Err(e) => e.to_string(),
-        Ok(s) => build_stages(&s).err().expect("refused").to_string(),
+        Ok(s) => build::stages(&s).err().expect("refused").to_string(),
     };
     assert!(
         err.contains("desired.weight") || err.contains("distance.normalise_log"),

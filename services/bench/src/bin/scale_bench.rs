@@ -68,9 +68,10 @@ use std::time::{Duration, Instant};
 use rfs::cost::PositionCost;
 use rfs::metrics::{PointCost, assign_points};
 use rfs::mixture::Mixture;
-use rfs::run::closed_loop::{build_estimator, build_plant};
 use rfs::scenario::Scenario;
-use rfs::stages::ControllerStage;
+use rfs::stages::build::{
+    controller as build_controller, estimator as build_estimator, plant as build_plant,
+};
 use serde_json::{Value, json};
 
 /// The file's own half-width at 1000 agents (sqrt(1000 / 77) m: CW-77's density).
@@ -197,7 +198,7 @@ fn step_series(label: &str, s: &Scenario, ticks: u64, budget: Duration) -> Value
     if !est.is_perfect() {
         fail("the scenario must have perfect information (no [filter] or kind = \"perfect\")");
     }
-    let mut ctrl = ControllerStage::from_scenario(s).unwrap_or_else(|e| fail(e));
+    let mut ctrl = build_controller(s).unwrap_or_else(|e| fail(e));
     let nu = s.model.nu();
     let n = plant.agents().len();
     let started = Instant::now();
@@ -271,7 +272,7 @@ fn run_one(n: usize, args: &Args, scenario: &Path) -> Value {
     );
 
     // Distance derivatives at the box positions, the cost the controller stage optimises.
-    let stage = ControllerStage::from_scenario(&s).unwrap_or_else(|e| fail(e));
+    let stage = build_controller(&s).unwrap_or_else(|e| fail(e));
     let pos = s
         .initial
         .marginal(&s.model.position_indices)
@@ -315,7 +316,7 @@ fn run_one(n: usize, args: &Args, scenario: &Path) -> Value {
     let e = est
         .step(0, plant.agents(), &[], &[])
         .unwrap_or_else(|e| fail(e));
-    let mut ctrl = ControllerStage::from_scenario(&s1).unwrap_or_else(|e| fail(e));
+    let mut ctrl = build_controller(&s1).unwrap_or_else(|e| fail(e));
     let t = Instant::now();
     let c = ctrl.step(0, &e.mixture).unwrap_or_else(|e| fail(e));
     let iter1_ms = ms(t.elapsed());

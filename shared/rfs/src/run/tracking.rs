@@ -10,7 +10,7 @@
 //! birth intensity enters once per scan, as after a single step. The elapsed time must be a whole
 //! number of steps (within [`STEP_TOLERANCE`] of one). The first scan is one step after the prior.
 
-use super::closed_loop::{OspaSettings, build_plant, build_sensor};
+use super::closed_loop::OspaSettings;
 use super::summary::median_p99;
 use super::writer::{AtomicDir, OutputKind};
 use crate::error::{Result, RfsError};
@@ -27,8 +27,8 @@ pub const STEP_TOLERANCE: f64 = 1e-3;
 
 /// Simulated truth and scans for ticks `0..=steps`.
 pub fn simulate_scans(s: &Scenario) -> Result<(Vec<Scan>, Vec<TruthFrame>)> {
-    let mut plant = build_plant(s)?;
-    let sensor = build_sensor(s)?.ok_or_else(|| RfsError::Scenario {
+    let mut plant = crate::stages::build::plant(s)?;
+    let sensor = crate::stages::build::sensor(s)?.ok_or_else(|| RfsError::Scenario {
         file: s.file.clone(),
         key: "sensor".into(),
         problem: "missing section: simulating scans needs a [sensor]".into(),
@@ -159,7 +159,7 @@ pub fn track_recorded(
     if let Some(t) = truth {
         check_truth(scans, t)?;
     }
-    let params = crate::stages::estimator::phd_params(s)?;
+    let params = crate::stages::build::phd_params(s)?;
     let mut filter = GmPhd::with_prior(params.clone(), s.initial.clone())?;
     // Elapsed whole steps before each scan (the first scan is one step after the prior).
     let mut gaps = vec![1];

@@ -44,7 +44,7 @@ pub fn clutter_bound(lambda: f64) -> usize {
 impl Capacity {
     /// The bounds for scenario `s` (builds its stages, which validates it).
     pub fn of(s: &Scenario) -> Result<Self> {
-        let st = crate::run::closed_loop::build_stages(s)?;
+        let st = super::build::stages(s)?;
         let births: usize = s
             .spec
             .plant

@@ -12,20 +12,17 @@
 //!
 //! The modes are the tick controllers of [`crate::control`] ([`QnMpc`], [`IlqrController`]), which
 //! keep the plan between ticks; the stage builds the problem and, with `init = "assignment"`,
-//! offers them the assignment-tracking plan when it is cheaper than their own start.
+//! offers them the assignment-tracking plan when it is cheaper than their own start. A scenario's
+//! stage is built by [`super::build::controller`].
 
-use crate::control::{
-    ControlProblem, HessianMode, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions,
-    TickController, WarmStart,
-};
+use crate::control::{ControlProblem, IlqrController, IlqrMode, QnMpc, TickController};
 use crate::control::{TrackingOptions, assignment_tracking_plan_to, targets_over_horizon};
 use crate::cost::PositionCost;
 use crate::desired::Desired;
-use crate::distance::{DistanceCost, DistanceKind, DistanceSpec, EvalOptions};
+use crate::distance::{DistanceCost, DistanceSpec, EvalOptions};
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
-use crate::scenario::{ControllerKind, HessianKind, IlqrModeKind, InitKind, WarmStartKind};
 
 /// How the stage plans: one of the tick controllers of [`crate::control`], which hold the plan
 /// between ticks.
@@ -86,39 +83,24 @@ pub struct ControlStep {
 /// The controller stage.
 #[derive(Debug, Clone)]
 pub struct ControllerStage {
-    model: LinearModel,
-    r: Vec<f64>,
-    spec: DistanceSpec,
+    /// The agents' model (the plan's dynamics).
+    pub(super) model: LinearModel,
+    /// Control weight R (row-major nu x nu).
+    pub(super) r: Vec<f64>,
+    /// The distance to the desired mixture.
+    pub(super) spec: DistanceSpec,
     /// Evaluation options of the distance (its pair cut-off).
-    eval: EvalOptions,
-    desired: Desired,
-    dt: f64,
-    steps: u64,
-    policy: Policy,
+    pub(super) eval: EvalOptions,
+    /// The desired mixture over time.
+    pub(super) desired: Desired,
+    /// Time step, s.
+    pub(super) dt: f64,
+    /// Ticks of the run.
+    pub(super) steps: u64,
+    /// The tick controller.
+    pub(super) policy: Policy,
     /// Initialise solves from the assignment-tracking plan (`init = "assignment"`).
-    assignment_init: bool,
-}
-
-/// Builds the distance spec of a scenario's `[distance]` section.
-pub fn distance_spec(s: &crate::scenario::DistanceSection) -> Result<DistanceSpec> {
-    use crate::scenario::DistanceKind as Kind;
-    let kind = match s.kind {
-        Kind::L2 => DistanceKind::L2,
-        Kind::L2q => DistanceKind::L2Quadratic,
-        Kind::Cs => DistanceKind::CauchySchwarz,
-    };
-    Ok(DistanceSpec {
-        kind,
-        self_weight: s.self_weight,
-        cross_weight: s.cross_weight.unwrap_or(s.self_weight),
-        desired_weight: s.self_weight,
-        alpha: if kind == DistanceKind::L2Quadratic {
-            s.alpha
-        } else {
-            0.0
-        },
-        include_desired_self: s.include_desired_self,
-    })
+    pub(super) assignment_init: bool,
 }
 
 impl ControllerStage {
@@ -137,160 +119,6 @@ impl ControllerStage {
                 group(&c.solver),
             ),
         }
-    }
-
-    /// The stage of a scenario.
-    pub fn from_scenario(s: &crate::scenario::Scenario) -> Result<Self> {
-        s.require_control()?;
-        let c = s
-            .spec
-            .controller
-            .as_ref()
-            .expect("checked by require_control");
-        let dist = s
-            .spec
-            .distance
-            .as_ref()
-            .expect("checked by require_control");
-        let bad = |k: &str, p: String| RfsError::Scenario {
-            file: s.file.clone(),
-            key: format!("controller.{k}"),
-            problem: p,
-        };
-        let policy = match c.kind {
-            ControllerKind::QnMpc => {
-                let mut o = QnMpcOptions::default();
-                if let Some(v) = c.max_iter {
-                    o.lbfgs.max_iter = v;
-                }
-                if let Some(v) = c.tol_rel {
-                    o.lbfgs.tol_cost_rel = v;
-                }
-                if let Some(v) = c.tol_grad {
-                    o.lbfgs.tol_grad_rel = v;
-                }
-                if let Some(v) = c.memory {
-                    o.lbfgs.memory = v;
-                }
-                o.warm_start = match c.warm_start.unwrap_or(WarmStartKind::Zero) {
-                    WarmStartKind::Zero => WarmStart::Zero,
-                    WarmStartKind::Shift => WarmStart::Shift,
-                };
-                for (k, set) in [
-                    ("mode", c.mode.is_some()),
-                    ("mu0", c.mu0.is_some()),
-                    ("mu_min", c.mu_min.is_some()),
-                    ("delta0", c.delta0.is_some()),
-                    ("c1", c.c1.is_some()),
-                    ("hessian", c.hessian.is_some()),
-                ] {
-                    if set {
-                        return Err(bad(
-                            k,
-                            "is an iLQR option; this controller is qn_mpc".into(),
-                        ));
-                    }
-                }
-                let horizon = c.horizon.unwrap_or(1);
-                if horizon == 0 {
-                    return Err(bad("horizon", "must be at least 1".into()));
-                }
-                o.horizon = horizon;
-                Policy::QnMpc(Box::new(
-                    QnMpc::new(o).map_err(|e| bad("kind", e.to_string()))?,
-                ))
-            }
-            ControllerKind::Ilqr => {
-                let mut o = IlqrOptions::default();
-                if let Some(v) = c.mu0 {
-                    o.mu0 = v;
-                }
-                if let Some(v) = c.mu_min {
-                    o.mu_min = v;
-                }
-                if let Some(v) = c.delta0 {
-                    o.delta0 = v;
-                }
-                if let Some(v) = c.c1 {
-                    o.c1 = v;
-                }
-                if let Some(v) = c.max_iter {
-                    o.max_iter = v;
-                }
-                if let Some(v) = c.tol_rel {
-                    o.tol_cost_rel = v;
-                }
-                if let Some(v) = c.tol_grad {
-                    o.tol_grad_rel = v;
-                }
-                o.hessian = match c.hessian.unwrap_or(HessianKind::Blocks) {
-                    HessianKind::Dense => HessianMode::Dense,
-                    HessianKind::Blocks => HessianMode::Blocks,
-                };
-                if c.memory.is_some() {
-                    return Err(bad(
-                        "memory",
-                        "is a qn_mpc option; this controller is ilqr".into(),
-                    ));
-                }
-                let solver = Ilqr::new(o).map_err(|e| bad("kind", e.to_string()))?;
-                let mode = match c.mode.unwrap_or(IlqrModeKind::Whole) {
-                    IlqrModeKind::Whole => IlqrMode::WholeHorizon,
-                    IlqrModeKind::Receding => {
-                        let horizon = c.horizon.ok_or_else(|| {
-                            bad("horizon", "receding iLQR needs a horizon".into())
-                        })?;
-                        if horizon == 0 {
-                            return Err(bad("horizon", "must be at least 1".into()));
-                        }
-                        IlqrMode::Receding { horizon }
-                    }
-                };
-                Policy::Ilqr(Box::new(
-                    IlqrController::new(solver, mode).map_err(|e| bad("kind", e.to_string()))?,
-                ))
-            }
-        };
-        let assignment_init = c.init == Some(InitKind::Assignment);
-        let desired = s.desired().expect("checked by require_control");
-        let mut spec = distance_spec(dist).map_err(|e| bad("distance", e.to_string()))?;
-        if dist.normalise_log {
-            // The log term sums over every desired component: per unit of desired weight, its
-            // pull on an agent does not grow with the swarm.
-            let total = desired.weight * desired.points.len() as f64;
-            if !(total > 0.0 && total.is_finite()) {
-                return Err(RfsError::Scenario {
-                    file: s.file.clone(),
-                    key: "distance.normalise_log".into(),
-                    problem: format!(
-                        "the desired mixture's total weight is {total}: nothing to normalise by"
-                    ),
-                });
-            }
-            spec.alpha /= total;
-        }
-        let mut eval = EvalOptions::default();
-        if let Some(q) = dist.q_cut {
-            if !(q.is_finite() && q > 0.0) {
-                return Err(RfsError::Scenario {
-                    file: s.file.clone(),
-                    key: "distance.q_cut".into(),
-                    problem: format!("{q} is not a positive finite number"),
-                });
-            }
-            eval.q_cut = q;
-        }
-        Ok(Self {
-            eval,
-            assignment_init,
-            model: s.model.clone(),
-            r: s.r.clone(),
-            spec,
-            desired,
-            dt: s.spec.dt,
-            steps: s.spec.steps as u64,
-            policy,
-        })
     }
 
     /// The distance cost this stage optimises between the positions `pos` and the desired

@@ -4,9 +4,7 @@ use super::plant::Agent;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
-use crate::phd::{ComponentCap, GmPhd, PhdParams, PhdState};
-use crate::scenario::Scenario;
-use nalgebra::DMatrix;
+use crate::phd::{GmPhd, PhdState};
 
 /// The estimate at one tick.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,84 +45,6 @@ pub enum EstimatorState {
     Perfect,
     /// The filter's state.
     Phd(PhdState),
-}
-
-/// The GM-PHD parameters of a scenario: `[filter]` for the filter's own settings, `[sensor]` for the
-/// measurement model (positions), detection probability and clutter density `rate / volume`.
-pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
-    let bad = |key: &str, p: String| RfsError::Scenario {
-        file: s.file.clone(),
-        key: key.into(),
-        problem: p,
-    };
-    let f = s
-        .spec
-        .filter
-        .as_ref()
-        .ok_or_else(|| bad("filter", "missing section".into()))?;
-    let sn = s.spec.sensor.as_ref().ok_or_else(|| {
-        bad(
-            "sensor",
-            "the GM-PHD filter needs a [sensor] section".into(),
-        )
-    })?;
-    let (nx, pos) = (s.model.nx(), &s.model.position_indices);
-    let nz = pos.len();
-    let mut h = DMatrix::zeros(nz, nx);
-    for (r, &c) in pos.iter().enumerate() {
-        h[(r, c)] = 1.0;
-    }
-    let r = sn.noise.to_matrix(nz).map_err(|p| bad("sensor.noise", p))?;
-    let q = match &f.process_noise {
-        Some(c) => c
-            .to_matrix(nx)
-            .map_err(|p| bad("filter.process_noise", p))?,
-        None => vec![0.0; nx * nx],
-    };
-    let volume: f64 = sn.region.iter().map(|[lo, hi]| hi - lo).product();
-    if !(volume > 0.0) {
-        return Err(bad("sensor.region", "must have positive volume".into()));
-    }
-    let mut birth = Mixture::new(nx)?;
-    for (i, b) in f.births.iter().enumerate() {
-        let key = format!("filter.births[{i}]");
-        let cov = match &b.cov {
-            Some(c) => c.to_matrix(nx).map_err(|p| bad(&format!("{key}.cov"), p))?,
-            None => {
-                return Err(bad(
-                    &format!("{key}.cov"),
-                    "a birth component needs a covariance".into(),
-                ));
-            }
-        };
-        birth
-            .push(b.weight.unwrap_or(0.03), &b.mean, &cov)
-            .map_err(|e| bad(&key, e.to_string()))?;
-    }
-    let p = PhdParams {
-        p_s: f.p_survive.unwrap_or(1.0),
-        p_d: sn.p_detect,
-        q: DMatrix::from_row_slice(nx, nx, &q),
-        h,
-        r: DMatrix::from_row_slice(nz, nz, &r),
-        kappa: sn.clutter_rate / volume,
-        birth,
-        spawn: Vec::new(),
-        prune_threshold: f.prune_threshold.unwrap_or(1e-5),
-        merge_threshold: f.merge_threshold.unwrap_or(4.0),
-        cap: match f.max_components {
-            Some(n) => ComponentCap::Fixed(n),
-            None => ComponentCap::PerTarget {
-                per_target: 10.0,
-                min: 100,
-            },
-        },
-        gate: f.gate,
-        likelihood_cutoff: 1e-12,
-        extraction_threshold: f.extract_threshold.unwrap_or(0.5),
-    };
-    p.validate().map_err(|e| bad("filter", e.to_string()))?;
-    Ok(p)
 }
 
 impl Estimator {

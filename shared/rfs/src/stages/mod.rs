@@ -3,19 +3,25 @@
 //! or the truth as a mixture under perfect information) and [`controller`] (QN-MPC or iLQR on the
 //! estimated mixture). No stage reads a clock or global randomness, so the in-process loop and the
 //! pipeline, which call the very same `step`s, give bit-identical results.
+//!
+//! [`build`] turns a scenario into the stages (the one place that reads its stage sections);
+//! [`tick`] holds the four together.
 
+pub mod build;
 pub mod capacity;
 pub mod controller;
 pub mod estimator;
 pub mod plant;
 pub mod sensor;
 pub mod snapshot;
+pub mod tick;
 
 pub use capacity::Capacity;
 pub use controller::{ControlStep, ControllerStage};
 pub use estimator::{Estimate, Estimator};
 pub use plant::{Agent, Plant};
 pub use sensor::SensorConfig;
+pub use tick::Stages;
 
 /// Controls for the true agents from the controls of the estimated components.
 ///

@@ -1,0 +1,501 @@
+//! A [`Scenario`] turned into its stages: the one place that reads the scenario's `[plant]`,
+//! `[sensor]`, `[filter]`, `[distance]` and `[controller]` sections and maps them onto the stages'
+//! configurations. Errors name the file and the key.
+
+use super::controller::{ControllerStage, Policy};
+use super::estimator::Estimator;
+use super::plant::{Birth, Death, Plant, PlantConfig};
+use super::sensor::SensorConfig;
+use super::tick::Stages;
+use crate::control::{
+    HessianMode, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions, WarmStart,
+};
+use crate::distance::{DistanceSpec, EvalOptions};
+use crate::error::{Result, RfsError};
+use crate::mixture::Mixture;
+use crate::phd::{ComponentCap, GmPhd, PhdParams};
+use crate::scenario::{
+    ControllerKind, ControllerSection, DistanceKind, DistanceSection, FilterKind, HessianKind,
+    IlqrModeKind, InitKind, Scenario, WarmStartKind,
+};
+use nalgebra::DMatrix;
+
+/// All four stages of a scenario.
+pub fn stages(s: &Scenario) -> Result<Stages> {
+    Ok(Stages::new(
+        plant(s)?,
+        sensor(s)?,
+        estimator(s)?,
+        controller(s)?,
+    ))
+}
+
+/// An error of scenario `s` at `key`.
+fn scenario_error(s: &Scenario, key: &str, problem: impl ToString) -> RfsError {
+    RfsError::Scenario {
+        file: s.file.clone(),
+        key: key.into(),
+        problem: problem.to_string(),
+    }
+}
+
+/// The row-major lower Cholesky factor of the SPD `d x d` matrix `m`.
+fn lower_cholesky(what: &str, m: &[f64], d: usize) -> Result<Vec<f64>> {
+    let c = crate::gaussian::cholesky(what, m, d)?;
+    let l = c.l();
+    let mut out = vec![0.0; d * d];
+    for r in 0..d {
+        for k in 0..=r {
+            out[r * d + k] = l[(r, k)];
+        }
+    }
+    Ok(out)
+}
+
+/// The plant: the initial agents, `[plant]` process noise, scheduled births and deaths.
+pub fn plant(s: &Scenario) -> Result<Plant> {
+    let nx = s.model.nx();
+    let bad = |key: &str, e: RfsError| scenario_error(s, key, e);
+    let plant_spec = s.spec.plant.clone().unwrap_or_default();
+    let noise_chol = match &plant_spec.process_noise {
+        Some(c) => {
+            let m = c
+                .to_matrix(nx)
+                .map_err(|p| bad("plant.process_noise", RfsError::invalid("covariance", p)))?;
+            if m.iter().all(|v| *v == 0.0) {
+                vec![]
+            } else {
+                lower_cholesky("process noise", &m, nx)
+                    .map_err(|e| bad("plant.process_noise", e))?
+            }
+        }
+        None => vec![],
+    };
+    let mut births = Vec::new();
+    for (i, b) in plant_spec.births.iter().enumerate() {
+        let key = format!("plant.births[{i}]");
+        if b.mean.len() != nx {
+            return Err(bad(&key, RfsError::dimension("mean", nx, b.mean.len())));
+        }
+        let spread_chol = match &b.cov {
+            Some(c) => {
+                let m = c
+                    .to_matrix(nx)
+                    .map_err(|p| bad(&key, RfsError::invalid("cov", p)))?;
+                lower_cholesky("birth spread", &m, nx).map_err(|e| bad(&key, e))?
+            }
+            None => vec![],
+        };
+        births.push(Birth {
+            k: b.k,
+            count: b.count,
+            mean: b.mean.clone(),
+            spread_chol,
+        });
+    }
+    let deaths = plant_spec
+        .deaths
+        .iter()
+        .map(|d| Death {
+            k: d.k,
+            ids: d.ids.clone(),
+            count: d.count,
+        })
+        .collect();
+    let initial: Vec<Vec<f64>> = (0..s.initial.len())
+        .map(|i| s.initial.mean(i).to_vec())
+        .collect();
+    Plant::new(
+        PlantConfig {
+            model: s.model.clone(),
+            noise_chol,
+            births,
+            deaths,
+            seed: s.spec.seed,
+        },
+        &initial,
+    )
+}
+
+/// The sensor, if the scenario has a `[sensor]` section.
+pub fn sensor(s: &Scenario) -> Result<Option<SensorConfig>> {
+    let bad = |key: &str, e: RfsError| scenario_error(s, key, e);
+    let Some(sn) = &s.spec.sensor else {
+        return Ok(None);
+    };
+    let nz = s.model.position_indices.len();
+    let noise = sn
+        .noise
+        .to_matrix(nz)
+        .map_err(|p| bad("sensor.noise", RfsError::invalid("covariance", p)))?;
+    if sn.region.len() != nz {
+        return Err(bad(
+            "sensor.region",
+            RfsError::dimension("region axes", nz, sn.region.len()),
+        ));
+    }
+    if sn.region.iter().any(|[lo, hi]| !(lo < hi)) {
+        return Err(bad(
+            "sensor.region",
+            RfsError::invalid("region", "every axis needs lo < hi"),
+        ));
+    }
+    if !(0.0..=1.0).contains(&sn.p_detect) {
+        return Err(bad(
+            "sensor.p_detect",
+            RfsError::invalid("probability", "must be in [0, 1]"),
+        ));
+    }
+    if !(sn.clutter_rate.is_finite() && sn.clutter_rate >= 0.0) {
+        return Err(bad(
+            "sensor.clutter_rate",
+            RfsError::invalid("rate", "must be a finite non-negative number"),
+        ));
+    }
+    Ok(Some(SensorConfig {
+        measured: s.model.position_indices.clone(),
+        p_detect: sn.p_detect,
+        noise_chol: lower_cholesky("measurement noise", &noise, nz)
+            .map_err(|e| bad("sensor.noise", e))?,
+        clutter_rate: sn.clutter_rate,
+        region: sn.region.clone(),
+        seed: s.spec.seed,
+    }))
+}
+
+/// The estimator: perfect information unless `[filter] kind = "phd"`.
+pub fn estimator(s: &Scenario) -> Result<Estimator> {
+    let nx = s.model.nx();
+    let bad = |key: &str, e: RfsError| scenario_error(s, key, e);
+    let default_cov = s
+        .spec
+        .initial
+        .cov
+        .to_matrix(nx)
+        .map_err(|p| bad("initial.cov", RfsError::invalid("covariance", p)))?;
+    Ok(match s.spec.filter.as_ref().map(|f| f.kind) {
+        None | Some(FilterKind::Perfect) => Estimator::Perfect {
+            cov: default_cov,
+            nx,
+        },
+        Some(FilterKind::Phd) => {
+            let filter = GmPhd::with_prior(phd_params(s)?, s.initial.clone())
+                .map_err(|e| bad("filter", e))?;
+            Estimator::Phd {
+                filter: Box::new(filter),
+                model: s.model.clone(),
+            }
+        }
+    })
+}
+
+/// The GM-PHD parameters: `[filter]` for the filter's own settings, `[sensor]` for the measurement
+/// model (positions), detection probability and clutter density `rate / volume`.
+pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
+    let bad = |key: &str, p: String| scenario_error(s, key, p);
+    let f = s
+        .spec
+        .filter
+        .as_ref()
+        .ok_or_else(|| bad("filter", "missing section".into()))?;
+    let sn = s.spec.sensor.as_ref().ok_or_else(|| {
+        bad(
+            "sensor",
+            "the GM-PHD filter needs a [sensor] section".into(),
+        )
+    })?;
+    let (nx, pos) = (s.model.nx(), &s.model.position_indices);
+    let nz = pos.len();
+    let mut h = DMatrix::zeros(nz, nx);
+    for (r, &c) in pos.iter().enumerate() {
+        h[(r, c)] = 1.0;
+    }
+    let r = sn.noise.to_matrix(nz).map_err(|p| bad("sensor.noise", p))?;
+    let q = match &f.process_noise {
+        Some(c) => c
+            .to_matrix(nx)
+            .map_err(|p| bad("filter.process_noise", p))?,
+        None => vec![0.0; nx * nx],
+    };
+    let volume: f64 = sn.region.iter().map(|[lo, hi]| hi - lo).product();
+    if !(volume > 0.0) {
+        return Err(bad("sensor.region", "must have positive volume".into()));
+    }
+    let mut birth = Mixture::new(nx)?;
+    for (i, b) in f.births.iter().enumerate() {
+        let key = format!("filter.births[{i}]");
+        let cov = match &b.cov {
+            Some(c) => c.to_matrix(nx).map_err(|p| bad(&format!("{key}.cov"), p))?,
+            None => {
+                return Err(bad(
+                    &format!("{key}.cov"),
+                    "a birth component needs a covariance".into(),
+                ));
+            }
+        };
+        birth
+            .push(b.weight.unwrap_or(0.03), &b.mean, &cov)
+            .map_err(|e| bad(&key, e.to_string()))?;
+    }
+    let p = PhdParams {
+        p_s: f.p_survive.unwrap_or(1.0),
+        p_d: sn.p_detect,
+        q: DMatrix::from_row_slice(nx, nx, &q),
+        h,
+        r: DMatrix::from_row_slice(nz, nz, &r),
+        kappa: sn.clutter_rate / volume,
+        birth,
+        spawn: Vec::new(),
+        prune_threshold: f.prune_threshold.unwrap_or(1e-5),
+        merge_threshold: f.merge_threshold.unwrap_or(4.0),
+        cap: match f.max_components {
+            Some(n) => ComponentCap::Fixed(n),
+            None => ComponentCap::PerTarget {
+                per_target: 10.0,
+                min: 100,
+            },
+        },
+        gate: f.gate,
+        likelihood_cutoff: 1e-12,
+        extraction_threshold: f.extract_threshold.unwrap_or(0.5),
+    };
+    p.validate().map_err(|e| bad("filter", e.to_string()))?;
+    Ok(p)
+}
+
+/// The distance of a `[distance]` section, as written (before `normalise_log`).
+pub fn distance_spec(d: &DistanceSection) -> DistanceSpec {
+    use crate::distance::DistanceKind as Formula;
+    let kind = match d.kind {
+        DistanceKind::L2 => Formula::L2,
+        DistanceKind::L2q => Formula::L2Quadratic,
+        DistanceKind::Cs => Formula::CauchySchwarz,
+    };
+    DistanceSpec {
+        kind,
+        self_weight: d.self_weight,
+        cross_weight: d.cross_weight.unwrap_or(d.self_weight),
+        desired_weight: d.self_weight,
+        alpha: if kind == Formula::L2Quadratic {
+            d.alpha
+        } else {
+            0.0
+        },
+        include_desired_self: d.include_desired_self,
+    }
+}
+
+/// The controller stage: `[controller]` on the `[distance]` to `[desired]`.
+pub fn controller(s: &Scenario) -> Result<ControllerStage> {
+    s.require_control()?;
+    let (Some(c), Some(dist), Some(desired)) = (
+        s.spec.controller.as_ref(),
+        s.spec.distance.as_ref(),
+        s.desired(),
+    ) else {
+        return Err(scenario_error(
+            s,
+            "controller",
+            "needs [desired], [distance] and [controller]",
+        ));
+    };
+    let bad = |k: &str, p: String| scenario_error(s, &format!("controller.{k}"), p);
+    let policy = match c.kind {
+        ControllerKind::QnMpc => qn_mpc(c, &bad)?,
+        ControllerKind::Ilqr => ilqr(c, &bad)?,
+    };
+    let mut spec = distance_spec(dist);
+    if dist.normalise_log {
+        // The log term sums over every desired component: per unit of desired weight, its
+        // pull on an agent does not grow with the swarm.
+        let total = desired.weight * desired.points.len() as f64;
+        if !(total > 0.0 && total.is_finite()) {
+            return Err(scenario_error(
+                s,
+                "distance.normalise_log",
+                format!("the desired mixture's total weight is {total}: nothing to normalise by"),
+            ));
+        }
+        spec.alpha /= total;
+    }
+    let mut eval = EvalOptions::default();
+    if let Some(q) = dist.q_cut {
+        if !(q.is_finite() && q > 0.0) {
+            return Err(scenario_error(
+                s,
+                "distance.q_cut",
+                format!("{q} is not a positive finite number"),
+            ));
+        }
+        eval.q_cut = q;
+    }
+    Ok(ControllerStage {
+        eval,
+        assignment_init: c.init == Some(InitKind::Assignment),
+        model: s.model.clone(),
+        r: s.r.clone(),
+        spec,
+        desired,
+        dt: s.spec.dt,
+        steps: s.spec.steps as u64,
+        policy,
+    })
+}
+
+/// An error at `controller.<key>`.
+type KeyError<'a> = &'a dyn Fn(&str, String) -> RfsError;
+
+/// QN-MPC from `[controller]`; an iLQR option is an error.
+fn qn_mpc(c: &ControllerSection, bad: KeyError) -> Result<Policy> {
+    for (k, set) in [
+        ("mode", c.mode.is_some()),
+        ("mu0", c.mu0.is_some()),
+        ("mu_min", c.mu_min.is_some()),
+        ("delta0", c.delta0.is_some()),
+        ("c1", c.c1.is_some()),
+        ("hessian", c.hessian.is_some()),
+    ] {
+        if set {
+            return Err(bad(
+                k,
+                "is an iLQR option; this controller is qn_mpc".into(),
+            ));
+        }
+    }
+    let mut o = QnMpcOptions::default();
+    if let Some(v) = c.max_iter {
+        o.lbfgs.max_iter = v;
+    }
+    if let Some(v) = c.tol_rel {
+        o.lbfgs.tol_cost_rel = v;
+    }
+    if let Some(v) = c.tol_grad {
+        o.lbfgs.tol_grad_rel = v;
+    }
+    if let Some(v) = c.memory {
+        o.lbfgs.memory = v;
+    }
+    o.warm_start = match c.warm_start.unwrap_or(WarmStartKind::Zero) {
+        WarmStartKind::Zero => WarmStart::Zero,
+        WarmStartKind::Shift => WarmStart::Shift,
+    };
+    let horizon = c.horizon.unwrap_or(1);
+    if horizon == 0 {
+        return Err(bad("horizon", "must be at least 1".into()));
+    }
+    o.horizon = horizon;
+    Ok(Policy::QnMpc(Box::new(
+        QnMpc::new(o).map_err(|e| bad("kind", e.to_string()))?,
+    )))
+}
+
+/// iLQR from `[controller]`; a QN-MPC option is an error.
+fn ilqr(c: &ControllerSection, bad: KeyError) -> Result<Policy> {
+    if c.memory.is_some() {
+        return Err(bad(
+            "memory",
+            "is a qn_mpc option; this controller is ilqr".into(),
+        ));
+    }
+    let mut o = IlqrOptions::default();
+    if let Some(v) = c.mu0 {
+        o.mu0 = v;
+    }
+    if let Some(v) = c.mu_min {
+        o.mu_min = v;
+    }
+    if let Some(v) = c.delta0 {
+        o.delta0 = v;
+    }
+    if let Some(v) = c.c1 {
+        o.c1 = v;
+    }
+    if let Some(v) = c.max_iter {
+        o.max_iter = v;
+    }
+    if let Some(v) = c.tol_rel {
+        o.tol_cost_rel = v;
+    }
+    if let Some(v) = c.tol_grad {
+        o.tol_grad_rel = v;
+    }
+    o.hessian = match c.hessian.unwrap_or(HessianKind::Blocks) {
+        HessianKind::Dense => HessianMode::Dense,
+        HessianKind::Blocks => HessianMode::Blocks,
+    };
+    let solver = Ilqr::new(o).map_err(|e| bad("kind", e.to_string()))?;
+    let mode = match c.mode.unwrap_or(IlqrModeKind::Whole) {
+        IlqrModeKind::Whole => IlqrMode::WholeHorizon,
+        IlqrModeKind::Receding => {
+            let horizon = c
+                .horizon
+                .ok_or_else(|| bad("horizon", "receding iLQR needs a horizon".into()))?;
+            if horizon == 0 {
+                return Err(bad("horizon", "must be at least 1".into()));
+            }
+            IlqrMode::Receding { horizon }
+        }
+    };
+    Ok(Policy::Ilqr(Box::new(
+        IlqrController::new(solver, mode).map_err(|e| bad("kind", e.to_string()))?,
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CASE: &str = r#"
+dt = 0.008
+steps = 5
+[model]
+kind = "double_integrator"
+[initial]
+components = [ { mean = [3.0, 3.0, 2.0, 2.0] } ]
+[desired]
+cov = 0.25
+points = [[1.0, 1.0]]
+[distance]
+kind = "l2q"
+[controller]
+kind = "qn_mpc"
+r = 8e-7
+"#;
+
+    fn controller_error(set: &[&str]) -> String {
+        let o: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        let s = Scenario::parse("t.toml", CASE, &o, None).unwrap();
+        controller(&s).err().expect("refused").to_string()
+    }
+
+    #[test]
+    fn options_of_the_other_controller_are_errors_naming_the_key() {
+        for k in [
+            "mode=\"whole\"",
+            "mu0=1",
+            "mu_min=1",
+            "delta0=2",
+            "c1=0.1",
+            "hessian=\"dense\"",
+        ] {
+            let m = controller_error(&[&format!("controller.{k}")]);
+            let key = k.split_once('=').unwrap().0;
+            assert_eq!(
+                m,
+                format!("t.toml: controller.{key}: is an iLQR option; this controller is qn_mpc")
+            );
+        }
+        let m = controller_error(&["controller.kind=ilqr", "controller.memory=5"]);
+        assert_eq!(
+            m,
+            "t.toml: controller.memory: is a qn_mpc option; this controller is ilqr"
+        );
+        let m = controller_error(&["controller.kind=ilqr", "controller.mode=receding"]);
+        assert_eq!(
+            m,
+            "t.toml: controller.horizon: receding iLQR needs a horizon"
+        );
+        let m = controller_error(&["controller.horizon=0"]);
+        assert_eq!(m, "t.toml: controller.horizon: must be at least 1");
+    }
+}
