@@ -55,7 +55,7 @@ fn case(n: usize, clutter: f64) -> Case {
     };
     let s = sim::simulate(&sp).unwrap();
     let mut params = vo::phd_params();
-    params.kappa = sensor.kappa();
+    params.sensor = sensor.clone();
     let cov: Vec<f64> = [
         100.0, 0.0, 0.0, 0.0, 0.0, 25.0, 0.0, 0.0, 0.0, 0.0, 100.0, 0.0,
     ]

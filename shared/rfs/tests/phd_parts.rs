@@ -21,7 +21,7 @@ fn no_birth_params() -> PhdParams {
 #[test]
 fn without_births_or_measurements_cardinality_decays_by_ps_times_one_minus_pd() {
     let p = no_birth_params();
-    let (ps, pd) = (p.p_s, p.p_d);
+    let (ps, pd) = (p.p_s, p.sensor.p_detect);
     let prior = Mixture::with_shared_cov(
         4,
         &[1.0, 2.0, 0.7],
@@ -113,8 +113,8 @@ fn update_matches_a_dense_kalman_computation() {
     assert_eq!(out.mean(0), pred.mean(0));
     // Dense: S, K, m + K nu, (I - K H) P, and the weight against kappa.
     let pm = DMatrix::from_row_slice(4, 4, pred.cov(0));
-    let h = &p.h;
-    let s = h * &pm * h.transpose() + &p.r;
+    let h = &p.h();
+    let s = h * &pm * h.transpose() + &p.sensor.noise;
     let k = &pm * h.transpose() * s.clone().try_inverse().unwrap();
     let m = DVector::from_column_slice(pred.mean(0));
     let nu = DVector::from_column_slice(&z[0]) - h * &m;
@@ -122,7 +122,7 @@ fn update_matches_a_dense_kalman_computation() {
     let ppost = (DMatrix::identity(4, 4) - &k * h) * &pm;
     let q = (-0.5 * (nu.transpose() * s.clone().try_inverse().unwrap() * &nu)[(0, 0)]).exp()
         / (2.0 * std::f64::consts::PI * s.determinant().sqrt());
-    let w = 0.98 * 0.9 * q / (p.kappa + 0.98 * 0.9 * q);
+    let w = 0.98 * 0.9 * q / (p.kappa() + 0.98 * 0.9 * q);
     assert!(
         (out.weight(1) - w).abs() < 1e-12 * w.max(1.0),
         "{} vs {w}",
@@ -325,17 +325,19 @@ fn parameters_are_validated_with_names() {
         assert!(GmPhd::new(p).is_err());
     };
     check(&|p| p.p_s = 1.5, "p_S");
-    check(&|p| p.p_d = f64::NAN, "p_D");
+    check(&|p| p.sensor.p_detect = f64::NAN, "p_D");
     check(
-        &|p| p.r = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]),
+        &|p| p.sensor.noise = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]),
         "R",
     );
     check(&|p| p.q[(0, 0)] = -100.0, "Q");
-    check(&|p| p.kappa = -1.0, "kappa");
+    check(&|p| p.sensor.clutter_rate = -1.0, "clutter rate");
+    check(&|p| p.sensor.region[0] = [0.0, 0.0], "sensor region");
     check(&|p| p.gate = Some(0.0), "gate");
     check(&|p| p.cap = ComponentCap::Fixed(0), "J_max");
     check(&|p| p.prune_threshold = f64::INFINITY, "prune");
     check(&|p| p.merge_threshold = -1.0, "merge");
     check(&|p| p.birth = Mixture::new(2).unwrap(), "birth");
-    check(&|p| p.h = DMatrix::zeros(4, 4), "H");
+    check(&|p| p.sensor.measured = vec![0, 1, 2, 3], "H");
+    check(&|p| p.sensor.measured = vec![0, 4], "H");
 }

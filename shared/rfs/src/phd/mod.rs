@@ -1,5 +1,6 @@
 //! The Gaussian-mixture PHD filter (Vo & Ma 2006; paper eqs. rfs1, rfs2, funcf) with the control in
-//! the prediction (`m' = A m + B u` per component), plus scan simulation and JSON-lines I/O.
+//! the prediction (`m' = A m + B u` per component), plus JSON-lines I/O and (feature `testing`) scan
+//! simulation.
 //!
 //! The filter is four parts, each a plain function usable on its own:
 //! [`predict()`] (survival, control, spawning, birth), [`update()`] (detections against clutter
@@ -25,6 +26,7 @@ pub mod predict;
 pub mod reduce;
 #[doc(hidden)]
 pub mod reference;
+#[cfg(any(test, feature = "testing"))]
 pub mod sim;
 pub mod update;
 pub mod vo;

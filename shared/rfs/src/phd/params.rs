@@ -3,6 +3,7 @@
 use crate::error::{Result, RfsError, ensure_finite};
 use crate::gaussian::check_symmetric;
 use crate::mixture::{MAX_DIM, Mixture};
+use crate::stages::sensor::SensorModel;
 use nalgebra::{DMatrix, SymmetricEigen};
 
 /// Largest measurement dimension the filter's fixed-size kernels support.
@@ -56,23 +57,18 @@ impl ComponentCap {
 /// Parameters of the linear-Gaussian GM-PHD filter (Vo & Ma 2006).
 ///
 /// The dynamics `(A, B)` are not stored here: they are passed to every step (see
-/// [`crate::dynamics::LinearModel`]) so a controller may change them. Construct, then
-/// [`PhdParams::validate`] (the filter does it for you).
+/// [`crate::dynamics::LinearModel`]) so a controller may change them. The measurement model
+/// (`H`, `R`, `p_D` and the clutter intensity `kappa`) is the sensor's own description,
+/// [`SensorModel`]. Construct, then [`PhdParams::validate`] (the filter does it for you).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhdParams {
     /// Survival probability `p_S` in [0, 1].
     pub p_s: f64,
-    /// Detection probability `p_D` in [0, 1].
-    pub p_d: f64,
+    /// The sensor: measurement matrix `H` (`nz x nx`, `1 <= nz <= 3`), noise `R`, detection
+    /// probability `p_D` and clutter `kappa = lambda_c / V` (Vo: 10 / 2000^2 = 2.5e-6 m^-2).
+    pub sensor: SensorModel,
     /// Process noise `Q`, `nx x nx`, symmetric positive semi-definite (`sigma_v^2 G G^T` is singular).
     pub q: DMatrix<f64>,
-    /// Measurement matrix `H`, `nz x nx` with `1 <= nz <= 3`, `nz <= nx`.
-    pub h: DMatrix<f64>,
-    /// Measurement noise `R`, `nz x nz`, symmetric positive definite.
-    pub r: DMatrix<f64>,
-    /// Clutter intensity `kappa(z)`, a density in measurement units: `lambda_c / V` for `lambda_c`
-    /// false alarms per scan uniform over a region of volume `V` (Vo: 10 / 2000^2 = 2.5e-6 m^-2).
-    pub kappa: f64,
     /// Birth intensity: a mixture over the full state (dimension `nx`).
     pub birth: Mixture,
     /// Spawning components; empty for no spawning.
@@ -95,45 +91,36 @@ pub struct PhdParams {
 }
 
 impl PhdParams {
-    /// State dimension `nx`.
+    /// State dimension `nx` (of `Q`).
     pub fn nx(&self) -> usize {
-        self.h.ncols()
+        self.q.nrows()
     }
     /// Measurement dimension `nz`.
     pub fn nz(&self) -> usize {
-        self.h.nrows()
+        self.sensor.nz()
+    }
+    /// The measurement matrix `H` (`nz x nx`).
+    pub fn h(&self) -> DMatrix<f64> {
+        self.sensor.h(self.nx())
+    }
+    /// The clutter intensity `kappa(z)` (a density in measurement units).
+    pub fn kappa(&self) -> f64 {
+        self.sensor.kappa()
     }
 
     /// Checks every parameter (ranges, finiteness, symmetric positive (semi-)definiteness, sizes),
     /// returning an error that names the offending parameter.
     pub fn validate(&self) -> Result<()> {
-        let (nx, nz) = (self.nx(), self.nz());
+        let nx = self.nx();
         if !(1..=MAX_DIM).contains(&nx) {
             return Err(RfsError::invalid(
-                "H (measurement matrix)",
+                "Q (process noise)",
                 format!("state dimension {nx} is outside 1..={MAX_DIM}"),
             ));
         }
-        if !(1..=MAX_MEAS_DIM.min(nx)).contains(&nz) {
-            return Err(RfsError::invalid(
-                "H (measurement matrix)",
-                format!(
-                    "measurement dimension {nz} is outside 1..={}",
-                    MAX_MEAS_DIM.min(nx)
-                ),
-            ));
-        }
         probability("p_S", self.p_s)?;
-        probability("p_D", self.p_d)?;
-        ensure_finite("H (measurement matrix)", self.h.as_slice())?;
+        self.sensor.validate(nx)?;
         psd("Q (process noise)", &self.q, nx)?;
-        spd("R (measurement noise)", &self.r, nz)?;
-        if !(self.kappa.is_finite() && self.kappa >= 0.0) {
-            return Err(RfsError::invalid(
-                "kappa (clutter intensity)",
-                format!("{} is not a finite non-negative density", self.kappa),
-            ));
-        }
         if self.birth.dim() != nx {
             return Err(RfsError::dimension("birth intensity", nx, self.birth.dim()));
         }
@@ -225,13 +212,6 @@ fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
         }
     }
     v
-}
-
-fn spd(what: &str, m: &DMatrix<f64>, n: usize) -> Result<()> {
-    if m.shape() != (n, n) {
-        return Err(RfsError::dimension(what, n * n, m.len()));
-    }
-    crate::gaussian::cholesky(what, &row_major(m), n).map(|_| ())
 }
 
 fn psd(what: &str, m: &DMatrix<f64>, n: usize) -> Result<()> {

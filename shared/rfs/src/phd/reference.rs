@@ -59,7 +59,7 @@ pub fn predict(
 /// Dense update over every pair (no gate, no cut-off), textbook formulas with an explicit inverse.
 pub fn update(params: &PhdParams, pred: &Mixture, scan: &[Vec<f64>]) -> Result<Mixture> {
     let mut out = Mixture::new(pred.dim())?;
-    let (h, r) = (&params.h, &params.r);
+    let (h, r) = (&params.h(), &params.sensor.noise);
     let nz = h.nrows();
     let mut parts = Vec::new();
     for j in 0..pred.len() {
@@ -80,7 +80,7 @@ pub fn update(params: &PhdParams, pred: &Mixture, scan: &[Vec<f64>]) -> Result<M
         let p = cov_of(pred, j);
         push(
             &mut out,
-            (1.0 - params.p_d) * pred.weight(j),
+            (1.0 - params.sensor.p_detect) * pred.weight(j),
             &parts[j].4,
             &p,
         );
@@ -89,10 +89,12 @@ pub fn update(params: &PhdParams, pred: &Mixture, scan: &[Vec<f64>]) -> Result<M
         let zv = DVector::from_column_slice(z);
         let terms: Vec<f64> = (0..pred.len())
             .map(|j| {
-                params.p_d * pred.weight(j) * ln_normal(z, parts[j].0.as_slice(), &parts[j].3).exp()
+                params.sensor.p_detect
+                    * pred.weight(j)
+                    * ln_normal(z, parts[j].0.as_slice(), &parts[j].3).exp()
             })
             .collect();
-        let denom = params.kappa + terms.iter().sum::<f64>();
+        let denom = params.kappa() + terms.iter().sum::<f64>();
         for j in 0..pred.len() {
             let m = &parts[j].4 + &parts[j].1 * (&zv - &parts[j].0);
             push(&mut out, terms[j] / denom, &m, &parts[j].2);

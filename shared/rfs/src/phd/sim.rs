@@ -1,17 +1,30 @@
-//! Simulated truth and scans: targets with explicit births and deaths moving under a
-//! [`LinearModel`] with process noise, detected with probability `p_D` through `z = H x + v`,
-//! `v ~ N(0, R)`, plus Poisson clutter uniform over a rectangular region.
+//! Simulated truth and scans for the filter's tests and benchmarks (feature `testing`): targets
+//! with explicit births and deaths moving under a [`LinearModel`] with process noise, seen by a
+//! [`SensorModel`] (detections with probability `p_D`, `z = H x + v`, `v ~ N(0, R)`, Poisson
+//! clutter uniform over the region).
 //!
-//! All randomness comes from [`TickRng::new(seed, Stream::Scans, tick)`](crate::rng::TickRng): the
-//! truth at step `k` draws from tick `2k`, the sensor from tick `2k + 1`, so the same seed gives the
-//! same data and changing the sensor does not change the truth.
-#![allow(clippy::needless_range_loop)]
+//! Built on the stages' code: a target moves by the plant's [`move_agent`], a detection is the
+//! sensor model's [`SensorModel::measure`] and the clutter its [`SensorModel::clutter`]. What
+//! differs from the closed loop's plant and sensor stages is kept, so that the simulated data stay
+//! what they were:
+//! - all randomness comes from [`TickRng::new(seed, Stream::Scans, tick)`](crate::rng::TickRng):
+//!   the truth at step `k` draws from tick `2k`, the sensor from tick `2k + 1`, so the same seed
+//!   gives the same data and changing the sensor does not change the truth;
+//! - targets are born and die by their [`TargetSpec`] (a target draws no noise at its death step;
+//!   the plant moves every agent alive before its schedule), and with `drop_outside` a target whose
+//!   measurement leaves the region dies;
+//! - the process noise may be singular (`sigma_v^2 G G^T`): it is drawn through an
+//!   eigen-decomposition factor, where the plant takes a Cholesky factor;
+//! - measurement noise is drawn for detected targets only (the sensor stage draws it for every
+//!   agent, so that its stream does not depend on the detections).
 
 use super::io::{Scan, TruthFrame};
 use super::params::to_row_major;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError, ensure_finite};
 use crate::rng::{Stream, TickRng};
+use crate::stages::plant::{MoveScratch, NoiseFactor, move_agent};
+use crate::stages::sensor::SensorModel;
 use nalgebra::{DMatrix, SymmetricEigen};
 
 /// One target of the truth model: present for `birth <= k < death`.
@@ -23,32 +36,6 @@ pub struct TargetSpec {
     pub death: Option<u64>,
     /// Its state at the birth step.
     pub x0: Vec<f64>,
-}
-
-/// The sensor: linear-Gaussian detections and uniform Poisson clutter.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SensorModel {
-    /// Measurement matrix `H`, `nz x nx`.
-    pub h: DMatrix<f64>,
-    /// Measurement noise `R`, `nz x nz`, symmetric positive definite.
-    pub r: DMatrix<f64>,
-    /// Detection probability.
-    pub p_d: f64,
-    /// Mean number of clutter points per scan (`lambda_c`).
-    pub clutter_rate: f64,
-    /// Surveillance region `[lo, hi]` per measurement coordinate (clutter is uniform over it).
-    pub region: Vec<[f64; 2]>,
-}
-
-impl SensorModel {
-    /// Volume of the surveillance region (so `kappa = clutter_rate / volume`).
-    pub fn volume(&self) -> f64 {
-        self.region.iter().map(|[lo, hi]| hi - lo).product()
-    }
-    /// The clutter intensity `lambda_c / V`.
-    pub fn kappa(&self) -> f64 {
-        self.clutter_rate / self.volume()
-    }
 }
 
 /// Everything a simulation needs.
@@ -81,6 +68,7 @@ pub struct Simulation {
 
 /// A factor `G` with `G G^T = M` for a symmetric positive semi-definite `M` (eigen-decomposition, so
 /// singular `M` such as `sigma^2 B B^T` work).
+#[allow(clippy::needless_range_loop)]
 fn psd_factor(what: &str, m: &DMatrix<f64>, n: usize) -> Result<Vec<f64>> {
     if m.shape() != (n, n) {
         return Err(RfsError::dimension(what, n * n, m.len()));
@@ -105,35 +93,7 @@ fn psd_factor(what: &str, m: &DMatrix<f64>, n: usize) -> Result<Vec<f64>> {
 
 fn validate(p: &SimParams) -> Result<()> {
     let nx = p.model.nx();
-    let s = &p.sensor;
-    let nz = s.h.nrows();
-    if s.h.ncols() != nx {
-        return Err(RfsError::dimension("sensor H columns", nx, s.h.ncols()));
-    }
-    ensure_finite("sensor H", s.h.as_slice())?;
-    if !(s.p_d.is_finite() && (0.0..=1.0).contains(&s.p_d)) {
-        return Err(RfsError::invalid(
-            "sensor p_D",
-            format!("{} is outside [0, 1]", s.p_d),
-        ));
-    }
-    if !(s.clutter_rate.is_finite() && s.clutter_rate >= 0.0) {
-        return Err(RfsError::invalid(
-            "clutter rate",
-            format!("{} is not a finite non-negative number", s.clutter_rate),
-        ));
-    }
-    if s.region.len() != nz {
-        return Err(RfsError::dimension("sensor region", nz, s.region.len()));
-    }
-    for (i, [lo, hi]) in s.region.iter().enumerate() {
-        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(RfsError::invalid(
-                format!("sensor region coordinate {i}"),
-                format!("[{lo}, {hi}] is not a finite non-empty interval"),
-            ));
-        }
-    }
+    p.sensor.validate(nx)?;
     for (i, t) in p.targets.iter().enumerate() {
         if t.x0.len() != nx {
             return Err(RfsError::dimension(
@@ -160,30 +120,20 @@ pub fn simulate(p: &SimParams) -> Result<Simulation> {
     validate(p)?;
     let nx = p.model.nx();
     let s = &p.sensor;
-    let nz = s.h.nrows();
     let g = psd_factor("truth process noise", &p.process_noise, nx)?;
-    let rl = crate::gaussian::cholesky("sensor R", &to_row_major(&s.r), nz)?;
-    let mut lr = vec![0.0; nz * nz];
-    let l = rl.l();
-    for i in 0..nz {
-        for j in 0..nz {
-            lr[i * nz + j] = l[(i, j)];
-        }
-    }
-    let h = to_row_major(&s.h);
+    let lr = s.noise_chol()?;
     let zero_u = vec![0.0; p.model.nu()];
     let mut states: Vec<Option<Vec<f64>>> = vec![None; p.targets.len()];
     let mut gone = vec![false; p.targets.len()];
     let mut truth = Vec::with_capacity(p.steps as usize);
     let mut scans = Vec::with_capacity(p.steps as usize);
-    let mut noise = vec![0.0; nx];
-    let mut next = vec![0.0; nx];
-    let measure = |x: &[f64], out: &mut [f64]| {
-        for r in 0..nz {
-            out[r] = (0..nx).map(|c| h[r * nx + c] * x[c]).sum();
-        }
+    let mut scratch = MoveScratch::new(nx);
+    let inside = |x: &[f64]| {
+        s.measured
+            .iter()
+            .zip(&s.region)
+            .all(|(&i, [lo, hi])| x[i] >= *lo && x[i] <= *hi)
     };
-    let mut hx = vec![0.0; nz];
     for k in 0..p.steps {
         let t = k as f64 * p.model.dt;
         let mut trng = TickRng::new(p.seed, Stream::Scans, 2 * k);
@@ -205,27 +155,14 @@ pub fn simulate(p: &SimParams) -> Result<Simulation> {
             if k == spec.birth {
                 states[i] = Some(spec.x0.clone());
             } else if let Some(x) = states[i].as_mut() {
-                p.model.step_into(x, &zero_u, &mut next);
-                let z: Vec<f64> = (0..nx).map(|_| trng.normal()).collect();
-                for r in 0..nx {
-                    noise[r] = (0..nx).map(|c| g[r * nx + c] * z[c]).sum();
-                }
-                for r in 0..nx {
-                    x[r] = next[r] + noise[r];
-                }
+                let noise = Some(NoiseFactor::Full(&g));
+                move_agent(&p.model, x, &zero_u, noise, &mut trng, &mut scratch);
             }
             if let Some(x) = &states[i] {
-                if p.drop_outside {
-                    measure(x, &mut hx);
-                    let inside = hx
-                        .iter()
-                        .zip(&s.region)
-                        .all(|(v, [lo, hi])| *v >= *lo && *v <= *hi);
-                    if !inside {
-                        states[i] = None;
-                        gone[i] = true;
-                        continue;
-                    }
+                if p.drop_outside && !inside(x) {
+                    states[i] = None;
+                    gone[i] = true;
+                    continue;
                 }
                 frame.x.push(x.clone());
                 if let Some(ids) = frame.id.as_mut() {
@@ -235,23 +172,14 @@ pub fn simulate(p: &SimParams) -> Result<Simulation> {
         }
         let mut srng = TickRng::new(p.seed, Stream::Scans, 2 * k + 1);
         let mut zs = Vec::new();
-        let mut v = vec![0.0; nz];
+        let mut v = vec![0.0; s.nz()];
         for x in &frame.x {
-            if srng.bernoulli(s.p_d) {
-                measure(x, &mut hx);
+            if srng.bernoulli(s.p_detect) {
                 srng.correlated_normal(&lr, &mut v);
-                zs.push(hx.iter().zip(&v).map(|(a, b)| a + b).collect());
+                zs.push(s.measure(x, &v));
             }
         }
-        let nc = srng.poisson(s.clutter_rate);
-        for _ in 0..nc {
-            zs.push(
-                s.region
-                    .iter()
-                    .map(|[lo, hi]| srng.uniform_in(*lo, *hi))
-                    .collect(),
-            );
-        }
+        s.clutter(&mut srng, &mut zs);
         scans.push(Scan { k, t, z: zs });
         truth.push(frame);
     }

@@ -136,10 +136,10 @@ fn update_fixed<const NX: usize, const NZ: usize>(
     out: &mut Mixture,
     ws: &mut UpdateWorkspace,
 ) -> Result<UpdateStats> {
-    let h: Mat<NZ, NX> = load(&to_row_major(&params.h));
-    let r: Mat<NZ, NZ> = load(&to_row_major(&params.r));
+    let h: Mat<NZ, NX> = load(&to_row_major(&params.h()));
+    let r: Mat<NZ, NZ> = load(&to_row_major(&params.sensor.noise));
     let (nj, nm) = (predicted.len(), zflat.len() / NZ);
-    let p_d = params.p_d;
+    let p_d = params.sensor.p_detect;
     let mut stats = UpdateStats::default();
 
     // Measurements sorted by their first coordinate (ties by index: a total, deterministic order).
@@ -164,9 +164,10 @@ fn update_fixed<const NX: usize, const NZ: usize>(
     ws.pairs.clear();
 
     let ln_pd = p_d.ln();
-    let ln_kappa = params.kappa.ln();
-    let ln_cut = if params.likelihood_cutoff > 0.0 && params.kappa > 0.0 {
-        (params.likelihood_cutoff * params.kappa).ln()
+    let kappa = params.kappa();
+    let ln_kappa = kappa.ln();
+    let ln_cut = if params.likelihood_cutoff > 0.0 && kappa > 0.0 {
+        (params.likelihood_cutoff * kappa).ln()
     } else {
         f64::NEG_INFINITY
     };

@@ -7,10 +7,12 @@
 //! seen at Vo's step 70 have `death = 70` (absent from `k = 70`).
 
 use super::params::{ComponentCap, PhdParams};
-use super::sim::{SensorModel, SimParams, TargetSpec};
+#[cfg(any(test, feature = "testing"))]
+use super::sim::{SimParams, TargetSpec};
 use crate::dynamics::LinearModel;
 use crate::error::Result;
 use crate::mixture::Mixture;
+use crate::stages::sensor::SensorModel;
 use nalgebra::DMatrix;
 
 /// Half-width of the surveillance region, m.
@@ -59,11 +61,8 @@ pub fn birth_intensity() -> Mixture {
 pub fn phd_params() -> PhdParams {
     PhdParams {
         p_s: 0.99,
-        p_d: 0.98,
+        sensor: sensor(CLUTTER_RATE),
         q: cv_process_noise(5.0, 1.0),
-        h: position_h(),
-        r: DMatrix::identity(2, 2) * 100.0,
-        kappa: CLUTTER_RATE / (2.0 * REGION).powi(2),
         birth: birth_intensity(),
         spawn: Vec::new(),
         prune_threshold: 1e-5,
@@ -79,6 +78,7 @@ pub fn phd_params() -> PhdParams {
 }
 
 /// Vo's twelve targets (his demo's initial states and birth/death schedule, 0-based).
+#[cfg(any(test, feature = "testing"))]
 pub fn standard_targets() -> Vec<TargetSpec> {
     #[rustfmt::skip]
     let specs: [([f64; 4], u64, Option<u64>); 12] = [
@@ -105,13 +105,13 @@ pub fn standard_targets() -> Vec<TargetSpec> {
         .collect()
 }
 
-/// The sensor of the scenario: positions with `R = 10^2 I`, `p_D = 0.98`, `lambda_c` clutter points
-/// per scan uniform over `[-1000, 1000]^2`.
+/// The sensor of the scenario: positions (`[x, y]`, [`position_h`]) with `R = 10^2 I`,
+/// `p_D = 0.98`, `lambda_c` clutter points per scan uniform over `[-1000, 1000]^2`.
 pub fn sensor(clutter_rate: f64) -> SensorModel {
     SensorModel {
-        h: position_h(),
-        r: DMatrix::identity(2, 2) * 100.0,
-        p_d: 0.98,
+        measured: vec![0, 2],
+        p_detect: 0.98,
+        noise: DMatrix::identity(2, 2) * 100.0,
         clutter_rate,
         region: vec![[-REGION, REGION]; 2],
     }
@@ -119,6 +119,7 @@ pub fn sensor(clutter_rate: f64) -> SensorModel {
 
 /// The scenario's simulation: 100 steps, Vo's targets, truth process noise `sigma_truth` (Vo's demo
 /// uses noiseless truth, 0), targets leaving the region die.
+#[cfg(any(test, feature = "testing"))]
 pub fn sim_params(seed: u64, sigma_truth: f64) -> Result<SimParams> {
     Ok(SimParams {
         model: cv_model(1.0)?,

@@ -5,7 +5,7 @@
 use super::controller::{ControllerStage, Policy};
 use super::estimator::Estimator;
 use super::plant::{Birth, Death, Plant, PlantConfig};
-use super::sensor::SensorConfig;
+use super::sensor::{SensorConfig, SensorModel};
 use super::tick::Stages;
 use crate::control::{
     HessianMode, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions, WarmStart,
@@ -119,6 +119,17 @@ pub fn plant(s: &Scenario) -> Result<Plant> {
 
 /// The sensor, if the scenario has a `[sensor]` section.
 pub fn sensor(s: &Scenario) -> Result<Option<SensorConfig>> {
+    let Some(model) = sensor_model(s)? else {
+        return Ok(None);
+    };
+    SensorConfig::new(model, s.model.nx(), s.spec.seed)
+        .map(Some)
+        .map_err(|e| scenario_error(s, "sensor", e))
+}
+
+/// The `[sensor]` section as the sensor's model: it measures the model's positions. Every check
+/// names its key.
+pub fn sensor_model(s: &Scenario) -> Result<Option<SensorModel>> {
     let bad = |key: &str, e: RfsError| scenario_error(s, key, e);
     let Some(sn) = &s.spec.sensor else {
         return Ok(None);
@@ -134,10 +145,14 @@ pub fn sensor(s: &Scenario) -> Result<Option<SensorConfig>> {
             RfsError::dimension("region axes", nz, sn.region.len()),
         ));
     }
-    if sn.region.iter().any(|[lo, hi]| !(lo < hi)) {
+    if sn
+        .region
+        .iter()
+        .any(|[lo, hi]| !(lo.is_finite() && hi.is_finite() && lo < hi))
+    {
         return Err(bad(
             "sensor.region",
-            RfsError::invalid("region", "every axis needs lo < hi"),
+            RfsError::invalid("region", "every axis needs finite lo < hi"),
         ));
     }
     if !(0.0..=1.0).contains(&sn.p_detect) {
@@ -152,15 +167,25 @@ pub fn sensor(s: &Scenario) -> Result<Option<SensorConfig>> {
             RfsError::invalid("rate", "must be a finite non-negative number"),
         ));
     }
-    Ok(Some(SensorConfig {
+    let model = SensorModel {
         measured: s.model.position_indices.clone(),
         p_detect: sn.p_detect,
-        noise_chol: lower_cholesky("measurement noise", &noise, nz)
-            .map_err(|e| bad("sensor.noise", e))?,
+        noise: DMatrix::from_row_slice(nz, nz, &noise),
         clutter_rate: sn.clutter_rate,
         region: sn.region.clone(),
-        seed: s.spec.seed,
-    }))
+    };
+    let volume = model.volume();
+    if !(volume > 0.0 && volume.is_finite()) {
+        return Err(bad(
+            "sensor.region",
+            RfsError::invalid(
+                "region",
+                format!("volume {volume} is not positive and finite"),
+            ),
+        ));
+    }
+    model.noise_chol().map_err(|e| bad("sensor.noise", e))?;
+    Ok(Some(model))
 }
 
 /// The estimator: perfect information unless `[filter] kind = "phd"`.
@@ -189,8 +214,8 @@ pub fn estimator(s: &Scenario) -> Result<Estimator> {
     })
 }
 
-/// The GM-PHD parameters: `[filter]` for the filter's own settings, `[sensor]` for the measurement
-/// model (positions), detection probability and clutter density `rate / volume`.
+/// The GM-PHD parameters: `[filter]` for the filter's own settings, `[sensor]` (the sensor's
+/// [`SensorModel`], as the sensor stage has it) for the measurement model.
 pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
     let bad = |key: &str, p: String| scenario_error(s, key, p);
     let f = s
@@ -198,29 +223,19 @@ pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
         .filter
         .as_ref()
         .ok_or_else(|| bad("filter", "missing section".into()))?;
-    let sn = s.spec.sensor.as_ref().ok_or_else(|| {
+    let sensor = sensor_model(s)?.ok_or_else(|| {
         bad(
             "sensor",
             "the GM-PHD filter needs a [sensor] section".into(),
         )
     })?;
-    let (nx, pos) = (s.model.nx(), &s.model.position_indices);
-    let nz = pos.len();
-    let mut h = DMatrix::zeros(nz, nx);
-    for (r, &c) in pos.iter().enumerate() {
-        h[(r, c)] = 1.0;
-    }
-    let r = sn.noise.to_matrix(nz).map_err(|p| bad("sensor.noise", p))?;
+    let nx = s.model.nx();
     let q = match &f.process_noise {
         Some(c) => c
             .to_matrix(nx)
             .map_err(|p| bad("filter.process_noise", p))?,
         None => vec![0.0; nx * nx],
     };
-    let volume: f64 = sn.region.iter().map(|[lo, hi]| hi - lo).product();
-    if !(volume > 0.0) {
-        return Err(bad("sensor.region", "must have positive volume".into()));
-    }
     let mut birth = Mixture::new(nx)?;
     for (i, b) in f.births.iter().enumerate() {
         let key = format!("filter.births[{i}]");
@@ -239,11 +254,8 @@ pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
     }
     let p = PhdParams {
         p_s: f.p_survive.unwrap_or(1.0),
-        p_d: sn.p_detect,
+        sensor,
         q: DMatrix::from_row_slice(nx, nx, &q),
-        h,
-        r: DMatrix::from_row_slice(nz, nz, &r),
-        kappa: sn.clutter_rate / volume,
         birth,
         spawn: Vec::new(),
         prune_threshold: f.prune_threshold.unwrap_or(1e-5),
@@ -465,7 +477,7 @@ r = 8e-7
     fn controller_error(set: &[&str]) -> String {
         let o: Vec<String> = set.iter().map(|s| s.to_string()).collect();
         let s = Scenario::parse("t.toml", CASE, &o, None).unwrap();
-        controller(&s).err().expect("refused").to_string()
+        controller(&s).expect_err("refused").to_string()
     }
 
     #[test]

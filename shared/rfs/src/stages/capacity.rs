@@ -57,9 +57,10 @@ impl Capacity {
             Estimator::Phd { filter, .. } => {
                 let p = filter.params();
                 let b = p.birth.total_weight() + p.spawn.len() as f64 * agents as f64;
-                let keep = (1.0 - p.p_d) * p.p_s;
+                let p_d = p.sensor.p_detect;
+                let keep = (1.0 - p_d) * p.p_s;
                 let n_max = if keep < 1.0 {
-                    (measurements as f64 + (1.0 - p.p_d) * b) / (1.0 - keep)
+                    (measurements as f64 + (1.0 - p_d) * b) / (1.0 - keep)
                 } else {
                     f64::INFINITY
                 }
@@ -81,8 +82,8 @@ impl Capacity {
 }
 
 fn max_scan(c: &SensorConfig, agents: usize) -> usize {
-    let detections = if c.p_detect > 0.0 { agents } else { 0 };
-    detections + clutter_bound(c.clutter_rate)
+    let detections = if c.model.p_detect > 0.0 { agents } else { 0 };
+    detections + clutter_bound(c.model.clutter_rate)
 }
 
 fn controller_bytes(c: &ControllerStage, components: usize, s: &Scenario) -> usize {

@@ -53,6 +53,65 @@ pub struct PlantConfig {
     pub seed: u64,
 }
 
+/// A factor `G` of a process-noise covariance `G G^T` (row-major `nx x nx`).
+#[derive(Debug, Clone, Copy)]
+pub enum NoiseFactor<'a> {
+    /// Lower triangular (the Cholesky factor of a positive definite covariance): the noise is
+    /// `w_r = sum_{c <= r} G_rc z_c`.
+    Lower(&'a [f64]),
+    /// Any square factor (e.g. from the eigen-decomposition of a singular covariance): the noise is
+    /// `w_r = sum_c G_rc z_c`.
+    Full(&'a [f64]),
+}
+
+/// Reusable buffers of [`move_agent`] (length `nx` each).
+#[derive(Debug, Clone)]
+pub struct MoveScratch {
+    next: Vec<f64>,
+    w: Vec<f64>,
+    z: Vec<f64>,
+}
+
+impl MoveScratch {
+    /// Buffers for states of dimension `nx`.
+    pub fn new(nx: usize) -> Self {
+        Self {
+            next: vec![0.0; nx],
+            w: vec![0.0; nx],
+            z: vec![0.0; nx],
+        }
+    }
+}
+
+/// One agent's move over one tick, as the plant makes it: `x <- A x + B u + w` with `w = G z`, `z`
+/// standard normal drawn from `rng` (`nx` draws; none without `noise`).
+pub fn move_agent(
+    model: &LinearModel,
+    x: &mut [f64],
+    u: &[f64],
+    noise: Option<NoiseFactor>,
+    rng: &mut TickRng,
+    s: &mut MoveScratch,
+) {
+    model.step_into(x, u, &mut s.next);
+    match noise {
+        None => {}
+        Some(NoiseFactor::Lower(l)) => {
+            rng.correlated_normal(l, &mut s.w);
+            s.next.iter_mut().zip(&s.w).for_each(|(x, n)| *x += n);
+        }
+        Some(NoiseFactor::Full(g)) => {
+            let n = s.z.len();
+            s.z.iter_mut().for_each(|z| *z = rng.normal());
+            for (r, w) in s.w.iter_mut().enumerate() {
+                *w = (0..n).map(|c| g[r * n + c] * s.z[c]).sum();
+            }
+            s.next.iter_mut().zip(&s.w).for_each(|(x, n)| *x += n);
+        }
+    }
+    x.copy_from_slice(&s.next);
+}
+
 /// The plant's mutable state: everything a snapshot must hold.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlantState {
@@ -139,8 +198,9 @@ impl Plant {
         let model = &self.cfg.model;
         let (nx, nu) = (model.nx(), model.nu());
         let mut rng = TickRng::new(self.cfg.seed, Stream::Plant, k);
-        let mut next = vec![0.0; nx];
-        let mut w = vec![0.0; nx];
+        let noise =
+            (!self.cfg.noise_chol.is_empty()).then_some(NoiseFactor::Lower(&self.cfg.noise_chol));
+        let mut scratch = MoveScratch::new(nx);
         for (a, u) in self.state.agents.iter_mut().zip(controls) {
             if u.len() != nu || u.iter().any(|v| !v.is_finite()) {
                 return Err(RfsError::invalid(
@@ -148,12 +208,7 @@ impl Plant {
                     format!("control of agent {} is not {nu} finite numbers", a.id),
                 ));
             }
-            model.step_into(&a.x, u, &mut next);
-            if !self.cfg.noise_chol.is_empty() {
-                rng.correlated_normal(&self.cfg.noise_chol, &mut w);
-                next.iter_mut().zip(&w).for_each(|(x, n)| *x += n);
-            }
-            a.x.copy_from_slice(&next);
+            move_agent(model, &mut a.x, u, noise, &mut rng, &mut scratch);
         }
         self.state.k = k + 1;
         self.apply_schedule(k + 1)
