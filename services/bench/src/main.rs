@@ -6,8 +6,9 @@
 //! ```
 //! For each component count it writes a scenario (4: Case 1, QN-MPC, perfect information; n > 4:
 //! the same model and controller with n agents drawn in a box), then
-//! 1. runs the in-process loop (the same code as `rfs::run::run_in_process`, with a clock around
-//!    every tick, records written through the same `RunRecorder`);
+//! 1. runs the in-process loop (`rfs::stages::Stages::tick` and `record_of`, as
+//!    `rfs::run::run_in_process` does, with a clock around every tick, records written through the
+//!    same `RunRecorder`);
 //! 2. runs `supervisor run` (the pipeline; the binary next to this one) on the same scenario, whose
 //!    summary reports `pipeline.tick_us` (step(k) sent to step(k+1) sent) and
 //!    `pipeline.round_trip_us` (step(k) sent to every done(k) in);
@@ -20,9 +21,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use rfs::run::closed_loop::{OspaSettings, RunRecorder, make_record};
+use rfs::run::closed_loop::{OspaSettings, RunRecorder, record_of};
 use rfs::scenario::Scenario;
-use rfs::stages::build::stages as build_stages;
 use serde_json::json;
 
 fn scenario_text(n: usize, ticks: u64) -> String {
@@ -70,33 +70,17 @@ fn stats(v: &[f64]) -> (f64, f64) {
 
 /// The in-process loop of `rfs::run::run_in_process` with a clock around each tick (us).
 fn in_process(s: &Scenario, out: &Path) -> (Vec<f64>, String) {
-    let mut st = build_stages(s).expect("stages");
+    let mut st = rfs::stages::build::stages(s).expect("stages");
     let ids: Vec<u64> = st.plant.agents().iter().map(|a| a.id).collect();
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
     let mut rec = RunRecorder::new(s, out, &ids, tracking).expect("recorder");
     let steps = s.spec.steps as u64;
-    let mut prev: Vec<f64> = Vec::new();
     let mut times = Vec::with_capacity(steps as usize + 1);
     for k in 0..=steps {
         let t = Instant::now();
-        let truth = st.plant.agents().to_vec();
-        let scan = match &st.sensor {
-            Some(sn) => sn.scan(k, &truth),
-            None => vec![],
-        };
-        let est = st
-            .estimator
-            .step(k, &truth, &scan, &prev)
-            .expect("estimate");
-        let ctrl = st.controller.step(k, &est.mixture).expect("control");
-        let targets = st.controller.desired().points_at(k as f64 * s.spec.dt);
-        let (record, agent_u) =
-            make_record(s, k, &truth, &est, &ctrl, targets, tracking, (0.0, 0.0)).expect("record");
-        rec.record(record).expect("write");
-        if k < steps {
-            st.plant.step(k, &agent_u).expect("plant");
-        }
-        prev = ctrl.controls;
+        let tick = st.tick(k).expect("tick");
+        rec.record(record_of(s, tick, tracking).expect("record"))
+            .expect("write");
         times.push(t.elapsed().as_secs_f64() * 1e6);
     }
     let o = rec.finish(s, "in-process", 0.0, json!({})).expect("finish");

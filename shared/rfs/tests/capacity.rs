@@ -1,7 +1,6 @@
 //! The buffer bounds of `rfs::stages::Capacity` hold on real runs: every scan, estimated mixture
 //! and stage snapshot of a closed loop fits the bound computed before the loop starts.
 
-use rfs::run::closed_loop::make_record;
 use rfs::scenario::Scenario;
 use rfs::stages::build;
 use rfs::stages::{Capacity, snapshot};
@@ -17,27 +16,20 @@ fn check_bounds(file: &str, set: &[&str]) {
     let s = Scenario::load(&config(file), &set).unwrap();
     let cap = Capacity::of(&s).unwrap();
     let mut st = build::stages(&s).unwrap();
-    let mut prev: Vec<f64> = Vec::new();
     let (mut scans, mut comps, mut snap) = (0usize, 0usize, 0usize);
     for k in 0..=s.spec.steps as u64 {
-        let truth = st.plant.agents().to_vec();
-        assert!(truth.len() <= cap.agents, "{file}: {} agents", truth.len());
-        let scan = st.sensor.as_ref().map_or(vec![], |sn| sn.scan(k, &truth));
-        scans = scans.max(scan.len());
-        let est = st.estimator.step(k, &truth, &scan, &prev).unwrap();
-        comps = comps.max(est.mixture.len());
-        let ctrl = st.controller.step(k, &est.mixture).unwrap();
-        let targets = st.controller.desired().points_at(k as f64 * s.spec.dt);
-        let (_, agent_u) =
-            make_record(&s, k, &truth, &est, &ctrl, targets, None, (0.0, 0.0)).unwrap();
+        snap = snap.max(snapshot::encode_plant(&st.plant.snapshot()).len());
+        let out = st.tick(k).unwrap();
+        assert!(
+            out.truth.len() <= cap.agents,
+            "{file}: {} agents",
+            out.truth.len()
+        );
+        scans = scans.max(out.scan.len());
+        comps = comps.max(out.estimate.mixture.len());
         snap = snap
-            .max(snapshot::encode_plant(&st.plant.snapshot()).len())
             .max(snapshot::encode_estimator(&st.estimator.snapshot()).len())
             .max(snapshot::encode_controller(&st.controller.snapshot()).len());
-        if k < s.spec.steps as u64 {
-            st.plant.step(k, &agent_u).unwrap();
-        }
-        prev = ctrl.controls;
     }
     assert!(scans <= cap.measurements, "{file}: scan {scans} > {cap:?}");
     assert!(comps <= cap.components, "{file}: mixture {comps} > {cap:?}");

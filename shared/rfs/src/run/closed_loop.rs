@@ -1,4 +1,5 @@
-//! The closed loop in one process: plant -> sensor -> estimator -> controller, tick by tick.
+//! The closed loop in one process: [`crate::stages::Stages::tick`] (plant -> sensor -> estimator ->
+//! controller) tick by tick, recorded.
 //!
 //! The pipeline runs exactly these stages in separate processes; both feed the same [`TickRecord`]s
 //! to the same writer and digest.
@@ -8,7 +9,8 @@ use super::summary::{LogHistogram, nearest_target_error, settling_time};
 use super::writer::RunWriter;
 use crate::error::{Result, RfsError};
 use crate::scenario::Scenario;
-use crate::stages::assign_controls;
+use crate::stages::tick::TickOutputs;
+use crate::stages::{Agent, ControlStep, Estimate, assign_controls};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
@@ -228,22 +230,65 @@ impl OspaSettings {
 }
 
 /// Assembles the record of tick `k` from what the stages produced, and the controls each true agent
-/// applies from `k` to `k + 1` (see [`assign_controls`]). The in-process loop and the pipeline's
-/// supervisor both call this, so their records, and hence their digests, are the same.
+/// applies from `k` to `k + 1` (see [`assign_controls`]). The pipeline's supervisor calls this and
+/// the in-process loop [`record_of`] (the same record from [`crate::stages::Stages::tick`]'s outputs), so their
+/// records, and hence their digests, are the same.
 #[allow(clippy::too_many_arguments)]
 pub fn make_record(
     s: &Scenario,
     k: u64,
-    truth: &[crate::stages::Agent],
-    est: &crate::stages::Estimate,
-    ctrl: &crate::stages::ControlStep,
+    truth: &[Agent],
+    est: &Estimate,
+    ctrl: &ControlStep,
     targets: Vec<Vec<f64>>,
     tracking: Option<OspaSettings>,
     timing: (f64, f64),
 ) -> Result<(TickRecord, Vec<Vec<f64>>)> {
     let nu = s.model.nu();
+    let agent_u = assign_controls(
+        truth,
+        &est.mixture,
+        &ctrl.controls,
+        nu,
+        &s.model.position_indices,
+    )?;
+    let record = tick_record(s, k, truth, est, ctrl, &agent_u, targets, tracking, timing)?;
+    Ok((record, agent_u))
+}
+
+/// The record of one [`crate::stages::Stages::tick`].
+pub fn record_of(
+    s: &Scenario,
+    out: TickOutputs,
+    tracking: Option<OspaSettings>,
+) -> Result<TickRecord> {
+    tick_record(
+        s,
+        out.k,
+        &out.truth,
+        &out.estimate,
+        &out.control,
+        &out.agent_controls,
+        out.targets,
+        tracking,
+        (out.control_ms, out.filter_ms),
+    )
+}
+
+/// The record of tick `k` whose agents apply `agent_u`.
+#[allow(clippy::too_many_arguments)]
+fn tick_record(
+    s: &Scenario,
+    k: u64,
+    truth: &[Agent],
+    est: &Estimate,
+    ctrl: &ControlStep,
+    agent_u: &[Vec<f64>],
+    targets: Vec<Vec<f64>>,
+    tracking: Option<OspaSettings>,
+    timing: (f64, f64),
+) -> Result<TickRecord> {
     let pos_idx = &s.model.position_indices;
-    let agent_u = assign_controls(truth, &est.mixture, &ctrl.controls, nu, pos_idx)?;
     let ospa = match tracking {
         Some(o) => {
             let xs: Vec<&[f64]> = truth.iter().map(|a| a.x.as_slice()).collect();
@@ -251,7 +296,7 @@ pub fn make_record(
         }
         None => f64::NAN,
     };
-    let record = TickRecord {
+    Ok(TickRecord {
         k,
         t: k as f64 * s.spec.dt,
         cost: ctrl.distance,
@@ -259,7 +304,7 @@ pub fn make_record(
         control_norm: ctrl.controls.iter().map(|v| v * v).sum::<f64>().sqrt(),
         agents: truth
             .iter()
-            .zip(&agent_u)
+            .zip(agent_u)
             .map(|(a, u)| AgentRecord {
                 id: a.id,
                 x: a.x.clone(),
@@ -273,8 +318,7 @@ pub fn make_record(
         iterations: ctrl.iterations,
         control_ms: timing.0,
         filter_ms: timing.1,
-    };
-    Ok((record, agent_u))
+    })
 }
 
 /// Runs scenario `s` in one process into the run directory `out`. `on_tick(k, steps)` is called
@@ -309,42 +353,12 @@ pub fn run_in_process_until(
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
     let mut rec = RunRecorder::new(s, out, &ids, tracking)?;
     let steps = s.spec.steps as u64;
-    let mut prev_controls: Vec<f64> = Vec::new();
     for k in 0..=steps {
         if let Some(reason) = stop() {
             return Err(stopped(reason));
         }
-        let truth = st.plant.agents().to_vec();
-        let scan = match &st.sensor {
-            Some(sn) => sn.scan(k, &truth),
-            None => vec![],
-        };
-        let t0 = Instant::now();
-        let est = st.estimator.step(k, &truth, &scan, &prev_controls)?;
-        let filter_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let t1 = Instant::now();
-        let ctrl = st.controller.step(k, &est.mixture)?;
-        let control_ms = if k < steps {
-            t1.elapsed().as_secs_f64() * 1e3
-        } else {
-            0.0
-        };
-        let targets = st.controller.desired().points_at(k as f64 * s.spec.dt);
-        let (record, agent_u) = make_record(
-            s,
-            k,
-            &truth,
-            &est,
-            &ctrl,
-            targets,
-            tracking,
-            (control_ms, filter_ms),
-        )?;
-        rec.record(record)?;
-        if k < steps {
-            st.plant.step(k, &agent_u)?;
-        }
-        prev_controls = ctrl.controls;
+        let out = st.tick(k)?;
+        rec.record(record_of(s, out, tracking)?)?;
         on_tick(k, steps);
     }
     if let Some(reason) = stop() {
