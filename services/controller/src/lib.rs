@@ -53,7 +53,7 @@ impl StageLogic for ControllerLogic {
 pub fn run(args: StageArgs) -> std::process::ExitCode {
     stage_main(StageId::Controller, args, |s| {
         Ok(ControllerLogic {
-            ctrl: ControllerStage::from_scenario(s)?,
+            ctrl: rfs::stages::build::controller(s)?,
             published: None,
         })
     })

@@ -47,7 +47,7 @@ impl StageLogic for FilterLogic {
 /// `supervisor stage filter` call.
 pub fn run(args: StageArgs) -> std::process::ExitCode {
     stage_main(StageId::Filter, args, |s| {
-        let est = rfs::run::closed_loop::build_estimator(s)?;
+        let est = rfs::stages::build::estimator(s)?;
         Ok(FilterLogic {
             initial: est.snapshot(),
             est,

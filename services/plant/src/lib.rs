@@ -114,7 +114,7 @@ impl PlantLogic {
 /// `supervisor stage plant` call.
 pub fn run(args: StageArgs) -> std::process::ExitCode {
     stage_main(StageId::Plant, args, |s| {
-        let plant = rfs::run::closed_loop::build_plant(s)?;
+        let plant = rfs::stages::build::plant(s)?;
         Ok(PlantLogic {
             initial: plant.snapshot(),
             steps: s.spec.steps as u64,

@@ -35,7 +35,7 @@ impl StageLogic for SensorLogic {
 pub fn run(args: StageArgs) -> std::process::ExitCode {
     stage_main(StageId::Sensor, args, |s| {
         Ok(SensorLogic {
-            sensor: rfs::run::closed_loop::build_sensor(s)?,
+            sensor: rfs::stages::build::sensor(s)?,
         })
     })
 }

@@ -762,7 +762,7 @@ pub fn stage_main<L: StageLogic>(
         let capacity = rfs::stages::Capacity::of(&s).map_err(|e| (true, e.to_string()))?;
         // The logic first: a scenario it rejects fails the same way on every restart.
         let mut logic = build(&s).map_err(|e| (true, e.to_string()))?;
-        let perfect = rfs::run::closed_loop::build_estimator(&s)
+        let perfect = rfs::stages::build::estimator(&s)
             .map_err(|e| (true, e.to_string()))?
             .is_perfect();
         let sizing = crate::ports::Sizing {

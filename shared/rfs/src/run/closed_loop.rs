@@ -1,4 +1,5 @@
-//! The closed loop in one process: plant -> sensor -> estimator -> controller, tick by tick.
+//! The closed loop in one process: [`crate::stages::Stages::tick`] (plant -> sensor -> estimator ->
+//! controller) tick by tick, recorded.
 //!
 //! The pipeline runs exactly these stages in separate processes; both feed the same [`TickRecord`]s
 //! to the same writer and digest.
@@ -8,201 +9,11 @@ use super::summary::{LogHistogram, nearest_target_error, settling_time};
 use super::writer::RunWriter;
 use crate::error::{Result, RfsError};
 use crate::scenario::Scenario;
-use crate::stages::plant::{Birth, Death, PlantConfig};
-use crate::stages::{ControllerStage, Estimator, Plant, SensorConfig, assign_controls};
+use crate::stages::tick::TickOutputs;
+use crate::stages::{Agent, ControlStep, Estimate, assign_controls};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
-
-/// The four stages of a scenario.
-pub struct Stages {
-    /// True agents.
-    pub plant: Plant,
-    /// Sensor, when the scenario has one.
-    pub sensor: Option<SensorConfig>,
-    /// Perfect information or the GM-PHD filter.
-    pub estimator: Estimator,
-    /// QN-MPC or iLQR.
-    pub controller: ControllerStage,
-}
-
-fn lower_cholesky(what: &str, m: &[f64], d: usize) -> Result<Vec<f64>> {
-    let c = crate::gaussian::cholesky(what, m, d)?;
-    let l = c.l();
-    let mut out = vec![0.0; d * d];
-    for r in 0..d {
-        for k in 0..=r {
-            out[r * d + k] = l[(r, k)];
-        }
-    }
-    Ok(out)
-}
-
-/// The plant of a scenario: the initial agents, process noise, scheduled births and deaths.
-pub fn build_plant(s: &Scenario) -> Result<Plant> {
-    let nx = s.model.nx();
-    let bad = |key: &str, e: RfsError| RfsError::Scenario {
-        file: s.file.clone(),
-        key: key.into(),
-        problem: e.to_string(),
-    };
-    let plant_spec = s.spec.plant.clone().unwrap_or_default();
-    let noise_chol = match &plant_spec.process_noise {
-        Some(c) => {
-            let m = c
-                .to_matrix(nx)
-                .map_err(|p| bad("plant.process_noise", RfsError::invalid("covariance", p)))?;
-            if m.iter().all(|v| *v == 0.0) {
-                vec![]
-            } else {
-                lower_cholesky("process noise", &m, nx)
-                    .map_err(|e| bad("plant.process_noise", e))?
-            }
-        }
-        None => vec![],
-    };
-    let mut births = Vec::new();
-    for (i, b) in plant_spec.births.iter().enumerate() {
-        let key = format!("plant.births[{i}]");
-        if b.mean.len() != nx {
-            return Err(bad(&key, RfsError::dimension("mean", nx, b.mean.len())));
-        }
-        let spread_chol = match &b.cov {
-            Some(c) => {
-                let m = c
-                    .to_matrix(nx)
-                    .map_err(|p| bad(&key, RfsError::invalid("cov", p)))?;
-                lower_cholesky("birth spread", &m, nx).map_err(|e| bad(&key, e))?
-            }
-            None => vec![],
-        };
-        births.push(Birth {
-            k: b.k,
-            count: b.count,
-            mean: b.mean.clone(),
-            spread_chol,
-        });
-    }
-    let deaths = plant_spec
-        .deaths
-        .iter()
-        .map(|d| Death {
-            k: d.k,
-            ids: d.ids.clone(),
-            count: d.count,
-        })
-        .collect();
-    let initial: Vec<Vec<f64>> = (0..s.initial.len())
-        .map(|i| s.initial.mean(i).to_vec())
-        .collect();
-    Plant::new(
-        PlantConfig {
-            model: s.model.clone(),
-            noise_chol,
-            births,
-            deaths,
-            seed: s.spec.seed,
-        },
-        &initial,
-    )
-}
-
-/// The sensor of a scenario, if it has a `[sensor]` section.
-pub fn build_sensor(s: &Scenario) -> Result<Option<SensorConfig>> {
-    let bad = |key: &str, e: RfsError| RfsError::Scenario {
-        file: s.file.clone(),
-        key: key.into(),
-        problem: e.to_string(),
-    };
-    let Some(sn) = &s.spec.sensor else {
-        return Ok(None);
-    };
-    let nz = s.model.position_indices.len();
-    let noise = sn
-        .noise
-        .to_matrix(nz)
-        .map_err(|p| bad("sensor.noise", RfsError::invalid("covariance", p)))?;
-    if sn.region.len() != nz {
-        return Err(bad(
-            "sensor.region",
-            RfsError::dimension("region axes", nz, sn.region.len()),
-        ));
-    }
-    if sn.region.iter().any(|[lo, hi]| !(lo < hi)) {
-        return Err(bad(
-            "sensor.region",
-            RfsError::invalid("region", "every axis needs lo < hi"),
-        ));
-    }
-    if !(0.0..=1.0).contains(&sn.p_detect) {
-        return Err(bad(
-            "sensor.p_detect",
-            RfsError::invalid("probability", "must be in [0, 1]"),
-        ));
-    }
-    if !(sn.clutter_rate.is_finite() && sn.clutter_rate >= 0.0) {
-        return Err(bad(
-            "sensor.clutter_rate",
-            RfsError::invalid("rate", "must be a finite non-negative number"),
-        ));
-    }
-    Ok(Some(SensorConfig {
-        measured: s.model.position_indices.clone(),
-        p_detect: sn.p_detect,
-        noise_chol: lower_cholesky("measurement noise", &noise, nz)
-            .map_err(|e| bad("sensor.noise", e))?,
-        clutter_rate: sn.clutter_rate,
-        region: sn.region.clone(),
-        seed: s.spec.seed,
-    }))
-}
-
-/// The estimator of a scenario: perfect information unless `[filter] kind = "phd"`.
-pub fn build_estimator(s: &Scenario) -> Result<Estimator> {
-    let nx = s.model.nx();
-    let bad = |key: &str, e: RfsError| RfsError::Scenario {
-        file: s.file.clone(),
-        key: key.into(),
-        problem: e.to_string(),
-    };
-    let default_cov = s
-        .spec
-        .initial
-        .cov
-        .to_matrix(nx)
-        .map_err(|p| bad("initial.cov", RfsError::invalid("covariance", p)))?;
-    Ok(match s.spec.filter.as_ref().map(|f| f.kind.as_str()) {
-        None | Some("perfect") => Estimator::Perfect {
-            cov: default_cov,
-            nx,
-        },
-        Some("phd") => {
-            let params = crate::stages::estimator::phd_params(s)?;
-            let filter = crate::phd::GmPhd::with_prior(params, s.initial.clone())
-                .map_err(|e| bad("filter", e))?;
-            Estimator::Phd {
-                filter: Box::new(filter),
-                model: s.model.clone(),
-            }
-        }
-        Some(other) => {
-            return Err(bad(
-                "filter.kind",
-                RfsError::invalid("filter", format!("unknown `{other}` (perfect, phd)")),
-            ));
-        }
-    })
-}
-
-/// Builds the stages of a scenario.
-pub fn build_stages(s: &Scenario) -> Result<Stages> {
-    Ok(Stages {
-        plant: build_plant(s)?,
-        sensor: build_sensor(s)?,
-        estimator: build_estimator(s)?,
-        controller: ControllerStage::from_scenario(s)?,
-    })
-}
 
 /// What a finished run reports.
 pub struct RunOutcome {
@@ -419,22 +230,65 @@ impl OspaSettings {
 }
 
 /// Assembles the record of tick `k` from what the stages produced, and the controls each true agent
-/// applies from `k` to `k + 1` (see [`assign_controls`]). The in-process loop and the pipeline's
-/// supervisor both call this, so their records, and hence their digests, are the same.
+/// applies from `k` to `k + 1` (see [`assign_controls`]). The pipeline's supervisor calls this and
+/// the in-process loop [`record_of`] (the same record from [`crate::stages::Stages::tick`]'s outputs), so their
+/// records, and hence their digests, are the same.
 #[allow(clippy::too_many_arguments)]
 pub fn make_record(
     s: &Scenario,
     k: u64,
-    truth: &[crate::stages::Agent],
-    est: &crate::stages::Estimate,
-    ctrl: &crate::stages::ControlStep,
+    truth: &[Agent],
+    est: &Estimate,
+    ctrl: &ControlStep,
     targets: Vec<Vec<f64>>,
     tracking: Option<OspaSettings>,
     timing: (f64, f64),
 ) -> Result<(TickRecord, Vec<Vec<f64>>)> {
     let nu = s.model.nu();
+    let agent_u = assign_controls(
+        truth,
+        &est.mixture,
+        &ctrl.controls,
+        nu,
+        &s.model.position_indices,
+    )?;
+    let record = tick_record(s, k, truth, est, ctrl, &agent_u, targets, tracking, timing)?;
+    Ok((record, agent_u))
+}
+
+/// The record of one [`crate::stages::Stages::tick`].
+pub fn record_of(
+    s: &Scenario,
+    out: TickOutputs,
+    tracking: Option<OspaSettings>,
+) -> Result<TickRecord> {
+    tick_record(
+        s,
+        out.k,
+        &out.truth,
+        &out.estimate,
+        &out.control,
+        &out.agent_controls,
+        out.targets,
+        tracking,
+        (out.control_ms, out.filter_ms),
+    )
+}
+
+/// The record of tick `k` whose agents apply `agent_u`.
+#[allow(clippy::too_many_arguments)]
+fn tick_record(
+    s: &Scenario,
+    k: u64,
+    truth: &[Agent],
+    est: &Estimate,
+    ctrl: &ControlStep,
+    agent_u: &[Vec<f64>],
+    targets: Vec<Vec<f64>>,
+    tracking: Option<OspaSettings>,
+    timing: (f64, f64),
+) -> Result<TickRecord> {
     let pos_idx = &s.model.position_indices;
-    let agent_u = assign_controls(truth, &est.mixture, &ctrl.controls, nu, pos_idx)?;
     let ospa = match tracking {
         Some(o) => {
             let xs: Vec<&[f64]> = truth.iter().map(|a| a.x.as_slice()).collect();
@@ -442,7 +296,7 @@ pub fn make_record(
         }
         None => f64::NAN,
     };
-    let record = TickRecord {
+    Ok(TickRecord {
         k,
         t: k as f64 * s.spec.dt,
         cost: ctrl.distance,
@@ -450,7 +304,7 @@ pub fn make_record(
         control_norm: ctrl.controls.iter().map(|v| v * v).sum::<f64>().sqrt(),
         agents: truth
             .iter()
-            .zip(&agent_u)
+            .zip(agent_u)
             .map(|(a, u)| AgentRecord {
                 id: a.id,
                 x: a.x.clone(),
@@ -464,8 +318,7 @@ pub fn make_record(
         iterations: ctrl.iterations,
         control_ms: timing.0,
         filter_ms: timing.1,
-    };
-    Ok((record, agent_u))
+    })
 }
 
 /// Runs scenario `s` in one process into the run directory `out`. `on_tick(k, steps)` is called
@@ -495,47 +348,17 @@ pub fn run_in_process_until(
         ),
     };
     let wall = Instant::now();
-    let mut st = build_stages(s)?;
+    let mut st = crate::stages::build::stages(s)?;
     let ids: Vec<u64> = st.plant.agents().iter().map(|a| a.id).collect();
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
     let mut rec = RunRecorder::new(s, out, &ids, tracking)?;
     let steps = s.spec.steps as u64;
-    let mut prev_controls: Vec<f64> = Vec::new();
     for k in 0..=steps {
         if let Some(reason) = stop() {
             return Err(stopped(reason));
         }
-        let truth = st.plant.agents().to_vec();
-        let scan = match &st.sensor {
-            Some(sn) => sn.scan(k, &truth),
-            None => vec![],
-        };
-        let t0 = Instant::now();
-        let est = st.estimator.step(k, &truth, &scan, &prev_controls)?;
-        let filter_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let t1 = Instant::now();
-        let ctrl = st.controller.step(k, &est.mixture)?;
-        let control_ms = if k < steps {
-            t1.elapsed().as_secs_f64() * 1e3
-        } else {
-            0.0
-        };
-        let targets = st.controller.desired().points_at(k as f64 * s.spec.dt);
-        let (record, agent_u) = make_record(
-            s,
-            k,
-            &truth,
-            &est,
-            &ctrl,
-            targets,
-            tracking,
-            (control_ms, filter_ms),
-        )?;
-        rec.record(record)?;
-        if k < steps {
-            st.plant.step(k, &agent_u)?;
-        }
-        prev_controls = ctrl.controls;
+        let out = st.tick(k)?;
+        rec.record(record_of(s, out, tracking)?)?;
         on_tick(k, steps);
     }
     if let Some(reason) = stop() {

@@ -12,16 +12,14 @@
 //!
 //! The modes are the tick controllers of [`crate::control`] ([`QnMpc`], [`IlqrController`]), which
 //! keep the plan between ticks; the stage builds the problem and, with `init = "assignment"`,
-//! offers them the assignment-tracking plan when it is cheaper than their own start.
+//! offers them the assignment-tracking plan when it is cheaper than their own start. A scenario's
+//! stage is built by [`super::build::controller`].
 
-use crate::control::{
-    ControlProblem, HessianMode, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions,
-    TickController, WarmStart,
-};
+use crate::control::{ControlProblem, IlqrController, IlqrMode, QnMpc, TickController};
 use crate::control::{TrackingOptions, assignment_tracking_plan_to, targets_over_horizon};
 use crate::cost::PositionCost;
 use crate::desired::Desired;
-use crate::distance::{DistanceCost, DistanceKind, DistanceSpec, EvalOptions};
+use crate::distance::{DistanceCost, DistanceSpec, EvalOptions};
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
@@ -85,44 +83,24 @@ pub struct ControlStep {
 /// The controller stage.
 #[derive(Debug, Clone)]
 pub struct ControllerStage {
-    model: LinearModel,
-    r: Vec<f64>,
-    spec: DistanceSpec,
+    /// The agents' model (the plan's dynamics).
+    pub(super) model: LinearModel,
+    /// Control weight R (row-major nu x nu).
+    pub(super) r: Vec<f64>,
+    /// The distance to the desired mixture.
+    pub(super) spec: DistanceSpec,
     /// Evaluation options of the distance (its pair cut-off).
-    eval: EvalOptions,
-    desired: Desired,
-    dt: f64,
-    steps: u64,
-    policy: Policy,
+    pub(super) eval: EvalOptions,
+    /// The desired mixture over time.
+    pub(super) desired: Desired,
+    /// Time step, s.
+    pub(super) dt: f64,
+    /// Ticks of the run.
+    pub(super) steps: u64,
+    /// The tick controller.
+    pub(super) policy: Policy,
     /// Initialise solves from the assignment-tracking plan (`init = "assignment"`).
-    assignment_init: bool,
-}
-
-/// Builds the distance spec of a scenario's `[distance]` section.
-pub fn distance_spec(s: &crate::scenario::DistanceSection) -> Result<DistanceSpec> {
-    let kind = match s.kind.as_str() {
-        "l2" => DistanceKind::L2,
-        "l2q" => DistanceKind::L2Quadratic,
-        "cs" => DistanceKind::CauchySchwarz,
-        other => {
-            return Err(RfsError::invalid(
-                "distance.kind",
-                format!("unknown `{other}`"),
-            ));
-        }
-    };
-    Ok(DistanceSpec {
-        kind,
-        self_weight: s.self_weight,
-        cross_weight: s.cross_weight.unwrap_or(s.self_weight),
-        desired_weight: s.self_weight,
-        alpha: if kind == DistanceKind::L2Quadratic {
-            s.alpha
-        } else {
-            0.0
-        },
-        include_desired_self: s.include_desired_self,
-    })
+    pub(super) assignment_init: bool,
 }
 
 impl ControllerStage {
@@ -141,174 +119,6 @@ impl ControllerStage {
                 group(&c.solver),
             ),
         }
-    }
-
-    /// The stage of a scenario.
-    pub fn from_scenario(s: &crate::scenario::Scenario) -> Result<Self> {
-        s.require_control()?;
-        let c = s
-            .spec
-            .controller
-            .as_ref()
-            .expect("checked by require_control");
-        let dist = s
-            .spec
-            .distance
-            .as_ref()
-            .expect("checked by require_control");
-        let bad = |k: &str, p: String| RfsError::Scenario {
-            file: s.file.clone(),
-            key: format!("controller.{k}"),
-            problem: p,
-        };
-        let policy = match c.kind.as_str() {
-            "qn_mpc" => {
-                let mut o = QnMpcOptions::default();
-                if let Some(v) = c.max_iter {
-                    o.lbfgs.max_iter = v;
-                }
-                if let Some(v) = c.tol_rel {
-                    o.lbfgs.tol_cost_rel = v;
-                }
-                if let Some(v) = c.tol_grad {
-                    o.lbfgs.tol_grad_rel = v;
-                }
-                if let Some(v) = c.memory {
-                    o.lbfgs.memory = v;
-                }
-                o.warm_start = match c.warm_start.as_deref().unwrap_or("zero") {
-                    "zero" => WarmStart::Zero,
-                    "shift" => WarmStart::Shift,
-                    other => {
-                        return Err(bad(
-                            "warm_start",
-                            format!("unknown `{other}` (zero, shift)"),
-                        ));
-                    }
-                };
-                for (k, set) in [
-                    ("mode", c.mode.is_some()),
-                    ("mu0", c.mu0.is_some()),
-                    ("hessian", c.hessian.is_some()),
-                ] {
-                    if set {
-                        return Err(bad(
-                            k,
-                            "is an iLQR option; this controller is qn_mpc".into(),
-                        ));
-                    }
-                }
-                let horizon = c.horizon.unwrap_or(1);
-                if horizon == 0 {
-                    return Err(bad("horizon", "must be at least 1".into()));
-                }
-                o.horizon = horizon;
-                Policy::QnMpc(Box::new(
-                    QnMpc::new(o).map_err(|e| bad("kind", e.to_string()))?,
-                ))
-            }
-            "ilqr" => {
-                let mut o = IlqrOptions::default();
-                if let Some(v) = c.mu0 {
-                    o.mu0 = v;
-                }
-                if let Some(v) = c.mu_min {
-                    o.mu_min = v;
-                }
-                if let Some(v) = c.delta0 {
-                    o.delta0 = v;
-                }
-                if let Some(v) = c.c1 {
-                    o.c1 = v;
-                }
-                if let Some(v) = c.max_iter {
-                    o.max_iter = v;
-                }
-                if let Some(v) = c.tol_rel {
-                    o.tol_cost_rel = v;
-                }
-                if let Some(v) = c.tol_grad {
-                    o.tol_grad_rel = v;
-                }
-                o.hessian = match c.hessian.as_deref().unwrap_or("blocks") {
-                    "dense" => HessianMode::Dense,
-                    "blocks" => HessianMode::Blocks,
-                    other => {
-                        return Err(bad("hessian", format!("unknown `{other}` (dense, blocks)")));
-                    }
-                };
-                if c.memory.is_some() {
-                    return Err(bad(
-                        "memory",
-                        "is a qn_mpc option; this controller is ilqr".into(),
-                    ));
-                }
-                let solver = Ilqr::new(o).map_err(|e| bad("kind", e.to_string()))?;
-                let mode = match c.mode.as_deref().unwrap_or("whole") {
-                    "whole" => IlqrMode::WholeHorizon,
-                    "receding" => {
-                        let horizon = c.horizon.ok_or_else(|| {
-                            bad("horizon", "receding iLQR needs a horizon".into())
-                        })?;
-                        if horizon == 0 {
-                            return Err(bad("horizon", "must be at least 1".into()));
-                        }
-                        IlqrMode::Receding { horizon }
-                    }
-                    other => {
-                        return Err(bad("mode", format!("unknown `{other}` (whole, receding)")));
-                    }
-                };
-                Policy::Ilqr(Box::new(
-                    IlqrController::new(solver, mode).map_err(|e| bad("kind", e.to_string()))?,
-                ))
-            }
-            other => return Err(bad("kind", format!("unknown `{other}` (qn_mpc, ilqr)"))),
-        };
-        let assignment_init = match c.init.as_deref().unwrap_or("zero") {
-            "zero" => false,
-            "assignment" => true,
-            other => return Err(bad("init", format!("unknown `{other}` (zero, assignment)"))),
-        };
-        let desired = s.desired().expect("checked by require_control");
-        let mut spec = distance_spec(dist).map_err(|e| bad("distance", e.to_string()))?;
-        if dist.normalise_log {
-            // The log term sums over every desired component: per unit of desired weight, its
-            // pull on an agent does not grow with the swarm.
-            let total = desired.weight * desired.points.len() as f64;
-            if !(total > 0.0 && total.is_finite()) {
-                return Err(RfsError::Scenario {
-                    file: s.file.clone(),
-                    key: "distance.normalise_log".into(),
-                    problem: format!(
-                        "the desired mixture's total weight is {total}: nothing to normalise by"
-                    ),
-                });
-            }
-            spec.alpha /= total;
-        }
-        let mut eval = EvalOptions::default();
-        if let Some(q) = dist.q_cut {
-            if !(q.is_finite() && q > 0.0) {
-                return Err(RfsError::Scenario {
-                    file: s.file.clone(),
-                    key: "distance.q_cut".into(),
-                    problem: format!("{q} is not a positive finite number"),
-                });
-            }
-            eval.q_cut = q;
-        }
-        Ok(Self {
-            eval,
-            assignment_init,
-            model: s.model.clone(),
-            r: s.r.clone(),
-            spec,
-            desired,
-            dt: s.spec.dt,
-            steps: s.spec.steps as u64,
-            policy,
-        })
     }
 
     /// The distance cost this stage optimises between the positions `pos` and the desired
