@@ -13,7 +13,7 @@ const MAXG: usize = 3;
 type Key = [i64; MAXG];
 
 /// Points as a row-major array of their selected coordinates (`d` each, in index order).
-pub(super) struct Coords {
+pub(crate) struct Coords {
     pub n: usize,
     pub d: usize,
     pub x: Vec<f64>,
@@ -85,7 +85,7 @@ impl Hasher for CellHasher {
 }
 
 /// The grid: occupied cells, each with its points in ascending index order.
-pub(super) struct Grid {
+pub(crate) struct Grid {
     gd: usize,
     dims: [usize; MAXG],
     origin: [f64; MAXG],
@@ -415,7 +415,7 @@ impl Grid {
 
 /// What [`Grid::search`] reports.
 #[derive(Clone, Copy)]
-pub(super) enum Event {
+pub(crate) enum Event {
     /// An occupied cell and a lower bound on the distance of its points.
     Cell(u32, f64),
     /// A ring is done; every point not visited yet is at least this far.

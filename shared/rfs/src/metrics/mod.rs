@@ -43,7 +43,7 @@
 
 mod dense;
 mod geometric;
-mod grid;
+pub(crate) mod grid;
 mod sparse;
 
 pub use dense::{Assignment, assign};

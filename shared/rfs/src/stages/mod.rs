@@ -30,6 +30,12 @@ pub use tick::{Stages, TickOutputs};
 /// lower index). A heavy component one standard deviation away thus beats a stray light component
 /// sitting on the agent, and under perfect information (the components are the agents, weight 1,
 /// in the same order) agent `i` applies control `i`. An agent with no component applies zero control.
+///
+/// Large problems look only at the components that can win: a bucket grid over the component
+/// means is searched ring by ring outwards from the agent, and the search stops once no component
+/// farther out can beat the best found (`ln w_j - ln |2 pi P_j| / 2 - r^2 / (2 tr P_j)` bounds the
+/// score of a component at distance `r`, since the largest eigenvalue of `P_j` is at most its trace). The scores are the same numbers as the full scan's, and
+/// so is the choice, ties included.
 pub fn assign_controls(
     agents: &[Agent],
     estimate: &crate::mixture::Mixture,
@@ -38,9 +44,53 @@ pub fn assign_controls(
     position_indices: &[usize],
 ) -> crate::error::Result<Vec<Vec<f64>>> {
     let pos = estimate.marginal(position_indices)?;
+    let grid = agents.len().saturating_mul(pos.len()) >= GRID_MIN_PAIRS;
+    assign_with(agents, &pos, component_controls, nu, position_indices, grid)
+}
+
+/// Agent-component pairs from which [`assign_controls`] searches a grid instead of every pair.
+const GRID_MIN_PAIRS: usize = 1 << 16;
+
+fn assign_with(
+    agents: &[Agent],
+    pos: &crate::mixture::Mixture,
+    component_controls: &[f64],
+    nu: usize,
+    position_indices: &[usize],
+    use_grid: bool,
+) -> crate::error::Result<Vec<Vec<f64>>> {
+    use crate::metrics::grid::{Coords, Event, Grid};
     let chols = (0..pos.len())
         .map(|j| crate::gaussian::cholesky("estimated component covariance", pos.cov(j), pos.dim()))
         .collect::<crate::error::Result<Vec<_>>>()?;
+    let score = |p: &[f64], j: usize| {
+        let w = pos.weight(j);
+        (w > 0.0).then(|| w.ln() + crate::gaussian::ln_normal(p, pos.mean(j), &chols[j]))
+    };
+    // Better: a higher score, or the same score at a lower index (the full scan's first maximum).
+    let better = |s: f64, j: usize, best: &(f64, Option<usize>)| {
+        s > best.0 || (s == best.0 && best.1.is_some_and(|b| j < b))
+    };
+    let d = pos.dim();
+    // Score bounds of the grid search: the largest constant part, the largest variance.
+    let (mut c_max, mut var_max) = (f64::NEG_INFINITY, 0.0_f64);
+    if use_grid {
+        for j in 0..pos.len() {
+            let w = pos.weight(j);
+            if w > 0.0 {
+                let ln_det = crate::gaussian::ln_det(&chols[j]);
+                let ln_norm = 0.5 * (d as f64 * crate::gaussian::LN_2PI + ln_det);
+                c_max = c_max.max(w.ln() - ln_norm);
+                var_max = var_max.max((0..d).map(|a| pos.cov(j)[a * d + a]).sum());
+            }
+        }
+    }
+    let grid = use_grid.then(|| {
+        let means: Vec<&[f64]> = (0..pos.len()).map(|j| pos.mean(j)).collect();
+        let idx: Vec<usize> = (0..d).collect();
+        let coords = Coords::new(&means, &idx);
+        Grid::new(&coords, 2.0)
+    });
     let mut p = vec![0.0; position_indices.len()];
     Ok(agents
         .iter()
@@ -49,14 +99,39 @@ pub fn assign_controls(
                 *q = a.x[i];
             }
             let mut best = (f64::NEG_INFINITY, None);
-            for (j, c) in chols.iter().enumerate() {
-                let w = pos.weight(j);
-                if w <= 0.0 {
-                    continue;
+            match &grid {
+                Some(g) if p.iter().all(|v| v.is_finite()) && var_max > 0.0 => {
+                    // A component at distance >= r scores at most `bound(r)`; the margin covers
+                    // the rounding of the scores themselves.
+                    let bound = |r: f64| c_max - 0.5 * r * r / var_max;
+                    let beaten = |r: f64, best: &(f64, Option<usize>)| {
+                        best.1.is_some() && bound(r) < best.0 - 1e-9 * (1.0 + best.0.abs())
+                    };
+                    g.search(&p, &mut |e| match e {
+                        Event::Cell(c, lb) => {
+                            if !beaten(lb, &best) {
+                                for &j in g.items(c) {
+                                    let j = j as usize;
+                                    if let Some(s) = score(&p, j)
+                                        && better(s, j, &best)
+                                    {
+                                        best = (s, Some(j));
+                                    }
+                                }
+                            }
+                            false
+                        }
+                        Event::Ring(b) => beaten(b, &best),
+                    });
                 }
-                let score = w.ln() + crate::gaussian::ln_normal(&p, pos.mean(j), c);
-                if score > best.0 {
-                    best = (score, Some(j));
+                _ => {
+                    for j in 0..pos.len() {
+                        if let Some(s) = score(&p, j)
+                            && s > best.0
+                        {
+                            best = (s, Some(j));
+                        }
+                    }
                 }
             }
             match best.1 {
@@ -65,4 +140,119 @@ pub fn assign_controls(
             }
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mixture::Mixture;
+
+    /// Deterministic numbers in [0, 1).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    #[test]
+    fn the_grid_search_chooses_what_the_full_scan_chooses() {
+        for (d, seed) in [(2, 1), (3, 2), (2, 3), (3, 4)] {
+            let mut r = Lcg(seed);
+            let nx = 2 * d;
+            let pidx: Vec<usize> = (0..d).collect();
+            let mut mix = Mixture::new(nx).unwrap();
+            let nc = 400;
+            for j in 0..nc {
+                let mut m: Vec<f64> = (0..nx).map(|_| 40.0 * r.next() - 20.0).collect();
+                if j % 17 == 5 {
+                    // A duplicate of the component before it: a tie, which the lower index wins.
+                    let prev = mix.mean(j - 1).to_vec();
+                    m.copy_from_slice(&prev);
+                }
+                let mut cov = vec![0.0; nx * nx];
+                for a in 0..nx {
+                    cov[a * nx + a] = 0.01 + 4.0 * r.next() * r.next();
+                }
+                let w = match j % 11 {
+                    0 => 0.0,
+                    1 => 1e-12,
+                    _ => 0.2 + r.next(),
+                };
+                let w = if j % 17 == 5 { mix.weight(j - 1) } else { w };
+                if j % 17 == 5 {
+                    cov.copy_from_slice(mix.cov(j - 1));
+                }
+                mix.push(w, &m, &cov).unwrap();
+            }
+            let agents: Vec<Agent> = (0..300)
+                .map(|i| {
+                    // Near a component, in between, or far outside the swarm.
+                    let mut x: Vec<f64> = match i % 3 {
+                        0 => mix.mean(i % nc).to_vec(),
+                        1 => (0..nx).map(|_| 40.0 * r.next() - 20.0).collect(),
+                        _ => (0..nx).map(|_| 400.0 * r.next() - 200.0).collect(),
+                    };
+                    x[0] += 0.3 * (r.next() - 0.5);
+                    Agent { id: i as u64, x }
+                })
+                .collect();
+            let nu = 2;
+            let u: Vec<f64> = (0..nc * nu).map(|k| k as f64).collect();
+            let pos = mix.marginal(&pidx).unwrap();
+            let scan = assign_with(&agents, &pos, &u, nu, &pidx, false).unwrap();
+            let grid = assign_with(&agents, &pos, &u, nu, &pidx, true).unwrap();
+            assert_eq!(scan, grid, "d = {d}");
+            // Every agent got some component's control (no component wins nowhere).
+            assert!(scan.iter().all(|c| c.len() == nu));
+        }
+    }
+}
+
+#[cfg(test)]
+mod measure {
+    use super::*;
+    use crate::mixture::Mixture;
+
+    /// `cargo test --release -p rfs --lib stages::measure -- --ignored --nocapture`: the agent-to-
+    /// component rule at 10,000 agents under perfect information (components = agents), grid
+    /// against full scan.
+    #[test]
+    #[ignore = "a measurement, not a test"]
+    fn assign_controls_at_10000() {
+        let n = 10_000;
+        let nx = 6;
+        let side = (n as f64).sqrt().ceil() as usize;
+        let mut mix = Mixture::new(nx).unwrap();
+        let mut agents = Vec::new();
+        let mut cov = vec![0.0; nx * nx];
+        for a in 0..nx {
+            cov[a * nx + a] = 0.15;
+        }
+        for i in 0..n {
+            let x = vec![
+                1.25 * (i % side) as f64,
+                1.25 * (i / side) as f64,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ];
+            mix.push(1.0, &x, &cov).unwrap();
+            agents.push(Agent { id: i as u64, x });
+        }
+        let pidx = [0, 1, 2];
+        let u: Vec<f64> = (0..n * 3).map(|k| k as f64).collect();
+        let pos = mix.marginal(&pidx).unwrap();
+        for grid in [true, false] {
+            let t = std::time::Instant::now();
+            let got = assign_with(&agents, &pos, &u, 3, &pidx, grid).unwrap();
+            println!("grid {grid}: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
+            assert_eq!(got[n - 1], u[(n - 1) * 3..].to_vec());
+        }
+    }
 }
