@@ -75,10 +75,10 @@ fn assign_with(
     // Score bounds of the grid search: the largest constant part, the largest variance.
     let (mut c_max, mut var_max) = (f64::NEG_INFINITY, 0.0_f64);
     if use_grid {
-        for j in 0..pos.len() {
+        for (j, chol) in chols.iter().enumerate() {
             let w = pos.weight(j);
             if w > 0.0 {
-                let ln_det = crate::gaussian::ln_det(&chols[j]);
+                let ln_det = crate::gaussian::ln_det(chol);
                 let ln_norm = 0.5 * (d as f64 * crate::gaussian::LN_2PI + ln_det);
                 c_max = c_max.max(w.ln() - ln_norm);
                 var_max = var_max.max((0..d).map(|a| pos.cov(j)[a * d + a]).sum());
