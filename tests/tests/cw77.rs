@@ -66,7 +66,7 @@ fn imperfect_information_tracks_and_forms_the_star() {
     }
     // agents.csv and estimates.csv hold per-tick rows with id, state and control.
     let agents_csv = std::fs::read_to_string(out.join("agents.csv")).unwrap();
-    assert!(agents_csv.starts_with("k,t,id,alive,x0,x1,x2,x3,x4,x5,u0,u1,u2"));
+    assert!(agents_csv.starts_with("k,t,id,alive,x,y,z,vx,vy,vz,ax,ay,az\n"));
     assert!(
         agents_csv.lines().count() > 75 * 81,
         "one row per tick and agent"

@@ -71,9 +71,8 @@ fn stats(v: &[f64]) -> (f64, f64) {
 /// The in-process loop of `rfs::run::run_in_process` with a clock around each tick (us).
 fn in_process(s: &Scenario, out: &Path) -> (Vec<f64>, String) {
     let mut st = rfs::stages::build::stages(s).expect("stages");
-    let ids: Vec<u64> = st.plant.agents().iter().map(|a| a.id).collect();
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
-    let mut rec = RunRecorder::new(s, out, &ids, tracking).expect("recorder");
+    let mut rec = RunRecorder::new(s, out, tracking).expect("recorder");
     let steps = s.spec.steps as u64;
     let mut times = Vec::with_capacity(steps as usize + 1);
     for k in 0..=steps {

@@ -61,19 +61,53 @@ mod cols {
     /// OSPA of the estimates (ticks.csv).
     pub const OSPA: &str = "ospa";
 
-    /// State component `i` (agents.csv, estimates.csv).
-    pub fn state(i: usize) -> String {
-        format!("x{i}")
+    /// The names of the per-agent columns, as the run wrote them into summary.json
+    /// (`model.state_columns`, `model.control_columns`: `x, y, z, vx, ...` after the model); a
+    /// run directory without them (written before they were named) used `x<i>`, `u<i>`, `p<a>`.
+    pub struct Names {
+        state: Option<Vec<String>>,
+        control: Option<Vec<String>>,
     }
 
-    /// Control component `i` (agents.csv).
-    pub fn control(i: usize) -> String {
-        format!("u{i}")
-    }
+    impl Names {
+        /// The names summary.json gives.
+        pub fn of(summary: &serde_json::Value) -> Self {
+            let list = |key: &str| {
+                summary["model"][key].as_array().map(|a| {
+                    a.iter()
+                        .map(|v| v.as_str().unwrap_or("").to_string())
+                        .collect::<Vec<_>>()
+                })
+            };
+            Self {
+                state: list("state_columns"),
+                control: list("control_columns"),
+            }
+        }
 
-    /// Target position component `a` (targets.csv).
-    pub fn target(a: usize) -> String {
-        format!("p{a}")
+        /// State component `i` (agents.csv, estimates.csv).
+        pub fn state(&self, i: usize) -> String {
+            match &self.state {
+                Some(v) => v.get(i).cloned().unwrap_or_else(|| format!("s{i}")),
+                None => format!("x{i}"),
+            }
+        }
+
+        /// Control component `i` (agents.csv); `None` beyond the model's controls.
+        pub fn control(&self, i: usize) -> Option<String> {
+            match &self.control {
+                Some(v) => v.get(i).cloned(),
+                None => Some(format!("u{i}")),
+            }
+        }
+
+        /// Target position component `a`, the state's entry `i` (targets.csv).
+        pub fn target(&self, a: usize, i: usize) -> String {
+            match &self.state {
+                Some(_) => self.state(i),
+                None => format!("p{a}"),
+            }
+        }
     }
 }
 
@@ -178,6 +212,7 @@ fn load(dir: &Path) -> Result<RunData> {
         );
     }
 
+    let names = cols::Names::of(&summary);
     let agents = Table::read(&dir.join(AGENTS))?;
     let (ct, cid) = (
         need(&agents, AGENTS, cols::T)?,
@@ -185,9 +220,11 @@ fn load(dir: &Path) -> Result<RunData> {
     );
     let xcols: Vec<usize> = pos_idx
         .iter()
-        .map(|&i| need(&agents, AGENTS, &cols::state(i)))
+        .map(|&i| need(&agents, AGENTS, &names.state(i)))
         .collect::<Result<_>>()?;
-    let ucols: Vec<Option<usize>> = (0..3).map(|i| agents.col(&cols::control(i))).collect();
+    let ucols: Vec<Option<usize>> = (0..3)
+        .map(|i| names.control(i).and_then(|c| agents.col(&c)))
+        .collect();
     let mut tracks: BTreeMap<u64, Track> = BTreeMap::new();
     for r in &agents.rows {
         let tr = tracks.entry(r[cid] as u64).or_insert_with(|| Track {
@@ -214,9 +251,9 @@ fn load(dir: &Path) -> Result<RunData> {
     if let Ok(tt) = Table::read(&dir.join(TARGETS)) {
         let k = need(&tt, TARGETS, cols::K)?;
         let pc = [
-            Some(need(&tt, TARGETS, &cols::target(0))?),
-            Some(need(&tt, TARGETS, &cols::target(1))?),
-            tt.col(&cols::target(2)),
+            Some(need(&tt, TARGETS, &names.target(0, pos_idx[0]))?),
+            Some(need(&tt, TARGETS, &names.target(1, pos_idx[1]))?),
+            pos_idx.get(2).and_then(|&i| tt.col(&names.target(2, i))),
         ];
         for r in &tt.rows {
             let p = pc.map(|c| c.map_or(0.0, |c| r[c]));
@@ -252,8 +289,8 @@ fn load(dir: &Path) -> Result<RunData> {
     if let Ok(et) = Table::read(&dir.join(ESTIMATES))
         && let (Some(k), Some(a), Some(b)) = (
             et.col(cols::K),
-            et.col(&cols::state(pos_idx[0])),
-            et.col(&cols::state(pos_idx[1])),
+            et.col(&names.state(pos_idx[0])),
+            et.col(&names.state(pos_idx[1])),
         )
     {
         for r in &et.rows {
@@ -1365,19 +1402,33 @@ mod tests {
     }
 
     /// A small two-agent Clohessy-Wiltshire run directory in a fresh temporary directory.
-    fn fake_run(tag: &str, agents_header: &str) -> PathBuf {
+    /// A run directory as the writer makes it (`named`: columns named after the model, as now)
+    /// or as run directories written before the columns were named (`x<i>`, `u<i>`, `p<a>`).
+    fn fake_run(tag: &str, agents_header: &str, named: bool) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("rfs-plot-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let w = |f: &str, s: &str| std::fs::write(dir.join(f), s).unwrap();
+        let columns = if named {
+            r#","state_columns":["x","y","z","vx","vy","vz"],"control_columns":["ax","ay","az"]"#
+        } else {
+            ""
+        };
         w(
             "summary.json",
-            r#"{"scenario":"fake","dt":10.0,"model":{"name":"clohessy_wiltshire","position_indices":[0,1,2]}}"#,
+            &format!(
+                r#"{{"scenario":"fake","dt":10.0,"model":{{"name":"clohessy_wiltshire","position_indices":[0,1,2]{columns}}}}}"#
+            ),
         );
         w("scenario.toml", "[filter]\nospa_cutoff = 2.5\n");
         let mut a = format!("{agents_header}\n");
         let mut tk = "k,t,true_count,expected_count,extracted_count,ospa\n".to_string();
-        let mut tg = "k,t,index,p0,p1,p2\n".to_string();
+        let mut tg = if named {
+            "k,t,index,x,y,z\n"
+        } else {
+            "k,t,index,p0,p1,p2\n"
+        }
+        .to_string();
         for k in 0..5 {
             let t = 10.0 * k as f64;
             for id in 0..2 {
@@ -1407,7 +1458,11 @@ mod tests {
 
     #[test]
     fn plots_a_run_with_named_axes_and_stated_settings() {
-        let dir = fake_run("ok", "k,t,id,alive,x0,x1,x2,x3,x4,x5,u0,u1,u2");
+        // A run directory written before the columns were named still plots.
+        let old = fake_run("old", "k,t,id,alive,x0,x1,x2,x3,x4,x5,u0,u1,u2", false);
+        plot_run(&old).unwrap();
+        std::fs::remove_dir_all(&old).unwrap();
+        let dir = fake_run("ok", "k,t,id,alive,x,y,z,vx,vy,vz,ax,ay,az", true);
         let files = plot_run(&dir).unwrap();
         for name in [
             "trajectories",
@@ -1445,9 +1500,9 @@ mod tests {
 
     #[test]
     fn a_missing_column_is_named() {
-        let dir = fake_run("bad", "k,t,id,alive,x0,x9,x2,x3,x4,x5,u0,u1,u2");
+        let dir = fake_run("bad", "k,t,id,alive,x,yy,z,vx,vy,vz,ax,ay,az", true);
         let e = format!("{:#}", plot_run(&dir).unwrap_err());
-        assert!(e.contains("agents.csv") && e.contains("`x1`"), "{e}");
+        assert!(e.contains("agents.csv") && e.contains("`y`"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -25,6 +25,36 @@ pub struct LinearModel {
 }
 
 impl LinearModel {
+    /// Column names of the state in the run directory: `x, y, z` at the position indices,
+    /// `vx, vy, vz` at the velocity indices, `s<i>` for any other entry.
+    pub fn state_names(&self) -> Vec<String> {
+        let mut names: Vec<String> = (0..self.nx()).map(|i| format!("s{i}")).collect();
+        for (set, prefix) in [(&self.position_indices, ""), (&self.velocity_indices, "v")] {
+            for (a, &i) in set.iter().enumerate() {
+                if let (Some(axis), Some(slot)) = (["x", "y", "z"].get(a), names.get_mut(i)) {
+                    *slot = format!("{prefix}{axis}");
+                }
+            }
+        }
+        names
+    }
+
+    /// Column names of the control: `ax, ay, az` for accelerations on the position axes (a model
+    /// with velocities and one input per position axis), `u<i>` otherwise.
+    pub fn control_names(&self) -> Vec<String> {
+        let d = self.position_indices.len();
+        let accel = !self.velocity_indices.is_empty() && self.nu() == d && d <= 3;
+        (0..self.nu())
+            .map(|i| {
+                if accel {
+                    format!("a{}", ["x", "y", "z"][i])
+                } else {
+                    format!("u{i}")
+                }
+            })
+            .collect()
+    }
+
     /// State dimension.
     pub fn nx(&self) -> usize {
         self.a.nrows()

@@ -461,19 +461,13 @@ fn drive(
         Err(Fault::Fatal(e)) => return Err(e),
     };
     tracing::debug!("start-up barrier passed after {waited:?}");
-    // Initial ids: the plant at tick 0 (built here exactly as the plant process builds it).
-    let ids: Vec<u64> = rfs::stages::build::plant(s)?
-        .agents()
-        .iter()
-        .map(|a| a.id)
-        .collect();
     let setup = recorder::Setup {
         s,
         run: sup.run,
         tracking,
         desired,
     };
-    let rec = RunRecorder::new(s, out, &ids, tracking)?;
+    let rec = RunRecorder::new(s, out, tracking)?;
     let cfg = sup.cfg.clone();
     let (tx, rx) = recorder::channel();
     std::thread::scope(|scope| {

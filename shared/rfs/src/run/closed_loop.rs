@@ -6,7 +6,7 @@
 
 use super::record::{AgentRecord, RunDigest, TickRecord};
 use super::summary::{LogHistogram, nearest_target_error, settling_time};
-use super::writer::RunWriter;
+use super::writer::{Columns, RunWriter};
 use crate::error::{Result, RfsError};
 use crate::scenario::Scenario;
 use crate::stages::tick::TickOutputs;
@@ -41,21 +41,10 @@ pub struct RunRecorder {
 impl RunRecorder {
     /// Starts recording a run of `s` into `out`.
     /// `tracking`: OSPA settings when the estimate comes from a filter (adds the `tracking.*` fields).
-    pub fn new(
-        s: &Scenario,
-        out: &Path,
-        initial_ids: &[u64],
-        tracking: Option<OspaSettings>,
-    ) -> Result<Self> {
+    pub fn new(s: &Scenario, out: &Path, tracking: Option<OspaSettings>) -> Result<Self> {
         let toml =
             toml::to_string(&s.spec).map_err(|e| RfsError::invalid("scenario", e.to_string()))?;
-        let writer = RunWriter::create(
-            out,
-            initial_ids,
-            &s.model.position_indices,
-            s.model.nx(),
-            &toml,
-        )?;
+        let writer = RunWriter::create(out, &Columns::of(&s.model), &toml)?;
         Ok(Self {
             writer,
             digest: RunDigest::default(),
@@ -73,7 +62,7 @@ impl RunRecorder {
     /// Records one tick.
     pub fn record(&mut self, r: TickRecord) -> Result<()> {
         self.digest.update(&r);
-        self.writer.write_tick(&r, &self.position_indices)?;
+        self.writer.write_tick(&r)?;
         if r.iterations > 0 || r.control_ms > 0.0 {
             self.control_ms.add(r.control_ms);
         }
@@ -102,6 +91,7 @@ impl RunRecorder {
         extra: Value,
     ) -> Result<RunOutcome> {
         let histories = self.writer.agent_histories(&self.position_indices)?;
+        let columns = Columns::of(&s.model);
         let last = self
             .last
             .clone()
@@ -155,7 +145,12 @@ impl RunRecorder {
             "ticks": s.spec.steps,
             "dt": s.spec.dt,
             "seed": s.spec.seed,
-            "model": { "name": s.model.name, "position_indices": s.model.position_indices },
+            "model": {
+                "name": s.model.name,
+                "position_indices": s.model.position_indices,
+                "state_columns": columns.state,
+                "control_columns": columns.control,
+            },
             "final": {
                 "t": last.t,
                 "agents": last.agents.len(),
@@ -349,9 +344,8 @@ pub fn run_in_process_until(
     };
     let wall = Instant::now();
     let mut st = crate::stages::build::stages(s)?;
-    let ids: Vec<u64> = st.plant.agents().iter().map(|a| a.id).collect();
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
-    let mut rec = RunRecorder::new(s, out, &ids, tracking)?;
+    let mut rec = RunRecorder::new(s, out, tracking)?;
     let steps = s.spec.steps as u64;
     for k in 0..=steps {
         if let Some(reason) = stop() {

@@ -623,6 +623,35 @@ pub fn check_run_output(s: &Scenario, out: &Path) -> Result<()> {
 /// Per agent id: the times and the positions it was seen at.
 pub type AgentHistories = std::collections::BTreeMap<u64, (Vec<f64>, Vec<Vec<f64>>)>;
 
+/// The column names of a run's per-agent files, after the model (`x, y, z, vx, vy, vz`,
+/// `ax, ay, az` for Clohessy-Wiltshire; see [`crate::dynamics::LinearModel::state_names`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Columns {
+    /// The state's entries (agents.csv, estimates.csv).
+    pub state: Vec<String>,
+    /// The control's entries (agents.csv).
+    pub control: Vec<String>,
+    /// The positions' entries (targets.csv): the state's names at the position indices.
+    pub position: Vec<String>,
+}
+
+impl Columns {
+    /// The columns of `model`.
+    pub fn of(model: &crate::dynamics::LinearModel) -> Self {
+        let state = model.state_names();
+        let position = model
+            .position_indices
+            .iter()
+            .map(|&i| state.get(i).cloned().unwrap_or_else(|| format!("s{i}")))
+            .collect();
+        Self {
+            control: model.control_names(),
+            state,
+            position,
+        }
+    }
+}
+
 /// Streams a run's files into a temporary directory and publishes them atomically.
 pub struct RunWriter {
     dir: AtomicDir,
@@ -632,32 +661,23 @@ pub struct RunWriter {
     estimates: BufWriter<File>,
     timing: BufWriter<File>,
     targets: BufWriter<File>,
-    /// Ids tracked by position columns in ticks.csv (the initial agents).
-    column_ids: Vec<u64>,
-    axes: Vec<&'static str>,
-    nx: usize,
+    nu: usize,
 }
 
 impl RunWriter {
-    /// Starts a run directory for `out`. `column_ids` are the agents whose positions get columns in
-    /// ticks.csv; `position_indices` pick the positions out of the state; `scenario_toml` is saved.
+    /// Starts a run directory for `out` whose per-agent files have the `columns`;
+    /// `scenario_toml` is saved. ticks.csv holds per-tick scalars only, so its width does not
+    /// grow with the swarm; every per-agent value is in agents.csv (estimates.csv, targets.csv).
     ///
     /// An existing `out` is replaced only if it is empty or a previous run directory by its
     /// manifest (see the module docs); anything else is refused so user data is never touched.
-    pub fn create(
-        out: &Path,
-        column_ids: &[u64],
-        position_indices: &[usize],
-        nx: usize,
-        scenario_toml: &str,
-    ) -> Result<Self> {
+    pub fn create(out: &Path, columns: &Columns, scenario_toml: &str) -> Result<Self> {
         let dir = AtomicDir::create(out, OutputKind::Run)?;
         let tmp = dir.path().to_path_buf();
         let open = |f: &str| -> Result<BufWriter<File>> {
             let p = tmp.join(f);
             Ok(BufWriter::new(File::create(&p).map_err(|e| io_err(&p, e))?))
         };
-        let axes: Vec<&'static str> = ["x", "y", "z"][..position_indices.len().min(3)].to_vec();
         let mut w = Self {
             dir,
             ticks: open("ticks.csv")?,
@@ -666,45 +686,38 @@ impl RunWriter {
             timing: open("timing.csv")?,
             targets: open("targets.csv")?,
             tmp,
-            column_ids: column_ids.to_vec(),
-            axes,
-            nx,
+            nu: columns.control.len(),
         };
         fs::write(w.tmp.join("scenario.toml"), scenario_toml).map_err(|e| io_err(&w.tmp, e))?;
-        w.write_headers(position_indices)
-            .map_err(|e| io_err(&w.tmp, e))?;
+        w.write_headers(columns).map_err(|e| io_err(&w.tmp, e))?;
         Ok(w)
     }
 
-    fn write_headers(&mut self, position_indices: &[usize]) -> std::io::Result<()> {
-        let mut h = String::from(
-            "k,t,cost,control_effort,control_norm,true_count,expected_count,extracted_count,ospa,iterations",
-        );
-        for id in &self.column_ids {
-            for a in &self.axes {
-                h.push_str(&format!(",p{id}_{a}"));
-            }
-        }
-        writeln!(self.ticks, "{h}")?;
-        let state: Vec<String> = (0..self.nx).map(|i| format!("x{i}")).collect();
-        let axes: Vec<String> = (0..position_indices.len())
-            .map(|i| format!("p{i}"))
-            .collect();
-        writeln!(self.targets, "k,t,index,{}", axes.join(","))?;
-        writeln!(self.agents, "k,t,id,alive,{},u0,u1,u2", state.join(","))?;
-        writeln!(self.estimates, "k,t,index,{}", state.join(","))?;
+    fn write_headers(&mut self, c: &Columns) -> std::io::Result<()> {
+        writeln!(
+            self.ticks,
+            "k,t,cost,control_effort,control_norm,true_count,expected_count,extracted_count,ospa,iterations"
+        )?;
+        writeln!(self.targets, "k,t,index,{}", c.position.join(","))?;
+        writeln!(
+            self.agents,
+            "k,t,id,alive,{},{}",
+            c.state.join(","),
+            c.control.join(",")
+        )?;
+        writeln!(self.estimates, "k,t,index,{}", c.state.join(","))?;
         writeln!(self.timing, "k,control_ms,filter_ms")?;
         Ok(())
     }
 
     /// Appends one tick to every file.
-    pub fn write_tick(&mut self, r: &TickRecord, position_indices: &[usize]) -> Result<()> {
-        self.write_tick_io(r, position_indices)
-            .map_err(|e| io_err(&self.tmp, e))
+    pub fn write_tick(&mut self, r: &TickRecord) -> Result<()> {
+        self.write_tick_io(r).map_err(|e| io_err(&self.tmp, e))
     }
 
-    fn write_tick_io(&mut self, r: &TickRecord, pos: &[usize]) -> std::io::Result<()> {
-        let mut line = format!(
+    fn write_tick_io(&mut self, r: &TickRecord) -> std::io::Result<()> {
+        writeln!(
+            self.ticks,
             "{},{},{},{},{},{},{},{},{},{}",
             r.k,
             r.t,
@@ -716,21 +729,11 @@ impl RunWriter {
             r.estimates.len(),
             r.ospa,
             r.iterations
-        );
-        for id in &self.column_ids {
-            let agent = r.agents.iter().find(|a| a.id == *id);
-            for (a, _) in self.axes.iter().enumerate() {
-                match agent {
-                    Some(ag) => line.push_str(&format!(",{}", ag.x[pos[a]])),
-                    None => line.push(','),
-                }
-            }
-        }
-        writeln!(self.ticks, "{line}")?;
+        )?;
         for a in &r.agents {
             let x: Vec<String> = a.x.iter().map(|v| v.to_string()).collect();
             let mut u: Vec<String> = a.u.iter().map(|v| v.to_string()).collect();
-            u.resize(3, String::new());
+            u.resize(self.nu, String::new());
             writeln!(
                 self.agents,
                 "{},{},{},1,{},{}",
@@ -761,7 +764,7 @@ impl RunWriter {
         let text = fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
         let mut out: std::collections::BTreeMap<u64, (Vec<f64>, Vec<Vec<f64>>)> =
             Default::default();
-        // Columns: k, t, id, alive, x0.., u0..
+        // Columns: k, t, id, alive, the state, the control.
         for line in text.lines().skip(1) {
             let cells: Vec<&str> = line.split(',').collect();
             let num = |i: usize| {
@@ -808,6 +811,24 @@ mod tests {
     use super::*;
     use crate::run::record::AgentRecord;
 
+    fn cols() -> Columns {
+        Columns::of(&crate::dynamics::double_integrator(1.0).unwrap())
+    }
+
+    #[test]
+    fn columns_are_named_after_the_model() {
+        let di = cols();
+        assert_eq!(di.state, ["x", "y", "vx", "vy"]);
+        assert_eq!(di.control, ["ax", "ay"]);
+        assert_eq!(di.position, ["x", "y"]);
+        let cw = Columns::of(&crate::dynamics::clohessy_wiltshire(0.001, 30.0).unwrap());
+        assert_eq!(cw.state, ["x", "y", "z", "vx", "vy", "vz"]);
+        assert_eq!(cw.control, ["ax", "ay", "az"]);
+        let cv = Columns::of(&crate::dynamics::constant_velocity(1.0).unwrap());
+        assert_eq!(cv.state, ["x", "vx", "y", "vy"]);
+        assert_eq!(cv.position, ["x", "y"]);
+    }
+
     #[test]
     fn publishes_atomically_and_cleans_up_on_failure() {
         let dir = tempfile::tempdir().unwrap();
@@ -822,19 +843,24 @@ mod tests {
             ..Default::default()
         };
         {
-            let mut w = RunWriter::create(&out, &[0], &[0, 1], 4, "dt = 1").unwrap();
-            w.write_tick(&rec, &[0, 1]).unwrap();
+            let mut w = RunWriter::create(&out, &cols(), "dt = 1").unwrap();
+            w.write_tick(&rec).unwrap();
             // Dropped without finish: nothing is published, nothing is left behind.
         }
         assert!(!out.exists());
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
-        let mut w = RunWriter::create(&out, &[0], &[0, 1], 4, "dt = 1").unwrap();
-        w.write_tick(&rec, &[0, 1]).unwrap();
+        let mut w = RunWriter::create(&out, &cols(), "dt = 1").unwrap();
+        w.write_tick(&rec).unwrap();
         w.finish(&serde_json::json!({"ok": true})).unwrap();
+        // ticks.csv: per-tick scalars only, whatever the swarm; the agent is in agents.csv.
         let ticks = fs::read_to_string(out.join("ticks.csv")).unwrap();
-        assert!(ticks.lines().nth(1).unwrap().ends_with(",1,2"), "{ticks}");
+        assert!(ticks.lines().all(|l| l.split(',').count() == 10), "{ticks}");
+        let agents = fs::read_to_string(out.join("agents.csv")).unwrap();
+        let lines: Vec<&str> = agents.lines().collect();
+        assert_eq!(lines[0], "k,t,id,alive,x,y,vx,vy,ax,ay");
+        assert!(lines[1].ends_with(",1,1,2,3,4,0,0"), "{agents}");
         // A second run replaces the first; a foreign directory is refused.
-        let w = RunWriter::create(&out, &[0], &[0, 1], 4, "").unwrap();
+        let w = RunWriter::create(&out, &cols(), "").unwrap();
         w.finish(&serde_json::json!({"ok": 2})).unwrap();
         assert!(
             fs::read_to_string(out.join("summary.json"))
@@ -844,7 +870,7 @@ mod tests {
         let foreign = dir.path().join("data");
         fs::create_dir(&foreign).unwrap();
         fs::write(foreign.join("precious.txt"), "x").unwrap();
-        assert!(RunWriter::create(&foreign, &[], &[0], 4, "").is_err());
+        assert!(RunWriter::create(&foreign, &cols(), "").is_err());
         assert!(foreign.join("precious.txt").exists());
     }
 
@@ -913,7 +939,7 @@ mod tests {
             assert!(e.contains(MANIFEST) && e.contains("refusing"), "{e}");
             assert!(check_output(&d, kind).is_err());
         }
-        let e = err_of(RunWriter::create(&d, &[0], &[0, 1], 4, ""));
+        let e = err_of(RunWriter::create(&d, &cols(), ""));
         assert!(e.contains("refusing"), "{e}");
         assert_eq!(
             snapshot(dir.path()),
