@@ -1,5 +1,6 @@
 //! Buffers sized from the scenario: a 400-agent imperfect-information run (over the old fixed
-//! snapshot cap) gives the in-process digest as a pipeline, and a scenario whose buffers cannot
+//! snapshot cap) and a few ticks of the 1,000-agent scale scenario give the in-process digest as a
+//! pipeline, and a scenario whose buffers cannot
 //! fit fails before any stage starts, naming the buffer and the size it needs.
 
 use rfs_tests::{PipelineRun, config, run_files, run_in_process, run_pipeline};
@@ -40,4 +41,21 @@ fn an_over_capacity_scenario_fails_before_any_stage_starts() {
     assert!(!err.contains("restart"), "{err}");
     assert!(run_files(&id).is_empty());
     assert!(!out.exists());
+}
+
+#[test]
+fn a_thousand_agents_under_imperfect_information_give_the_in_process_digest() {
+    // The scale scenario (GM-PHD, births and deaths, clutter) for a few ticks through the pipeline.
+    let tmp = tempfile::tempdir().unwrap();
+    let set = ["--set", "steps=3"];
+    let scenario = config("cw1000_imperfect.toml");
+    let reference = run_in_process(&scenario, &tmp.path().join("ref"), &set);
+    let s = run_pipeline(&scenario, &tmp.path().join("run"), &set);
+    assert_eq!(s["digest"], reference["digest"]);
+    assert_eq!(s["final"]["agents"], reference["final"]["agents"]);
+    assert!(
+        s["final"]["agents"].as_u64().unwrap() > 900,
+        "{}",
+        s["final"]
+    );
 }
