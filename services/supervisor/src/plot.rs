@@ -973,10 +973,15 @@ fn trajectories<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) 
 /// Six snapshot panels (large swarms): agents, estimates and targets at evenly spaced ticks, on the
 /// same axes, like the paper's star snapshots.
 fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
+    let ticks = snapshot_ticks(d, 6);
+    let times = match ticks.len() {
+        1 => "one time".to_string(),
+        n => format!("{n} times"),
+    };
     let body = root
         .titled(
             &format!(
-                "{}: {} and targets at six times",
+                "{}: {} and targets at {times}",
                 d.name,
                 if d.estimates.is_empty() {
                     "agents"
@@ -1014,7 +1019,7 @@ fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> 
     );
     let (xdesc, ydesc) = (d.model.position(0), d.model.position(1));
     let panels = grid.split_evenly((2, 3));
-    for (i, (panel, &k)) in panels.iter().zip(&snapshot_ticks(d, 6)).enumerate() {
+    for (i, (panel, &k)) in panels.iter().zip(&ticks).enumerate() {
         let t = d.tick_time.get(&k).copied().unwrap_or(f64::NAN);
         let panel = panel
             .titled(&format!("t = {} s", time_label(d, t)), (FONT, 18))
