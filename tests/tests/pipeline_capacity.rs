@@ -20,7 +20,8 @@ fn four_hundred_agents_under_imperfect_information_give_the_in_process_digest() 
 fn an_over_capacity_scenario_fails_before_any_stage_starts() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
-    // Dense-Hessian gains for 3000 components: terabytes of snapshot.
+    // A whole-horizon plan keeps its dense-Hessian gains: for 3000 components, terabytes of
+    // snapshot (a receding plan keeps only its controls).
     let run = PipelineRun::spawn(
         &config(SCENARIO),
         &out,
@@ -29,6 +30,8 @@ fn an_over_capacity_scenario_fails_before_any_stage_starts() {
             "initial.random.count=3000",
             "--set",
             "controller.hessian=dense",
+            "--set",
+            "controller.mode=whole",
         ],
     );
     let id = run.id.clone();

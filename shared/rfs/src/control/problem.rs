@@ -309,7 +309,8 @@ pub struct Solution {
     pub dims: Dims,
     /// The whole plan `[u_0 .. u_{T-1}]`, `T * n * nu`.
     pub plan: Vec<f64>,
-    /// Predicted states `[x_0 .. x_T]` under the plan, `(T + 1) * n * nx`.
+    /// Predicted states `[x_0 .. x_T]` under the plan, `(T + 1) * n * nx`; empty when not kept
+    /// ([`Solution::keep_plan_only`]).
     pub states: Vec<f64>,
     /// Feedback gains (iLQR only).
     pub gains: Option<FeedbackGains>,
@@ -320,6 +321,14 @@ pub struct Solution {
 }
 
 impl Solution {
+    /// Drops the predicted states and the gains, keeping the plan: what a receding controller
+    /// reads on later ticks (it shifts the plan), so its state and snapshot are a fraction of the
+    /// size (at 10,000 agents and horizon 10: 2.4 MB instead of about 22 MB).
+    pub fn keep_plan_only(&mut self) {
+        self.states = Vec::new();
+        self.gains = None;
+    }
+
     /// The controls of the first step, `n * nu`.
     pub fn first_controls(&self) -> &[f64] {
         &self.plan[..self.dims.n * self.dims.nu]

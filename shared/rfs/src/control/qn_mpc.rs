@@ -190,8 +190,10 @@ impl TickController for QnMpc {
                 }
             }
         }
-        let sol = self.solve(&p, init)?;
+        let mut sol = self.solve(&p, init)?;
         let out = StepOutput::from_solution(&sol, true);
+        // A later tick only shifts the plan.
+        sol.keep_plan_only();
         // Keep the plan only where a later tick reads it (a shifted warm start): a stateless
         // controller has nothing to snapshot.
         self.state = ControllerState {

@@ -231,8 +231,12 @@ impl TickController for IlqrController {
             }
             IlqrMode::Receding { horizon } => problem.truncated(horizon),
         };
-        let sol = self.solver.solve_from_cheapest(&p, starts)?;
+        let mut sol = self.solver.solve_from_cheapest(&p, starts)?;
         let out = StepOutput::from_solution(&sol, true);
+        if matches!(self.mode, IlqrMode::Receding { .. }) {
+            // Later ticks only shift the plan.
+            sol.keep_plan_only();
+        }
         self.store(tick, sol);
         Ok(out)
     }

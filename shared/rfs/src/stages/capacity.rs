@@ -87,6 +87,7 @@ fn max_scan(c: &SensorConfig, agents: usize) -> usize {
 }
 
 fn controller_bytes(c: &ControllerStage, components: usize, s: &Scenario) -> usize {
-    let (t, iterations, group) = c.plan_shape(components, s.spec.steps);
-    snapshot::controller_bytes(components, s.model.nx(), s.model.nu(), t, group, iterations)
+    let (t, iterations, group, full) = c.plan_shape(components, s.spec.steps);
+    let (nx, nu) = (s.model.nx(), s.model.nu());
+    snapshot::controller_bytes(components, nx, nu, t, group, iterations, full)
 }

@@ -105,18 +105,21 @@ pub struct ControllerStage {
 
 impl ControllerStage {
     /// The largest plan this stage keeps for `components` components in a run of `steps` ticks:
-    /// (horizon steps, cost-history entries, components per gain block). Sizes its snapshot.
-    pub fn plan_shape(&self, components: usize, steps: usize) -> (usize, usize, usize) {
+    /// (horizon steps, cost-history entries, components per gain block, whether the predicted
+    /// states and gains are kept: only a whole-horizon plan, which later ticks follow, keeps them).
+    /// Sizes its snapshot.
+    pub fn plan_shape(&self, components: usize, steps: usize) -> (usize, usize, usize, bool) {
         let group = |s: &crate::control::Ilqr| match s.options.hessian {
             crate::control::HessianMode::Dense => components.max(1),
             crate::control::HessianMode::Blocks => 1,
         };
         match &self.policy {
-            Policy::QnMpc(q) => (q.options.horizon, q.options.lbfgs.max_iter + 2, 1),
+            Policy::QnMpc(q) => (q.options.horizon, q.options.lbfgs.max_iter + 2, 1, false),
             Policy::Ilqr(c) => (
                 self.policy.horizon(steps),
                 c.solver.options.max_iter + 2,
                 group(&c.solver),
+                c.mode == IlqrMode::WholeHorizon,
             ),
         }
     }

@@ -389,7 +389,8 @@ fn decode_solution(d: &mut Decoder) -> Result<Solution> {
     let cholesky_restarts = d.usize()?;
     let code = d.u32()?;
     let reason = reason_of(d, code)?;
-    if plan.len() != dims.plan_len() || states.len() != dims.states_len() {
+    // States are kept in full or not at all (a receding controller keeps only its plan).
+    if plan.len() != dims.plan_len() || !(states.is_empty() || states.len() == dims.states_len()) {
         return Err(d.err(format!(
             "plan of {} and states of {} entries do not match {dims:?}",
             plan.len(),
@@ -457,7 +458,8 @@ pub fn estimator_bytes(components: usize, nx: usize) -> usize {
 }
 
 /// Upper bound of [`encode_controller`]'s size for a plan over `t` steps of `n` components
-/// (gains in blocks of `group` components, at most `history` cost-history entries).
+/// (at most `history` cost-history entries; with `full`, the predicted states and the gains in
+/// blocks of `group` components too).
 pub fn controller_bytes(
     n: usize,
     nx: usize,
@@ -465,9 +467,14 @@ pub fn controller_bytes(
     t: usize,
     group: usize,
     history: usize,
+    full: bool,
 ) -> usize {
-    let floats = t * n * nu + (t + 1) * n * nx + t * n * group * nu * nx + history;
-    256 + 8 * floats
+    let kept = if full {
+        (t + 1) * n * nx + t * n * group * nu * nx
+    } else {
+        0
+    };
+    256 + 8 * (t * n * nu + kept + history)
 }
 
 #[cfg(test)]
