@@ -15,7 +15,7 @@
 //! A heartbeat thread with a node of its own notifies the run's heartbeat service every
 //! [`HEARTBEAT_PERIOD`], so the supervisor tells a stopped process from a long tick. It beats only
 //! while the main thread is alive too: when the main thread has been computing a tick (inside
-//! [`StageLogic::poll`] or [`StageLogic::restore`]) without using any CPU time for [`HUNG_AFTER`]
+//! [`StageLogic::process`] or [`StageLogic::restore`]) without using any CPU time for [`HUNG_AFTER`]
 //! (blocked: a deadlock, a wait that never ends), the beats stop and the supervisor treats the
 //! stage as stalled. A main thread that spins forever uses CPU and looks like a long tick.
 
