@@ -161,11 +161,6 @@ impl Ports {
         })
     }
 
-    /// True under perfect information.
-    pub fn perfect(&self) -> bool {
-        self.perfect
-    }
-
     /// The listeners of the inputs that wake this stage.
     pub fn listeners(&self) -> Vec<&Listener<Svc>> {
         [

@@ -134,11 +134,8 @@ pub struct StageCtx {
     pub cfg: Config,
     /// This process's node.
     pub node: Node<Svc>,
-    /// What one tick of the scenario can put on each buffer, at most (sizes the senders).
-    pub capacity: rfs::stages::Capacity,
-    /// Perfect information (the topology's mode).
-    pub perfect: bool,
-    /// Sizes and dimensions of the data ports.
+    /// Sizes and dimensions of the ports (the most one tick of the scenario can put on each
+    /// buffer, the snapshot's included).
     pub sizing: crate::ports::Sizing,
     step: StepChannel,
     done: DoneChannel,
@@ -196,13 +193,7 @@ pub fn retry_open<T>(what: &str, mut f: impl FnMut() -> Result<T>) -> Result<T> 
 impl StageCtx {
     /// Connects `stage` to `run`: creates the node, opens (never creates) the control topics,
     /// starts the heartbeat.
-    pub fn connect(
-        run: RunId,
-        stage: StageId,
-        capacity: rfs::stages::Capacity,
-        perfect: bool,
-        sizing: crate::ports::Sizing,
-    ) -> Result<Self> {
+    pub fn connect(run: RunId, stage: StageId, sizing: crate::ports::Sizing) -> Result<Self> {
         let cfg = run.config()?;
         let node = crate::service::create_node(&cfg, stage.name())?;
         let step = retry_open("connect", || open_step(&node, run, OpenMode::OpenOnly))?;
@@ -223,8 +214,6 @@ impl StageCtx {
             stage,
             cfg,
             node,
-            capacity,
-            perfect,
             sizing,
             step,
             done,
@@ -380,7 +369,7 @@ pub fn run_stage<L: StageLogic>(ctx: &StageCtx, ports: &Ports, logic: &mut L) ->
     let snapshot: Sender<[u8], Header> = ctx
         .snapshot
         .sender(4096)?
-        .with_capacity(ctx.capacity.snapshot_bytes);
+        .with_capacity(ctx.sizing.capacity.snapshot_bytes);
     let waiter = Waiter::new()?;
     let mut attached = vec![waiter.attach(&bell_listener, bell.name())?];
     for l in ports.listeners() {
@@ -772,8 +761,7 @@ pub fn stage_main<L: StageLogic>(
             nz: s.model.position_indices.len(),
             nu: s.model.nu(),
         };
-        let ctx = StageCtx::connect(run, stage, capacity, perfect, sizing)
-            .map_err(|e| (false, e.to_string()))?;
+        let ctx = StageCtx::connect(run, stage, sizing).map_err(|e| (false, e.to_string()))?;
         let io = Ports::open(&ctx.node, run, stage, perfect, sizing)
             .map_err(|e| (false, e.to_string()))?;
         run_stage(&ctx, &io, &mut logic).map_err(|e| {
