@@ -9,7 +9,13 @@
 //!
 //! With a window of ticks (the stages run ahead of the supervisor, which wakes once per half
 //! window) the supervisor's own threads run on the other CPUs; in lock-step its stepping thread
-//! is part of the chain and shares the stages' CPU. Stages are pinned as they are spawned.
+//! is part of the chain and shares the stages' CPU. Stages are pinned as they are spawned (in the
+//! child, before it executes, so no thread of it ever runs elsewhere).
+//!
+//! The exception is a controller with work for more than one CPU: from
+//! [`SPREAD_CONTROLLER_AGENTS`] agents its solve runs on rayon's pool (the result is the same on
+//! any number of threads), and its tick lasts tens of milliseconds or more, against which the
+//! 72 us of waking it on another vCPU is noise. Under `auto` that stage may use every allowed CPU.
 
 use anyhow::{Result, bail};
 
@@ -56,14 +62,13 @@ pub fn allowed_cpus() -> Result<Vec<usize>> {
         .collect())
 }
 
-/// Pins the calling thread (and every thread or process it starts afterwards) to `cpus`.
-pub fn pin_to_set(cpus: &[usize]) -> Result<()> {
-    pin_pid(0, cpus)
-}
+/// Agents from which `auto` lets the controller stage use every allowed CPU (see the module
+/// docs). The paper's Cases (four components) stay on the chain's CPU, CW-77 and larger spread.
+pub const SPREAD_CONTROLLER_AGENTS: usize = 64;
 
-/// Pins process (or thread) `pid` (0: the calling thread) to `cpus`.
-pub fn pin_pid(pid: i32, cpus: &[usize]) -> Result<()> {
-    // SAFETY: as above; CPU_SET writes one bit below CPU_SETSIZE.
+/// A CPU set to apply in a child before it executes (see [`apply`]).
+pub fn cpu_set(cpus: &[usize]) -> Result<libc::cpu_set_t> {
+    // SAFETY: cpu_set_t is plain data; CPU_SET writes one bit below CPU_SETSIZE.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
     for &cpu in cpus {
         if cpu >= libc::CPU_SETSIZE as usize {
@@ -71,19 +76,23 @@ pub fn pin_pid(pid: i32, cpus: &[usize]) -> Result<()> {
         }
         unsafe { libc::CPU_SET(cpu, &mut set) };
     }
-    let rc = unsafe { libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set) };
-    if rc != 0 {
-        let who = if pid == 0 {
-            "this thread".to_string()
-        } else {
-            format!("process {pid}")
-        };
-        bail!(
-            "pinning {who} to CPUs {cpus:?}: {}",
-            std::io::Error::last_os_error()
-        );
+    Ok(set)
+}
+
+/// Applies `set` to the calling thread: one system call, safe between fork and exec.
+pub fn apply(set: &libc::cpu_set_t) -> std::io::Result<()> {
+    // SAFETY: `set` is a valid cpu_set_t of the size passed.
+    let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), set) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
     }
-    Ok(())
+}
+
+/// Pins the calling thread (and every thread or process it starts afterwards) to `cpus`.
+pub fn pin_to_set(cpus: &[usize]) -> Result<()> {
+    apply(&cpu_set(cpus)?).map_err(|e| anyhow::anyhow!("pinning this thread to CPUs {cpus:?}: {e}"))
 }
 
 /// Where a pipeline run's threads go.
@@ -93,6 +102,21 @@ pub struct Plan {
     pub chain: Option<usize>,
     /// Everything else, the recorder thread (empty: left to the kernel).
     pub others: Vec<usize>,
+    /// Every CPU this process may use (a spread controller's set).
+    pub all: Vec<usize>,
+}
+
+impl Plan {
+    /// The CPUs stage `controller` (true for the controller stage) of a run with `agents` agents
+    /// is pinned to; `None` leaves it to the kernel.
+    pub fn stage_cpus(&self, controller: bool, agents: usize) -> Option<Vec<usize>> {
+        let c = self.chain?;
+        if controller && agents >= SPREAD_CONTROLLER_AGENTS && self.all.len() > 1 {
+            Some(self.all.clone())
+        } else {
+            Some(vec![c])
+        }
+    }
 }
 
 /// Resolves `placement` for a run with id `run` (nothing is pinned yet). The chain is left to
@@ -110,12 +134,14 @@ pub fn plan(placement: Placement, run: u64) -> Result<Plan> {
         return Ok(Plan {
             chain: None,
             others: Vec::new(),
+            all: allowed,
         });
     };
-    let others: Vec<usize> = allowed.into_iter().filter(|&c| c != cpu).collect();
+    let others: Vec<usize> = allowed.iter().copied().filter(|&c| c != cpu).collect();
     Ok(Plan {
         chain: Some(cpu),
         others,
+        all: allowed,
     })
 }
 
@@ -146,6 +172,20 @@ mod tests {
             let err = plan(Placement::Cpu(last + 1), 0).unwrap_err().to_string();
             assert!(err.contains("may only run on CPUs"), "{err}");
             assert_eq!(plan(Placement::Off, 0).unwrap().chain, None);
+            // Small runs keep every stage on the chain's CPU; a large run's controller spreads.
+            assert_eq!(p.stage_cpus(false, 10_000), Some(vec![last]));
+            assert_eq!(p.stage_cpus(true, 4), Some(vec![last]));
+            let spread = p.stage_cpus(true, SPREAD_CONTROLLER_AGENTS).unwrap();
+            let want = if allowed.len() > 1 {
+                allowed.clone()
+            } else {
+                vec![last]
+            };
+            assert_eq!(spread, want);
+            assert_eq!(
+                plan(Placement::Off, 0).unwrap().stage_cpus(true, 10_000),
+                None
+            );
             // Back to the whole set: the thread may move again.
             pin_to_set(&allowed).unwrap();
             assert_eq!(allowed_cpus().unwrap(), allowed);

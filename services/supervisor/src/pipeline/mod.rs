@@ -328,7 +328,8 @@ pub fn run_pipeline(
         ports: &ports,
         procs: Procs {
             exe,
-            cpu,
+            cpus: placement.clone(),
+            agents: capacity.agents,
             run,
             scenario: scenario_file.clone(),
             attach: opts.attach,

@@ -7,8 +7,10 @@ use super::*;
 pub(super) struct Procs {
     /// The supervisor's own executable, which runs the stages (`supervisor stage NAME`).
     pub(super) exe: PathBuf,
-    /// The CPU the stages are pinned to (inherited from the supervisor), if any.
-    pub(super) cpu: Option<usize>,
+    /// Where the stages run (`crate::affinity`).
+    pub(super) cpus: crate::affinity::Plan,
+    /// Agents of the run (a large run's controller may use every CPU).
+    pub(super) agents: usize,
     pub(super) run: RunId,
     pub(super) scenario: PathBuf,
     pub(super) attach: bool,
@@ -53,8 +55,11 @@ pub(super) fn forward_lines(
 impl Procs {
     pub(super) fn command_line(&self, st: StageId) -> String {
         let pin = self
-            .cpu
-            .map(|c| format!("taskset -c {c} "))
+            .stage_cpus(st)
+            .map(|c| {
+                let list: Vec<String> = c.iter().map(|c| c.to_string()).collect();
+                format!("taskset -c {} ", list.join(","))
+            })
             .unwrap_or_default();
         format!(
             "{}={} IOX2_LOG_LEVEL=Error {pin}{} stage {} --scenario {} --run {}",
@@ -65,6 +70,11 @@ impl Procs {
             self.scenario.display(),
             self.run.env_value()
         )
+    }
+
+    /// The CPUs stage `st` is pinned to, if any.
+    fn stage_cpus(&self, st: StageId) -> Option<Vec<usize>> {
+        self.cpus.stage_cpus(st == StageId::Controller, self.agents)
     }
 
     pub(super) fn spawn(&mut self, st: StageId) -> Result<()> {
@@ -81,6 +91,13 @@ impl Procs {
         // /proc/self/exe is this very binary even after a rebuild replaced the file at its path.
         let me = Path::new("/proc/self/exe");
         let mut cmd = Command::new(if me.exists() { me } else { self.exe.as_path() });
+        if let Some(cpus) = self.stage_cpus(st) {
+            use std::os::unix::process::CommandExt;
+            let set = crate::affinity::cpu_set(&cpus)?;
+            // SAFETY: the closure runs in the child between fork and exec and makes one system
+            // call (sched_setaffinity), which is async-signal-safe; it allocates nothing.
+            unsafe { cmd.pre_exec(move || crate::affinity::apply(&set)) };
+        }
         if let Some(t) = self.hang_at[st as usize].take() {
             cmd.env(wire::stage::HANG_AT_ENV, t.to_string());
         }
@@ -110,9 +127,6 @@ impl Procs {
             })?;
         if let Some(err) = child.stderr.take() {
             forward_lines(st.name(), err, self.last_line[st as usize].clone());
-        }
-        if let Some(c) = self.cpu {
-            crate::affinity::pin_pid(child.id() as i32, &[c])?;
         }
         self.children[st as usize] = Some(child);
         Ok(())
