@@ -195,6 +195,9 @@ struct RunData {
     tick_time: BTreeMap<u64, f64>,
     /// Extracted estimates per tick (x-y), when the run had a filter.
     estimates: BTreeMap<u64, Vec<[f64; 2]>>,
+    /// True when the estimates came from a filter (summary.json has `tracking`); under perfect
+    /// information they are the true agents again.
+    filtered: bool,
     /// OSPA cut-off c [m] and order p, when known.
     ospa: Option<(f64, f64)>,
 }
@@ -319,6 +322,7 @@ fn load(dir: &Path) -> Result<RunData> {
         tick_time,
         estimates,
         ospa: ospa_settings(dir, &summary),
+        filtered: summary.get("tracking").is_some_and(|t| t.is_object()),
     })
 }
 
@@ -986,6 +990,9 @@ fn trajectories<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) 
 /// same axes, like the paper's star snapshots.
 fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> Result<()> {
     let ticks = snapshot_ticks(d, 6);
+    let dense = is_dense(d);
+    // Thousands of estimates equal to the agents would only hide them.
+    let show_estimates = !d.estimates.is_empty() && (d.filtered || !dense);
     let times = match ticks.len() {
         1 => "one time".to_string(),
         n => format!("{n} times"),
@@ -995,10 +1002,10 @@ fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> 
             &format!(
                 "{}: {} and targets at {times}",
                 d.name,
-                if d.estimates.is_empty() {
-                    "agents"
-                } else {
+                if show_estimates {
                     "agents, estimates"
+                } else {
+                    "agents"
                 }
             ),
             (FONT, 24),
@@ -1007,7 +1014,6 @@ fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> 
     let (legend_area, grid) = body.split_vertically(LEGEND_ROW_H);
     let green = RGBColor(0, 150, 60);
     let red = RGBColor(200, 30, 30);
-    let dense = is_dense(d);
     let mut entries = if dense {
         vec![
             entry("targets", Mark::Dot(green)),
@@ -1019,7 +1025,7 @@ fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> 
             entry("true agents", Mark::Ring(BLACK)),
         ]
     };
-    if !d.estimates.is_empty() {
+    if show_estimates {
         entries.push(entry("estimates", Mark::Dot(red)));
     }
     legend_row(&legend_area, &entries)?;
@@ -1057,7 +1063,10 @@ fn snapshots<DB: DrawingBackend>(d: &RunData, root: &DrawingArea<DB, Shift>) -> 
         )?;
         let agents = agents_at(d, t);
         let targets = d.targets.get(&k).map(Vec::as_slice).unwrap_or(&[]);
-        let estimates = d.estimates.get(&k).map(Vec::as_slice).unwrap_or(&[]);
+        let estimates = match d.estimates.get(&k) {
+            Some(e) if show_estimates => e.as_slice(),
+            _ => &[],
+        };
         if dense {
             // Thousands of agents: targets first, agents as small dots over them (a target left
             // green is uncovered), estimates as red dots on top.

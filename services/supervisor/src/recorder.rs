@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, anyhow};
 use rfs::run::closed_loop::{OspaSettings, RunRecorder, make_record};
+use rfs::run::summary::{LogHistogram, StageTimes};
 use rfs::scenario::Scenario;
 use rfs::stages::{Agent, ControlStep, Estimate};
 use wire::*;
@@ -33,6 +34,8 @@ pub struct TickData {
     pub ctrl: ControlStep,
     pub dones: [DoneReport; StageId::COUNT],
     pub round_trip: Duration,
+    /// When the lock-step thread had the tick in full (the recorder's lag counts from here).
+    pub collected: Instant,
 }
 
 /// The lock-step thread's end: collects ticks and hands them over in batches.
@@ -119,21 +122,32 @@ impl Feed {
     }
 }
 
+/// What the recorder measured, ms.
+#[derive(Default)]
+pub struct Timing {
+    /// Each stage's reported time per tick, and the recorder's own.
+    pub stages: StageTimes,
+    /// A tick collected by the lock-step thread -> its records written.
+    pub lag: LogHistogram,
+}
+
 /// Records every tick sent through `rx` into `rec` until the sender is dropped, feeding the
-/// monitors on the way; returns the recorder. `cpus`: where to run (empty: anywhere).
+/// monitors on the way; returns the recorder and what it measured. `cpus`: where to run (empty:
+/// anywhere).
 pub fn run(
     setup: Setup<'_>,
     cfg: &iceoryx2::config::Config,
     mut rec: RunRecorder,
     cpus: &[usize],
     rx: Receiver<Vec<TickData>>,
-) -> Result<RunRecorder> {
+) -> Result<(RunRecorder, Timing)> {
     if !cpus.is_empty() {
         crate::affinity::pin_to_set(cpus)?;
     }
     let node = create_node(cfg, "supervisor-recorder")?;
     let feed = Feed::open(&node, &setup)?;
     let mut target_recs: Vec<Measurement> = Vec::new();
+    let mut timing = Timing::default();
     loop {
         let batch = match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(b) => b,
@@ -141,10 +155,10 @@ pub fn run(
                 feed.update()?;
                 continue;
             }
-            Err(RecvTimeoutError::Disconnected) => return Ok(rec),
+            Err(RecvTimeoutError::Disconnected) => return Ok((rec, timing)),
         };
         for d in batch {
-            record_tick(&setup, &feed, &mut rec, &mut target_recs, d)?;
+            record_tick(&setup, &feed, &mut rec, &mut target_recs, &mut timing, d)?;
         }
     }
 }
@@ -155,8 +169,10 @@ fn record_tick(
     feed: &Feed,
     rec: &mut RunRecorder,
     target_recs: &mut Vec<Measurement>,
+    timing: &mut Timing,
     d: TickData,
 ) -> Result<()> {
+    let started = Instant::now();
     let (s, run, tracking) = (v.s, v.run, v.tracking);
     let npos = s.model.position_indices.len();
     let k = d.k;
@@ -205,5 +221,22 @@ fn record_tick(
     feed.update()?;
     rec.record(record)
         .map_err(|e| anyhow!("recording tick {k}: {e:#}"))?;
+    let ms = |ns: u64| ns as f64 * 1e-6;
+    let t = &mut timing.stages;
+    t.plant.add(ms(d.dones[StageId::Plant as usize].latency_ns));
+    if tracking.is_some() {
+        t.sensor
+            .add(ms(d.dones[StageId::Sensor as usize].latency_ns));
+    }
+    t.filter.add(filter_ms);
+    if k < s.spec.steps as u64 {
+        t.controller.add(control_ms);
+    }
+    let now = Instant::now();
+    t.record
+        .add(now.duration_since(started).as_secs_f64() * 1e3);
+    timing
+        .lag
+        .add(now.duration_since(d.collected).as_secs_f64() * 1e3);
     Ok(())
 }

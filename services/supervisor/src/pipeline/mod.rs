@@ -388,7 +388,7 @@ pub fn run_pipeline(
     let sup_window = sup.window;
     let events = std::mem::take(&mut sup.events);
     drop(sup);
-    let (rec, times) = result?;
+    let (rec, times, rtiming) = result?;
     let LoopTimes {
         round_trips,
         cycles,
@@ -412,7 +412,14 @@ pub fn run_pipeline(
             "tick_us": { "median": cy_med, "p99": cy_p99, "mean": mean_tick_us },
             // Tick k collected -> tick k + 1 collected (in lock-step: step to step).
             "collect_us": { "median": co_med, "p99": co_p99 },
-        }
+            // Tick k collected -> its records written by the recording thread.
+            "recorder_lag_ms": {
+                "median": rtiming.lag.quantile(0.5),
+                "p99": rtiming.lag.quantile(0.99),
+                "max": rtiming.lag.quantile(1.0),
+            },
+        },
+        "timing": { "stage_ms": rtiming.stages.json() },
     });
     let outcome = rec.finish(s, "pipeline", wall.elapsed().as_secs_f64(), extra)?;
     Ok(outcome)
@@ -449,7 +456,7 @@ fn drive(
     desired: &rfs::desired::Desired,
     recorder_cpus: Vec<usize>,
     on_tick: &mut dyn FnMut(u64, u64),
-) -> Result<(RunRecorder, LoopTimes)> {
+) -> Result<(RunRecorder, LoopTimes, recorder::Timing)> {
     let s = sup.s;
     // Stages must be connected before the recorder creates its temporary directory, so a failed
     // start leaves nothing behind either.
@@ -484,7 +491,7 @@ fn drive(
             .join()
             .map_err(|_| anyhow!("the recording thread panicked"))?;
         match (looped, recorded) {
-            (Ok(times), Ok(rec)) => Ok((rec, times)),
+            (Ok(times), Ok((rec, timing))) => Ok((rec, times, timing)),
             // A recorder error makes the loop stop at its next send: report the cause.
             (_, Err(e)) => Err(e),
             (Err(e), Ok(_)) => Err(e),
@@ -563,6 +570,7 @@ fn lock_step(
             },
             dones,
             round_trip: rt,
+            collected: now,
         };
         if tx.push(data).is_err() {
             bail!("the recording thread stopped at tick {k}");

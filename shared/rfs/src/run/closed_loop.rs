@@ -5,7 +5,7 @@
 //! to the same writer and digest.
 
 use super::record::{AgentRecord, RunDigest, TickRecord};
-use super::summary::{LogHistogram, nearest_target_error, settling_time};
+use super::summary::{LogHistogram, StageTimes, nearest_target_error, settling_time};
 use super::writer::{Columns, RunWriter};
 use crate::error::{Result, RfsError};
 use crate::scenario::Scenario;
@@ -347,16 +347,28 @@ pub fn run_in_process_until(
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
     let mut rec = RunRecorder::new(s, out, tracking)?;
     let steps = s.spec.steps as u64;
+    let mut times = StageTimes::default();
     for k in 0..=steps {
         if let Some(reason) = stop() {
             return Err(stopped(reason));
         }
         let out = st.tick(k)?;
+        times.plant.add(out.plant_ms);
+        if st.sensor.is_some() {
+            times.sensor.add(out.sensor_ms);
+        }
+        times.filter.add(out.filter_ms);
+        if k < steps {
+            times.controller.add(out.control_ms);
+        }
+        let t = Instant::now();
         rec.record(record_of(s, out, tracking)?)?;
+        times.record.add(t.elapsed().as_secs_f64() * 1e3);
         on_tick(k, steps);
     }
     if let Some(reason) = stop() {
         return Err(stopped(reason));
     }
-    rec.finish(s, "in-process", wall.elapsed().as_secs_f64(), json!({}))
+    let extra = json!({ "timing": { "stage_ms": times.json() } });
+    rec.finish(s, "in-process", wall.elapsed().as_secs_f64(), extra)
 }

@@ -163,3 +163,45 @@ mod tests {
         assert_eq!(median_p99(&v), (50.5, 99.0));
     }
 }
+
+/// Wall time per tick of each part of the loop, ms: the summary's `timing.stage_ms`, one
+/// `{median, p99}` per part. In process each is a clock around that stage's call; as a pipeline the
+/// stages' own reports (step received to done sent) and the recorder's clock.
+#[derive(Debug, Clone, Default)]
+pub struct StageTimes {
+    /// The plant: each agent's control and the step to the next tick.
+    pub plant: LogHistogram,
+    /// The sensor's scan (not recorded without a sensor).
+    pub sensor: LogHistogram,
+    /// The estimator.
+    pub filter: LogHistogram,
+    /// The controller (the final tick, which computes no control, is not counted).
+    pub controller: LogHistogram,
+    /// Turning the tick into records and writing them.
+    pub record: LogHistogram,
+}
+
+impl StageTimes {
+    /// `{"plant": {"median": ms, "p99": ms}, ...}`; a part with no sample is left out.
+    pub fn json(&self) -> serde_json::Value {
+        let parts = [
+            ("plant", &self.plant),
+            ("sensor", &self.sensor),
+            ("filter", &self.filter),
+            ("controller", &self.controller),
+            ("record", &self.record),
+        ];
+        serde_json::Value::Object(
+            parts
+                .iter()
+                .filter(|(_, h)| !h.is_empty())
+                .map(|(name, h)| {
+                    (
+                        name.to_string(),
+                        serde_json::json!({ "median": h.quantile(0.5), "p99": h.quantile(0.99) }),
+                    )
+                })
+                .collect(),
+        )
+    }
+}

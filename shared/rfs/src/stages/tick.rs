@@ -41,10 +41,14 @@ pub struct TickOutputs {
     pub agent_controls: Vec<Vec<f64>>,
     /// The desired target points at tick `k`.
     pub targets: Vec<Vec<f64>>,
+    /// Wall time of the sensor's scan, ms (0 without a sensor).
+    pub sensor_ms: f64,
     /// Wall time of the estimator step, ms.
     pub filter_ms: f64,
     /// Wall time of the controller step, ms (0 at the final tick, which computes no control).
     pub control_ms: f64,
+    /// Wall time of the plant: each agent's share of the controls and the step to `k + 1`, ms.
+    pub plant_ms: f64,
 }
 
 impl Stages {
@@ -79,10 +83,12 @@ impl Stages {
         }
         let steps = self.controller.steps;
         let truth = self.plant.agents().to_vec();
+        let ts = Instant::now();
         let scan = match &self.sensor {
             Some(sn) => sn.scan(k, &truth),
             None => vec![],
         };
+        let sensor_ms = ts.elapsed().as_secs_f64() * 1e3;
         let t0 = Instant::now();
         let estimate = self.estimator.step(k, &truth, &scan, &self.prev_controls)?;
         let filter_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -97,6 +103,7 @@ impl Stages {
             .controller
             .desired()
             .points_at(k as f64 * self.controller.dt);
+        let tp = Instant::now();
         let model = self.plant.model();
         let agent_controls = super::assign_controls(
             &truth,
@@ -108,6 +115,7 @@ impl Stages {
         if k < steps {
             self.plant.step(k, &agent_controls)?;
         }
+        let plant_ms = tp.elapsed().as_secs_f64() * 1e3;
         self.prev_controls.clone_from(&control.controls);
         Ok(TickOutputs {
             k,
@@ -117,8 +125,10 @@ impl Stages {
             control,
             agent_controls,
             targets,
+            sensor_ms,
             filter_ms,
             control_ms,
+            plant_ms,
         })
     }
 }
