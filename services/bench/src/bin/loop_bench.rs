@@ -33,6 +33,63 @@ struct Args {
     /// Keeps the run directories under DIR (default: a temporary directory, removed at the end).
     #[arg(long)]
     keep: Option<PathBuf>,
+    /// Instead of the runs: the size and cost of each stage's snapshot after tick 0 of each
+    /// scenario (in process; the pipeline publishes one per stage and tick).
+    #[arg(long)]
+    snapshots: bool,
+}
+
+/// Median of `f` over 5 calls, ms.
+fn time_ms(mut f: impl FnMut()) -> f64 {
+    let mut v: Vec<f64> = (0..5)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    v.sort_by(f64::total_cmp);
+    v[2]
+}
+
+/// Size, encoding and decoding time of every stage's snapshot after tick 0 of `scenario`.
+fn snapshot_rows(scenario: &Path) {
+    use rfs::stages::snapshot::*;
+    let s = rfs::scenario::Scenario::load(scenario, &[]).expect("scenario");
+    let mut st = rfs::stages::build::stages(&s).expect("stages");
+    st.tick(0).expect("tick 0");
+    let name = &s.name;
+    let plant = st.plant.snapshot();
+    let est = st.estimator.snapshot();
+    let ctrl = st.controller.snapshot();
+    let rows: [(&str, Vec<u8>, f64, f64); 3] = [
+        {
+            let b = encode_plant(&plant);
+            let e = time_ms(|| drop(encode_plant(&plant)));
+            let d = time_ms(|| drop(decode_plant(&b).expect("decode")));
+            ("plant", b, e, d)
+        },
+        {
+            let b = encode_estimator(&est);
+            let e = time_ms(|| drop(encode_estimator(&est)));
+            let d = time_ms(|| drop(decode_estimator(&b).expect("decode")));
+            ("filter", b, e, d)
+        },
+        {
+            let b = encode_controller(&ctrl);
+            let e = time_ms(|| drop(encode_controller(&ctrl)));
+            let d = time_ms(|| drop(decode_controller(&b).expect("decode")));
+            ("controller", b, e, d)
+        },
+    ];
+    for (stage, b, e, d) in rows {
+        println!(
+            "| {name} | {stage} | {:.2} | {} | {} |",
+            b.len() as f64 / 1e6,
+            ms(e),
+            ms(d)
+        );
+    }
 }
 
 /// Peak resident memory (kB) of a process and of its children, by name.
@@ -199,6 +256,14 @@ fn main() {
     } else {
         args.scenarios.clone()
     };
+    if args.snapshots {
+        println!("| scenario | stage | snapshot (MB) | encode (ms) | decode (ms) |");
+        println!("|---|---|---:|---:|---:|");
+        for sc in &scenarios {
+            snapshot_rows(sc);
+        }
+        return;
+    }
     let base = args.keep.clone().unwrap_or_else(|| {
         std::env::temp_dir().join(format!("rfs-loop-bench-{}", std::process::id()))
     });
