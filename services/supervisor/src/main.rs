@@ -213,8 +213,13 @@ impl Progress {
             b.pb_set_position(k + 1);
         } else if !self.quiet && self.last_log.elapsed() > Duration::from_secs(2) {
             self.last_log = Instant::now();
-            let rate = (k + 1) as f64 / self.started.elapsed().as_secs_f64();
-            tracing::info!("tick {}/{} ({rate:.1} ticks/s)", k + 1, steps + 1);
+            let secs = self.started.elapsed().as_secs_f64();
+            tracing::info!(
+                "tick {}/{} ({})",
+                k + 1,
+                steps + 1,
+                pace(k + 1, steps + 1, secs)
+            );
         }
     }
 
@@ -410,5 +415,33 @@ fn real_main(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+    }
+}
+
+/// The progress line's pace after `done` of `total` ticks in `secs`: ticks per second, or
+/// seconds per tick when slower than one a second, and the time left.
+fn pace(done: u64, total: u64, secs: f64) -> String {
+    let rate = done as f64 / secs.max(1e-9);
+    let left = total.saturating_sub(done) as f64 / rate;
+    let left = if left >= 120.0 {
+        format!("{:.0} min left", left / 60.0)
+    } else {
+        format!("{left:.0} s left")
+    };
+    if rate >= 1.0 {
+        format!("{rate:.1} ticks/s, {left}")
+    } else {
+        format!("{:.1} s/tick, {left}", 1.0 / rate)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pace_reads_in_the_unit_that_keeps_digits() {
+        assert_eq!(pace(10, 81, 1.25), "8.0 ticks/s, 9 s left");
+        assert_eq!(pace(43, 81, 180.6), "4.2 s/tick, 3 min left");
     }
 }

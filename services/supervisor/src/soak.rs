@@ -980,11 +980,11 @@ fn read_lap_log(n: u64, from: std::process::ChildStderr, log: &Mutex<LapLog>) {
     }
 }
 
-/// The tick of a progress line `... INFO tick 17/81 (8.0 ticks/s)`.
+/// The tick of a progress line `... INFO tick 17/81 (8.0 ticks/s, 8 s left)` (or `s/tick`).
 fn progress_tick(line: &str) -> Option<u64> {
     let rest = &line[line.find(" INFO tick ")? + " INFO tick ".len()..];
     let (k, rest) = rest.split_once('/')?;
-    rest.contains("ticks/s").then_some(())?;
+    (rest.contains("ticks/s") || rest.contains("s/tick")).then_some(())?;
     k.trim().parse().ok()
 }
 
@@ -1580,6 +1580,8 @@ mod tests {
     fn progress_lines() {
         let l = "2026-12-16T14:57:44.606247Z  INFO tick 17/81 (8.0 ticks/s)";
         assert_eq!(progress_tick(l), Some(17));
+        let slow = "2026-12-18T14:13:01.732658Z  INFO tick 43/81 (4.2 s/tick, 3 min left)";
+        assert_eq!(progress_tick(slow), Some(43));
         assert_eq!(progress_tick("2026-12-16T14:57:44Z  INFO running x"), None);
         assert_eq!(
             strip_log_prefix("2026Z  WARN tick 3: the plant stage exited"),
