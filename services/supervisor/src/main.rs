@@ -2,6 +2,7 @@
 
 mod affinity;
 mod capacity;
+mod columnar;
 mod pipeline;
 mod plot;
 mod recorder;
@@ -44,6 +45,10 @@ enum Cmd {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// File format of the tables (ticks, agents, estimates, targets, timing): csv, or parquet
+        /// for large runs (the same columns and values; the digest does not depend on it).
+        #[arg(long, value_enum, default_value_t = columnar::Format::Csv)]
+        format: columnar::Format,
         /// Pipeline: wait for stage processes started by hand (prints their commands) instead of spawning them.
         #[arg(long)]
         attach: bool,
@@ -257,6 +262,7 @@ fn real_main(cli: Cli) -> Result<()> {
             in_process,
             set,
             quiet,
+            format,
             attach,
             max_restarts,
             stall_timeout_ms,
@@ -289,8 +295,14 @@ fn real_main(cli: Cli) -> Result<()> {
                 wire::signals::install();
                 let stop =
                     || wire::signals::stop_signal().map(|g| format!("stopped by {}", g.name()));
-                rfs::run::run_in_process_until(&s, &out, &mut |k, n| progress.tick(k, n), &stop)
-                    .inspect_err(|_| progress.done())?
+                rfs::run::run_in_process_as(
+                    &s,
+                    &out,
+                    format.tables(),
+                    &mut |k, n| progress.tick(k, n),
+                    &stop,
+                )
+                .inspect_err(|_| progress.done())?
             } else {
                 let opts = pipeline::Options {
                     attach,
@@ -312,6 +324,7 @@ fn real_main(cli: Cli) -> Result<()> {
                     tick_delay: Duration::from_millis(tick_delay_ms),
                     cpu,
                     window: Some(window),
+                    tables: format.tables(),
                 };
                 pipeline::run_pipeline(&s, &out, &opts, &mut |k, n| progress.tick(k, n))
                     .inspect_err(|_| progress.done())?

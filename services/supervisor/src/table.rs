@@ -1,4 +1,5 @@
-//! A minimal reader for the run directory's CSV files (plain numbers, no quoting).
+//! A minimal reader for the run directory's tables: CSV files (plain numbers, no quoting), or
+//! their Parquet twins (`--format parquet`: `agents.parquet` beside no `agents.csv`).
 
 use anyhow::{Context, Result, bail};
 use std::path::Path;
@@ -12,8 +13,12 @@ pub struct Table {
 }
 
 impl Table {
-    /// Reads `path`.
+    /// Reads `path`; a `NAME.csv` that is not there is read from `NAME.parquet` when that is.
     pub fn read(path: &Path) -> Result<Self> {
+        let parquet = path.with_extension("parquet");
+        if path.extension().is_some_and(|e| e == "csv") && !path.exists() && parquet.is_file() {
+            return Self::read_parquet(&parquet);
+        }
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let mut lines = text.lines();
@@ -47,6 +52,16 @@ impl Table {
             }
             rows.push(row);
         }
+        Ok(Self { header, rows })
+    }
+
+    /// Reads the Parquet table at `path` (every column; nulls are NaN).
+    pub fn read_parquet(path: &Path) -> Result<Self> {
+        let mut rows = Vec::new();
+        let header = crate::columnar::read_columns(path, None, &mut |_, cells| {
+            rows.push(cells.iter().map(|c| c.as_f64()).collect());
+            Ok(())
+        })?;
         Ok(Self { header, rows })
     }
 

@@ -96,6 +96,8 @@ pub struct Options {
     pub cpu: crate::affinity::Placement,
     /// Ticks the stages may run ahead of the supervisor (None: 1, lock-step).
     pub window: Option<u64>,
+    /// The file format of the run directory's tables (`--format`).
+    pub tables: std::sync::Arc<dyn rfs::run::writer::TableFormat>,
 }
 
 /// How often the supervisor looks for dead and stalled stages (also while ticks run fast).
@@ -467,7 +469,7 @@ fn drive(
         tracking,
         desired,
     };
-    let rec = RunRecorder::new(s, out, tracking)?;
+    let rec = RunRecorder::new_as(s, out, tracking, sup.opts.tables.clone())?;
     let cfg = sup.cfg.clone();
     let (tx, rx) = recorder::channel();
     std::thread::scope(|scope| {

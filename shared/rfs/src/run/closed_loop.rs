@@ -6,13 +6,14 @@
 
 use super::record::{AgentRecord, RunDigest, TickRecord};
 use super::summary::{LogHistogram, nearest_target_error, settling_time};
-use super::writer::{Columns, RunWriter};
+use super::writer::{Columns, Csv, RunWriter, TableFormat};
 use crate::error::{Result, RfsError};
 use crate::scenario::Scenario;
 use crate::stages::tick::TickOutputs;
 use crate::stages::{Agent, ControlStep, Estimate, assign_controls};
 use serde_json::{Value, json};
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// What a finished run reports.
@@ -42,9 +43,19 @@ impl RunRecorder {
     /// Starts recording a run of `s` into `out`.
     /// `tracking`: OSPA settings when the estimate comes from a filter (adds the `tracking.*` fields).
     pub fn new(s: &Scenario, out: &Path, tracking: Option<OspaSettings>) -> Result<Self> {
+        Self::new_as(s, out, tracking, Arc::new(Csv))
+    }
+
+    /// [`RunRecorder::new`] whose tables are written in `format`.
+    pub fn new_as(
+        s: &Scenario,
+        out: &Path,
+        tracking: Option<OspaSettings>,
+        format: Arc<dyn TableFormat>,
+    ) -> Result<Self> {
         let toml =
             toml::to_string(&s.spec).map_err(|e| RfsError::invalid("scenario", e.to_string()))?;
-        let writer = RunWriter::create(out, &Columns::of(&s.model), &toml)?;
+        let writer = RunWriter::create_as(out, &Columns::of(&s.model), &toml, format)?;
         Ok(Self {
             writer,
             digest: RunDigest::default(),
@@ -335,6 +346,18 @@ pub fn run_in_process_until(
     on_tick: &mut dyn FnMut(u64, u64),
     stop: &dyn Fn() -> Option<String>,
 ) -> Result<RunOutcome> {
+    run_in_process_as(s, out, Arc::new(Csv), on_tick, stop)
+}
+
+/// [`run_in_process_until`] whose tables are written in `format` (the digest and summary.json
+/// are the same in every format).
+pub fn run_in_process_as(
+    s: &Scenario,
+    out: &Path,
+    format: Arc<dyn TableFormat>,
+    on_tick: &mut dyn FnMut(u64, u64),
+    stop: &dyn Fn() -> Option<String>,
+) -> Result<RunOutcome> {
     let stopped = |reason: String| RfsError::Invalid {
         what: reason,
         problem: format!(
@@ -345,7 +368,7 @@ pub fn run_in_process_until(
     let wall = Instant::now();
     let mut st = crate::stages::build::stages(s)?;
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
-    let mut rec = RunRecorder::new(s, out, tracking)?;
+    let mut rec = RunRecorder::new_as(s, out, tracking, format)?;
     let steps = s.spec.steps as u64;
     for k in 0..=steps {
         if let Some(reason) = stop() {

@@ -5,7 +5,10 @@
 //! `estimates.csv` (per tick and extracted estimate), `targets.csv` (per tick and target point),
 //! `timing.csv` (per-tick wall times; the only file
 //! that differs between two runs of one scenario), `scenario.toml` (the scenario as run, with
-//! overrides applied) and [`MANIFEST`] (what wrote the directory and which files).
+//! overrides applied) and [`MANIFEST`] (what wrote the directory and which files). The tables
+//! ([`run_tables`]) go through a [`TableFormat`]: [`Csv`] by default; another format (the
+//! supervisor's Parquet) writes the same tables and values as `ticks.parquet` and so on. The
+//! digest and `summary.json` do not depend on the format.
 //!
 //! # What an output replaces
 //! Every output directory ([`AtomicDir`]: `run`, `track`, `scans`) carries a manifest,
@@ -652,156 +655,417 @@ impl Columns {
     }
 }
 
-/// Streams a run's files into a temporary directory and publishes them atomically.
+// ---- Tables ----
+
+/// What a table column holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// Whole numbers: tick, id, index, counts, iterations.
+    Int,
+    /// Floating-point numbers; a cell may be missing (a control the model does not have).
+    Float,
+}
+
+/// One table of the run directory: its file name without extension and its columns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TableSpec {
+    /// `ticks`, `agents`, `estimates`, `targets` or `timing`.
+    pub name: &'static str,
+    /// Column names and kinds, in order.
+    pub columns: Vec<(String, ColumnKind)>,
+}
+
+impl TableSpec {
+    /// A table whose columns start with `lead` (`k`, `t`, ids, indices: `t` is the only float
+    /// among them), then `rest`.
+    fn new(name: &'static str, lead: &[&str], rest: &[(&str, ColumnKind)]) -> Self {
+        let kind = |c: &str| match c {
+            "t" => ColumnKind::Float,
+            _ => ColumnKind::Int,
+        };
+        let columns = lead
+            .iter()
+            .map(|c| (c.to_string(), kind(c)))
+            .chain(rest.iter().map(|(n, k)| (n.to_string(), *k)))
+            .collect();
+        Self { name, columns }
+    }
+
+    fn with_floats(mut self, names: &[String]) -> Self {
+        self.columns
+            .extend(names.iter().map(|n| (n.clone(), ColumnKind::Float)));
+        self
+    }
+
+    /// The column names.
+    pub fn column_names(&self) -> Vec<&str> {
+        self.columns.iter().map(|(n, _)| n.as_str()).collect()
+    }
+
+    /// Index of column `name`.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.columns.iter().position(|(n, _)| n == name)
+    }
+}
+
+/// One value of a table row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cell {
+    /// A whole number ([`ColumnKind::Int`]).
+    Int(u64),
+    /// A floating-point number ([`ColumnKind::Float`]).
+    Float(f64),
+    /// No value (an empty CSV cell, a Parquet null).
+    Missing,
+}
+
+impl Cell {
+    /// The value as f64 (NaN when missing).
+    pub fn as_f64(self) -> f64 {
+        match self {
+            Cell::Int(v) => v as f64,
+            Cell::Float(v) => v,
+            Cell::Missing => f64::NAN,
+        }
+    }
+}
+
+/// Index of `ticks` in [`run_tables`].
+pub const TICKS: usize = 0;
+/// Index of `agents` in [`run_tables`].
+pub const AGENTS: usize = 1;
+/// Index of `estimates` in [`run_tables`].
+pub const ESTIMATES: usize = 2;
+/// Index of `targets` in [`run_tables`].
+pub const TARGETS: usize = 3;
+/// Index of `timing` in [`run_tables`].
+pub const TIMING: usize = 4;
+
+/// The tables of a run directory whose per-agent columns are `c`, whatever the file format:
+/// `ticks` (per-tick scalars), `agents` (per tick and true agent: `k, t, id, alive`, the state,
+/// the control), `estimates` (per tick and extracted estimate), `targets` (per tick and target
+/// point) and `timing` (per-tick wall times, the only table that differs between two runs).
+pub fn run_tables(c: &Columns) -> Vec<TableSpec> {
+    use ColumnKind::{Float as F, Int as I};
+    vec![
+        TableSpec::new(
+            "ticks",
+            &["k", "t"],
+            &[
+                ("cost", F),
+                ("control_effort", F),
+                ("control_norm", F),
+                ("true_count", I),
+                ("expected_count", F),
+                ("extracted_count", I),
+                ("ospa", F),
+                ("iterations", I),
+            ],
+        ),
+        TableSpec::new("agents", &["k", "t", "id", "alive"], &[])
+            .with_floats(&c.state)
+            .with_floats(&c.control),
+        TableSpec::new("estimates", &["k", "t", "index"], &[]).with_floats(&c.state),
+        TableSpec::new("targets", &["k", "t", "index"], &[]).with_floats(&c.position),
+        TableSpec::new("timing", &["k"], &[("control_ms", F), ("filter_ms", F)]),
+    ]
+}
+
+/// Writes one table, row by row, in the order the rows come.
+pub trait TableSink: Send {
+    /// Appends one row: one cell per column of the table's [`TableSpec`], of its kind.
+    fn write_row(&mut self, row: &[Cell]) -> Result<()>;
+    /// Completes the file (buffers, footers); no row follows.
+    fn close(self: Box<Self>) -> Result<()>;
+}
+
+/// A file format for the run directory's tables: [`Csv`] here; the supervisor adds Parquet.
+/// Every format holds the same tables ([`run_tables`]) and the same values.
+pub trait TableFormat: Send + Sync + std::fmt::Debug {
+    /// The files' extension (`csv`).
+    fn extension(&self) -> &'static str;
+    /// Starts the table `spec` at `path`.
+    fn create(&self, path: &Path, spec: &TableSpec) -> Result<Box<dyn TableSink>>;
+    /// Reads the columns `names` of the closed table `spec` at `path`, calling `row` with their
+    /// cells for every row, in order.
+    fn read(
+        &self,
+        path: &Path,
+        spec: &TableSpec,
+        names: &[&str],
+        row: &mut dyn FnMut(&[Cell]) -> Result<()>,
+    ) -> Result<()>;
+}
+
+/// Comma-separated values with a header line, no quoting; floats print in their shortest
+/// round-trip form (`NaN`, `inf`), a missing cell is empty.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Csv;
+
+struct CsvSink {
+    path: PathBuf,
+    w: BufWriter<File>,
+    line: String,
+}
+
+impl TableSink for CsvSink {
+    fn write_row(&mut self, row: &[Cell]) -> Result<()> {
+        use std::fmt::Write as _;
+        self.line.clear();
+        for (i, c) in row.iter().enumerate() {
+            if i > 0 {
+                self.line.push(',');
+            }
+            // Writing into a String cannot fail.
+            let _ = match c {
+                Cell::Int(v) => write!(self.line, "{v}"),
+                Cell::Float(v) => write!(self.line, "{v}"),
+                Cell::Missing => Ok(()),
+            };
+        }
+        self.line.push('\n');
+        self.w
+            .write_all(self.line.as_bytes())
+            .map_err(|e| io_err(&self.path, e))
+    }
+
+    fn close(mut self: Box<Self>) -> Result<()> {
+        self.w.flush().map_err(|e| io_err(&self.path, e))
+    }
+}
+
+impl TableFormat for Csv {
+    fn extension(&self) -> &'static str {
+        "csv"
+    }
+
+    fn create(&self, path: &Path, spec: &TableSpec) -> Result<Box<dyn TableSink>> {
+        let mut w = BufWriter::new(File::create(path).map_err(|e| io_err(path, e))?);
+        writeln!(w, "{}", spec.column_names().join(",")).map_err(|e| io_err(path, e))?;
+        Ok(Box::new(CsvSink {
+            path: path.to_path_buf(),
+            w,
+            line: String::new(),
+        }))
+    }
+
+    fn read(
+        &self,
+        path: &Path,
+        spec: &TableSpec,
+        names: &[&str],
+        row: &mut dyn FnMut(&[Cell]) -> Result<()>,
+    ) -> Result<()> {
+        use std::io::BufRead;
+        let f = File::open(path).map_err(|e| io_err(path, e))?;
+        let mut lines = std::io::BufReader::new(f).lines();
+        let header = lines
+            .next()
+            .ok_or_else(|| io_err(path, "empty file (no header)"))?
+            .map_err(|e| io_err(path, e))?;
+        let header: Vec<&str> = header.split(',').collect();
+        let mut want = Vec::new();
+        for n in names {
+            let i = header
+                .iter()
+                .position(|h| h == n)
+                .ok_or_else(|| io_err(path, format!("no column `{n}`")))?;
+            let kind = spec
+                .columns
+                .iter()
+                .find(|(c, _)| c == n)
+                .map_or(ColumnKind::Float, |c| c.1);
+            want.push((i, kind));
+        }
+        let mut cells = Vec::with_capacity(names.len());
+        for (ln, line) in lines.enumerate() {
+            let line = line.map_err(|e| io_err(path, e))?;
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != header.len() {
+                return Err(io_err(
+                    path,
+                    format!(
+                        "line {}: {} cells, the header has {}",
+                        ln + 2,
+                        fields.len(),
+                        header.len()
+                    ),
+                ));
+            }
+            cells.clear();
+            for &(i, kind) in &want {
+                let f = fields[i];
+                let bad = || io_err(path, format!("line {}: `{f}` is not a number", ln + 2));
+                cells.push(match (f.is_empty(), kind) {
+                    (true, _) => Cell::Missing,
+                    (false, ColumnKind::Int) => Cell::Int(f.parse().map_err(|_| bad())?),
+                    (false, ColumnKind::Float) => Cell::Float(f.parse().map_err(|_| bad())?),
+                });
+            }
+            row(&cells)?;
+        }
+        Ok(())
+    }
+}
+
+/// Streams a run's tables (in any [`TableFormat`]) into a temporary directory and publishes
+/// them atomically.
 pub struct RunWriter {
     dir: AtomicDir,
     tmp: PathBuf,
-    ticks: BufWriter<File>,
-    agents: BufWriter<File>,
-    estimates: BufWriter<File>,
-    timing: BufWriter<File>,
-    targets: BufWriter<File>,
+    format: std::sync::Arc<dyn TableFormat>,
+    specs: Vec<TableSpec>,
+    /// One sink per table of `specs`; `None` once closed.
+    sinks: Option<Vec<Box<dyn TableSink>>>,
+    row: Vec<Cell>,
+    nx: usize,
     nu: usize,
+    npos: usize,
 }
 
 impl RunWriter {
-    /// Starts a run directory for `out` whose per-agent files have the `columns`;
-    /// `scenario_toml` is saved. ticks.csv holds per-tick scalars only, so its width does not
-    /// grow with the swarm; every per-agent value is in agents.csv (estimates.csv, targets.csv).
+    /// Starts a run directory for `out` whose per-agent files have the `columns`, as CSV;
+    /// `scenario_toml` is saved. See [`RunWriter::create_as`].
+    pub fn create(out: &Path, columns: &Columns, scenario_toml: &str) -> Result<Self> {
+        Self::create_as(out, columns, scenario_toml, std::sync::Arc::new(Csv))
+    }
+
+    /// Starts a run directory for `out` whose tables ([`run_tables`]) are written in `format`;
+    /// `scenario_toml` is saved. ticks holds per-tick scalars only, so its width does not grow
+    /// with the swarm; every per-agent value is in agents (estimates, targets).
     ///
     /// An existing `out` is replaced only if it is empty or a previous run directory by its
     /// manifest (see the module docs); anything else is refused so user data is never touched.
-    pub fn create(out: &Path, columns: &Columns, scenario_toml: &str) -> Result<Self> {
+    pub fn create_as(
+        out: &Path,
+        columns: &Columns,
+        scenario_toml: &str,
+        format: std::sync::Arc<dyn TableFormat>,
+    ) -> Result<Self> {
         let dir = AtomicDir::create(out, OutputKind::Run)?;
         let tmp = dir.path().to_path_buf();
-        let open = |f: &str| -> Result<BufWriter<File>> {
-            let p = tmp.join(f);
-            Ok(BufWriter::new(File::create(&p).map_err(|e| io_err(&p, e))?))
-        };
-        let mut w = Self {
+        let specs = run_tables(columns);
+        let ext = format.extension();
+        let sinks = specs
+            .iter()
+            .map(|spec| format.create(&tmp.join(format!("{}.{ext}", spec.name)), spec))
+            .collect::<Result<Vec<_>>>()?;
+        fs::write(tmp.join("scenario.toml"), scenario_toml).map_err(|e| io_err(&tmp, e))?;
+        Ok(Self {
             dir,
-            ticks: open("ticks.csv")?,
-            agents: open("agents.csv")?,
-            estimates: open("estimates.csv")?,
-            timing: open("timing.csv")?,
-            targets: open("targets.csv")?,
             tmp,
+            format,
+            specs,
+            sinks: Some(sinks),
+            row: Vec::new(),
+            nx: columns.state.len(),
             nu: columns.control.len(),
-        };
-        fs::write(w.tmp.join("scenario.toml"), scenario_toml).map_err(|e| io_err(&w.tmp, e))?;
-        w.write_headers(columns).map_err(|e| io_err(&w.tmp, e))?;
-        Ok(w)
+            npos: columns.position.len(),
+        })
     }
 
-    fn write_headers(&mut self, c: &Columns) -> std::io::Result<()> {
-        writeln!(
-            self.ticks,
-            "k,t,cost,control_effort,control_norm,true_count,expected_count,extracted_count,ospa,iterations"
-        )?;
-        writeln!(self.targets, "k,t,index,{}", c.position.join(","))?;
-        writeln!(
-            self.agents,
-            "k,t,id,alive,{},{}",
-            c.state.join(","),
-            c.control.join(",")
-        )?;
-        writeln!(self.estimates, "k,t,index,{}", c.state.join(","))?;
-        writeln!(self.timing, "k,control_ms,filter_ms")?;
-        Ok(())
-    }
-
-    /// Appends one tick to every file.
+    /// Appends one tick to every table.
     pub fn write_tick(&mut self, r: &TickRecord) -> Result<()> {
-        self.write_tick_io(r).map_err(|e| io_err(&self.tmp, e))
-    }
-
-    fn write_tick_io(&mut self, r: &TickRecord) -> std::io::Result<()> {
-        writeln!(
-            self.ticks,
-            "{},{},{},{},{},{},{},{},{},{}",
-            r.k,
-            r.t,
-            r.cost,
-            r.control_effort,
-            r.control_norm,
-            r.agents.len(),
-            r.expected_count,
-            r.estimates.len(),
-            r.ospa,
-            r.iterations
-        )?;
+        let Some(sinks) = self.sinks.as_mut() else {
+            return Err(io_err(
+                &self.tmp,
+                format!(
+                    "tick {}: the run's tables are closed (no tick follows agent_histories)",
+                    r.k
+                ),
+            ));
+        };
+        let row = &mut self.row;
+        let (k, t) = (Cell::Int(r.k), Cell::Float(r.t));
+        let count = |n: usize| Cell::Int(n as u64);
+        // `values` padded (or cut) to `n` cells: a missing control is an empty cell.
+        let fill = |row: &mut Vec<Cell>, values: &[f64], n: usize| {
+            row.extend((0..n).map(|i| values.get(i).map_or(Cell::Missing, |v| Cell::Float(*v))));
+        };
+        row.clear();
+        row.extend([
+            k,
+            t,
+            Cell::Float(r.cost),
+            Cell::Float(r.control_effort),
+            Cell::Float(r.control_norm),
+            count(r.agents.len()),
+            Cell::Float(r.expected_count),
+            count(r.estimates.len()),
+            Cell::Float(r.ospa),
+            Cell::Int(r.iterations),
+        ]);
+        sinks[TICKS].write_row(row)?;
         for a in &r.agents {
-            let x: Vec<String> = a.x.iter().map(|v| v.to_string()).collect();
-            let mut u: Vec<String> = a.u.iter().map(|v| v.to_string()).collect();
-            u.resize(self.nu, String::new());
-            writeln!(
-                self.agents,
-                "{},{},{},1,{},{}",
-                r.k,
-                r.t,
-                a.id,
-                x.join(","),
-                u.join(",")
-            )?;
+            row.clear();
+            row.extend([k, t, Cell::Int(a.id), Cell::Int(1)]);
+            fill(row, &a.x, self.nx);
+            fill(row, &a.u, self.nu);
+            sinks[AGENTS].write_row(row)?;
         }
         for (i, e) in r.estimates.iter().enumerate() {
-            let x: Vec<String> = e.iter().map(|v| v.to_string()).collect();
-            writeln!(self.estimates, "{},{},{},{}", r.k, r.t, i, x.join(","))?;
+            row.clear();
+            row.extend([k, t, count(i)]);
+            fill(row, e, self.nx);
+            sinks[ESTIMATES].write_row(row)?;
         }
         for (i, p) in r.targets.iter().enumerate() {
-            let x: Vec<String> = p.iter().map(|v| v.to_string()).collect();
-            writeln!(self.targets, "{},{},{},{}", r.k, r.t, i, x.join(","))?;
+            row.clear();
+            row.extend([k, t, count(i)]);
+            fill(row, p, self.npos);
+            sinks[TARGETS].write_row(row)?;
         }
-        writeln!(self.timing, "{},{},{}", r.k, r.control_ms, r.filter_ms)?;
+        row.clear();
+        row.extend([k, Cell::Float(r.control_ms), Cell::Float(r.filter_ms)]);
+        sinks[TIMING].write_row(row)
+    }
+
+    /// Completes every table's file; no tick can be written after this.
+    fn close_tables(&mut self) -> Result<()> {
+        if let Some(sinks) = self.sinks.take() {
+            for s in sinks {
+                s.close()?;
+            }
+        }
         Ok(())
     }
 
-    /// Every agent's time and positions so far (`position_indices` of its state), read back from
-    /// agents.csv: the run keeps no per-tick history in memory, so a run of days stays flat.
+    /// Every agent's time and positions (`position_indices` of its state), read back from the
+    /// agents table: the run keeps no per-tick history in memory, so a run of days stays flat.
+    /// Completes the tables first: no tick can be written after this.
     pub fn agent_histories(&mut self, position_indices: &[usize]) -> Result<AgentHistories> {
-        let path = self.tmp.join("agents.csv");
-        self.agents.flush().map_err(|e| io_err(&path, e))?;
-        let text = fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
-        let mut out: std::collections::BTreeMap<u64, (Vec<f64>, Vec<Vec<f64>>)> =
-            Default::default();
+        self.close_tables()?;
+        let spec = &self.specs[AGENTS];
         // Columns: k, t, id, alive, the state, the control.
-        for line in text.lines().skip(1) {
-            let cells: Vec<&str> = line.split(',').collect();
-            let num = |i: usize| {
-                cells
-                    .get(i)
-                    .and_then(|c| c.parse::<f64>().ok())
-                    .unwrap_or(f64::NAN)
-            };
-            let id = cells
-                .get(2)
-                .and_then(|c| c.parse::<u64>().ok())
-                .ok_or_else(|| io_err(&path, "malformed row"))?;
-            let h = out.entry(id).or_default();
-            h.0.push(num(1));
-            h.1.push(position_indices.iter().map(|&i| num(4 + i)).collect());
+        let mut names = vec!["t", "id"];
+        for &i in position_indices {
+            if i >= self.nx {
+                return Err(RfsError::dimension("position index", self.nx, i));
+            }
+            names.push(spec.columns[4 + i].0.as_str());
         }
+        let path = self
+            .tmp
+            .join(format!("{}.{}", spec.name, self.format.extension()));
+        let mut out = AgentHistories::new();
+        self.format.read(&path, spec, &names, &mut |cells| {
+            let Cell::Int(id) = cells[1] else {
+                return Err(io_err(&path, "a row without an agent id"));
+            };
+            let h = out.entry(id).or_default();
+            h.0.push(cells[0].as_f64());
+            h.1.push(cells[2..].iter().map(|c| c.as_f64()).collect());
+            Ok(())
+        })?;
         Ok(out)
     }
 
-    /// Writes `summary.json`, flushes everything and moves the directory into place.
+    /// Writes `summary.json`, completes every table and moves the directory into place.
     pub fn finish(mut self, summary: &serde_json::Value) -> Result<PathBuf> {
+        self.close_tables()?;
         let tmp = self.tmp.clone();
-        let flush = |w: &mut BufWriter<File>| w.flush().map_err(|e| io_err(&tmp, e));
-        flush(&mut self.ticks)?;
-        flush(&mut self.agents)?;
-        flush(&mut self.estimates)?;
-        flush(&mut self.timing)?;
-        flush(&mut self.targets)?;
         let text = serde_json::to_string_pretty(summary).map_err(|e| io_err(&tmp, e))?;
         fs::write(tmp.join("summary.json"), text + "\n").map_err(|e| io_err(&tmp, e))?;
-        drop((
-            self.ticks,
-            self.agents,
-            self.estimates,
-            self.timing,
-            self.targets,
-        ));
         self.dir.commit()
     }
 }
