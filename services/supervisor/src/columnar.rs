@@ -359,3 +359,149 @@ fn read_column(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rfs::run::writer::{AGENTS, Columns, run_tables};
+
+    /// A fresh scratch directory for test `tag` (removed on drop).
+    struct Scratch(PathBuf);
+
+    impl Scratch {
+        fn new(tag: &str) -> Self {
+            let p = std::env::temp_dir().join(format!("rfs-columnar-{tag}-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&p);
+            std::fs::create_dir_all(&p).unwrap();
+            Self(p)
+        }
+    }
+
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    fn agents_spec() -> TableSpec {
+        let model = rfs::dynamics::double_integrator(1.0).unwrap();
+        run_tables(&Columns::of(&model)).swap_remove(AGENTS)
+    }
+
+    /// Row `i` of a test table: k, t, id, alive, x, y, vx, vy, ax, ay; odd rows lack `ay`.
+    fn row(i: u64) -> Vec<Cell> {
+        let f = |v: f64| Cell::Float(v);
+        let special = [f64::NAN, f64::INFINITY, -0.0, 1e-300, 0.1 + 0.2];
+        vec![
+            Cell::Int(i / 3),
+            f(i as f64 * 0.1),
+            Cell::Int(if i == 7 { i64::MAX as u64 } else { i }),
+            Cell::Int(1),
+            f(special[i as usize % special.len()]),
+            f(-(i as f64)),
+            f(1.0 / (i as f64 + 1.0)),
+            f(2.0),
+            f(i as f64 * 1e-9),
+            if i % 2 == 1 { Cell::Missing } else { f(3.5) },
+        ]
+    }
+
+    fn same(a: &[Cell], b: &[Cell]) -> bool {
+        a.len() == b.len()
+            && a.iter().zip(b).all(|(x, y)| match (x, y) {
+                (Cell::Float(x), Cell::Float(y)) => x.to_bits() == y.to_bits(),
+                _ => x == y,
+            })
+    }
+
+    #[test]
+    fn rows_come_back_bit_for_bit_across_row_groups() {
+        let dir = Scratch::new("roundtrip");
+        let path = dir.0.join("agents.parquet");
+        let spec = agents_spec();
+        // 25 cells per group: 2 rows of 10 columns, so 23 rows make 12 row groups.
+        let fmt = Parquet {
+            row_group_cells: 25,
+        };
+        let mut sink = fmt.create(&path, &spec).unwrap();
+        let rows: Vec<Vec<Cell>> = (0..23).map(row).collect();
+        for r in &rows {
+            sink.write_row(r).unwrap();
+        }
+        sink.close().unwrap();
+        let reader = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
+        assert_eq!(reader.num_row_groups(), 12);
+
+        let mut back = Vec::new();
+        let header = read_columns(&path, None, &mut |_, c| {
+            back.push(c.to_vec());
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(header, spec.column_names());
+        assert_eq!(back.len(), rows.len());
+        for (i, (a, b)) in back.iter().zip(&rows).enumerate() {
+            assert!(same(a, b), "row {i}: {a:?} vs {b:?}");
+        }
+        // A subset, in the order asked, through the TableFormat.
+        let mut sub = Vec::new();
+        fmt.read(&path, &spec, &["ay", "id"], &mut |c| {
+            sub.push(c.to_vec());
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(sub[1], [Cell::Missing, Cell::Int(1)]);
+        assert_eq!(sub[2], [Cell::Float(3.5), Cell::Int(2)]);
+        assert_eq!(sub[7][1], Cell::Int(i64::MAX as u64));
+    }
+
+    #[test]
+    fn an_empty_table_is_a_valid_file_with_its_columns() {
+        let dir = Scratch::new("empty");
+        let path = dir.0.join("agents.parquet");
+        let spec = agents_spec();
+        Parquet::default().create(&path, &spec).unwrap().close().unwrap();
+        let mut n = 0;
+        let header = read_columns(&path, None, &mut |_, _| {
+            n += 1;
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!((header, n), (spec.column_names().iter().map(|s| s.to_string()).collect(), 0));
+    }
+
+    #[test]
+    fn bad_rows_and_bad_files_are_errors_that_say_why() {
+        let dir = Scratch::new("bad");
+        let path = dir.0.join("agents.parquet");
+        let spec = agents_spec();
+        let mut sink = Parquet::default().create(&path, &spec).unwrap();
+        let mut r = row(0);
+        r[2] = Cell::Int(u64::MAX);
+        let e = sink.write_row(&r).unwrap_err().to_string();
+        assert!(e.contains("`id`") && e.contains("signed 64-bit"), "{e}");
+        let e = sink.write_row(&r[..3]).unwrap_err().to_string();
+        assert!(e.contains("3 cells") && e.contains("10 columns"), "{e}");
+        let mut r = row(0);
+        r[0] = Cell::Float(1.0);
+        let e = sink.write_row(&r).unwrap_err().to_string();
+        assert!(e.contains("`k`") && e.contains("kind"), "{e}");
+        sink.write_row(&row(0)).unwrap();
+        sink.close().unwrap();
+        let e = Parquet::default()
+            .read(&path, &spec, &["k", "nope"], &mut |_| Ok(()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no column `nope`"), "{e}");
+        let junk = dir.0.join("junk.parquet");
+        std::fs::write(&junk, "k,t\n1,2\n").unwrap();
+        let e = read_columns(&junk, None, &mut |_, _| Ok(()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("junk.parquet"), "{e}");
+        let e = read_columns(&dir.0.join("missing.parquet"), None, &mut |_, _| Ok(()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing.parquet"), "{e}");
+    }
+}

@@ -1094,6 +1094,100 @@ mod tests {
     }
 
     #[test]
+    fn every_format_gets_the_same_tables() {
+        let t = run_tables(&cols());
+        let names: Vec<&str> = t.iter().map(|s| s.name).collect();
+        assert_eq!(names, ["ticks", "agents", "estimates", "targets", "timing"]);
+        assert_eq!(
+            t[AGENTS].column_names(),
+            ["k", "t", "id", "alive", "x", "y", "vx", "vy", "ax", "ay"]
+        );
+        let kinds: String = t[TICKS]
+            .columns
+            .iter()
+            .map(|(_, k)| if *k == ColumnKind::Int { 'i' } else { 'f' })
+            .collect();
+        assert_eq!(kinds, "iffffififi");
+        assert_eq!(t[TARGETS].column_names(), ["k", "t", "index", "x", "y"]);
+        assert_eq!(t[TIMING].index("filter_ms"), Some(2));
+    }
+
+    #[test]
+    fn csv_reads_back_what_it_wrote_and_names_what_is_wrong() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("agents.csv");
+        let spec = &run_tables(&cols())[AGENTS];
+        let mut sink = Csv.create(&p, spec).unwrap();
+        let f = Cell::Float;
+        let row = [
+            Cell::Int(3),
+            f(0.1 + 0.2),
+            Cell::Int(u64::MAX),
+            Cell::Int(1),
+            f(f64::NAN),
+            f(f64::NEG_INFINITY),
+            f(-0.0),
+            f(2.5e-7),
+            f(2.5),
+            Cell::Missing,
+        ];
+        sink.write_row(&row).unwrap();
+        sink.close().unwrap();
+        let text = fs::read_to_string(&p).unwrap();
+        assert_eq!(
+            text.lines().nth(1),
+            Some("3,0.30000000000000004,18446744073709551615,1,NaN,-inf,-0,0.00000025,2.5,")
+        );
+        let mut back = Vec::new();
+        Csv.read(&p, spec, &spec.column_names(), &mut |c| {
+            back.push(c.to_vec());
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(back.len(), 1);
+        let bits = |c: &Cell| match c {
+            Cell::Float(v) => Some(v.to_bits()),
+            _ => None,
+        };
+        assert!(back[0].iter().zip(&row).all(|(a, b)| match (a, b) {
+            (Cell::Float(_), Cell::Float(_)) => bits(a) == bits(b),
+            _ => a == b,
+        }));
+        let e = err_of(Csv.read(&p, spec, &["k", "nope"], &mut |_| Ok(())));
+        assert!(e.contains("no column `nope`") && e.contains("agents.csv"), "{e}");
+        fs::write(&p, format!("{}\n1,2\n", spec.column_names().join(","))).unwrap();
+        let e = err_of(Csv.read(&p, spec, &["k"], &mut |_| Ok(())));
+        assert!(e.contains("line 2: 2 cells"), "{e}");
+    }
+
+    #[test]
+    fn no_tick_follows_the_histories() {
+        let dir = tempfile::tempdir().unwrap();
+        let rec = |k: u64| TickRecord {
+            k,
+            t: k as f64,
+            agents: vec![AgentRecord {
+                id: 5,
+                x: vec![1.0 + k as f64, 2.0, 3.0, 4.0],
+                u: vec![0.5],
+            }],
+            ..Default::default()
+        };
+        let mut w = RunWriter::create(&dir.path().join("run"), &cols(), "").unwrap();
+        w.write_tick(&rec(0)).unwrap();
+        w.write_tick(&rec(1)).unwrap();
+        let h = w.agent_histories(&[0, 1]).unwrap();
+        assert_eq!(h[&5], (vec![0.0, 1.0], vec![vec![1.0, 2.0], vec![2.0, 2.0]]));
+        let e = err_of(w.write_tick(&rec(2)));
+        assert!(e.contains("tick 2") && e.contains("closed"), "{e}");
+        assert!(err_of(w.agent_histories(&[4])).contains("position index"));
+        w.finish(&serde_json::json!({})).unwrap();
+        // The missing control is an empty cell.
+        let agents = fs::read_to_string(dir.path().join("run/agents.csv")).unwrap();
+        assert!(agents.lines().nth(1).unwrap().ends_with(",0.5,"), "{agents}");
+    }
+
+    #[test]
     fn publishes_atomically_and_cleans_up_on_failure() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("run");
