@@ -164,9 +164,9 @@ fn a_parquet_run_holds_the_csv_runs_tables_and_digest() {
 }
 
 #[test]
-fn a_2d_run_with_missing_cells_matches_too() {
-    // A double-integrator case: 2-D, the controls of the last tick, and the final settling times
-    // (read back from agents.parquet) in summary.json.
+fn a_2d_run_matches_too() {
+    // A double-integrator case: 2-D, two controls, and the final settling times (read back from
+    // agents.parquet) in summary.json. (Missing cells are covered by the supervisor's unit tests.)
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("csv");
     let pq = dir.path().join("pq");

@@ -135,25 +135,35 @@ impl TableSink for ParquetSink {
                 ),
             ));
         }
-        for ((cell, buf), (name, _)) in row.iter().zip(&mut self.columns).zip(&self.spec.columns) {
-            match (cell, buf) {
-                (Cell::Int(v), Buffer::Int(b)) => b.push(i64::try_from(*v).map_err(|_| {
-                    err(
+        // The whole row is checked before any cell is buffered, so a refused row leaves the
+        // columns aligned.
+        for (cell, (name, kind)) in row.iter().zip(&self.spec.columns) {
+            let fits = match (cell, kind) {
+                (Cell::Int(v), ColumnKind::Int) => i64::try_from(*v).is_ok(),
+                (Cell::Float(_) | Cell::Missing, ColumnKind::Float) => true,
+                (c, _) => {
+                    return Err(err(
                         &self.path,
-                        format!("column `{name}`: {v} does not fit a signed 64-bit integer"),
-                    )
-                })?),
+                        format!("column `{name}`: {c:?} is not of the column's kind ({kind:?})"),
+                    ));
+                }
+            };
+            if !fits {
+                return Err(err(
+                    &self.path,
+                    format!("column `{name}`: {cell:?} does not fit a signed 64-bit integer"),
+                ));
+            }
+        }
+        for (cell, buf) in row.iter().zip(&mut self.columns) {
+            match (cell, buf) {
+                (Cell::Int(v), Buffer::Int(b)) => b.push(*v as i64),
                 (Cell::Float(v), Buffer::Float(b, d)) => {
                     b.push(*v);
                     d.push(1);
                 }
                 (Cell::Missing, Buffer::Float(_, d)) => d.push(0),
-                (c, _) => {
-                    return Err(err(
-                        &self.path,
-                        format!("column `{name}`: {c:?} is not of the column's kind"),
-                    ));
-                }
+                _ => unreachable!("checked above"),
             }
         }
         self.rows += 1;
@@ -198,7 +208,10 @@ impl TableFormat for Parquet {
             .map_err(e)?;
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)
-            .set_created_by(format!("rfs-swarm supervisor {}", env!("CARGO_PKG_VERSION")))
+            .set_created_by(format!(
+                "rfs-swarm supervisor {}",
+                env!("CARGO_PKG_VERSION")
+            ))
             .build();
         let file = File::create(path).map_err(|x| err(path, x))?;
         let writer =
@@ -265,8 +278,10 @@ pub fn read_columns(
     let header: Vec<String> = wanted.iter().map(|&i| all[i].clone()).collect();
     for &i in &wanted {
         let c = schema.column(i);
-        if !matches!(c.physical_type(), PhysicalType::INT64 | PhysicalType::DOUBLE)
-            || c.max_rep_level() > 0
+        if !matches!(
+            c.physical_type(),
+            PhysicalType::INT64 | PhysicalType::DOUBLE
+        ) || c.max_rep_level() > 0
         {
             return Err(err(
                 path,
@@ -460,14 +475,24 @@ mod tests {
         let dir = Scratch::new("empty");
         let path = dir.0.join("agents.parquet");
         let spec = agents_spec();
-        Parquet::default().create(&path, &spec).unwrap().close().unwrap();
+        Parquet::default()
+            .create(&path, &spec)
+            .unwrap()
+            .close()
+            .unwrap();
         let mut n = 0;
         let header = read_columns(&path, None, &mut |_, _| {
             n += 1;
             Ok(())
         })
         .unwrap();
-        assert_eq!((header, n), (spec.column_names().iter().map(|s| s.to_string()).collect(), 0));
+        assert_eq!(
+            (header, n),
+            (
+                spec.column_names().iter().map(|s| s.to_string()).collect(),
+                0
+            )
+        );
     }
 
     #[test]

@@ -1154,7 +1154,10 @@ mod tests {
             _ => a == b,
         }));
         let e = err_of(Csv.read(&p, spec, &["k", "nope"], &mut |_| Ok(())));
-        assert!(e.contains("no column `nope`") && e.contains("agents.csv"), "{e}");
+        assert!(
+            e.contains("no column `nope`") && e.contains("agents.csv"),
+            "{e}"
+        );
         fs::write(&p, format!("{}\n1,2\n", spec.column_names().join(","))).unwrap();
         let e = err_of(Csv.read(&p, spec, &["k"], &mut |_| Ok(())));
         assert!(e.contains("line 2: 2 cells"), "{e}");
@@ -1177,14 +1180,20 @@ mod tests {
         w.write_tick(&rec(0)).unwrap();
         w.write_tick(&rec(1)).unwrap();
         let h = w.agent_histories(&[0, 1]).unwrap();
-        assert_eq!(h[&5], (vec![0.0, 1.0], vec![vec![1.0, 2.0], vec![2.0, 2.0]]));
+        assert_eq!(
+            h[&5],
+            (vec![0.0, 1.0], vec![vec![1.0, 2.0], vec![2.0, 2.0]])
+        );
         let e = err_of(w.write_tick(&rec(2)));
         assert!(e.contains("tick 2") && e.contains("closed"), "{e}");
         assert!(err_of(w.agent_histories(&[4])).contains("position index"));
         w.finish(&serde_json::json!({})).unwrap();
         // The missing control is an empty cell.
         let agents = fs::read_to_string(dir.path().join("run/agents.csv")).unwrap();
-        assert!(agents.lines().nth(1).unwrap().ends_with(",0.5,"), "{agents}");
+        assert!(
+            agents.lines().nth(1).unwrap().ends_with(",0.5,"),
+            "{agents}"
+        );
     }
 
     #[test]
