@@ -1,6 +1,6 @@
 //! `--format parquet`: the run directory's tables ([`rfs::run::writer::run_tables`]) as Apache
 //! Parquet files, `ticks.parquet`, `agents.parquet`, ... with the same columns and values as the
-//! CSV files, for pandas, polars, DuckDB and Spark.
+//! CSV files, for pandas (pyarrow) and polars.
 //!
 //! Written with the `parquet` crate's low-level column writer (no Arrow): whole numbers are
 //! `INT64`, floats `DOUBLE` (optional: a missing control is a null, as an empty CSV cell is),
@@ -242,18 +242,18 @@ impl TableFormat for Parquet {
         names: &[&str],
         row: &mut dyn FnMut(&[Cell]) -> Result<()>,
     ) -> Result<()> {
-        read_columns(path, Some(names), &mut |_, cells| row(cells)).map(|_| ())
+        read_columns(path, Some(names), row).map(|_| ())
     }
 }
 
 /// Reads the columns `names` (every column when `None`) of the Parquet file at `path`, row group
-/// by row group, calling `row(names, cells)` for every row in order; returns the names read.
+/// by row group, calling `row(cells)` for every row in order; returns the names read.
 /// Whole-number columns (`INT64`) give [`Cell::Int`], float columns (`DOUBLE`) [`Cell::Float`]
 /// or, for a null, [`Cell::Missing`]; any other column type is an error naming it.
 pub fn read_columns(
     path: &Path,
     names: Option<&[&str]>,
-    row: &mut dyn FnMut(&[String], &[Cell]) -> Result<()>,
+    row: &mut dyn FnMut(&[Cell]) -> Result<()>,
 ) -> Result<Vec<String>> {
     let e = |x: ParquetError| err(path, x);
     let file = File::open(path).map_err(|x| err(path, x))?;
@@ -312,7 +312,7 @@ pub fn read_columns(
         for r in 0..n {
             cells.clear();
             cells.extend(cols.iter().map(|c| c[r]));
-            row(&header, &cells)?;
+            row(&cells)?;
         }
     }
     Ok(header)
@@ -448,7 +448,7 @@ mod tests {
         assert_eq!(reader.num_row_groups(), 12);
 
         let mut back = Vec::new();
-        let header = read_columns(&path, None, &mut |_, c| {
+        let header = read_columns(&path, None, &mut |c| {
             back.push(c.to_vec());
             Ok(())
         })
@@ -481,7 +481,7 @@ mod tests {
             .close()
             .unwrap();
         let mut n = 0;
-        let header = read_columns(&path, None, &mut |_, _| {
+        let header = read_columns(&path, None, &mut |_| {
             n += 1;
             Ok(())
         })
@@ -520,11 +520,11 @@ mod tests {
         assert!(e.contains("no column `nope`"), "{e}");
         let junk = dir.0.join("junk.parquet");
         std::fs::write(&junk, "k,t\n1,2\n").unwrap();
-        let e = read_columns(&junk, None, &mut |_, _| Ok(()))
+        let e = read_columns(&junk, None, &mut |_| Ok(()))
             .unwrap_err()
             .to_string();
         assert!(e.contains("junk.parquet"), "{e}");
-        let e = read_columns(&dir.0.join("missing.parquet"), None, &mut |_, _| Ok(()))
+        let e = read_columns(&dir.0.join("missing.parquet"), None, &mut |_| Ok(()))
             .unwrap_err()
             .to_string();
         assert!(e.contains("missing.parquet"), "{e}");
