@@ -19,6 +19,7 @@
 //! assert!(report.expected_cardinality > 0.0);
 //! ```
 
+mod cells;
 pub mod io;
 mod json;
 pub mod params;

@@ -11,6 +11,7 @@
 //! `O(J^2)` loop and reproducible.
 #![allow(clippy::needless_range_loop)]
 
+use super::cells::{Cells, padded};
 use super::params::{ComponentCap, PhdParams};
 use crate::error::{Result, RfsError};
 use crate::linalg::fixed::{
@@ -27,14 +28,30 @@ pub struct ReduceWorkspace {
     inv: Vec<f64>,
     sd: Vec<f64>,
     taken: Vec<bool>,
-    sorted: Vec<(f64, u32)>,
     strip: Vec<StripEntry>,
+    sorted_strip: Vec<StripEntry>,
+    cells: Cells,
     seeds: Vec<(f64, u32)>,
     wide: Vec<u32>,
     cluster: Vec<u32>,
     scratch: Vec<f64>,
     merged: Option<Mixture>,
     cap_order: Vec<(f64, u32)>,
+    /// Test only: every component is a candidate (the grid is bypassed).
+    exhaustive: bool,
+}
+
+impl ReduceWorkspace {
+    /// A workspace whose searches visit every component instead of the grid's cells around each
+    /// query: the straightforward search the tests compare the grid with (same results, bit for bit).
+    #[cfg(any(test, feature = "testing"))]
+    #[doc(hidden)]
+    pub fn exhaustive() -> Self {
+        Self {
+            exhaustive: true,
+            ..Self::default()
+        }
+    }
 }
 
 /// A component of the sweep strip, stored contiguously in sweep order.
@@ -256,32 +273,37 @@ fn merge_fixed<const N: usize>(
         .select_nth_unstable_by(n / 2, |a, b| a.total_cmp(b))
         .1;
     let r_lim = 4.0 * median;
-    let mut r_cut: f64 = 0.0;
-    ws.sorted.clear();
+    let (mut r_cut, mut r_cut2): (f64, f64) = (0.0, 0.0);
+    ws.strip.clear();
     ws.wide.clear();
     for t in 0..n {
         let r = sqrt_u * ws.sd[t * N + axis];
         if r <= r_lim {
-            ws.sorted
-                .push((input.mean(ws.keep[t] as usize)[axis], t as u32));
+            let m = input.mean(ws.keep[t] as usize);
+            let ry = sqrt_u * ws.sd[t * N + axis2];
+            ws.strip.push(StripEntry {
+                x: m[axis],
+                y: m[axis2],
+                rx: r,
+                ry,
+                t: t as u32,
+            });
             r_cut = r_cut.max(r);
+            r_cut2 = r_cut2.max(ry);
         } else {
             ws.wide.push(t as u32);
         }
     }
-    ws.sorted
-        .sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    ws.strip.clear();
-    for &(x, t) in &ws.sorted {
-        let tu = t as usize;
-        ws.strip.push(StripEntry {
-            x,
-            y: input.mean(ws.keep[tu] as usize)[axis2],
-            rx: sqrt_u * ws.sd[tu * N + axis],
-            ry: sqrt_u * ws.sd[tu * N + axis2],
-            t,
-        });
+    // The narrow components in a grid over (axis, axis2) with cells at least the widest strip
+    // half-widths, stored in cell order: a seed visits the 3 x 3 cells around itself.
+    {
+        let strip = &ws.strip;
+        ws.cells
+            .build(strip.len(), |k| strip[k].x, |k| strip[k].y, r_cut, r_cut2);
     }
+    ws.sorted_strip.clear();
+    ws.sorted_strip
+        .extend(ws.cells.items().iter().map(|&k| ws.strip[k as usize]));
     // Seeds: heaviest first, ties by index.
     ws.seeds.clear();
     for t in 0..n {
@@ -314,18 +336,24 @@ fn merge_fixed<const N: usize>(
             mahalanobis2(&l, &inv, &d) <= u
         };
         let (mx, my) = (ms[axis], ms[axis2]);
-        let start = ws.strip.partition_point(|e| e.x < mx - r_cut);
-        for q in start..ws.strip.len() {
-            let e = ws.strip[q];
-            if e.x > mx + r_cut {
-                break;
-            }
-            if (e.x - mx).abs() > e.rx || (e.y - my).abs() > e.ry {
-                continue;
-            }
-            let t = e.t as usize;
-            if !ws.taken[t] && within(t, ws) {
-                ws.cluster.push(t as u32);
+        // The strip along the axis (as the one-dimensional sweep bounded it), then each entry's
+        // own half-widths on both coordinates.
+        let (lo, hi) = (mx - r_cut, mx + r_cut);
+        let (xlo, xhi) = padded(mx, r_cut);
+        let (ylo, yhi) = padded(my, r_cut2);
+        for range in ws.cells.query(xlo, xhi, ylo, yhi, ws.exhaustive) {
+            for q in range {
+                let e = ws.sorted_strip[q];
+                if e.x < lo || e.x > hi {
+                    continue;
+                }
+                if (e.x - mx).abs() > e.rx || (e.y - my).abs() > e.ry {
+                    continue;
+                }
+                let t = e.t as usize;
+                if !ws.taken[t] && within(t, ws) {
+                    ws.cluster.push(t as u32);
+                }
             }
         }
         for q in 0..ws.wide.len() {

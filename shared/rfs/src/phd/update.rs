@@ -11,6 +11,7 @@
 //! for `nu^T S^-1 nu <= g`), so the work is `O(J log M + pairs in the boxes)`, never more than `J M`.
 #![allow(clippy::needless_range_loop)]
 
+use super::cells::{self, Cells};
 use super::params::{PhdParams, to_row_major};
 use crate::error::{Result, RfsError};
 use crate::gaussian::LN_2PI;
@@ -25,7 +26,7 @@ use crate::mixture::Mixture;
 #[derive(Debug, Clone, Default)]
 pub struct UpdateWorkspace {
     zflat: Vec<f64>,
-    zkey: Vec<f64>,
+    cells: Cells,
     zsorted: Vec<f64>,
     zorig: Vec<u32>,
     zp: Vec<f64>,
@@ -34,6 +35,21 @@ pub struct UpdateWorkspace {
     pairs: Vec<Pair>,
     sorted_pairs: Vec<Pair>,
     starts: Vec<u32>,
+    /// Test only: every measurement is a candidate (the grid is bypassed).
+    exhaustive: bool,
+}
+
+impl UpdateWorkspace {
+    /// A workspace whose searches visit every measurement instead of the grid's cells around each
+    /// query: the straightforward search the tests compare the grid with (same results, bit for bit).
+    #[cfg(any(test, feature = "testing"))]
+    #[doc(hidden)]
+    pub fn exhaustive() -> Self {
+        Self {
+            exhaustive: true,
+            ..Self::default()
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -147,20 +163,29 @@ fn update_fixed<const NX: usize, const NZ: usize>(
     let p_d = params.sensor.p_detect;
     let mut stats = UpdateStats::default();
 
-    // Measurements sorted by their first coordinate (ties by index: a total, deterministic order).
+    // Measurements in a grid over their first two coordinates (about two per cell), stored in
+    // cell order.
+    let coord = |i: usize, a: usize| if a < NZ { zflat[i * NZ + a] } else { 0.0 };
+    let (mut zlo, mut zhi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for i in 0..nm {
+        for a in 0..2 {
+            zlo[a] = zlo[a].min(coord(i, a));
+            zhi[a] = zhi[a].max(coord(i, a));
+        }
+    }
+    let cell = if NZ == 1 {
+        (zhi[0] - zlo[0]) * 2.0 / nm as f64
+    } else {
+        ((zhi[0] - zlo[0]) * (zhi[1] - zlo[1]) * 2.0 / nm as f64).sqrt()
+    };
+    ws.cells
+        .build(nm, |i| coord(i, 0), |i| coord(i, 1), cell, cell);
     ws.zorig.clear();
-    ws.zorig.extend(0..nm as u32);
-    ws.zorig.sort_unstable_by(|&a, &b| {
-        zflat[a as usize * NZ]
-            .total_cmp(&zflat[b as usize * NZ])
-            .then(a.cmp(&b))
-    });
-    ws.zkey.clear();
+    ws.zorig.extend_from_slice(ws.cells.items());
     ws.zsorted.clear();
     for &i in &ws.zorig {
-        let z = &zflat[i as usize * NZ..(i as usize + 1) * NZ];
-        ws.zkey.push(z[0]);
-        ws.zsorted.extend_from_slice(z);
+        ws.zsorted
+            .extend_from_slice(&zflat[i as usize * NZ..(i as usize + 1) * NZ]);
     }
 
     ws.zp.resize(nj * NZ, 0.0);
@@ -236,31 +261,40 @@ fn update_fixed<const NX: usize, const NZ: usize>(
         for a in 0..NZ {
             rad[a] = (g * s[a][a]).sqrt();
         }
+        // The box `|nu_a| <= rad_a` (and, on the first coordinate, `lo <= z_0 <= hi` as the
+        // sorted sweep bounded it).
         let lo = zp[0] - rad[0];
         let hi = zp[0] + rad[0];
-        let start = ws.zkey.partition_point(|&v| v < lo);
-        for sidx in start..nm {
-            if ws.zkey[sidx] > hi {
-                break;
-            }
-            let z = &ws.zsorted[sidx * NZ..(sidx + 1) * NZ];
-            let mut nu = [0.0; NZ];
-            let mut inside = true;
-            for a in 0..NZ {
-                nu[a] = z[a] - zp[a];
-                inside &= nu[a].abs() <= rad[a];
-            }
-            if !inside {
-                continue;
-            }
-            stats.candidates += 1;
-            let d2 = mahalanobis2(&l, &inv, &nu);
-            if d2 <= g {
-                ws.pairs.push(Pair {
-                    comp: c as u32,
-                    meas: ws.zorig[sidx],
-                    ln: coef - 0.5 * d2,
-                });
+        let (xlo, xhi) = cells::padded(zp[0], rad[0]);
+        let (ylo, yhi) = if NZ >= 2 {
+            cells::padded(zp[1], rad[1])
+        } else {
+            (0.0, 0.0)
+        };
+        for range in ws.cells.query(xlo, xhi, ylo, yhi, ws.exhaustive) {
+            for sidx in range {
+                let z = &ws.zsorted[sidx * NZ..(sidx + 1) * NZ];
+                if z[0] < lo || z[0] > hi {
+                    continue;
+                }
+                let mut nu = [0.0; NZ];
+                let mut inside = true;
+                for a in 0..NZ {
+                    nu[a] = z[a] - zp[a];
+                    inside &= nu[a].abs() <= rad[a];
+                }
+                if !inside {
+                    continue;
+                }
+                stats.candidates += 1;
+                let d2 = mahalanobis2(&l, &inv, &nu);
+                if d2 <= g {
+                    ws.pairs.push(Pair {
+                        comp: c as u32,
+                        meas: ws.zorig[sidx],
+                        ln: coef - 0.5 * d2,
+                    });
+                }
             }
         }
     }
