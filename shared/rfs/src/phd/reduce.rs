@@ -4,11 +4,12 @@
 //! index) and merge every remaining `i` with `(m_i - m_j)^T P_i^-1 (m_i - m_j) <= U` into
 //! `w = sum w_i`, `m = sum w_i m_i / w`, `P = sum w_i (P_i + (m - m_i)(m - m_i)^T) / w` (the
 //! spread-of-means term included). The neighbour search is not a scan over all pairs: a candidate must
-//! satisfy `|m_i,k - m_j,k| <= sqrt(U P_i,kk)` on every coordinate `k`, so components are kept sorted
-//! along the most discriminating coordinate and each seed visits only a strip around itself.
-//! Components with an unusually wide strip (`> 4x` the median, typically fresh births) are checked
-//! separately. Clusters are summed in index order, so the result is bit-identical to the brute-force
-//! `O(J^2)` loop and reproducible.
+//! satisfy `|m_i,k - m_j,k| <= sqrt(U P_i,kk)` on every coordinate `k`, so the components are bucketed
+//! in a uniform grid over the two most discriminating coordinates (cells as wide as the widest such
+//! half-width) and each seed visits only the 3 x 3 cells around itself: `O(J)` work at constant
+//! density, where a strip sorted along one coordinate grows as `J sqrt J`. Components with an unusually
+//! wide box (`> 4x` the median, typically fresh births) are checked separately. Clusters are summed in
+//! index order, so the result is bit-identical to the brute-force `O(J^2)` loop and reproducible.
 #![allow(clippy::needless_range_loop)]
 
 use super::cells::{Cells, padded};
@@ -54,7 +55,7 @@ impl ReduceWorkspace {
     }
 }
 
-/// A component of the sweep strip, stored contiguously in sweep order.
+/// A narrow component as the neighbour search reads it (its two grid coordinates and box half-widths).
 #[derive(Debug, Clone, Copy)]
 struct StripEntry {
     x: f64,
@@ -239,8 +240,8 @@ fn merge_fixed<const N: usize>(
             ws.sd[t * N + a] = p[a][a].sqrt();
         }
     }
-    // Sweep axis: the coordinate whose spread of means is largest relative to the strip widths; the
-    // runner-up is a second, contiguous pre-filter.
+    // Grid axes: the coordinate whose spread of means is largest relative to the box widths, and the
+    // runner-up.
     let mut scores = [0.0; N];
     for a in 0..N {
         let (mut lo, mut hi, mut sdsum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);

@@ -6,9 +6,12 @@
 //! component) pair inside the gate, the log of `p_D w q(z)`; per measurement a log-sum-exp against
 //! `ln kappa` normalises them. Missed-detection terms `(1 - p_D) w` come first in the output.
 //!
-//! Cost: measurements are sorted once by their first coordinate; each component visits only the
-//! measurements inside a box that contains its gate ellipsoid (`|nu_k| <= sqrt(g S_kk)` is necessary
-//! for `nu^T S^-1 nu <= g`), so the work is `O(J log M + pairs in the boxes)`, never more than `J M`.
+//! Cost: the measurements are bucketed once in a uniform grid over their first two coordinates (about
+//! two per cell); each component visits only the cells that meet a box containing its gate ellipsoid
+//! (`|nu_k| <= sqrt(g S_kk)` is necessary for `nu^T S^-1 nu <= g`), so the work is
+//! `O(J + M + pairs in the boxes)` at any number of targets, never more than `J M`. The box test is
+//! the one the earlier sweep over measurements sorted by their first coordinate applied, so the pairs
+//! (and the result) are the same bit for bit.
 #![allow(clippy::needless_range_loop)]
 
 use super::cells::{self, Cells};
