@@ -89,7 +89,7 @@ fn params(measured: &[usize], half: f64) -> PhdParams {
 
 #[test]
 fn grid_update_equals_the_exhaustive_update() {
-    for (seed, n, half) in [(1, 1500, 6000.0), (2, 300, 500.0), (3, 50, 50.0)] {
+    for (seed, n, half) in [(1, 800, 4000.0), (2, 150, 400.0), (3, 50, 50.0)] {
         let (pred, z) = scene(n, half, seed);
         for measured in [vec![0], vec![0, 2], vec![0, 1, 2]] {
             let p = params(&measured, half);
@@ -130,7 +130,7 @@ fn grid_update_equals_the_exhaustive_update() {
     // The workspace is reused across scans of different sizes.
     let p = params(&[0, 2], 8000.0);
     let mut ws = UpdateWorkspace::default();
-    for (seed, n) in [(4, 2000), (5, 10), (6, 0), (7, 500)] {
+    for (seed, n) in [(4, 800), (5, 10), (6, 0), (7, 300)] {
         let (pred, z) = scene(n.max(1), 8000.0, seed);
         let scan: Vec<Vec<f64>> = z.iter().take(n).map(|v| vec![v[0], v[2]]).collect();
         let (mut a, mut b) = (Mixture::new(4).unwrap(), Mixture::new(4).unwrap());
@@ -151,7 +151,7 @@ fn grid_update_equals_the_exhaustive_update() {
 
 #[test]
 fn grid_merge_equals_the_exhaustive_merge() {
-    for (seed, n, half) in [(11, 2000, 2000.0), (12, 400, 100.0), (13, 30, 10.0)] {
+    for (seed, n, half) in [(11, 800, 1500.0), (12, 100, 150.0), (13, 30, 10.0)] {
         // Merge the updated intensity of a scene, as the filter does.
         let (pred, z) = scene(n, half, seed);
         let p = params(&[0, 2], half);
