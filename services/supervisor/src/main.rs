@@ -75,6 +75,19 @@ enum Cmd {
         /// Pipeline test hook: sleep this many milliseconds before every tick.
         #[arg(long, hide = true, default_value_t = 0)]
         tick_delay_ms: u64,
+        /// Pipeline: relay the run over Zenoh, listening on ENDPOINT (repeatable), e.g. tcp/0.0.0.0:7447;
+        /// monitors and --remote stages on other hosts connect with `bridge serve` (README, "Across hosts").
+        #[arg(long, value_name = "ENDPOINT")]
+        zenoh: Vec<String>,
+        /// Pipeline: with --zenoh, connect to this Zenoh endpoint too (repeatable), e.g. when only this host can dial out.
+        #[arg(long, value_name = "ENDPOINT")]
+        zenoh_connect: Vec<String>,
+        /// Pipeline: with --zenoh, a Zenoh configuration file (JSON5: TLS, authentication).
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
+        /// Pipeline: run STAGE on another host (`bridge serve --stage STAGE` there); needs --zenoh.
+        #[arg(long, value_name = "STAGE")]
+        remote: Option<StageName>,
     },
     /// Simulate recorded data from a scenario: DIR/scans.jsonl and DIR/truth.jsonl.
     Scans {
@@ -144,6 +157,17 @@ enum StageName {
     Sensor,
     Filter,
     Controller,
+}
+
+impl StageName {
+    fn id(self) -> wire::StageId {
+        match self {
+            StageName::Plant => wire::StageId::Plant,
+            StageName::Sensor => wire::StageId::Sensor,
+            StageName::Filter => wire::StageId::Filter,
+            StageName::Controller => wire::StageId::Controller,
+        }
+    }
 }
 
 /// Logs: `RUST_LOG` (default `info`, `warn` with `--quiet`) to stderr, colour only on a terminal
@@ -267,7 +291,28 @@ fn real_main(cli: Cli) -> Result<()> {
             tick_delay_ms,
             cpu,
             window,
+            zenoh,
+            zenoh_connect,
+            zenoh_config,
+            remote,
         } => {
+            let relayed = !zenoh.is_empty() || !zenoh_connect.is_empty() || zenoh_config.is_some();
+            if remote.is_some() && !relayed {
+                anyhow::bail!(
+                    "--remote needs --zenoh ENDPOINT (where the remote host's bridge connects)"
+                );
+            }
+            if relayed && (in_process || attach) {
+                anyhow::bail!(
+                    "--zenoh relays a pipeline run that spawns its stages: not with --in-process or --attach"
+                );
+            }
+            let remote = relayed.then(|| pipeline::Remote {
+                stage: remote.map(StageName::id),
+                listen: zenoh,
+                connect: zenoh_connect,
+                config: zenoh_config,
+            });
             let s = Scenario::load(&scenario, &set)?;
             // Before anything starts: `out` may be replaced, and its filesystem has room.
             rfs::run::writer::check_run_output(&s, &out)?;
@@ -312,6 +357,7 @@ fn real_main(cli: Cli) -> Result<()> {
                     tick_delay: Duration::from_millis(tick_delay_ms),
                     cpu,
                     window: Some(window),
+                    remote,
                 };
                 pipeline::run_pipeline(&s, &out, &opts, &mut |k, n| progress.tick(k, n))
                     .inspect_err(|_| progress.done())?

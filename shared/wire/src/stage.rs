@@ -83,6 +83,9 @@ pub const IDLE_CHECK: Duration = Duration::from_millis(500);
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// Node name of the supervisor (what stages look for in the node list).
 pub const SUPERVISOR_NODE: &str = "supervisor";
+/// Node name of a bridge that relays a run to and from another host: where the supervisor is
+/// elsewhere, stages and monitors take it for their run's supervisor.
+pub const BRIDGE_NODE: &str = "bridge";
 /// The node name of every monitor (read-only).
 pub const MONITOR_NODE: &str = "monitor";
 

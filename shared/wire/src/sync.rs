@@ -524,12 +524,15 @@ pub fn remove_run(cfg: &Config) -> Result<Removal> {
     })
 }
 
-/// True when a node named [`crate::stage::SUPERVISOR_NODE`] is alive in the run (an error when
-/// the run's node list cannot be read: the caller decides what that means).
+/// True when a node named [`crate::stage::SUPERVISOR_NODE`] is alive in the run, or
+/// [`crate::stage::BRIDGE_NODE`]: on a host that runs part of a run for a supervisor elsewhere,
+/// the bridge stands in for it (an error when the run's node list cannot be read: the caller
+/// decides what that means).
 pub fn supervisor_alive(cfg: &Config) -> Result<bool> {
-    Ok(list_nodes(cfg)?
-        .iter()
-        .any(|n| n.name == crate::stage::SUPERVISOR_NODE && n.health == NodeHealth::Alive))
+    Ok(list_nodes(cfg)?.iter().any(|n| {
+        (n.name == crate::stage::SUPERVISOR_NODE || n.name == crate::stage::BRIDGE_NODE)
+            && n.health == NodeHealth::Alive
+    }))
 }
 
 /// Removes a run's resources when dropped (also while unwinding from a failed test): create

@@ -96,6 +96,8 @@ pub struct Options {
     pub cpu: crate::affinity::Placement,
     /// Ticks the stages may run ahead of the supervisor (None: 1, lock-step).
     pub window: Option<u64>,
+    /// Relay the run over Zenoh, with a stage on another host or not (`--zenoh`, `--remote`).
+    pub remote: Option<remote::Remote>,
 }
 
 /// How often the supervisor looks for dead and stalled stages (also while ticks run fast).
@@ -125,11 +127,13 @@ mod barrier;
 mod faults;
 mod procs;
 mod recovery;
+mod remote;
 mod stepping;
 
 use barrier::Ports;
 pub use faults::parse_fault;
 use procs::Procs;
+pub use remote::Remote;
 
 /// The state of one loop collecting done reports.
 struct ReportWait {
@@ -311,6 +315,7 @@ pub fn run_pipeline(
         info.position_indices[i] = p as u32;
     }
     ports.info.send(&info)?;
+    let _monitor_relay = remote::monitor_relay(opts.remote.as_ref(), run, &scenario_file)?;
 
     let exe = std::env::current_exe().context("locating the supervisor executable")?;
     let waiter = Waiter::new()?;
@@ -343,6 +348,7 @@ pub fn run_pipeline(
                 }
                 h
             },
+            remote: opts.remote.clone(),
         },
         perfect,
         seq: 0,

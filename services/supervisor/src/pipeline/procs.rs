@@ -20,6 +20,8 @@ pub(super) struct Procs {
     pub(super) last_line: [std::sync::Arc<std::sync::Mutex<String>>; StageId::COUNT],
     /// Fault injection: the tick each stage's first start hangs at.
     pub(super) hang_at: [Option<u64>; StageId::COUNT],
+    /// The run is relayed over Zenoh; a remote stage's place is taken by its bridge.
+    pub(super) remote: Option<super::remote::Remote>,
 }
 
 /// Forwards a stage's stderr, line by line and prefixed with its name, to the supervisor's stderr
@@ -80,17 +82,24 @@ impl Procs {
         // binary can be missing, whether built by `cargo run` or installed by `cargo install`.
         // /proc/self/exe is this very binary even after a rebuild replaced the file at its path.
         let me = Path::new("/proc/self/exe");
-        let mut cmd = Command::new(if me.exists() { me } else { self.exe.as_path() });
+        let mut cmd = match self.remote.as_ref().filter(|r| r.stage == Some(st)) {
+            // A stage on another host: its bridge takes its place here.
+            Some(r) => r.command(self.run, &self.scenario, Some(st))?,
+            None => {
+                let mut c = Command::new(if me.exists() { me } else { self.exe.as_path() });
+                c.arg("stage")
+                    .arg(st.name())
+                    .arg("--scenario")
+                    .arg(&self.scenario)
+                    .arg("--run")
+                    .arg(self.run.env_value());
+                c
+            }
+        };
         if let Some(t) = self.hang_at[st as usize].take() {
             cmd.env(wire::stage::HANG_AT_ENV, t.to_string());
         }
         let mut child = cmd
-            .arg("stage")
-            .arg(st.name())
-            .arg("--scenario")
-            .arg(&self.scenario)
-            .arg("--run")
-            .arg(self.run.env_value())
             .env(RUN_ENV, self.run.env_value())
             .env("IOX2_LOG_LEVEL", "Error")
             .stdin(std::process::Stdio::null())

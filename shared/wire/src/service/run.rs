@@ -49,9 +49,14 @@ impl RunId {
         format!("{:016x}", self.0)
     }
 
-    /// The iceoryx2 `global.prefix` of the run: `rfs_<id>_`.
+    /// The iceoryx2 `global.prefix` of the run: `rfs_<id>_`, or `rfs_<id>_<domain>_` when
+    /// [`DOMAIN_ENV`] names an iceoryx2 domain (see [`domain`]).
     pub fn prefix(&self) -> String {
-        format!("rfs_{:016x}_", self.0)
+        match domain() {
+            Ok(Some(d)) => format!("rfs_{:016x}_{d}_", self.0),
+            // An invalid domain is reported by `config`, which every process calls first.
+            _ => format!("rfs_{:016x}_", self.0),
+        }
     }
 
     /// The service name of `topic` in this run: `rfs/<id>/<topic>`.
@@ -63,12 +68,45 @@ impl RunId {
     /// No config file is read (iceoryx2 would look in `./config/iceoryx2.toml` first, which is
     /// this project's scenario folder).
     pub fn config(&self) -> Result<Config> {
+        domain()?;
         let mut cfg = Config::default();
         cfg.global.prefix =
             FileName::new(self.prefix().as_bytes()).map_err(|e| WireError::Config {
                 problem: format!("prefix {:?}: {e:?}", self.prefix()),
             })?;
         Ok(cfg)
+    }
+}
+
+/// Environment variable naming the iceoryx2 domain of this process's runs: processes with
+/// different domains never see each other's services, even with the same run id. Unset (the
+/// default) is the one domain of a machine. Two domains on one machine stand in for two hosts
+/// (the bridge's tests); on two real hosts nobody needs to set it.
+pub const DOMAIN_ENV: &str = "RFS_IOX2_DOMAIN";
+
+/// The iceoryx2 domain from [`DOMAIN_ENV`]: `None` when unset or empty, an error unless it is
+/// 1-16 lowercase ASCII letters or digits (it becomes part of file names in `/dev/shm`).
+pub fn domain() -> Result<Option<String>> {
+    match std::env::var(DOMAIN_ENV) {
+        Ok(v) if v.is_empty() => Ok(None),
+        Ok(v) => {
+            if v.len() <= 16
+                && v.bytes()
+                    .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit())
+            {
+                Ok(Some(v))
+            } else {
+                Err(WireError::Config {
+                    problem: format!(
+                        "{DOMAIN_ENV}={v:?}: a domain is 1-16 lowercase letters or digits"
+                    ),
+                })
+            }
+        }
+        Err(std::env::VarError::NotPresent) => Ok(None),
+        Err(e) => Err(WireError::Config {
+            problem: format!("{DOMAIN_ENV}: {e}"),
+        }),
     }
 }
 

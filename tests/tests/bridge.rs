@@ -1,0 +1,316 @@
+//! Across hosts: a run relayed over Zenoh by `bridge`. Two iceoryx2 domains on this machine
+//! stand in for two hosts (`RFS_IOX2_DOMAIN`: the run's host in the default domain, the other
+//! host in domain `b`); Zenoh runs in peer mode over TCP on localhost, multicast scouting off,
+//! on a free port per test.
+//! - a: a monitor on host B sees every tick of a run on host A;
+//! - b: the controller runs on host B, the supervisor on A steps it: the digest is the
+//!   in-process one;
+//! - c: the host's bridge (standing in for the controller) or the remote controller itself
+//!   killed with SIGKILL mid-run is restarted, and the digest is unchanged.
+
+use std::io::BufRead;
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use rfs_tests::{
+    bin, cleanup_run, config, read_summary, run_files, run_in_process, run_timeout, unique_run_id,
+};
+
+const DOMAIN_ENV: &str = "RFS_IOX2_DOMAIN";
+
+/// A TCP port free on localhost right now.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A process of the test whose stderr is collected line by line; killed when dropped.
+struct Proc {
+    child: Option<Child>,
+    lines: Arc<Mutex<Vec<String>>>,
+}
+
+impl Proc {
+    fn spawn(mut cmd: Command) -> Self {
+        let mut child = cmd
+            .env("IOX2_LOG_LEVEL", "Error")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("starting a process");
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        let err = child.stderr.take().unwrap();
+        let l = lines.clone();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(err).lines().map_while(|x| x.ok()) {
+                l.lock().unwrap().push(line);
+            }
+        });
+        Self {
+            child: Some(child),
+            lines,
+        }
+    }
+
+    fn stderr(&self) -> String {
+        self.lines.lock().unwrap().join("\n")
+    }
+
+    /// Waits until a stderr line contains `what`; returns it.
+    fn await_line(&self, what: &str, limit: Duration) -> String {
+        let start = Instant::now();
+        loop {
+            if let Some(l) = self.lines.lock().unwrap().iter().find(|l| l.contains(what)) {
+                return l.clone();
+            }
+            assert!(
+                start.elapsed() < limit,
+                "no line with {what:?} within {limit:?}:\n{}",
+                self.stderr()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Waits for the exit (SIGTERM after `limit`, which fails the test); stdout and status.
+    fn wait(mut self, limit: Duration) -> (Output, String) {
+        let mut child = self.child.take().unwrap();
+        let start = Instant::now();
+        loop {
+            if child.try_wait().unwrap().is_some() {
+                break;
+            }
+            if start.elapsed() > limit {
+                let _ = Command::new("kill")
+                    .args(["-TERM", &child.id().to_string()])
+                    .status();
+                let _ = child.wait();
+                panic!("no exit within {limit:?}; stderr:\n{}", self.stderr());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let out = child.wait_with_output().unwrap();
+        // The stderr reader ends with the process.
+        std::thread::sleep(Duration::from_millis(50));
+        (out, self.stderr())
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Kills what is left of run `id` in both domains when a test ends (a passing test leaves
+/// nothing for it to do).
+struct RunCleanup(String);
+
+impl Drop for RunCleanup {
+    fn drop(&mut self) {
+        cleanup_run(&self.0);
+        let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("rfs-run-{}_b", self.0)));
+    }
+}
+
+/// `supervisor run` on host A (the default domain) with `--run-id id`.
+fn host_a(scenario: &Path, out: &Path, id: &str, extra: &[&str]) -> Proc {
+    let mut cmd = Command::new(bin("supervisor"));
+    cmd.args([
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .args(["--quiet", "--run-id", id])
+    .args(extra)
+    .env_remove(DOMAIN_ENV);
+    Proc::spawn(cmd)
+}
+
+/// `bridge serve` on host B (domain `b`).
+fn host_b(args: &[&str]) -> Proc {
+    let mut cmd = Command::new(bin("bridge"));
+    cmd.arg("serve").args(args).env(DOMAIN_ENV, "b");
+    Proc::spawn(cmd)
+}
+
+fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// The digest of a scenario run in process with `set`.
+fn in_process_digest(scenario: &Path, set: &[&str]) -> String {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = run_in_process(scenario, &tmp.path().join("in"), set);
+    s["digest"].as_str().unwrap().to_string()
+}
+
+/// Runs the scenario with its controller on host B; returns A's summary and B's stderr.
+/// `during(a, b)` acts while the run is under way.
+fn remote_controller_run(
+    scenario: &Path,
+    set: &[&str],
+    extra: &[&str],
+    during: impl FnOnce(&Proc, &Proc),
+) -> (serde_json::Value, String, String) {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let id = unique_run_id();
+    let _cleanup = RunCleanup(id.clone());
+    let ep = endpoint(free_port());
+    let mut args = vec!["--zenoh", &ep, "--remote", "controller"];
+    args.extend_from_slice(set);
+    args.extend_from_slice(extra);
+    let a = host_a(scenario, &out, &id, &args);
+    let b = host_b(&["--connect", &ep, "--run", &id, "--stage", "controller"]);
+    during(&a, &b);
+    let (o, a_err) = a.wait(run_timeout());
+    assert!(o.status.success(), "host A failed:\n{a_err}");
+    let (ob, b_err) = b.wait(Duration::from_secs(20));
+    assert!(ob.status.success(), "host B failed:\n{b_err}");
+    assert_eq!(
+        run_files(&id),
+        Vec::<std::path::PathBuf>::new(),
+        "files of run {id} left in either domain"
+    );
+    (read_summary(&out), a_err, b_err)
+}
+
+#[test]
+fn a_monitor_on_another_host_sees_every_tick() {
+    let scenario = config("case1_l2_near_qn.toml");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let id = unique_run_id();
+    let _cleanup = RunCleanup(id.clone());
+    let ep = endpoint(free_port());
+    // Host B first: told the run, its services exist before the run starts, so a monitor there
+    // attaches before the first tick.
+    let b = host_b(&["--connect", &ep, "--run", &id, "--monitor"]);
+    b.await_line("serving the monitor topics", Duration::from_secs(30));
+    let mut mon = Command::new(bin("monitor"));
+    mon.args(["--json", "--run", &id]).env(DOMAIN_ENV, "b");
+    let m = Proc::spawn(mon);
+    let a = host_a(
+        &scenario,
+        &out,
+        &id,
+        &["--zenoh", &ep, "--tick-delay-ms", "40"],
+    );
+    let (o, a_err) = a.wait(run_timeout());
+    assert!(o.status.success(), "host A failed:\n{a_err}");
+    let (mo, m_err) = m.wait(Duration::from_secs(20));
+    assert!(
+        mo.status.success(),
+        "the monitor on host B failed:\n{m_err}"
+    );
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&mo.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect();
+    let ticks: Vec<u64> = lines.iter().map(|l| l["tick"].as_u64().unwrap()).collect();
+    assert_eq!(
+        ticks,
+        (0..=50).collect::<Vec<u64>>(),
+        "every tick, in order; host B:\n{}",
+        b.stderr()
+    );
+    let last = lines.last().unwrap();
+    assert_eq!(last["run"], id.as_str());
+    assert_eq!(last["scenario"], "case1_l2_near_qn");
+    assert_eq!(last["true_count"], 4);
+    assert!(read_summary(&out)["digest"].is_string());
+    // The run's end reaches host B, whose bridge leaves and removes the run's files there.
+    let (ob, b_err) = b.wait(Duration::from_secs(20));
+    assert!(ob.status.success(), "host B failed:\n{b_err}");
+    assert_eq!(run_files(&id), Vec::<std::path::PathBuf>::new());
+}
+
+#[test]
+fn a_remote_controller_gives_the_in_process_digest() {
+    // The 77 spacecraft with the GM-PHD filter: mixtures of some 100 components cross the link.
+    let scenario = config("cw77_imperfect.toml");
+    let set = ["--set", "steps=15"];
+    let want = in_process_digest(&scenario, &set);
+    let (s, _, b_err) = remote_controller_run(&scenario, &set, &[], |_, _| {});
+    assert_eq!(s["digest"].as_str().unwrap(), want, "host B:\n{b_err}");
+    assert_eq!(s["mode"], "pipeline");
+    assert_eq!(s["pipeline"]["restarts"]["controller"], 0);
+    assert!(b_err.contains("started the controller stage"), "{b_err}");
+}
+
+#[test]
+fn a_killed_bridge_or_remote_stage_is_restarted_with_the_same_digest() {
+    let scenario = config("case1_l2_near_qn.toml");
+    let want = in_process_digest(&scenario, &[]);
+
+    // The host's bridge, which stands in for the controller there, SIGKILLed after step 10.
+    let (s, a_err, _) =
+        remote_controller_run(&scenario, &[], &["--kill-at", "controller:10"], |_, _| {});
+    assert_eq!(s["digest"].as_str().unwrap(), want, "{a_err}");
+    assert_eq!(s["pipeline"]["restarts"]["controller"], 1, "{a_err}");
+
+    // The controller process on host B SIGKILLed mid-run: its bridge reports it, the
+    // supervisor restarts the host's bridge, host B a fresh controller, which is restored.
+    let (s, a_err, b_err) =
+        remote_controller_run(&scenario, &[], &["--tick-delay-ms", "30"], |_, b| {
+            let line = b.await_line(
+                "started the controller stage (pid ",
+                Duration::from_secs(60),
+            );
+            let pid: String = line
+                .rsplit("(pid ")
+                .next()
+                .unwrap()
+                .chars()
+                .take_while(char::is_ascii_digit)
+                .collect();
+            // A few ticks in (each waits 30 ms).
+            std::thread::sleep(Duration::from_millis(600));
+            let st = Command::new("kill").args(["-9", &pid]).status().unwrap();
+            assert!(st.success());
+        });
+    assert_eq!(
+        s["digest"].as_str().unwrap(),
+        want,
+        "host A:\n{a_err}\nhost B:\n{b_err}"
+    );
+    assert_eq!(s["pipeline"]["restarts"]["controller"], 1, "{a_err}");
+    assert_eq!(
+        b_err.matches("started the controller stage").count(),
+        2,
+        "{b_err}"
+    );
+}
+
+#[test]
+fn a_remote_host_refuses_a_run_that_runs_no_stage_remotely() {
+    let scenario = config("case1_l2_near_qn.toml");
+    let tmp = tempfile::tempdir().unwrap();
+    let id = unique_run_id();
+    let _cleanup = RunCleanup(id.clone());
+    let ep = endpoint(free_port());
+    let a = host_a(
+        &scenario,
+        &tmp.path().join("run"),
+        &id,
+        &["--zenoh", &ep, "--tick-delay-ms", "100"],
+    );
+    let b = host_b(&["--connect", &ep, "--run", &id, "--stage", "controller"]);
+    let (o, err) = b.wait(Duration::from_secs(60));
+    assert!(!o.status.success());
+    assert!(
+        err.contains("does not run its controller stage remotely"),
+        "{err}"
+    );
+    drop(a);
+}
