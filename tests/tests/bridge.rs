@@ -143,6 +143,21 @@ fn host_b(args: &[&str]) -> Proc {
     Proc::spawn(cmd)
 }
 
+/// The iceoryx2 nodes of run `id` in domain `b`.
+fn nodes_in_b(id: &str) -> usize {
+    let prefix = format!("rfs_{id}_b_");
+    std::fs::read_dir("/tmp/iceoryx2/nodes")
+        .map(|rd| {
+            rd.flatten()
+                .filter(|e| {
+                    let n = e.file_name().to_string_lossy().into_owned();
+                    n.starts_with(&prefix) && n.ends_with(".node_monitor")
+                })
+                .count()
+        })
+        .unwrap_or(0)
+}
+
 fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
@@ -193,18 +208,30 @@ fn a_monitor_on_another_host_sees_every_tick() {
     let id = unique_run_id();
     let _cleanup = RunCleanup(id.clone());
     let ep = endpoint(free_port());
-    // Host B first: told the run, its services exist before the run starts, so a monitor there
-    // attaches before the first tick.
-    let b = host_b(&["--connect", &ep, "--run", &id, "--monitor"]);
+    // Host B first, listening: told the run, its services exist before the run starts, so a
+    // monitor there attaches before the first tick; host A's bridge connects to it before the
+    // supervisor starts the stages.
+    let b = host_b(&["--listen", &ep, "--run", &id, "--monitor"]);
     b.await_line("serving the monitor topics", Duration::from_secs(30));
     let mut mon = Command::new(bin("monitor"));
     mon.args(["--json", "--run", &id]).env(DOMAIN_ENV, "b");
     let m = Proc::spawn(mon);
+    // The monitor has a node in domain b (the bridge has the other one) and, a moment later,
+    // its subscription; host A needs longer than that to start its stages.
+    let start = Instant::now();
+    while nodes_in_b(&id) < 2 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the monitor did not attach"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
     let a = host_a(
         &scenario,
         &out,
         &id,
-        &["--zenoh", &ep, "--tick-delay-ms", "40"],
+        &["--zenoh-connect", &ep, "--tick-delay-ms", "20"],
     );
     let (o, a_err) = a.wait(run_timeout());
     assert!(o.status.success(), "host A failed:\n{a_err}");

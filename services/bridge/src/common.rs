@@ -92,15 +92,12 @@ impl Out {
 
     /// Relays every pending sample; `seen(bytes)` looks at each first.
     pub fn relay(&self, incarnation: u64, seen: &mut dyn FnMut(&[u8])) -> Result<usize> {
-        let env = Envelope {
-            incarnation,
-            kind: self.source.kind().into(),
-        };
+        let kind = self.source.kind();
         let mut n = 0;
         self.source.drain(self.latest, &mut |b| {
             seen(b);
             n += 1;
-            net::put(&self.publisher, b, &env)
+            net::put(&self.publisher, b, &Envelope::new(incarnation, kind))
         })?;
         Ok(n)
     }
@@ -129,10 +126,7 @@ impl OutEvent {
 
     /// Relays one notification.
     pub fn relay(&self, incarnation: u64) -> Result<()> {
-        let env = Envelope {
-            incarnation,
-            kind: net::EVENT_KIND.into(),
-        };
+        let env = Envelope::new(incarnation, net::EVENT_KIND);
         net::put(&self.publisher, &(self.id as u64).to_le_bytes(), &env)
     }
 }
@@ -216,4 +210,35 @@ pub fn init_logs() {
         .with_ansi(std::io::stderr().is_terminal())
         .with_target(false)
         .try_init();
+}
+
+/// The relay's latency as the receiving bridge sees it: from the sending bridge taking a sample
+/// out of shared memory to this one having published it into shared memory here (by the send
+/// time in the envelope: exact on one machine, as good as the clocks' agreement across hosts).
+#[derive(Default)]
+pub struct Latency {
+    samples: rfs::run::summary::LogHistogram,
+}
+
+impl Latency {
+    /// Counts one message sent at `sent_ns`, handled now.
+    pub fn add(&mut self, sent_ns: u64) {
+        let now = net::now_ns();
+        if sent_ns > 0 && now >= sent_ns {
+            self.samples.add((now - sent_ns) as f64 * 1e-6);
+        }
+    }
+
+    /// Logs the count, median and p99 (microseconds).
+    pub fn report(&self, what: &str) {
+        if self.samples.is_empty() {
+            return;
+        }
+        tracing::info!(
+            "relay latency {what}: {} samples, median {:.0} us, p99 {:.0} us",
+            self.samples.len(),
+            self.samples.quantile(0.5) * 1e3,
+            self.samples.quantile(0.99) * 1e3
+        );
+    }
 }

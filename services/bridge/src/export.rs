@@ -22,7 +22,7 @@ use wire::topology;
 use wire::*;
 use zenoh::Wait;
 
-use crate::common::{In, Out, OutEvent, StageName, wait_any, waitset};
+use crate::common::{Applied, In, Latency, Out, OutEvent, StageName, wait_any, waitset};
 use crate::net::{self, Envelope, Incoming, NetArgs, control};
 use crate::relay::{self, Check};
 
@@ -119,11 +119,7 @@ pub fn run(a: ExportArgs) -> Result<u8> {
     let offer_key = control::offer(run);
     let _offer = {
         let key = offer_key.clone();
-        let env = Envelope {
-            incarnation,
-            kind: net::JSON_KIND.into(),
-        }
-        .encode();
+        let env = Envelope::new(incarnation, net::JSON_KIND).encode();
         session
             .declare_queryable(offer_key.clone())
             .callback(move |q| {
@@ -215,6 +211,13 @@ pub fn run(a: ExportArgs) -> Result<u8> {
         .declare_token(control::host_token(run, incarnation))
         .wait()
         .map_err(|e| anyhow!("declaring this bridge's token: {e}"))?;
+    // For the supervisor, which waits for this line before it starts the stages: relayed
+    // from the first tick on (to the peers connected by now).
+    {
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "ready").and_then(|_| out.flush());
+    }
     tracing::info!(
         "run {}: relaying over Zenoh{}{} (incarnation {incarnation:016x})",
         run.env_value(),
@@ -242,13 +245,7 @@ pub fn run(a: ExportArgs) -> Result<u8> {
     if matches!(status, Ok(0)) {
         let _ = session
             .put(control::end(run), Vec::<u8>::new())
-            .attachment(
-                Envelope {
-                    incarnation,
-                    kind: net::JSON_KIND.into(),
-                }
-                .encode(),
-            )
+            .attachment(Envelope::new(incarnation, net::JSON_KIND).encode())
             .wait();
     }
     drop(subs);
@@ -275,24 +272,27 @@ fn inbound_loop(
     let mut last_check = Instant::now();
     let mut remotes: Vec<u64> = Vec::new();
     let mut seen_remote = false;
-    loop {
+    let mut latency = Latency::default();
+    let status = loop {
         if wire::signals::stop_signal().is_some() || stop.load(Ordering::Relaxed) {
-            return Ok(0);
+            break Ok(0);
         }
         if out_thread.is_finished() {
-            return Ok(0);
+            break Ok(0);
         }
         if last_check.elapsed() > Duration::from_millis(500) {
             last_check = Instant::now();
             if !wire::supervisor_alive(cfg).unwrap_or(true) {
                 tracing::info!("run {}: the supervisor is gone", run.env_value());
-                return Ok(0);
+                break Ok(0);
             }
         }
         let msg = match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(m) => m,
             Err(mpsc::RecvTimeoutError::Timeout) => continue,
-            Err(mpsc::RecvTimeoutError::Disconnected) => bail!("the Zenoh session ended"),
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                break Err(anyhow!("the Zenoh session ended"));
+            }
         };
         match msg {
             Incoming::Token { key, alive } => {
@@ -307,7 +307,7 @@ fn inbound_loop(
                     if seen_remote && remotes.is_empty() {
                         let st = stage.map_or("?", StageId::name);
                         eprintln!("the remote bridge serving the {st} stage is gone");
-                        return Ok(1);
+                        break Ok(1);
                     }
                 }
             }
@@ -328,8 +328,13 @@ fn inbound_loop(
                     continue;
                 }
                 if key == control::lost(run) {
-                    let lost: Lost = serde_json::from_slice(&payload)
-                        .map_err(|e| anyhow!("{key}: not a lost report: {e}"))?;
+                    let lost: Lost = match serde_json::from_slice(&payload) {
+                        Ok(l) => l,
+                        Err(e) => {
+                            tracing::error!("rejected: {key}: not a lost report: {e}");
+                            continue;
+                        }
+                    };
                     let st = stage.map_or("?", StageId::name);
                     // The stage's own last words, for the supervisor's message.
                     eprintln!("remote {st}: {}", lost.line);
@@ -338,19 +343,23 @@ fn inbound_loop(
                         lost.code
                             .map_or("killed by a signal".into(), |c| format!("exit status {c}"))
                     );
-                    return Ok(match lost.code {
+                    break Ok(match lost.code {
                         Some(c) if c == i32::from(wire::stage::EXIT_DETERMINISTIC) => {
                             wire::stage::EXIT_DETERMINISTIC
                         }
                         _ => 1,
                     });
                 }
-                if let Err(e) = inbound.apply(&key, &env, &payload) {
-                    tracing::error!("rejected: {e}");
+                match inbound.apply(&key, &env, &payload) {
+                    Ok(Applied::Sample(_)) => latency.add(env.sent_ns),
+                    Ok(Applied::Event) => {}
+                    Err(e) => tracing::error!("rejected: {e}"),
                 }
             }
         }
-    }
+    };
+    latency.report("from the remote host (samples)");
+    status
 }
 
 /// The direction this host -> network: waits on the wake-ups of what it relays, then relays
@@ -443,10 +452,6 @@ fn outbound(
     // remote monitors that join later.
     let mut info: Option<Vec<u8>> = None;
     let mut info_sent = Instant::now();
-    let info_env = Envelope {
-        incarnation,
-        kind: relay::kind_of(Topic::Info).into(),
-    };
     while !stop.load(Ordering::Relaxed) && wire::signals::stop_signal().is_none() {
         wait_any(&ws, Duration::from_millis(50))?;
         let mut fired = Vec::with_capacity(events.len());
@@ -477,7 +482,8 @@ fn outbound(
             && info_sent.elapsed() > Duration::from_secs(1)
         {
             info_sent = Instant::now();
-            net::put(&outs[i].publisher, b, &info_env)?;
+            let env = Envelope::new(incarnation, relay::kind_of(Topic::Info));
+            net::put(&outs[i].publisher, b, &env)?;
         }
         if shutdown {
             tracing::info!("run {}: shut down", run.env_value());

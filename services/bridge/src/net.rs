@@ -69,12 +69,12 @@ impl NetArgs {
         set(&mut c, "scouting/multicast/enabled", "false")?;
         set(&mut c, "scouting/gossip/enabled", "false")?;
         // A peer that is not up yet (or gone) is retried in the background, every 100 ms at
-        // first (a peer's default connect timeout is unbounded).
+        // first, at most every 250 ms (a peer's default connect timeout is unbounded).
         set(&mut c, "connect/exit_on_failure", "false")?;
         set(
             &mut c,
             "connect/retry",
-            "{ period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2 }",
+            "{ period_init_ms: 100, period_max_ms: 250, period_increase_factor: 1.5 }",
         )?;
         Ok(c)
     }
@@ -143,25 +143,49 @@ pub mod control {
     }
 }
 
-/// The attachment of every message: the exporting bridge's incarnation the message belongs to
-/// and the iceoryx2 type name of the payload ("event" for an event, "json" for control messages).
+/// The attachment of every message: the exporting bridge's incarnation the message belongs to,
+/// when it was sent and the iceoryx2 type name of the payload ("event" for an event, "json" for
+/// control messages).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Envelope {
     /// The exporting bridge's incarnation (a fresh id per process).
     pub incarnation: u64,
+    /// When the sending bridge took the sample out of shared memory (ns since the Unix epoch,
+    /// the sender's clock): the receiver measures the relay's latency from it, exactly when both
+    /// run on one machine, as closely as their clocks agree otherwise. Informational only.
+    pub sent_ns: u64,
     /// The payload's type.
     pub kind: String,
 }
 
+/// Now, in ns since the Unix epoch.
+pub fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
 /// Marks an envelope of this protocol (and its version).
 const MAGIC: &[u8; 4] = b"rfb1";
+/// Magic, incarnation, send time.
+const FIXED: usize = 20;
 
 impl Envelope {
+    /// An envelope sent now.
+    pub fn new(incarnation: u64, kind: &str) -> Self {
+        Self {
+            incarnation,
+            sent_ns: now_ns(),
+            kind: kind.into(),
+        }
+    }
+
     /// The attachment bytes.
     pub fn encode(&self) -> Vec<u8> {
-        let mut v = Vec::with_capacity(12 + self.kind.len());
+        let mut v = Vec::with_capacity(FIXED + self.kind.len());
         v.extend_from_slice(MAGIC);
         v.extend_from_slice(&self.incarnation.to_le_bytes());
+        v.extend_from_slice(&self.sent_ns.to_le_bytes());
         v.extend_from_slice(self.kind.as_bytes());
         v
     }
@@ -169,14 +193,18 @@ impl Envelope {
     /// Parses attachment bytes; `key` names the message in the error.
     pub fn decode(key: &str, b: Option<&[u8]>) -> Result<Self> {
         let b = b.ok_or_else(|| anyhow!("{key}: a message without the bridge's envelope"))?;
-        if b.len() < 12 || &b[..4] != MAGIC {
+        if b.len() < FIXED || &b[..4] != MAGIC {
             bail!("{key}: not an rfs bridge envelope (another protocol or version)");
         }
-        let incarnation = u64::from_le_bytes(b[4..12].try_into().expect("8 bytes"));
-        let kind = std::str::from_utf8(&b[12..])
+        let word = |i: usize| u64::from_le_bytes(b[i..i + 8].try_into().expect("8 bytes"));
+        let kind = std::str::from_utf8(&b[FIXED..])
             .with_context(|| format!("{key}: the envelope's type is not UTF-8"))?
             .to_string();
-        Ok(Self { incarnation, kind })
+        Ok(Self {
+            incarnation: word(4),
+            sent_ns: word(12),
+            kind,
+        })
     }
 }
 
@@ -277,16 +305,15 @@ mod tests {
 
     #[test]
     fn envelopes_round_trip_and_foreign_ones_are_refused() {
-        let e = Envelope {
-            incarnation: 0x0123_4567_89ab_cdef,
-            kind: "rfs_swarm::wire::Header::v1".into(),
-        };
+        let e = Envelope::new(0x0123_4567_89ab_cdef, "rfs_swarm::wire::Header::v1");
+        assert!(e.sent_ns > 0);
         assert_eq!(Envelope::decode("k", Some(&e.encode())).unwrap(), e);
         let err = Envelope::decode("rfs/x/mixture", None).unwrap_err();
         assert!(err.to_string().contains("rfs/x/mixture"), "{err}");
         let err = Envelope::decode("rfs/x/mixture", Some(b"zzzz12345678")).unwrap_err();
         assert!(err.to_string().contains("another protocol"), "{err}");
         assert!(Envelope::decode("k", Some(b"rfb1")).is_err());
+        assert!(Envelope::decode("k", Some(&e.encode()[..19])).is_err());
     }
 
     #[test]

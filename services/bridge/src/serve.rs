@@ -22,7 +22,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use wire::*;
 use zenoh::Wait;
 
-use crate::common::{Applied, In, Out, OutEvent, StageName, wait_any, waitset};
+use crate::common::{Applied, In, Latency, Out, OutEvent, StageName, wait_any, waitset};
 use crate::export::{Lost, MONITOR_TOPICS, stage_inputs, stage_outputs};
 use crate::net::{self, Envelope, Incoming, NetArgs, control};
 use crate::relay::{self, Check};
@@ -375,6 +375,7 @@ pub fn run(a: ServeArgs) -> Result<u8> {
     let mut shutdown_relayed = false;
     let mut ended = false;
     let step_key = net::data_key(&run.service_name(Topic::Step));
+    let mut latency = Latency::default();
     let status: Result<u8> = loop {
         if let Some(sig) = wire::signals::stop_signal() {
             tracing::info!("stopped by {}", sig.name());
@@ -400,10 +401,7 @@ pub fn run(a: ServeArgs) -> Result<u8> {
                 code: status.code(),
                 line,
             };
-            let env = Envelope {
-                incarnation: inc,
-                kind: net::JSON_KIND.into(),
-            };
+            let env = Envelope::new(inc, net::JSON_KIND);
             net::put(&lost_pub, &serde_json::to_vec(&lost)?, &env)?;
         }
         if ended && proc_.is_none() {
@@ -485,18 +483,22 @@ pub fn run(a: ServeArgs) -> Result<u8> {
                     continue;
                 }
                 match inbound.apply(&key, &env, &payload) {
-                    Ok(Applied::Sample(k)) if k == step_key => {
-                        let cmd: StepCommand = bytemuck::pod_read_unaligned(&payload);
-                        if cmd.kind == StepKind::Shutdown as u32 {
-                            shutdown_relayed = true;
+                    Ok(Applied::Sample(k)) => {
+                        latency.add(env.sent_ns);
+                        if k == step_key {
+                            let cmd: StepCommand = bytemuck::pod_read_unaligned(&payload);
+                            if cmd.kind == StepKind::Shutdown as u32 {
+                                shutdown_relayed = true;
+                            }
                         }
                     }
-                    Ok(_) => {}
+                    Ok(Applied::Event) => {}
                     Err(e) => tracing::error!("rejected: {e}"),
                 }
             }
         }
     };
+    latency.report("from the run's host (samples)");
     stop.store(true, Ordering::Relaxed);
     if let Some(mut p) = proc_.take() {
         // Give a stage told to shut down a moment to leave by itself.

@@ -22,6 +22,7 @@ fn free_port() -> u16 {
 fn envelope(incarnation: u64, kind: &str) -> Vec<u8> {
     let mut v = b"rfb1".to_vec();
     v.extend_from_slice(&incarnation.to_le_bytes());
+    v.extend_from_slice(&0u64.to_le_bytes()); // send time: unknown
     v.extend_from_slice(kind.as_bytes());
     v
 }
@@ -171,7 +172,7 @@ fn only_valid_payloads_of_the_run_reach_a_remote_stage() {
         (mixture(run.0, 1.0), None, "without the bridge's envelope"),
         (
             mixture(run.0, 1.0),
-            Some(b"garbage!!!!!!".to_vec()),
+            Some(b"garbage!!!!!!!!!!!!!!!!".to_vec()),
             "not an rfs bridge envelope",
         ),
     ];

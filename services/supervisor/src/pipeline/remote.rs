@@ -134,13 +134,35 @@ pub(super) fn monitor_relay(
         .command(run, scenario, None)?
         .env("IOX2_LOG_LEVEL", "Error")
         .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .process_group(0)
         .spawn()
         .context("starting the bridge (bridge export)")?;
+    let last: std::sync::Arc<std::sync::Mutex<String>> = Default::default();
     if let Some(err) = child.stderr.take() {
-        procs::forward_lines("bridge", err, Default::default());
+        procs::forward_lines("bridge", err, last.clone());
+    }
+    // The relay is up (and connected to the peers it could reach) before the first tick, so
+    // remote monitors see the run from its start.
+    let (tx, rx) = std::sync::mpsc::channel();
+    if let Some(out) = child.stdout.take() {
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            let mut line = String::new();
+            let _ = std::io::BufReader::new(out).read_line(&mut line);
+            let _ = tx.send(line);
+        });
+    }
+    let relay = MonitorRelay(child);
+    match rx.recv_timeout(Duration::from_secs(30)) {
+        Ok(l) if l.trim() == "ready" => {}
+        _ => {
+            std::thread::sleep(Duration::from_millis(50));
+            let said = last.lock().map(|l| l.clone()).unwrap_or_default();
+            bail!("the bridge (bridge export) did not start: {said}");
+        }
     }
     tracing::info!("{}", r.hint(run));
-    Ok(Some(MonitorRelay(child)))
+    Ok(Some(relay))
 }
