@@ -41,6 +41,9 @@ pub struct ExportArgs {
     /// Relay the monitor topics (summary, info, truth, estimates, targets) out.
     #[arg(long)]
     pub monitor: bool,
+    /// Print `ready` on stdout once relaying (for the supervisor, which waits for it).
+    #[arg(long, hide = true)]
+    pub announce_ready: bool,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -213,7 +216,7 @@ pub fn run(a: ExportArgs) -> Result<u8> {
         .map_err(|e| anyhow!("declaring this bridge's token: {e}"))?;
     // For the supervisor, which waits for this line before it starts the stages: relayed
     // from the first tick on (to the peers connected by now).
-    {
+    if a.announce_ready {
         use std::io::Write;
         let mut out = std::io::stdout().lock();
         let _ = writeln!(out, "ready").and_then(|_| out.flush());
@@ -304,6 +307,9 @@ fn inbound_loop(
                     remotes.push(inc);
                 } else {
                     remotes.retain(|r| *r != inc);
+                    if stop.load(Ordering::Relaxed) {
+                        break Ok(0); // the run is over: the remote side left with it
+                    }
                     if seen_remote && remotes.is_empty() {
                         let st = stage.map_or("?", StageId::name);
                         eprintln!("the remote bridge serving the {st} stage is gone");

@@ -152,7 +152,9 @@ fn only_valid_payloads_of_the_run_reach_a_remote_stage() {
     };
     let mix_key = format!("rfs/{id}/mixture");
     let comp = type_name::<Component>();
-    let bad: Vec<(Vec<u8>, Option<Vec<u8>>, &str)> = vec![
+    // Payload, attachment, what the rejection says.
+    type Case = (Vec<u8>, Option<Vec<u8>>, &'static str);
+    let bad: Vec<Case> = vec![
         (mixture(run.0 ^ 1, 1.0), Some(envelope(inc, comp)), "run id"),
         (
             mixture(run.0, 1.0),
