@@ -52,6 +52,18 @@ pub fn waitset() -> Result<WaitSet<Svc>> {
         .map_err(|e| anyhow!("waitset: {e:?}"))
 }
 
+/// Attaches every event's listener to `ws`; the waitset wakes while the guards live.
+pub fn attach_all<'w, 'a>(
+    ws: &'w WaitSet<Svc>,
+    events: &'a [OutEvent],
+) -> Result<Vec<WaitSetGuard<'w, 'a, Svc>>> {
+    events
+        .iter()
+        .map(|e| ws.attach_notification(&e.listener))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| anyhow!("waitset: {e:?}"))
+}
+
 /// One relayed source and its publisher.
 pub struct Out {
     /// The reader on this host.

@@ -22,7 +22,9 @@ use wire::topology;
 use wire::*;
 use zenoh::Wait;
 
-use crate::common::{Applied, In, Latency, Out, OutEvent, StageName, wait_any, waitset};
+use crate::common::{
+    Applied, In, Latency, Out, OutEvent, StageName, attach_all, wait_any, waitset,
+};
 use crate::net::{self, Envelope, Incoming, NetArgs, control};
 use crate::relay::{self, Check};
 
@@ -449,11 +451,7 @@ fn outbound(
         }
     };
     let ws = waitset()?;
-    let _guards: Vec<_> = events
-        .iter()
-        .map(|e| ws.attach_notification(&e.listener))
-        .collect::<std::result::Result<_, _>>()
-        .map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let _guards = attach_all(&ws, &events)?;
     // The run's info is sent once by the supervisor: it is relayed again every second for
     // remote monitors that join later.
     let mut info: Option<Vec<u8>> = None;

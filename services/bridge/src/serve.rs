@@ -22,7 +22,9 @@ use anyhow::{Context, Result, anyhow, bail};
 use wire::*;
 use zenoh::Wait;
 
-use crate::common::{Applied, In, Latency, Out, OutEvent, StageName, wait_any, waitset};
+use crate::common::{
+    Applied, In, Latency, Out, OutEvent, StageName, attach_all, wait_any, waitset,
+};
 use crate::export::{Lost, MONITOR_TOPICS, stage_inputs, stage_outputs};
 use crate::net::{self, Envelope, Incoming, NetArgs, control};
 use crate::relay::{self, Check};
@@ -578,11 +580,7 @@ fn outbound(
         }
     };
     let ws = waitset()?;
-    let _guards: Vec<_> = events
-        .iter()
-        .map(|e| ws.attach_notification(&e.listener))
-        .collect::<std::result::Result<_, _>>()
-        .map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let _guards = attach_all(&ws, &events)?;
     while !stop.load(Ordering::Relaxed) {
         wait_any(&ws, Duration::from_millis(20))?;
         let mut fired = Vec::with_capacity(events.len());
