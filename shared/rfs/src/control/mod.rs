@@ -59,8 +59,9 @@ pub use qn_mpc::{QnMpc, QnMpcOptions, WarmStart};
 pub use testcost::AttractRepelCost;
 pub use tick::{ControllerState, IlqrController, IlqrMode, StepOutput, TickController};
 pub use warm_start::{
-    AUTHORS_RHO, AssignmentMetric, TrackingOptions, TrackingPlan, TrackingWeight, Unassigned,
-    assign_components, assignment_tracking_plan, assignment_tracking_plan_to, targets_over_horizon,
+    AUTHORS_RHO, AssignmentMetric, PlanAssignment, TrackingOptions, TrackingPlan, TrackingWeight,
+    Unassigned, assign_components, assignment_tracking_plan, assignment_tracking_plan_to,
+    targets_over_horizon, tracking_plan,
 };
 
 #[cfg(test)]

@@ -198,6 +198,7 @@ impl TickController for QnMpc {
         // controller has nothing to snapshot.
         self.state = ControllerState {
             plan: (self.options.warm_start == WarmStart::Shift).then_some((tick, sol)),
+            pairing: None,
         };
         Ok(out)
     }

@@ -686,6 +686,7 @@ fn receding_warm_start_shifts_the_plan() {
                 diagnostics: Diagnostics::empty(None),
             },
         )),
+        pairing: None,
     };
     let dims = Dims {
         n: 1,

@@ -15,6 +15,10 @@ use serde::{Deserialize, Serialize};
 pub struct ControllerState {
     /// The plan in force and the tick it was made at; `None` when later ticks read no plan.
     pub plan: Option<(u64, Solution)>,
+    /// The controller stage's kept pairing of components with target points (the tick
+    /// controllers themselves neither read nor write it).
+    #[serde(default)]
+    pub pairing: Option<crate::metrics::PairingState>,
 }
 
 /// What a controller returns for one tick.
@@ -162,6 +166,7 @@ impl IlqrController {
     fn store(&mut self, tick: u64, sol: Solution) {
         self.state = ControllerState {
             plan: Some((tick, sol)),
+            pairing: None,
         };
     }
 

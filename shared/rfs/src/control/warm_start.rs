@@ -287,6 +287,40 @@ pub fn assignment_tracking_plan_to(
     r: &[f64],
     opts: &TrackingOptions,
 ) -> Result<TrackingPlan> {
+    tracking_plan(
+        model,
+        x0,
+        weights,
+        PlanAssignment::Exact { assign_to },
+        targets_per_step,
+        r,
+        opts,
+    )
+}
+
+/// How [`tracking_plan`] pairs components with targets.
+#[derive(Debug, Clone)]
+pub enum PlanAssignment<'a> {
+    /// The exact optimal assignment of the eligible components (weight at least
+    /// [`TrackingOptions::min_weight`]) to `assign_to` (one point per target).
+    Exact {
+        /// The target points to assign to.
+        assign_to: &'a [Vec<f64>],
+    },
+    /// Given by the caller: per component, its target (the caller decides eligibility).
+    Given(Vec<Option<usize>>),
+}
+
+/// The LQ plan tracking the targets of `how` (see [`assignment_tracking_plan_to`]).
+pub fn tracking_plan(
+    model: &LinearModel,
+    x0: &[f64],
+    weights: &[f64],
+    how: PlanAssignment<'_>,
+    targets_per_step: &[Vec<Vec<f64>>],
+    r: &[f64],
+    opts: &TrackingOptions,
+) -> Result<TrackingPlan> {
     let (nx, nu) = (model.nx(), model.nu());
     let pidx = &model.position_indices;
     let d = pidx.len();
@@ -342,31 +376,48 @@ pub fn assignment_tracking_plan_to(
     }
     let w = opts.w_track(model.dt, r, nu)?;
 
-    // 1. Assignment of the eligible components to the targets of the first step.
-    let eligible: Vec<usize> = (0..n).filter(|&i| weights[i] >= opts.min_weight).collect();
-    let mut pos = Vec::with_capacity(eligible.len() * d);
-    for &i in &eligible {
-        pos.extend(pidx.iter().map(|&p| x0[i * nx + p]));
-    }
-    let mut assignment = vec![None; n];
-    let t_assign = std::time::Instant::now();
-    if assign_to.len() != m {
-        return Err(RfsError::dimension(
-            "tracking assignment targets",
-            m,
-            assign_to.len(),
-        ));
-    }
-    for (e, a) in eligible
-        .iter()
-        .zip(assign_components(&pos, d, assign_to, opts.metric)?)
-    {
-        assignment[*e] = a;
-    }
-    tracing::debug!(
-        assign_ms = t_assign.elapsed().as_secs_f64() * 1e3,
-        "warm start assignment"
-    );
+    // 1. Assignment of the eligible components to the targets.
+    let assignment = match how {
+        PlanAssignment::Exact { assign_to } => {
+            let eligible: Vec<usize> = (0..n).filter(|&i| weights[i] >= opts.min_weight).collect();
+            let mut pos = Vec::with_capacity(eligible.len() * d);
+            for &i in &eligible {
+                pos.extend(pidx.iter().map(|&p| x0[i * nx + p]));
+            }
+            let mut assignment = vec![None; n];
+            let t_assign = std::time::Instant::now();
+            if assign_to.len() != m {
+                return Err(RfsError::dimension(
+                    "tracking assignment targets",
+                    m,
+                    assign_to.len(),
+                ));
+            }
+            for (e, a) in eligible
+                .iter()
+                .zip(assign_components(&pos, d, assign_to, opts.metric)?)
+            {
+                assignment[*e] = a;
+            }
+            tracing::debug!(
+                assign_ms = t_assign.elapsed().as_secs_f64() * 1e3,
+                "warm start assignment"
+            );
+            assignment
+        }
+        PlanAssignment::Given(a) => {
+            if a.len() != n {
+                return Err(RfsError::dimension("tracking assignment", n, a.len()));
+            }
+            if let Some(j) = a.iter().flatten().find(|&&j| j >= m) {
+                return Err(RfsError::invalid(
+                    "tracking assignment",
+                    format!("target {j} is beyond the {m} targets"),
+                ));
+            }
+            a
+        }
+    };
 
     // 2. Shared Riccati recursion: V_k(x) = 0.5 x^T S_k x + s_k^T x, V_T = 0; the cost of step k is
     // w |C x_{k+1} - ref|^2, so W_{k+1} = w |C x - ref|^2 + V_{k+1} has Hessian H_k = S_{k+1} + 2 w C^T C.

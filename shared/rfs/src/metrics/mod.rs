@@ -44,12 +44,14 @@
 mod dense;
 mod geometric;
 pub(crate) mod grid;
+mod pairing;
 mod sparse;
 
 pub use dense::{Assignment, assign};
 pub use geometric::{
     AssignOptions, AssignStats, PointAssignment, PointCost, assign_points, assign_points_with,
 };
+pub use pairing::{PairingOptions, PairingState, PairingStats, kept_pairing};
 
 use crate::error::{Result, RfsError};
 use grid::{Coords, Grid, d2};

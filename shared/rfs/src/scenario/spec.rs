@@ -126,6 +126,19 @@ pub enum InitKind {
     Assignment,
 }
 
+/// `controller.assignment`: how the warm start pairs components with target points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AssignmentKind {
+    /// `"auto"` (the default): `exact` for patterns of at most 500 points, else `kept`.
+    Auto,
+    /// `"exact"`: the optimal assignment, solved anew every tick.
+    Exact,
+    /// `"kept"`: the pairing kept from tick to tick and repaired locally
+    /// ([`crate::metrics::kept_pairing`]): bounded time at any scale, not always optimal.
+    Kept,
+}
+
 /// `filter.kind`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -302,6 +315,8 @@ pub struct ControllerSection {
     pub hessian: Option<HessianKind>,
     /// Where each solve may start besides the controller's own start (default zero: nowhere else).
     pub init: Option<InitKind>,
+    /// With `init = "assignment"`: how components are paired with target points (default auto).
+    pub assignment: Option<AssignmentKind>,
 }
 
 /// `[plant]`: the true agents beyond the initial ones: noise, births and deaths.

@@ -15,8 +15,8 @@ use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
 use crate::phd::{ComponentCap, GmPhd, PhdParams};
 use crate::scenario::{
-    ControllerKind, ControllerSection, DistanceKind, DistanceSection, FilterKind, HessianKind,
-    IlqrModeKind, InitKind, Scenario, WarmStartKind,
+    AssignmentKind, ControllerKind, ControllerSection, DistanceKind, DistanceSection, FilterKind,
+    HessianKind, IlqrModeKind, InitKind, Scenario, WarmStartKind,
 };
 use nalgebra::DMatrix;
 
@@ -341,9 +341,25 @@ pub fn controller(s: &Scenario) -> Result<ControllerStage> {
         }
         eval.q_cut = q;
     }
+    let assignment_init = c.init == Some(InitKind::Assignment);
+    if c.assignment.is_some() && !assignment_init {
+        return Err(scenario_error(
+            s,
+            "controller.assignment",
+            "pairs components with target points for the assignment warm start: it needs controller.init = \"assignment\"",
+        ));
+    }
+    let kept = match c.assignment.unwrap_or(AssignmentKind::Auto) {
+        AssignmentKind::Exact => false,
+        AssignmentKind::Kept => true,
+        AssignmentKind::Auto => desired.points.len() > super::controller::KEPT_ABOVE,
+    };
     Ok(ControllerStage {
         eval,
-        assignment_init: c.init == Some(InitKind::Assignment),
+        assignment_init,
+        kept_pairing: kept.then(crate::metrics::PairingOptions::default),
+        pairing: None,
+        last_pairing: None,
         model: s.model.clone(),
         r: s.r.clone(),
         spec,

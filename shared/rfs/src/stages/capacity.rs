@@ -89,5 +89,14 @@ fn max_scan(c: &SensorConfig, agents: usize) -> usize {
 fn controller_bytes(c: &ControllerStage, components: usize, s: &Scenario) -> usize {
     let (t, iterations, group, full) = c.plan_shape(components, s.spec.steps);
     let (nx, nu) = (s.model.nx(), s.model.nu());
-    snapshot::controller_bytes(components, nx, nu, t, group, iterations, full)
+    snapshot::controller_bytes(
+        components,
+        nx,
+        nu,
+        t,
+        group,
+        iterations,
+        full,
+        c.pairing_entries(),
+    )
 }

@@ -16,12 +16,16 @@
 //! stage is built by [`super::build::controller`].
 
 use crate::control::{ControlProblem, IlqrController, IlqrMode, QnMpc, TickController};
-use crate::control::{TrackingOptions, assignment_tracking_plan_to, targets_over_horizon};
+use crate::control::{
+    PlanAssignment, TrackingOptions, assignment_tracking_plan_to, targets_over_horizon,
+    tracking_plan,
+};
 use crate::cost::PositionCost;
 use crate::desired::Desired;
 use crate::distance::{DistanceCost, DistanceSpec, EvalOptions};
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
+use crate::metrics::{PairingOptions, PairingState, PairingStats, kept_pairing};
 use crate::mixture::Mixture;
 
 /// How the stage plans: one of the tick controllers of [`crate::control`], which hold the plan
@@ -101,7 +105,17 @@ pub struct ControllerStage {
     pub(super) policy: Policy,
     /// Initialise solves from the assignment-tracking plan (`init = "assignment"`).
     pub(super) assignment_init: bool,
+    /// Pair components with targets by the kept pairing (`assignment = "kept"`) instead of the
+    /// exact assignment of every tick.
+    pub(super) kept_pairing: Option<PairingOptions>,
+    /// The kept pairing's state (part of the snapshot).
+    pub(super) pairing: Option<PairingState>,
+    /// The kept pairing's statistics at the last tick that made one (not part of the state).
+    pub(super) last_pairing: Option<PairingStats>,
 }
+
+/// `controller.assignment = "auto"` keeps the pairing for patterns of more points than this.
+pub const KEPT_ABOVE: usize = 500;
 
 impl ControllerStage {
     /// The largest plan this stage keeps for `components` components in a run of `steps` ticks:
@@ -206,6 +220,7 @@ impl ControllerStage {
         } else {
             let own = self.policy.ctl_ref().default_init(k, &problem);
             let mut starts: Vec<Vec<f64>> = own.into_iter().collect();
+            let mut kept: Option<(Vec<Option<usize>>, usize)> = None;
             if self.assignment_init {
                 // An optimal assignment of components to target points, then the LQ plan
                 // tracking them. A filter's component order is not stable from tick to tick, so
@@ -214,15 +229,34 @@ impl ControllerStage {
                 // where it is now (its own frame).
                 let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
                 let now = self.desired.points_at(k as f64 * self.dt);
-                let ws = assignment_tracking_plan_to(
-                    &self.model,
-                    x0,
-                    est.weights(),
-                    &now,
-                    &targets,
-                    &self.r,
-                    &TrackingOptions::default(),
-                )?;
+                let opts = TrackingOptions::default();
+                let ws = match &self.kept_pairing {
+                    None => assignment_tracking_plan_to(
+                        &self.model,
+                        x0,
+                        est.weights(),
+                        &now,
+                        &targets,
+                        &self.r,
+                        &opts,
+                    )?,
+                    Some(popts) => {
+                        let (given, state, stats) =
+                            self.kept_assignment(k, est, &now, &opts, popts)?;
+                        self.pairing = Some(state);
+                        self.last_pairing = Some(stats);
+                        tracking_plan(
+                            &self.model,
+                            x0,
+                            est.weights(),
+                            PlanAssignment::Given(given),
+                            &targets,
+                            &self.r,
+                            &opts,
+                        )?
+                    }
+                };
+                kept = Some((ws.assignment.clone(), now.len()));
                 starts.push(ws.plan);
             }
             let t_warm = t_start.elapsed();
@@ -236,6 +270,19 @@ impl ControllerStage {
                 iterations = out.diagnostics.as_ref().map_or(0, |d| d.iterations),
                 "control step"
             );
+            if let (Some((assignment, m)), Some(_)) = (kept, &self.kept_pairing) {
+                // Each paired component's target is held, at the next tick, where this tick's
+                // controls take it.
+                let pidx = &self.model.position_indices;
+                let d = pidx.len();
+                let predicted: Vec<f64> = out
+                    .next_state
+                    .chunks_exact(nx)
+                    .flat_map(|x| pidx.iter().map(move |&p| x[p]))
+                    .collect();
+                let spacing = self.pairing.as_ref().map_or(0.0, |p| p.spacing);
+                self.pairing = Some(PairingState::after(&assignment, &predicted, m, d, spacing));
+            }
             out
         };
         let effort = self.effort(&out.controls);
@@ -246,6 +293,63 @@ impl ControllerStage {
             distance,
             effort,
         })
+    }
+
+    /// The kept pairing of the eligible components of `est` with the targets `now` (every
+    /// component's target, `None` for the ineligible and the unpaired); keeps the pattern's
+    /// spacing in the state.
+    fn kept_assignment(
+        &self,
+        k: u64,
+        est: &Mixture,
+        now: &[Vec<f64>],
+        opts: &TrackingOptions,
+        popts: &PairingOptions,
+    ) -> Result<(Vec<Option<usize>>, PairingState, PairingStats)> {
+        let pidx = &self.model.position_indices;
+        let nx = self.model.nx();
+        let eligible: Vec<usize> = (0..est.len())
+            .filter(|&i| est.weights()[i] >= opts.min_weight)
+            .collect();
+        let rows: Vec<f64> = eligible
+            .iter()
+            .flat_map(|&i| pidx.iter().map(move |&p| est.means()[i * nx + p]))
+            .collect();
+        let t = std::time::Instant::now();
+        let state = self.pairing.clone().unwrap_or_default();
+        let (pairs, stats, spacing) = kept_pairing(&rows, pidx.len(), now, &state, popts)?;
+        tracing::debug!(
+            tick = k,
+            pairing_ms = t.elapsed().as_secs_f64() * 1e3,
+            kept = stats.kept,
+            leftovers = stats.leftovers,
+            sectors = stats.sectors,
+            swaps = stats.swaps,
+            sweeps = stats.sweeps,
+            cost = stats.cost,
+            lower_bound = stats.lower_bound,
+            gap_bound = stats.relative_gap(),
+            "kept pairing"
+        );
+        let mut given = vec![None; est.len()];
+        for (e, p) in eligible.iter().zip(pairs) {
+            given[*e] = p;
+        }
+        Ok((given, PairingState { spacing, ..state }, stats))
+    }
+
+    /// The kept pairing's statistics at the last tick that made one.
+    pub fn last_pairing(&self) -> Option<&PairingStats> {
+        self.last_pairing.as_ref()
+    }
+
+    /// Entries of the kept pairing's state in the snapshot (0 without a kept pairing).
+    pub fn pairing_entries(&self) -> usize {
+        if self.kept_pairing.is_some() {
+            self.desired.points_at(0.0).len() * self.model.position_indices.len()
+        } else {
+            0
+        }
     }
 
     fn effort(&self, u: &[f64]) -> f64 {
@@ -265,7 +369,10 @@ impl ControllerStage {
 
     /// The state to restore after a crash.
     pub fn snapshot(&self) -> ControllerState {
-        self.policy.ctl_ref().snapshot()
+        ControllerState {
+            pairing: self.pairing.clone(),
+            ..self.policy.ctl_ref().snapshot()
+        }
     }
 
     /// The tick the plan in force was made at (`None`: no plan): a caller that publishes
@@ -278,7 +385,8 @@ impl ControllerStage {
     }
 
     /// Restores a snapshot.
-    pub fn restore(&mut self, s: ControllerState) {
+    pub fn restore(&mut self, mut s: ControllerState) {
+        self.pairing = s.pairing.take();
         self.policy.ctl().restore(s);
     }
 }

@@ -19,7 +19,7 @@ use crate::mixture::Mixture;
 use crate::phd::PhdState;
 
 /// Format version of every encoding in this module.
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
 const MAGIC_PLANT: u32 = 0x504c_4e54; // "PLNT"
 const MAGIC_ESTIMATOR: u32 = 0x4553_544d; // "ESTM"
 const MAGIC_CONTROLLER: u32 = 0x4354_524c; // "CTRL"
@@ -418,7 +418,7 @@ fn decode_solution(d: &mut Decoder) -> Result<Solution> {
 
 /// Encodes a controller state.
 pub fn encode_controller(s: &ControllerState) -> Vec<u8> {
-    let ControllerState { plan } = s;
+    let ControllerState { plan, pairing } = s;
     let mut e = Encoder::new();
     e.u32(MAGIC_CONTROLLER);
     e.u32(FORMAT);
@@ -428,6 +428,15 @@ pub fn encode_controller(s: &ControllerState) -> Vec<u8> {
             e.bool(true);
             e.u64(*k0);
             encode_solution(&mut e, sol);
+        }
+    }
+    match pairing {
+        None => e.bool(false),
+        Some(p) => {
+            e.bool(true);
+            e.usize(p.d);
+            e.f64s(&p.holders);
+            e.f64(p.spacing);
         }
     }
     e.buf
@@ -443,8 +452,26 @@ pub fn decode_controller(b: &[u8]) -> Result<ControllerState> {
     } else {
         None
     };
+    let pairing = if d.bool()? {
+        let dim = d.usize()?;
+        let holders = d.f64s()?;
+        let spacing = d.f64()?;
+        if dim == 0 || !holders.len().is_multiple_of(dim) {
+            return Err(d.err(format!(
+                "pairing of {} entries is not a whole number of {dim}-dimensional points",
+                holders.len()
+            )));
+        }
+        Some(crate::metrics::PairingState {
+            d: dim,
+            holders,
+            spacing,
+        })
+    } else {
+        None
+    };
     d.finish()?;
-    Ok(ControllerState { plan })
+    Ok(ControllerState { plan, pairing })
 }
 
 /// Upper bound of [`encode_plant`]'s size for `agents` agents with `nx` states each.
@@ -459,7 +486,8 @@ pub fn estimator_bytes(components: usize, nx: usize) -> usize {
 
 /// Upper bound of [`encode_controller`]'s size for a plan over `t` steps of `n` components
 /// (at most `history` cost-history entries; with `full`, the predicted states and the gains in
-/// blocks of `group` components too).
+/// blocks of `group` components too), and a kept pairing of `pairing` entries.
+#[allow(clippy::too_many_arguments)]
 pub fn controller_bytes(
     n: usize,
     nx: usize,
@@ -468,13 +496,14 @@ pub fn controller_bytes(
     group: usize,
     history: usize,
     full: bool,
+    pairing: usize,
 ) -> usize {
     let kept = if full {
         (t + 1) * n * nx + t * n * group * nu * nx
     } else {
         0
     };
-    256 + 8 * (t * n * nu + kept + history)
+    256 + 8 * (t * n * nu + kept + history + pairing)
 }
 
 #[cfg(test)]
@@ -591,6 +620,11 @@ mod tests {
         };
         let s = ControllerState {
             plan: Some((7, sol.clone())),
+            pairing: Some(crate::metrics::PairingState {
+                d: 2,
+                holders: vec![1.0, f64::NAN, -0.0, 2.5],
+                spacing: 1.25,
+            }),
         };
         let b = encode_controller(&s);
         let back = decode_controller(&b).unwrap();
