@@ -198,7 +198,11 @@ pub struct EvalOptions {
     pub fast_paths: bool,
     /// Bucket grid policy.
     pub grid: GridPolicy,
-    /// Largest per-pair factor table, in doubles; beyond it pair factors are formed on the fly.
+    /// Largest per-pair factor table, in doubles; beyond it pair factors are formed on the fly
+    /// (the same arithmetic, bit for bit). The default, 2^16 (512 KiB), tables the pairs of up to
+    /// about 140 components in 3-D: a table of every pair grows as `n^2` while the cut-off visits
+    /// only near pairs, and the controller builds one cost per horizon step (at 1,000 filter
+    /// components a table was 28 MB and half a million factorisations per step).
     pub table_budget: usize,
     /// Squared-Mahalanobis cut-off of the pair terms ([`Q_CUT`]; `f64::INFINITY` keeps every pair).
     pub q_cut: f64,
@@ -209,7 +213,7 @@ impl Default for EvalOptions {
         Self {
             fast_paths: true,
             grid: GridPolicy::Auto,
-            table_budget: 1 << 22,
+            table_budget: 1 << 16,
             q_cut: Q_CUT,
         }
     }

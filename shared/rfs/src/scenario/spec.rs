@@ -272,6 +272,13 @@ pub struct DistanceSection {
     /// balances the cost the same way at 77 and at 10,000 agents (default false: the paper's).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub normalise_log: bool,
+    /// Scale the log term by `R0 / R`, `R` the desired points' rms distance from their centroid
+    /// (l2q only). The log term pulls every agent towards the desired centroid with a force that
+    /// grows with its distance from it, so a large pattern is compressed inwards; with `R0` the
+    /// pull at the pattern's edge is the same as for a pattern of rms radius `R0` (the 77-point
+    /// star's is 5.068 m), at any size.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub log_reference_radius: Option<f64>,
     /// Include the desired self term J_gg (constant in the controls) in reported values.
     #[serde(default)]
     pub include_desired_self: bool,

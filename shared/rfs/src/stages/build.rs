@@ -330,6 +330,32 @@ pub fn controller(s: &Scenario) -> Result<ControllerStage> {
         }
         spec.alpha /= total;
     }
+    if let Some(r0) = dist.log_reference_radius {
+        let key = "distance.log_reference_radius";
+        if !(r0.is_finite() && r0 > 0.0) {
+            return Err(scenario_error(s, key, format!("{r0} m is not a positive length")));
+        }
+        let n = desired.points.len();
+        let d = desired.points.first().map_or(0, Vec::len);
+        let centroid: Vec<f64> = (0..d)
+            .map(|a| desired.points.iter().map(|p| p[a]).sum::<f64>() / n.max(1) as f64)
+            .collect();
+        let r = (desired
+            .points
+            .iter()
+            .map(|p| p.iter().zip(&centroid).map(|(x, c)| (x - c) * (x - c)).sum::<f64>())
+            .sum::<f64>()
+            / n.max(1) as f64)
+            .sqrt();
+        if !(r > 0.0 && r.is_finite()) {
+            return Err(scenario_error(
+                s,
+                key,
+                format!("the desired points have no spread (rms radius {r} m) to scale by"),
+            ));
+        }
+        spec.alpha *= r0 / r;
+    }
     let mut eval = EvalOptions::default();
     if let Some(q) = dist.q_cut {
         if !(q.is_finite() && q > 0.0) {
