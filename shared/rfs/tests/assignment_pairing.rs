@@ -41,8 +41,17 @@ fn check(
         .sum();
     let opt = optimum(rows, targets);
     let tol = 1e-9 * (1.0 + opt);
-    assert!((cost - st.cost).abs() <= tol, "cost {} reported as {}", cost, st.cost);
-    assert!(st.cost >= opt - tol, "below the optimum: {} < {opt}", st.cost);
+    assert!(
+        (cost - st.cost).abs() <= tol,
+        "cost {} reported as {}",
+        cost,
+        st.cost
+    );
+    assert!(
+        st.cost >= opt - tol,
+        "below the optimum: {} < {opt}",
+        st.cost
+    );
     assert!(
         st.lower_bound <= opt + tol,
         "bound {} above the optimum {opt}",
@@ -162,13 +171,31 @@ fn a_large_first_tick_is_split_into_sectors_and_still_valid() {
 fn bad_input_names_it() {
     let targets = vec![vec![0.0, 0.0]];
     let opts = PairingOptions::default();
-    let e = kept_pairing(&[0.0, 0.0, 1.0], 2, &targets, &PairingState::default(), &opts)
-        .unwrap_err();
+    let e = kept_pairing(
+        &[0.0, 0.0, 1.0],
+        2,
+        &targets,
+        &PairingState::default(),
+        &opts,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("pairing rows"), "{e}");
-    let e = kept_pairing(&[f64::NAN, 0.0], 2, &targets, &PairingState::default(), &opts)
-        .unwrap_err();
+    let e = kept_pairing(
+        &[f64::NAN, 0.0],
+        2,
+        &targets,
+        &PairingState::default(),
+        &opts,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("pairing rows"), "{e}");
-    let e = kept_pairing(&[0.0, 0.0], 2, &[vec![0.0]], &PairingState::default(), &opts)
-        .unwrap_err();
+    let e = kept_pairing(
+        &[0.0, 0.0],
+        2,
+        &[vec![0.0]],
+        &PairingState::default(),
+        &opts,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("pairing target"), "{e}");
 }

@@ -32,7 +32,10 @@ fn transit_ticks_keep_the_pairing_and_a_restore_continues_bit_for_bit() {
     let mut outputs = Vec::new();
     for k in 0..5 {
         let out = st.tick(k).unwrap();
-        let p = *st.controller.last_pairing().expect("a kept pairing at 3,000 points");
+        let p = *st
+            .controller
+            .last_pairing()
+            .expect("a kept pairing at 3,000 points");
         if k == 0 {
             assert!(p.sectors, "tick 0: {p:?}");
             assert_eq!(p.leftovers, n, "tick 0: {p:?}");

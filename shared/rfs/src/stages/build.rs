@@ -333,7 +333,11 @@ pub fn controller(s: &Scenario) -> Result<ControllerStage> {
     if let Some(r0) = dist.log_reference_radius {
         let key = "distance.log_reference_radius";
         if !(r0.is_finite() && r0 > 0.0) {
-            return Err(scenario_error(s, key, format!("{r0} m is not a positive length")));
+            return Err(scenario_error(
+                s,
+                key,
+                format!("{r0} m is not a positive length"),
+            ));
         }
         let n = desired.points.len();
         let d = desired.points.first().map_or(0, Vec::len);
@@ -343,7 +347,12 @@ pub fn controller(s: &Scenario) -> Result<ControllerStage> {
         let r = (desired
             .points
             .iter()
-            .map(|p| p.iter().zip(&centroid).map(|(x, c)| (x - c) * (x - c)).sum::<f64>())
+            .map(|p| {
+                p.iter()
+                    .zip(&centroid)
+                    .map(|(x, c)| (x - c) * (x - c))
+                    .sum::<f64>()
+            })
             .sum::<f64>()
             / n.max(1) as f64)
             .sqrt();
