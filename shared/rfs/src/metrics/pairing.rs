@@ -107,7 +107,7 @@ pub struct PairingStats {
     pub leftovers: usize,
     /// The leftovers were split into sectors (too many for the exact solver).
     pub sectors: bool,
-    /// Changes made by the local repair, and the sweeps it took.
+    /// Changes made by the local repair.
     pub swaps: usize,
     /// Sweeps of the local repair.
     pub sweeps: usize,
