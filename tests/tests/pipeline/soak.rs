@@ -1,6 +1,6 @@
 //! Soak: thousands of ticks with births, deaths and three stage kills lose or repeat no tick and
 //! end with the in-process digest. The long soak (opt-in: `RFS_SOAK_TICKS=100000 cargo test
-//! --release -p rfs-tests --test pipeline_soak -- --ignored`) checks resident memory and /dev/shm
+//! --workspace --release --test pipeline -- --ignored soak::`) checks resident memory and /dev/shm
 //! for growth.
 
 use std::time::Duration;
