@@ -1,8 +1,11 @@
 //! Helpers for the end-to-end tests in `tests/tests/`: they run the service binaries as a user would.
 //!
-//! The binaries belong to other packages of the workspace, so the first test that needs them builds
-//! them (`cargo build --bins`, same profile as the tests) and every test then uses the real files in the
-//! target directory. A missing binary is a failed build, never a skipped test.
+//! The binaries belong to other packages of the workspace, so the first test of each test binary
+//! that needs them builds them (`cargo build --workspace --bins`, same profile as the tests) and
+//! every test then uses the real files in the target directory. A missing binary is a failed build,
+//! never a skipped test. That build reuses everything `cargo test --workspace` built (the same
+//! features: shared/workspace-hack, `.ci/features`): it compiles and links the binaries' own crates
+//! only, once, in the first test binary; the others find them fresh.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
