@@ -1,11 +1,12 @@
 //! Helpers for the end-to-end tests in `tests/tests/`: they run the service binaries as a user would.
 //!
 //! The binaries belong to other packages of the workspace, so the first test of each test binary
-//! that needs them builds them (`cargo build --workspace --bins`, same profile as the tests) and
+//! that needs them builds them (`cargo build --workspace --bin ...`, same profile as the tests) and
 //! every test then uses the real files in the target directory. A missing binary is a failed build,
 //! never a skipped test. That build reuses everything `cargo test --workspace` built (the same
 //! features: shared/workspace-hack, `.ci/features`): it compiles and links the binaries' own crates
-//! only, once, in the first test binary; the others find them fresh.
+//! only, once, in this package's unit test (which cargo runs before the test binaries); the test
+//! binaries find them fresh.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -21,19 +22,36 @@ fn profile_dir() -> PathBuf {
         .to_path_buf()
 }
 
+/// The workspace's binaries the tests run (the supervisor runs the stages from its own
+/// executable; the stage binaries are there for users who start them by hand).
+pub const BINARIES: [&str; 7] = [
+    "supervisor",
+    "plant",
+    "sensor",
+    "filter",
+    "controller",
+    "monitor",
+    "bridge",
+];
+
 /// Path of a workspace binary, built on first use.
 pub fn bin(name: &str) -> PathBuf {
     static BUILT: OnceLock<()> = OnceLock::new();
     let dir = profile_dir();
     BUILT.get_or_init(|| {
         let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "--workspace", "--bins", "--quiet"]);
+        // `--workspace` keeps the features of `cargo test --workspace` (nothing is built again);
+        // the binaries are named so that the benchmarks' are not built for nothing.
+        cmd.args(["build", "--workspace", "--quiet"]);
+        for b in BINARIES {
+            cmd.args(["--bin", b]);
+        }
         if dir.file_name().is_some_and(|n| n == "release") {
             cmd.arg("--release");
         }
         cmd.current_dir(workspace_root());
         let st = cmd.status().expect("running cargo build");
-        assert!(st.success(), "cargo build --workspace --bins failed");
+        assert!(st.success(), "cargo build --workspace --bin ... failed");
     });
     let p = dir.join(name);
     assert!(p.is_file(), "{} was not built", p.display());
@@ -283,4 +301,18 @@ pub fn ticks_column(dir: &Path) -> Vec<u64> {
         .skip(1)
         .map(|l| l.split(',').next().unwrap().parse().expect("tick number"))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    /// Cargo runs this package's unit tests before its test binaries: the binaries are built
+    /// here, in a test of its own, so that their build is not counted in the first end-to-end test
+    /// that needs them (most of `tests/bridge.rs`'s 281 s in CI was that build, BENCHMARKS.md "CI
+    /// and test times").
+    #[test]
+    fn the_workspace_binaries_are_built_first() {
+        for b in super::BINARIES {
+            assert!(super::bin(b).is_file(), "{b}");
+        }
+    }
 }
