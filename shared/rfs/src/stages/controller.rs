@@ -222,8 +222,8 @@ impl ControllerStage {
             let mut starts: Vec<Vec<f64>> = own.into_iter().collect();
             let mut kept: Option<(Vec<Option<usize>>, usize)> = None;
             if self.assignment_init {
-                // An optimal assignment of components to target points, then the LQ plan
-                // tracking them. A filter's component order is not stable from tick to tick, so
+                // A pairing of components with target points (the exact optimal assignment, or
+                // the kept pairing at scale), then the LQ plan tracking them. A filter's component order is not stable from tick to tick, so
                 // a shifted plan may pair components with the wrong controls: the controller
                 // starts from whichever is cheaper. The assignment is made against the pattern
                 // where it is now (its own frame).
