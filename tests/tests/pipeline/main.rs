@@ -4,7 +4,6 @@
 //! `-p rfs-tests`, which would build the dependencies again with other features).
 //! - attach: stages started by hand (`--attach`);
 //! - capacity: buffers sized from the scenario, an over-capacity scenario refused up front;
-//! - crash: killed runs removed by `clean` and by the next run;
 //! - digest: a pipeline run has the in-process digest;
 //! - faults: killed, stalled and hung stages recover with the same digest;
 //! - monitor: monitors attach to a running pipeline;
@@ -15,7 +14,6 @@
 
 mod attach;
 mod capacity;
-mod crash;
 mod digest;
 mod faults;
 mod monitor;

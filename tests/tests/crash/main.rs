@@ -1,5 +1,9 @@
 //! Crash leftovers: after SIGKILL of the supervisor and every stage (what the OOM killer does),
 //! the next run removes every file of the killed run, and `supervisor clean` does it on demand.
+//!
+//! A test binary of its own: every `supervisor run` removes the stale runs it finds, so a
+//! pipeline test running beside these would remove the killed runs they look for (cargo runs
+//! test binaries one after another).
 
 use std::time::Duration;
 
