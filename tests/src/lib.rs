@@ -75,7 +75,6 @@ pub fn config(name: &str) -> PathBuf {
 pub fn supervisor(args: &[&str]) -> Output {
     Command::new(bin("supervisor"))
         .args(args)
-        .env("IOX2_LOG_LEVEL", "Error")
         .output()
         .expect("running supervisor")
 }
@@ -172,7 +171,6 @@ impl PipelineRun {
                 &id,
             ])
             .args(extra)
-            .env("IOX2_LOG_LEVEL", "Error")
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
@@ -289,7 +287,6 @@ pub fn run_pipeline(scenario: &Path, out: &Path, extra: &[&str]) -> serde_json::
 pub fn monitor(args: &[&str]) -> Output {
     Command::new(bin("monitor"))
         .args(args)
-        .env("IOX2_LOG_LEVEL", "Error")
         .output()
         .expect("running monitor")
 }

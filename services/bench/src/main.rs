@@ -148,7 +148,6 @@ fn main() {
                     "--window",
                     &window.to_string(),
                 ])
-                .env("IOX2_LOG_LEVEL", "Error")
                 .output()
                 .expect("supervisor");
             assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -211,17 +211,20 @@ impl In {
     }
 }
 
-/// Logs of the bridge: `RUST_LOG` (default `info`) to stderr, no colour unless a terminal.
+/// Logs of the bridge, iceoryx2's among them: `RUST_LOG` (default `info`) to stderr, no colour
+/// unless a terminal.
 pub fn init_logs() {
     use std::io::IsTerminal;
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=error"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(wire::logs::default_filter("info,zenoh=error"))
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
         .with_target(false)
         .try_init();
+    wire::iceoryx_logs_to_tracing();
 }
 
 /// The relay's latency as the receiving bridge sees it: from the sending bridge taking a sample

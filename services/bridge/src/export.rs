@@ -103,7 +103,6 @@ pub fn stage_outputs(stage: StageId) -> Vec<Topic> {
 
 /// Runs the exporting bridge; returns the process's exit status.
 pub fn run(a: ExportArgs) -> Result<u8> {
-    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     let run = RunId::parse(&a.run)?;
     let s = rfs::scenario::Scenario::load(&a.scenario, &[])?;
     let toml = std::fs::read_to_string(&a.scenario)

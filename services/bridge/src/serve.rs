@@ -190,7 +190,6 @@ fn clear_leftovers(cfg: &iceoryx2::config::Config, st: StageId) {
 
 /// Runs the remote bridge; returns the process's exit status.
 pub fn run(a: ServeArgs) -> Result<u8> {
-    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     let stage = a.stage.map(StageName::id);
     if stage.is_none() && !a.monitor {
         bail!("nothing to serve: give --stage STAGE and/or --monitor");

@@ -502,7 +502,7 @@ fn run_monitor(mode: &Mode, want: Option<&str>, wait: Duration) -> Result<()> {
     if *mode == Mode::Live {
         check_terminal()?;
     }
-    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
+    wire::iceoryx_logs_to_tracing();
     let run = select(want)?;
     let cfg = run.config()?;
     let node = create_node(&cfg, wire::stage::MONITOR_NODE)?;
@@ -526,7 +526,7 @@ fn run_monitor(mode: &Mode, want: Option<&str>, wait: Duration) -> Result<()> {
 
 /// `--iox2-config`: the run named by its full id (running or not), else a running run.
 fn run_iox2(want: Option<&str>, dir: Option<&std::path::Path>, print: bool) -> Result<()> {
-    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
+    wire::iceoryx_logs_to_tracing();
     let run = match want {
         Some(w) if w.len() == 16 && w.chars().all(|c| c.is_ascii_hexdigit()) => RunId::parse(w)?,
         w => select(w)?,

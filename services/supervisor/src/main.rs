@@ -175,15 +175,17 @@ impl StageName {
     }
 }
 
-/// Logs: `RUST_LOG` (default `info`, `warn` with `--quiet`) to stderr, colour only on a terminal
+/// Logs, iceoryx2's among them (target `iceoryx2`, default `error`): `RUST_LOG` (default `info`,
+/// `warn` with `--quiet`) to stderr, colour only on a terminal
 /// (and never with `NO_COLOR`); lines and the progress bar share stderr through tracing-indicatif,
 /// so neither garbles the other.
 fn init_tracing(quiet: bool) {
     use tracing_subscriber::layer::{Layer, SubscriberExt};
     use tracing_subscriber::util::SubscriberInitExt;
     let default = if quiet { "warn" } else { "info" };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(wire::logs::default_filter(default))
+    });
     let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none();
     let bars = tracing_indicatif::IndicatifLayer::new().with_span_field_formatter(
         tracing_indicatif::filter::hide_indicatif_span_fields(
@@ -200,6 +202,7 @@ fn init_tracing(quiet: bool) {
         )
         .with(bars.with_filter(tracing_indicatif::filter::IndicatifFilter::new(false)))
         .init();
+    wire::iceoryx_logs_to_tracing();
 }
 
 /// Progress: a bar on a terminal (a tracing-indicatif span, so log lines print above it), a

@@ -59,10 +59,19 @@ pub struct SoakArgs {
     /// it and redoes the tick; the digest must not change).
     #[arg(long, value_name = "DURATION", value_parser = parse_positive_duration)]
     pub kill_every: Option<Duration>,
-    /// With --kill-every: kill from outside at the exact time, also a stage that is still
-    /// starting, instead of at the tick the lap's supervisor is expected to be at then.
-    #[arg(long, hide = true, requires = "kill_every")]
+    /// How --kill-every kills: `anytime`, from outside at the exact time, also a stage that is
+    /// starting, restoring or shutting down (what the OOM killer and users do); `tick`, by the
+    /// lap's supervisor at the tick it is expected to be at then.
+    #[arg(long, value_enum, default_value_t = KillMode::Anytime)]
+    pub kill_mode: KillMode,
+    /// The default now (`--kill-mode anytime`); still accepted.
+    #[arg(long, hide = true)]
     pub kill_anytime: bool,
+    /// A lap whose tick does not advance for this long is stopped and reported stuck, with the
+    /// kills and restarts meanwhile. Also what the lap under way at the end of --duration gets
+    /// (or twice the longest lap, if longer) before it is stopped.
+    #[arg(long, value_name = "DURATION", default_value = "60s", value_parser = parse_positive_duration)]
+    pub stuck_after: Duration,
     /// Sample rate, memory, /dev/shm and file descriptors this often.
     #[arg(long, value_name = "DURATION", default_value = "1s", value_parser = parse_positive_duration)]
     pub sample_every: Duration,
@@ -72,6 +81,15 @@ pub struct SoakArgs {
     /// Override a scenario value in every lap (repeatable), e.g. --set steps=200.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+}
+
+/// How `--kill-every` kills.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KillMode {
+    /// From outside, at the exact time.
+    Anytime,
+    /// By the lap's supervisor, at a tick.
+    Tick,
 }
 
 /// Parses a duration such as `250ms`, `90s`, `10m`, `24h`, `2d` or `1h30m`.
@@ -300,6 +318,8 @@ struct LapLog {
     restarts: u64,
     /// Kills its supervisor reported (`--kill-at`).
     kills: u64,
+    /// How long its restarts took (its "restarted ... in N ms" lines), in ms.
+    restart_ms: Vec<f64>,
     /// The last lines, for the error message of a failed lap.
     tail: VecDeque<String>,
 }
@@ -350,7 +370,18 @@ struct Soak<'a> {
     rng: u64,
     /// (t, ticks done) of the recent samples, for ticks_per_s.
     recent: VecDeque<(f64, u64)>,
+    /// Every restart's duration (ms), and the last [`RECENT_RESTARTS`] for a median.
+    restart_ms: Walls,
+    recent_restart_ms: VecDeque<f64>,
+    /// Whether the livelock warning was given.
+    warned_livelock: bool,
 }
+
+/// How long a lap gets to stop after SIGTERM before it is SIGKILLed.
+const STOP_WAIT: Duration = Duration::from_secs(15);
+
+/// How many recent restarts the median restart time is taken over.
+const RECENT_RESTARTS: usize = 64;
 
 impl<'a> Soak<'a> {
     fn new(a: &'a SoakArgs, name: String, steps: u64, exe: PathBuf, tag: u64) -> Result<Self> {
@@ -392,6 +423,86 @@ impl<'a> Soak<'a> {
             next_kill: a.kill_every.map(|k| started + k),
             rng: a.seed,
             recent: VecDeque::new(),
+            restart_ms: Walls::default(),
+            recent_restart_ms: VecDeque::new(),
+            warned_livelock: false,
+        })
+    }
+
+    fn anytime(&self) -> bool {
+        self.a.kill_mode == KillMode::Anytime || self.a.kill_anytime
+    }
+
+    /// What the lap under way when --duration ends gets to finish: --stuck-after, or twice the
+    /// longest lap so far if longer.
+    fn lap_grace(&self) -> Duration {
+        let longest = if self.walls.n > 0 {
+            2.0 * self.walls.max
+        } else {
+            0.0
+        };
+        self.a.stuck_after.max(Duration::from_secs_f64(longest))
+    }
+
+    /// The median of the recent restart times and of `more`, in ms.
+    fn median_restart_ms(&self, more: &[f64]) -> Option<f64> {
+        let mut v: Vec<f64> = self.recent_restart_ms.iter().chain(more).copied().collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        Some(v[v.len() / 2])
+    }
+
+    /// Once: restarts slower than the kill interval, which can keep a lap from finishing.
+    fn warn_livelock(&mut self) {
+        if let (Some(every), Some(m), false) = (
+            self.a.kill_every,
+            self.median_restart_ms(&[]),
+            self.warned_livelock,
+        ) && m >= every.as_secs_f64() * 1e3
+        {
+            tracing::warn!(
+                "a restart takes about {m:.0} ms, longer than the kill interval ({}): kills come faster than restarts and a lap may never finish (see --stuck-after)",
+                human(every)
+            );
+            self.warned_livelock = true;
+        }
+    }
+
+    /// The failure of lap `n`, stuck at `tick` for --stuck-after with `kills` and `restarts`
+    /// meanwhile (`ms`: this lap's restart times).
+    fn stuck_report(
+        &self,
+        n: u64,
+        tick: u64,
+        kills: u64,
+        restarts: u64,
+        ms: &[f64],
+    ) -> serde_json::Value {
+        let median = self.median_restart_ms(ms);
+        let every_ms = self.a.kill_every.map(|d| d.as_secs_f64() * 1e3);
+        let mut why = format!(
+            "lap {n} stuck at tick {tick} for {} ({kills} kills and {restarts} restarts meanwhile)",
+            human(self.a.stuck_after)
+        );
+        if let (Some(m), Some(e)) = (median, every_ms)
+            && m >= e
+        {
+            why.push_str(&format!(
+                ": a restart takes about {m:.0} ms and a stage is killed every {e:.0} ms, a livelock; kill less often"
+            ));
+        }
+        json!({
+            "lap": n,
+            "stuck": true,
+            "tick": tick,
+            "stuck_s": self.a.stuck_after.as_secs_f64(),
+            "kills_meanwhile": kills,
+            "restarts_meanwhile": restarts,
+            "median_restart_ms": median,
+            "kill_every_ms": every_ms,
+            "error": why,
         })
     }
 
@@ -423,17 +534,14 @@ impl<'a> Soak<'a> {
             cmd.args(["--kill-at", &format!("{}:{k}", st.name())]);
         }
         // Our kills must not make the lap give up; anything else gets the usual 3 restarts.
-        let max_restarts = if self.a.kill_anytime {
+        let max_restarts = if self.anytime() {
             100_000
         } else {
             3 + planned.len()
         };
         cmd.args(["--max-restarts", &max_restarts.to_string()]);
-        if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
-            cmd.env("IOX2_LOG_LEVEL", "Error");
-        }
         // Its progress lines (every 2 s) and restart warnings are read below.
-        cmd.env("RUST_LOG", "info")
+        cmd.env("RUST_LOG", wire::logs::default_filter("info"))
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -459,13 +567,36 @@ impl<'a> Soak<'a> {
             std::thread::spawn(move || read_lap_log(n, err, &log))
         });
         let mut lap_kills = 0;
-        let mut forwarded = None;
+        let mut forwarded: Option<String> = None;
+        // (tick, when it was reached, kills and restarts by then): for --stuck-after.
+        let mut progress = (u64::MAX, Instant::now(), 0, 0);
+        let mut stuck = None;
         let mut next_sample = Instant::now();
         let mut next_peak = next_sample;
         let mut peaks = [None; MEASURED];
+        let mut stopping_since: Option<Instant> = None;
         let status = loop {
             if let Some(st) = child.0.try_wait().context("waiting for the lap")? {
                 break st;
+            }
+            // A lap that does not end within STOP_WAIT of its SIGTERM is SIGKILLed with its
+            // stages; `supervisor run`'s clean-up of stale runs then removes its files.
+            if forwarded.is_some() {
+                let since = *stopping_since.get_or_insert_with(Instant::now);
+                if since.elapsed() > STOP_WAIT {
+                    tracing::error!(
+                        "lap {n} did not stop within {} of SIGTERM: SIGKILLed with its stages",
+                        human(STOP_WAIT)
+                    );
+                    for (_, p) in lap_stages(pid) {
+                        signal(p, libc::SIGKILL);
+                    }
+                    signal(pid, libc::SIGKILL);
+                    let st = child.0.wait().context("waiting for the lap")?;
+                    std::thread::sleep(Duration::from_millis(100));
+                    let _ = wire::cleanup::remove_stale(false);
+                    break st;
+                }
             }
             if forwarded.is_none()
                 && let Some(sig) = wire::signals::stop_signal()
@@ -479,7 +610,37 @@ impl<'a> Soak<'a> {
                 forwarded = Some(sig.name().to_string());
             }
             let now = Instant::now();
-            if self.a.kill_anytime
+            let (tick, restarts_now) = {
+                let l = log.lock().unwrap_or_else(|e| e.into_inner());
+                (l.tick, l.restarts)
+            };
+            if tick != progress.0 {
+                progress = (tick, now, lap_kills, restarts_now);
+            }
+            // Stuck: no tick for --stuck-after. Stopped with what it saw meanwhile.
+            if stuck.is_none()
+                && forwarded.is_none()
+                && now.duration_since(progress.1) >= self.a.stuck_after
+            {
+                let (kills, restarts) = (lap_kills - progress.2, restarts_now - progress.3);
+                let ms = log.lock().map(|l| l.restart_ms.clone()).unwrap_or_default();
+                stuck = Some(self.stuck_report(n, tick, kills, restarts, &ms));
+                signal(pid, libc::SIGTERM);
+                forwarded = Some("stuck".into());
+            }
+            // --duration bounds the soak: the lap under way gets a grace period, then stops.
+            let over = self.started.elapsed().saturating_sub(self.a.duration);
+            if forwarded.is_none() && over > self.lap_grace() {
+                tracing::warn!(
+                    "lap {n} still running {} after --duration: stopped (not counted)",
+                    human(over)
+                );
+                signal(pid, libc::SIGTERM);
+                forwarded = Some("duration".into());
+            }
+            if self.anytime()
+                && self.laps >= 1
+                && self.started.elapsed() < self.a.duration
                 && let Some(at) = self.next_kill
                 && now >= at
                 && forwarded.is_none()
@@ -531,6 +692,22 @@ impl<'a> Soak<'a> {
             l.tail.iter().cloned().collect::<Vec<_>>()
         };
         self.kills += lap_kills;
+        {
+            let mut l = log.lock().unwrap_or_else(|e| e.into_inner());
+            for ms in l.restart_ms.drain(..) {
+                self.restart_ms.add(ms);
+                if self.recent_restart_ms.len() >= RECENT_RESTARTS {
+                    self.recent_restart_ms.pop_front();
+                }
+                self.recent_restart_ms.push_back(ms);
+            }
+        }
+        self.warn_livelock();
+        if let Some(report) = stuck {
+            tracing::error!("{}", report["error"].as_str().unwrap_or("stuck"));
+            self.failed = Some(report);
+            return Ok(LapEnd::Failed);
+        }
         if let Some(sig) = forwarded {
             // It may have finished just before the signal reached it.
             if status.success() {
@@ -635,7 +812,7 @@ impl<'a> Soak<'a> {
     /// undisturbed; kills due meanwhile go to lap 2's first tick.
     fn plan_kills(&mut self) -> Vec<(StageId, u64)> {
         let mut out = Vec::new();
-        let (Some(every), false) = (self.a.kill_every, self.a.kill_anytime) else {
+        let (Some(every), false) = (self.a.kill_every, self.anytime()) else {
             return out;
         };
         let wall = self.walls.last;
@@ -828,8 +1005,16 @@ impl<'a> Soak<'a> {
             "ticks": self.ticks,
             "ticks_per_s": if wall_sum > 0.0 { Some(self.ticks as f64 / wall_sum) } else { None },
             "lap_wall_s": { "min": num(w.min), "max": num(w.max), "mean": num(w.sum / w.n as f64) },
+            "kill_mode": if self.a.kill_every.is_none() { None } else if self.anytime() { Some("anytime") } else { Some("tick") },
+            "stuck_after_s": self.a.stuck_after.as_secs_f64(),
             "kills": self.kills,
             "restarts": self.restarts,
+            "restart_ms": {
+                "count": self.restart_ms.n,
+                "mean": (self.restart_ms.n > 0).then(|| self.restart_ms.sum / self.restart_ms.n as f64),
+                "max": (self.restart_ms.n > 0).then_some(self.restart_ms.max),
+                "median_recent": self.median_restart_ms(&[]),
+            },
             "restarts_by_stage": StageId::ALL.iter().enumerate()
                 .map(|(i, st)| (st.name().to_string(), json!(self.restarts_by_stage[i])))
                 .collect::<serde_json::Map<_, _>>(),
@@ -965,6 +1150,9 @@ fn read_lap_log(n: u64, from: std::process::ChildStderr, log: &Mutex<LapLog>) {
         if line.contains(" WARN fault injection: SIGKILL") {
             l.kills += 1;
         }
+        if let Some(ms) = restart_ms(&line) {
+            l.restart_ms.push(ms);
+        }
         if l.tail.len() >= 20 {
             l.tail.pop_front();
         }
@@ -978,6 +1166,13 @@ fn read_lap_log(n: u64, from: std::process::ChildStderr, log: &Mutex<LapLog>) {
             tracing::warn!("lap {n}: {}", strip_log_prefix(&line));
         }
     }
+}
+
+/// The duration of a restart line `... INFO tick 3: restarted plant in 41 ms`.
+fn restart_ms(line: &str) -> Option<f64> {
+    let i = line.find(": restarted ")?;
+    let rest = line[i..].rsplit_once(" in ")?.1;
+    rest.strip_suffix(" ms")?.trim().parse().ok()
 }
 
 /// The tick of a progress line `... INFO tick 17/81 (8.0 ticks/s, 8 s left)` (or `s/tick`).

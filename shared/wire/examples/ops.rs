@@ -22,7 +22,7 @@ fn median_ns(mut f: impl FnMut(), n: usize) -> f64 {
 }
 
 fn main() -> Result<()> {
-    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
+    iceoryx_logs_to_tracing();
     let _guard = RunGuard::new(RunId::unique())?;
     let run = RunId::unique();
     let _g2 = RunGuard::new(run)?;

@@ -388,7 +388,7 @@ fn supervisor(o: Opts) -> std::result::Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    init_iceoryx_log(LogLevel::Error);
+    iceoryx_logs_to_tracing();
     let (is_worker, o) = match parse() {
         Ok(v) => v,
         Err(e) => {

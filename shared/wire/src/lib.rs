@@ -5,6 +5,7 @@
 //!   estimates) and wire records, written in place, validated on receive.
 //! - [`service`]: run ids, the in-code iceoryx2 [`Config`](iceoryx2::config::Config) per run,
 //!   service names, QoS and the one set of functions that opens every service.
+//! - [`logs`]: iceoryx2's own messages sent through `tracing` (`RUST_LOG`).
 //! - [`sync`]: blocking waits ([`Waiter`]), the start-up [`barrier`], dead nodes and clean-up.
 //! - [`tick`]: the per-tick protocol: receiving one tick's sample (duplicates of a redone tick),
 //!   the restore blob.
@@ -50,6 +51,7 @@
 pub mod cleanup;
 pub mod convert;
 pub mod error;
+pub mod logs;
 pub mod payload;
 pub mod ports;
 pub mod service;
@@ -68,7 +70,4 @@ pub use payload::*;
 pub use service::*;
 pub use sync::*;
 
-/// Sets iceoryx2's log level from `IOX2_LOG_LEVEL`, or to `default` when unset.
-pub fn init_iceoryx_log(default: iceoryx2::prelude::LogLevel) {
-    iceoryx2::prelude::set_log_level_from_env_or(default);
-}
+pub use logs::iceoryx_logs_to_tracing;

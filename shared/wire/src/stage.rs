@@ -726,14 +726,16 @@ pub fn standalone_main(
 /// and forwards line by line with the stage's name; colour only on a terminal.
 fn init_stage_logs() {
     use std::io::IsTerminal;
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(crate::logs::default_filter("warn"))
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
         .without_time()
         .try_init();
+    crate::iceoryx_logs_to_tracing();
 }
 
 /// The whole work of a stage process: load the scenario, build the stage with `build`, connect
@@ -743,7 +745,6 @@ pub fn stage_main<L: StageLogic>(
     args: StageArgs,
     build: impl FnOnce(&rfs::scenario::Scenario) -> StageResult<L>,
 ) -> std::process::ExitCode {
-    crate::init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     init_stage_logs();
     // A failure that a restart would repeat (the scenario, a buffer too small) exits with
     // EXIT_DETERMINISTIC, so the supervisor stops the run instead of retrying it.

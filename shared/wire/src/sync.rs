@@ -407,18 +407,45 @@ pub fn ensure_no_dead_nodes(cfg: &Config) -> Result<()> {
 /// Removes the stale resources (ports, connections, data segments, services they alone held)
 /// of every dead node of the run; returns the nodes cleaned. Safe while other nodes run.
 pub fn cleanup_dead_nodes(cfg: &Config) -> Result<Vec<NodeInfo>> {
+    use iceoryx2::node::NodeCleanupFailure as F;
     let mut cleaned = Vec::new();
-    for s in list_states(cfg)? {
+    let states = list_states(cfg)?;
+    if states.iter().any(|s| matches!(s, NodeState::Dead(_))) {
+        remove_unsized_segments(cfg);
+    }
+    for s in states {
         if let NodeState::Dead(v) = s {
             let i = info(&v, NodeHealth::Dead);
+            let id = *v.id();
             match v.try_remove_stale_resources() {
                 Ok(()) => cleaned.push(i),
                 // Someone else (a restarted stage cleans dead nodes as it creates its own) has
-                // cleaned it or is doing so: the caller waits until the node is gone.
-                Err(
-                    iceoryx2::node::NodeCleanupFailure::ResourcesAlreadyCleanedUp
-                    | iceoryx2::node::NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode,
-                ) => {}
+                // cleaned it or is doing so: the caller waits until the node is gone. Without
+                // its details (killed before it wrote them), iceoryx2 looks for it under its
+                // default prefix and says "already cleaned up": its files are removed here.
+                Err(F::ResourcesAlreadyCleanedUp) => {
+                    if remove_dead_node_files(cfg, &id) > 0 {
+                        cleaned.push(i);
+                    }
+                }
+                Err(F::AnotherInstanceIsCleaningUpTheNode) => {}
+                // A process killed while it created a port or a service leaves a file that
+                // iceoryx2's clean-up does not expect (a port tag without its port): it stops
+                // there, with the node half removed. The process is gone, so its files go.
+                Err(e @ (F::InternalError | F::VersionMismatch | F::Interrupt)) => {
+                    let removed = remove_dead_node_files(cfg, &id);
+                    if removed == 0 {
+                        return Err(WireError::Node {
+                            node: i.name,
+                            problem: format!("stale resource clean-up: {e:?}"),
+                        });
+                    }
+                    tracing::debug!(
+                        "node {}: iceoryx2's clean-up stopped ({e:?}); removed its {removed} remaining files",
+                        i.name
+                    );
+                    cleaned.push(i);
+                }
                 Err(e) => {
                     return Err(WireError::Node {
                         node: i.name,
@@ -429,6 +456,82 @@ pub fn cleanup_dead_nodes(cfg: &Config) -> Result<Vec<NodeInfo>> {
         }
     }
     Ok(cleaned)
+}
+
+/// A segment this old and still empty was left by a process killed between creating it and
+/// sizing it (a live one sizes it at once).
+const UNSIZED_AGE: Duration = Duration::from_millis(200);
+
+/// Removes the run's empty shared-memory segments in `/dev/shm`, waiting until each is
+/// [`UNSIZED_AGE`] old (or sized meanwhile). iceoryx2 0.10 opens a segment of size zero in a
+/// loop without a time-out (`dynamic_storage::posix_shared_memory`, `MappingSizeIsZero`), so
+/// its clean-up of a node killed while creating one would never return.
+fn remove_unsized_segments(cfg: &Config) {
+    let prefix = String::from_utf8_lossy(cfg.global.prefix.as_bytes()).into_owned();
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    for e in rd.flatten() {
+        if !crate::cleanup::has_prefix(&e.file_name().to_string_lossy(), &prefix) {
+            continue;
+        }
+        let path = e.path();
+        loop {
+            let Ok(m) = std::fs::metadata(&path) else {
+                break;
+            };
+            if m.len() > 0 {
+                break;
+            }
+            let age = m.modified().ok().and_then(|t| t.elapsed().ok());
+            if age.is_some_and(|a| a >= UNSIZED_AGE) {
+                if std::fs::remove_file(&path).is_ok() {
+                    tracing::debug!("removed the empty segment {}", path.display());
+                }
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// Removes by hand the files of dead node `id` that iceoryx2's own clean-up left: those of the
+/// run (its prefix) in the node's directory (`<node dir>/<id>/`: details, service and port
+/// tags), the directory once empty, and the node's monitor files beside it. Returns how many
+/// files it removed. Only for a node iceoryx2 reports dead: its process is gone.
+fn remove_dead_node_files(cfg: &Config, id: &iceoryx2::identifiers::UniqueNodeId) -> usize {
+    // iceoryx2 names the directory with the id in decimal and displays it in hexadecimal.
+    let Ok(value) = u128::from_str_radix(&id.to_string(), 16) else {
+        return 0;
+    };
+    let node_dir = std::path::PathBuf::from(
+        String::from_utf8_lossy(cfg.global.node_dir().as_bytes()).into_owned(),
+    );
+    let prefix = String::from_utf8_lossy(cfg.global.prefix.as_bytes()).into_owned();
+    let mut removed = 0;
+    let own_dir = node_dir.join(value.to_string());
+    if let Ok(rd) = std::fs::read_dir(&own_dir) {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix)
+                && std::fs::remove_file(e.path()).is_ok()
+            {
+                removed += 1;
+            }
+        }
+    }
+    // Empty now unless another run's node shares the id (it never does: ids are unique).
+    let _ = std::fs::remove_dir(&own_dir);
+    let monitor = format!("{prefix}{value}.node_monitor");
+    if let Ok(rd) = std::fs::read_dir(&node_dir) {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&monitor)
+                && std::fs::remove_file(e.path()).is_ok()
+            {
+                removed += 1;
+            }
+        }
+    }
+    removed
 }
 
 /// The runs that have iceoryx2 services on this machine (alive or left behind by a crash), found
@@ -518,6 +621,11 @@ pub fn remove_run(cfg: &Config) -> Result<Removal> {
     // no process uses the prefix's management segment. Removing it is the only way to leave
     // /dev/shm clean (iceoryx2 0.10 exposes it as a hidden testing function).
     let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Svc>(cfg) };
+    // What iceoryx2 does not know of: files of nodes killed while they were being created.
+    let swept = crate::cleanup::sweep_prefix(cfg);
+    if swept > 0 {
+        tracing::debug!("removed {swept} files of nodes killed while they started");
+    }
     Ok(Removal {
         dead_nodes,
         orphan_services,

@@ -9,7 +9,7 @@ use rfs::Mixture;
 use wire::*;
 
 fn setup() -> RunGuard {
-    init_iceoryx_log(LogLevel::Fatal);
+    iceoryx_logs_to_tracing();
     RunGuard::unique().expect("run guard")
 }
 

@@ -54,7 +54,6 @@ fn start(ask: &Ask) -> Child {
             "--run",
             &ask.run,
         ])
-        .env("IOX2_LOG_LEVEL", "Error")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -80,7 +79,6 @@ fn attached_stages_give_the_in_process_digest_and_a_killed_one_is_asked_for_agai
             "--tick-delay-ms",
             "20",
         ])
-        .env("IOX2_LOG_LEVEL", "Error")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

@@ -16,7 +16,6 @@ fn a_lone_stage_says_what_it_waits_for_and_leaves_nothing_after_sigterm() {
             "--run",
             &id,
         ])
-        .env("IOX2_LOG_LEVEL", "Error")
         .stdin(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()

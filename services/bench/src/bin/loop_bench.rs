@@ -171,7 +171,6 @@ fn run(
         .arg("--out")
         .arg(out)
         .arg("--quiet")
-        .env("IOX2_LOG_LEVEL", "Error")
         .stdout(Stdio::null())
         .stderr(Stdio::inherit());
     if in_process {

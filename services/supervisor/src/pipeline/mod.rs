@@ -209,7 +209,6 @@ pub fn run_pipeline(
     opts: &Options,
     on_tick: &mut dyn FnMut(u64, u64),
 ) -> Result<RunOutcome> {
-    init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     let wall = Instant::now();
     // Before anything starts: every buffer the scenario needs fits.
     let capacity = crate::capacity::check(s)?;
@@ -256,6 +255,7 @@ pub fn run_pipeline(
     let tmp = std::env::temp_dir().join(format!("rfs-run-{}", run.env_value()));
     std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let _tmp_guard = RemoveDir(tmp.clone());
+    wire::cleanup::write_pid_file(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
     let stem = Path::new(&s.file)
         .file_stem()
         .map(|x| x.to_string_lossy().into_owned())

@@ -64,7 +64,7 @@ impl Procs {
             })
             .unwrap_or_default();
         format!(
-            "{}={} IOX2_LOG_LEVEL=Error {pin}{} stage {} --scenario {} --run {}",
+            "{}={} {pin}{} stage {} --scenario {} --run {}",
             RUN_ENV,
             self.run.env_value(),
             self.exe.display(),
@@ -118,7 +118,6 @@ impl Procs {
         }
         let mut child = cmd
             .env(RUN_ENV, self.run.env_value())
-            .env("IOX2_LOG_LEVEL", "Error")
             .stdin(std::process::Stdio::null())
             // Its log lines come back through the supervisor's log writer, above the progress bar.
             .stderr(std::process::Stdio::piped())

@@ -67,6 +67,7 @@ impl Sup<'_, '_> {
     /// Restarts the faulty stages: kill, clean up, respawn, barrier.
     pub(super) fn restart(&mut self, k: u64, faults: Vec<(StageId, String)>) -> Result<()> {
         let mut pending = faults;
+        let started = Instant::now();
         loop {
             for (st, why) in &pending {
                 let i = *st as usize;
@@ -118,7 +119,17 @@ impl Sup<'_, '_> {
             }
             let stages: Vec<StageId> = pending.iter().map(|p| p.0).collect();
             match self.connect(&stages) {
-                Ok(_) => return Ok(()),
+                Ok(_) => {
+                    // `supervisor soak` reads this line: how long a restart takes, against
+                    // its kill interval.
+                    let names: Vec<&str> = stages.iter().map(|s| s.name()).collect();
+                    tracing::info!(
+                        "tick {k}: restarted {} in {:.0} ms",
+                        names.join(", "),
+                        started.elapsed().as_secs_f64() * 1e3
+                    );
+                    return Ok(());
+                }
                 Err(Fault::Stages(f)) => pending = f,
                 Err(Fault::Fatal(e)) => return Err(e),
             }

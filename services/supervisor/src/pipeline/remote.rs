@@ -133,7 +133,6 @@ pub(super) fn monitor_relay(
     let mut child = r
         .command(run, scenario, None)?
         .arg("--announce-ready")
-        .env("IOX2_LOG_LEVEL", "Error")
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())

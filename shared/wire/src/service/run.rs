@@ -74,6 +74,13 @@ impl RunId {
             FileName::new(self.prefix().as_bytes()).map_err(|e| WireError::Config {
                 problem: format!("prefix {:?}: {e:?}", self.prefix()),
             })?;
+        // Dead nodes are removed by the supervisor alone ([`crate::sync::cleanup_dead_nodes`]),
+        // which first removes what iceoryx2 0.10's own clean-up would wait on forever: the
+        // empty shared-memory segment of a process killed between creating and sizing it.
+        // Left on, every node created or dropped and every service opened would clean too.
+        cfg.global.node.cleanup_dead_nodes_on_creation = false;
+        cfg.global.node.cleanup_dead_nodes_on_destruction = false;
+        cfg.global.service.cleanup_dead_nodes_on_open = false;
         Ok(cfg)
     }
 }
