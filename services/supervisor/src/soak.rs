@@ -70,7 +70,7 @@ pub struct SoakArgs {
     /// A lap whose tick does not advance for this long is stopped and reported stuck, with the
     /// kills and restarts meanwhile. Also what the lap under way at the end of --duration gets
     /// (or twice the longest lap, if longer) before it is stopped.
-    #[arg(long, value_name = "DURATION", default_value = "60s", value_parser = parse_positive_duration)]
+    #[arg(long, value_name = "DURATION", default_value = "60s", value_parser = parse_stuck_after)]
     pub stuck_after: Duration,
     /// Sample rate, memory, /dev/shm and file descriptors this often.
     #[arg(long, value_name = "DURATION", default_value = "1s", value_parser = parse_positive_duration)]
@@ -131,6 +131,21 @@ pub fn parse_duration(s: &str) -> Result<Duration, String> {
         return Err(format!("{s:?} is too long"));
     }
     Ok(Duration::from_secs_f64(total))
+}
+
+/// A lap reports its tick every 2 s: --stuck-after must leave room for a few reports.
+const MIN_STUCK_AFTER: Duration = Duration::from_secs(5);
+
+/// [`parse_duration`], at least [`MIN_STUCK_AFTER`].
+fn parse_stuck_after(s: &str) -> Result<Duration, String> {
+    let d = parse_duration(s)?;
+    if d < MIN_STUCK_AFTER {
+        return Err(format!(
+            "{s:?} is too short: a lap reports its tick every 2 s, so at least {}s",
+            MIN_STUCK_AFTER.as_secs()
+        ));
+    }
+    Ok(d)
 }
 
 /// [`parse_duration`], refusing zero.
@@ -625,7 +640,9 @@ impl<'a> Soak<'a> {
                 let (kills, restarts) = (lap_kills - progress.2, restarts_now - progress.3);
                 let ms = log.lock().map(|l| l.restart_ms.clone()).unwrap_or_default();
                 stuck = Some(self.stuck_report(n, tick, kills, restarts, &ms));
+                // SIGCONT too: a lap stopped by SIGSTOP cannot act on SIGTERM otherwise.
                 signal(pid, libc::SIGTERM);
+                signal(pid, libc::SIGCONT);
                 forwarded = Some("stuck".into());
             }
             // --duration bounds the soak: the lap under way gets a grace period, then stops.

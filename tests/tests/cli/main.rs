@@ -3,6 +3,7 @@
 //! workspace again): a module per concern, run one with
 //! `cargo test --workspace --release --test cli -- MODULE::` (`--workspace`, not
 //! `-p rfs-tests`, which would build the dependencies again with other features).
+//! - logs: iceoryx2's messages go through tracing (`RUST_LOG`);
 //! - monitor: `monitor`'s arguments, its live view and `--json`;
 //! - output_dirs: `--out` never overwrites a user's directory, a failed run leaves none;
 //! - parquet: `--format parquet` run directories;
@@ -10,6 +11,7 @@
 //! - scenario_errors, tracking_errors: errors name the file and the key;
 //! - soak: `supervisor soak`.
 
+mod logs;
 mod monitor;
 mod output_dirs;
 mod parquet;

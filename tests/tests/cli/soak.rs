@@ -1,6 +1,7 @@
 //! `supervisor soak`: short soaks of config/soak_small.toml write soak.csv, laps.csv, soak.json
 //! and the figures; every lap's digest equals lap 1's (and the in-process run's), also with
-//! stages killed; SIGTERM ends a soak with what it measured; bad options are named.
+//! stages killed at any moment; a stuck lap is reported and ended; `--duration` bounds the soak;
+//! SIGTERM ends a soak with what it measured; bad options are named.
 
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
@@ -17,7 +18,6 @@ fn spawn_soak(out: &Path, extra: &[&str]) -> std::process::Child {
         .arg("--out")
         .arg(out)
         .args(extra)
-        .env("IOX2_LOG_LEVEL", "Error")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -244,6 +244,7 @@ fn bad_options_are_named() {
         ("--duration", "10 parsecs", "parsecs"),
         ("--duration", "10", "no unit"),
         ("--kill-every", "0s", "longer than zero"),
+        ("--stuck-after", "1s", "at least 5s"),
         ("--sample-every", "fast", "number"),
     ] {
         let o = args(&[opt, value]);
@@ -263,4 +264,112 @@ fn bad_options_are_named() {
         std::fs::read_to_string(out.join("precious.txt")).unwrap(),
         "keep"
     );
+}
+
+/// Kills at any moment (start-up, port creation, the first tick, restores, shut-down): every
+/// killed stage is restarted, every lap has lap 1's digest and nothing is left behind.
+#[test]
+fn stages_killed_at_any_moment_every_300ms_change_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("soak");
+    let j = soak_ok(
+        &out,
+        &[
+            "--duration",
+            "12s",
+            "--kill-every",
+            "300ms",
+            "--sample-every",
+            "200ms",
+            "--seed",
+            "5",
+        ],
+    );
+    check_soak_dir(&out, &j);
+    assert_eq!(j["kill_mode"], "anytime", "{j:#}");
+    assert!(j["kills"].as_u64().unwrap() >= 10, "{j:#}");
+    assert!(j["restart_ms"]["count"].as_u64().unwrap() >= 1, "{j:#}");
+    assert_eq!(j["failed_lap"], Value::Null, "{j:#}");
+    assert_eq!(j["leaky_laps"], serde_json::json!([]), "{j:#}");
+    assert_eq!(j["leftover_files"], serde_json::json!([]), "{j:#}");
+}
+
+/// The lap supervisor's pid (the soak's child `supervisor run`), once it exists.
+fn lap_pid(soak: u32, limit: Duration) -> i32 {
+    let start = Instant::now();
+    loop {
+        let kids = std::fs::read_to_string(format!("/proc/{soak}/task/{soak}/children"))
+            .unwrap_or_default();
+        if let Some(p) = kids.split_whitespace().next() {
+            return p.parse().unwrap();
+        }
+        assert!(start.elapsed() < limit, "no lap started within {limit:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A lap that makes no progress (its supervisor SIGSTOPped) is reported stuck, with the tick,
+/// and ended; the soak fails and leaves nothing behind.
+#[test]
+fn a_stuck_lap_is_reported_and_ended() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("soak");
+    let child = spawn_soak(
+        &out,
+        &[
+            "--duration",
+            "1h",
+            "--stuck-after",
+            "5s",
+            "--set",
+            "steps=200000",
+        ],
+    );
+    let lap = lap_pid(child.id(), Duration::from_secs(60));
+    // Under way: a progress line (every 2 s) has been read, then no tick advances.
+    std::thread::sleep(Duration::from_secs(4));
+    // SAFETY: kill(2) on our grandchild.
+    unsafe { libc::kill(lap, libc::SIGSTOP) };
+    let o = wait(child, Duration::from_secs(120));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{stderr}");
+    let j = read_json(&out.join("soak.json"));
+    assert_eq!(j["ended_by"], "failed lap", "{j:#}");
+    assert_eq!(j["failed_lap"]["stuck"], true, "{j:#}");
+    assert_eq!(j["failed_lap"]["lap"], 1, "{j:#}");
+    assert!(j["failed_lap"]["tick"].as_u64().unwrap() > 0, "{j:#}");
+    let why = j["failed_lap"]["error"].as_str().unwrap();
+    assert!(why.contains("stuck at tick"), "{why}");
+    assert!(stderr.contains("stuck at tick"), "{stderr}");
+    assert_eq!(j["leftover_files"], serde_json::json!([]), "{j:#}");
+}
+
+/// `--duration` bounds the whole soak: a lap still under way a grace period (`--stuck-after`)
+/// after it is stopped and not counted.
+#[test]
+fn duration_bounds_the_soak_with_a_lap_under_way() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("soak");
+    let child = spawn_soak(
+        &out,
+        &[
+            "--duration",
+            "2s",
+            "--stuck-after",
+            "5s",
+            "--set",
+            "steps=2000000",
+        ],
+    );
+    let o = wait(child, Duration::from_secs(120));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(out.join("soak.json").exists(), "{stderr}");
+    let j = read_json(&out.join("soak.json"));
+    assert_eq!(j["ended_by"], "duration", "{j:#}\n{stderr}");
+    assert_eq!(j["laps"], 0, "{j:#}");
+    assert!(stderr.contains("after --duration: stopped"), "{stderr}");
+    // 2 s, then 5 s of grace; the rest is start-up and shut-down.
+    let elapsed = j["elapsed_s"].as_f64().unwrap();
+    assert!(elapsed < 60.0, "{elapsed} s");
+    assert_eq!(j["leftover_files"], serde_json::json!([]), "{j:#}");
 }

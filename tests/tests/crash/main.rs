@@ -44,9 +44,13 @@ fn scenario_dir(id: &str) -> std::path::PathBuf {
     std::env::temp_dir().join(format!("rfs-run-{id}"))
 }
 
-/// One test, in order: runs of parallel tests would clean each other's killed runs.
+/// Tests in order: runs of parallel tests would clean each other's killed runs.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// `clean` and the next run remove a killed run.
 #[test]
 fn killed_runs_are_removed_by_clean_and_by_the_next_run() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
 
@@ -88,4 +92,84 @@ fn killed_runs_are_removed_by_clean_and_by_the_next_run() {
         .filter(|n| n.contains("partial"))
         .collect();
     assert!(names.is_empty(), "left beside the run: {names:?}");
+}
+
+/// Every file of run `id` (in `/dev/shm`, anywhere under iceoryx2's directory, its stage
+/// scenario directory) and the node directories that hold its files.
+fn everything_of(id: &str) -> Vec<std::path::PathBuf> {
+    let prefix = format!("rfs_{id}_");
+    fn walk(d: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) -> bool {
+        let mut any = false;
+        for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                // A node's own directory (`nodes/<id>/`, named by the id in decimal).
+                let node_dir = e
+                    .file_name()
+                    .to_string_lossy()
+                    .bytes()
+                    .all(|b| b.is_ascii_digit());
+                if walk(&p, prefix, out) && node_dir {
+                    out.push(p);
+                }
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                out.push(p);
+                any = true;
+            }
+        }
+        any
+    }
+    let mut out = Vec::new();
+    walk(std::path::Path::new("/tmp/iceoryx2"), &prefix, &mut out);
+    walk(std::path::Path::new("/dev/shm"), &prefix, &mut out);
+    if scenario_dir(id).exists() {
+        out.push(scenario_dir(id));
+    }
+    out
+}
+
+/// Runs SIGKILLed (supervisor and stages) at every moment of their start-up and run: after
+/// `supervisor clean`, nothing of them is left in the iceoryx2 directory (node directories,
+/// tags, event sockets included), `/dev/shm` or the temporary directory.
+#[test]
+fn clean_leaves_nothing_of_runs_killed_at_any_moment() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let mut killed_with_files = 0;
+    for (i, delay_ms) in [20u64, 60, 120, 200, 350, 600, 1000, 2000]
+        .into_iter()
+        .enumerate()
+    {
+        let out = tmp.path().join(format!("run{i}"));
+        let run = PipelineRun::spawn(&config(SCENARIO), &out, &SLOW);
+        let id = run.id.clone();
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        let pid = run.pid();
+        let children =
+            std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+        for p in
+            std::iter::once(pid.to_string()).chain(children.split_whitespace().map(String::from))
+        {
+            let _ = std::process::Command::new("kill").args(["-9", &p]).status();
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        let had = everything_of(&id);
+        if !had.is_empty() {
+            killed_with_files += 1;
+        }
+        std::mem::forget(run);
+        let o = supervisor(&["clean"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let left: Vec<_> = had.iter().filter(|p| p.exists()).collect();
+        assert!(
+            left.is_empty(),
+            "killed after {delay_ms} ms: clean left {} of its {} files, e.g. {:?}",
+            left.len(),
+            had.len(),
+            &left[..left.len().min(5)]
+        );
+        assert_eq!(everything_of(&id), Vec::<std::path::PathBuf>::new());
+    }
+    // Most kills hit a run that had made files (the first ones may come before any).
+    assert!(killed_with_files >= 6, "{killed_with_files}");
 }
