@@ -476,10 +476,7 @@ fn remove_unsized_segments(cfg: &Config) {
             continue;
         }
         let path = e.path();
-        loop {
-            let Ok(m) = std::fs::metadata(&path) else {
-                break;
-            };
+        while let Ok(m) = std::fs::metadata(&path) {
             if m.len() > 0 {
                 break;
             }

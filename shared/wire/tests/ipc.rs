@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::{LogLevel, SemanticString};
+use iceoryx2::prelude::SemanticString;
 use rfs::Mixture;
 use wire::*;
 
