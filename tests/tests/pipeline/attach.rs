@@ -87,22 +87,31 @@ fn attached_stages_give_the_in_process_digest_and_a_killed_one_is_asked_for_agai
     // Stage requests as the supervisor prints them.
     let (tx, rx) = mpsc::channel::<Ask>();
     let stderr = sup.stderr.take().unwrap();
-    let reader = std::thread::spawn(move || {
-        let mut all = String::new();
-        let mut prev = String::new();
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(ask) = parse_ask(prev.trim(), line.trim()) {
-                let _ = tx.send(ask);
+    let said = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+    let reader = {
+        let said = said.clone();
+        std::thread::spawn(move || {
+            let mut prev = String::new();
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if let Some(ask) = parse_ask(prev.trim(), line.trim()) {
+                    let _ = tx.send(ask);
+                }
+                let mut all = said.lock().unwrap();
+                all.push_str(&line);
+                all.push('\n');
+                prev = line;
             }
-            all.push_str(&line);
-            all.push('\n');
-            prev = line;
-        }
-        all
-    });
+            said.lock().unwrap().clone()
+        })
+    };
     let next_ask = |what: &str| {
         rx.recv_timeout(Duration::from_secs(60))
-            .unwrap_or_else(|_| panic!("the supervisor never asked for {what}"))
+            .unwrap_or_else(|_| {
+                panic!(
+                    "the supervisor never asked for {what}; it said:\n{}",
+                    said.lock().unwrap()
+                )
+            })
     };
     let mut stages: Vec<(String, Child)> = Vec::new();
     for _ in 0..4 {
