@@ -50,6 +50,28 @@ pub fn bin(name: &str) -> PathBuf {
             cmd.arg("--release");
         }
         cmd.current_dir(workspace_root());
+        // Cargo sets these for a test process; the nested build must not see them: a build
+        // script may track one (`rerun-if-env-changed`: ring's tracks CARGO_PKG_NAME,
+        // CARGO_MANIFEST_DIR and OUT_DIR), and a value the test's build did not have would
+        // rebuild that crate and all above it (ring, rustls, zenoh, the bridge) here, and again in
+        // the next `cargo test`.
+        for (k, _) in std::env::vars_os() {
+            let k = k.to_string_lossy();
+            if k.starts_with("CARGO_PKG_")
+                || k.starts_with("CARGO_BIN_")
+                || k.starts_with("CARGO_MANIFEST_")
+                || [
+                    "CARGO_CRATE_NAME",
+                    "CARGO_PRIMARY_PACKAGE",
+                    "CARGO_TARGET_TMPDIR",
+                    "CARGO_RUSTC_CURRENT_DIR",
+                    "OUT_DIR",
+                ]
+                .contains(&k.as_ref())
+            {
+                cmd.env_remove(k.as_ref());
+            }
+        }
         let st = cmd.status().expect("running cargo build");
         assert!(st.success(), "cargo build --workspace --bin ... failed");
     });
