@@ -45,6 +45,7 @@ enum Cmd {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    let exporting = matches!(cli.cmd, Cmd::Export(_));
     let result = match cli.cmd {
         Cmd::Stage { stage, args } => {
             return match stage {
@@ -67,7 +68,13 @@ fn main() -> std::process::ExitCode {
         Ok(code) => std::process::ExitCode::from(code),
         Err(e) => {
             eprintln!("bridge: error: {e:#}");
-            std::process::ExitCode::FAILURE
+            // Standing in for a remote stage, a bad configuration is what a restart would
+            // repeat: the supervisor stops the run instead of retrying it.
+            if exporting && e.is::<net::BadConfig>() {
+                std::process::ExitCode::from(wire::stage::EXIT_DETERMINISTIC)
+            } else {
+                std::process::ExitCode::FAILURE
+            }
         }
     }
 }

@@ -40,8 +40,117 @@ pub struct NetArgs {
 }
 
 fn set(c: &mut zenoh::Config, key: &str, json: &str) -> Result<()> {
-    c.insert_json5(key, json)
-        .map_err(|e| anyhow!("zenoh configuration {key} = {json}: {e}"))
+    c.insert_json5(key, json).map_err(|e| {
+        anyhow!(
+            "Zenoh configuration {key} = {json}: {}",
+            plain(&e.to_string())
+        )
+    })
+}
+
+/// A Zenoh error in the user's words: its `Debug` wrappers (`Json5Err(Message { msg: "..",
+/// .. })`) and the source locations it appends (` at /path/to/zenoh/src/x.rs:615.`) removed.
+pub fn plain(msg: &str) -> String {
+    let mut s = msg.to_string();
+    // The innermost `msg: "..."` of a Debug dump is the message.
+    while let Some(i) = s.find("msg: \"") {
+        let body = &s[i + 6..];
+        let mut out = String::new();
+        let mut chars = body.chars();
+        while let Some(c) = chars.next() {
+            match c {
+                '\\' => {
+                    if let Some(n) = chars.next() {
+                        out.push(n);
+                    }
+                }
+                '"' => break,
+                c => out.push(c),
+            }
+        }
+        s = out;
+    }
+    // " at <path>.rs:<line>." (one per error in the chain).
+    while let Some(i) = s.find(" at ") {
+        let rest = &s[i + 4..];
+        let end = rest.find(|c: char| c.is_whitespace()).unwrap_or(rest.len());
+        let word = rest[..end].trim_end_matches('.');
+        let is_location = word
+            .rsplit_once(':')
+            .is_some_and(|(f, l)| f.ends_with(".rs") && l.chars().all(|c| c.is_ascii_digit()));
+        if !is_location {
+            break;
+        }
+        s = format!("{}{}", &s[..i], &rest[end..]);
+    }
+    s.trim().trim_end_matches('.').to_string()
+}
+
+/// Checks the endpoints given with `flag`, in the user's words.
+fn check_endpoints(flag: &str, v: &[String]) -> Result<()> {
+    for e in v {
+        wire::endpoint::parse(e).map_err(|why| anyhow!("{flag}: {why}"))?;
+    }
+    Ok(())
+}
+
+/// The endpoints a configuration file lists under `section` (`listen` or `connect`): an
+/// array, or one array per mode.
+fn file_endpoints(v: &serde_json::Value, section: &str) -> Vec<String> {
+    let strings = |a: &serde_json::Value| -> Vec<String> {
+        a.as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|e| e.as_str().map_or_else(|| e.to_string(), String::from))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    match v.get(section).and_then(|s| s.get("endpoints")) {
+        Some(a @ serde_json::Value::Array(_)) => strings(a),
+        Some(serde_json::Value::Object(modes)) => modes.values().flat_map(strings).collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// Reads a Zenoh configuration file: every error names the file and, for a syntax error, the
+/// line and column, without Zenoh's debug dumps.
+fn read_config_file(p: &std::path::Path) -> Result<zenoh::Config> {
+    let name = p.display();
+    let text = std::fs::read_to_string(p)
+        .with_context(|| format!("reading the Zenoh configuration {name}"))?;
+    if text.trim().is_empty() {
+        bail!("the Zenoh configuration {name} is empty");
+    }
+    let value: serde_json::Value = json5::from_str(&text).map_err(|e| {
+        let json5::Error::Message { msg, location } = &e;
+        // pest's message is a drawing of the line; its last line says what was expected.
+        let what = msg
+            .lines()
+            .rev()
+            .find_map(|l| l.trim().strip_prefix("= "))
+            .unwrap_or(msg.lines().next().unwrap_or_default())
+            .to_string();
+        match location {
+            Some(l) => anyhow!(
+                "the Zenoh configuration {name}, line {}, column {}: not JSON5 ({what})",
+                l.line,
+                l.column
+            ),
+            None => anyhow!("the Zenoh configuration {name}: not JSON5 ({what})"),
+        }
+    })?;
+    if !value.is_object() {
+        bail!("the Zenoh configuration {name}: not a JSON5 object ({{ ... }})");
+    }
+    for section in ["listen", "connect"] {
+        check_endpoints(
+            &format!("the Zenoh configuration {name}, {section}.endpoints"),
+            &file_endpoints(&value, section),
+        )?;
+    }
+    zenoh::Config::from_json5(&text)
+        .map_err(|e| anyhow!("the Zenoh configuration {name}: {}", plain(&e.to_string())))
 }
 
 fn json_list(v: &[String]) -> String {
@@ -52,9 +161,10 @@ impl NetArgs {
     /// The Zenoh configuration: peer mode, the endpoints given, multicast scouting and gossip
     /// off (the bridge talks to the configured peers only), quick reconnection.
     pub fn config(&self) -> Result<zenoh::Config> {
+        check_endpoints("--listen", &self.listen)?;
+        check_endpoints("--connect", &self.connect)?;
         let mut c = match &self.zenoh_config {
-            Some(p) => zenoh::Config::from_file(p)
-                .map_err(|e| anyhow!("zenoh configuration {}: {e}", p.display()))?,
+            Some(p) => read_config_file(p)?,
             None => zenoh::Config::default(),
         };
         set(&mut c, "mode", "\"peer\"")?;
@@ -79,15 +189,70 @@ impl NetArgs {
         Ok(c)
     }
 
-    /// Opens the session.
+    /// Opens the session. When it has no peer once open (Zenoh gives a connect endpoint that
+    /// is up the moment to answer), each endpoint it connects to is tried once with a plain TCP
+    /// connection, and one that nothing listens on is warned about (Zenoh goes on trying it in
+    /// the background: the other side may start later).
     pub fn open(&self) -> Result<zenoh::Session> {
         if self.listen.is_empty() && self.connect.is_empty() && self.zenoh_config.is_none() {
             bail!("give --listen ENDPOINT or --connect ENDPOINT (e.g. tcp/0.0.0.0:7447)");
         }
-        zenoh::open(self.config()?)
+        let config = self
+            .config()
+            .map_err(|e| anyhow::Error::new(BadConfig(format!("{e:#}"))))?;
+        let session = zenoh::open(config)
             .wait()
-            .map_err(|e| anyhow!("opening the Zenoh session: {e}"))
+            .map_err(|e| anyhow!("opening the Zenoh session: {}", plain(&e.to_string())))?;
+        if session.info().peers_zid().wait().next().is_none() {
+            let connect = match (&self.zenoh_config, self.connect.is_empty()) {
+                (Some(p), true) => std::fs::read_to_string(p)
+                    .ok()
+                    .and_then(|t| json5::from_str::<serde_json::Value>(&t).ok())
+                    .map(|v| file_endpoints(&v, "connect"))
+                    .unwrap_or_default(),
+                _ => self.connect.clone(),
+            };
+            for e in &connect {
+                if let Err(why) = probe(e) {
+                    tracing::warn!(
+                        "nothing answers at {e} ({why}); retrying in the background: is a bridge on that host listening there (`bridge serve --listen {e} ...`, or `supervisor run ... --zenoh {e}`)?"
+                    );
+                }
+            }
+        }
+        Ok(session)
     }
+}
+
+/// A configuration error (an endpoint, a file): a restart would repeat it.
+#[derive(Debug)]
+pub struct BadConfig(pub String);
+
+impl std::fmt::Display for BadConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for BadConfig {}
+
+/// One plain TCP connection to endpoint `e` (its host's addresses in turn, 1 s each): what
+/// the system says when none answers.
+fn probe(e: &str) -> std::result::Result<(), String> {
+    use std::net::ToSocketAddrs;
+    let (host, port) = wire::endpoint::parse(e)?;
+    let addrs: Vec<std::net::SocketAddr> = (host.as_str(), port)
+        .to_socket_addrs()
+        .map_err(|err| format!("{host}: {err}"))?
+        .collect();
+    let mut last = format!("{host} has no address");
+    for a in addrs {
+        match std::net::TcpStream::connect_timeout(&a, std::time::Duration::from_secs(1)) {
+            Ok(_) => return Ok(()),
+            Err(err) => last = format!("{a}: {err}"),
+        }
+    }
+    Err(last)
 }
 
 /// The key of a data sample of the iceoryx2 service `service` (its name).

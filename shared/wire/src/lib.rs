@@ -49,6 +49,7 @@
 
 pub mod cleanup;
 pub mod convert;
+pub mod endpoint;
 pub mod error;
 pub mod payload;
 pub mod ports;
