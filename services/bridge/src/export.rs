@@ -46,6 +46,11 @@ pub struct ExportArgs {
     /// Print `ready` on stdout once relaying (for the supervisor, which waits for it).
     #[arg(long, hide = true)]
     pub announce_ready: bool,
+    /// With --stage: how long to wait for a remote bridge serving the stage (`bridge serve
+    /// --stage S` on the other host), seconds; then this bridge exits with an error, which the
+    /// supervisor counts as a failure of the stage.
+    #[arg(long, value_name = "SECS", default_value_t = 60)]
+    pub wait: u64,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -105,7 +110,8 @@ pub fn stage_outputs(stage: StageId) -> Vec<Topic> {
 pub fn run(a: ExportArgs) -> Result<u8> {
     init_iceoryx_log(iceoryx2::prelude::LogLevel::Error);
     let run = RunId::parse(&a.run)?;
-    let s = rfs::scenario::Scenario::load(&a.scenario, &[])?;
+    let s = rfs::scenario::Scenario::load(&a.scenario, &[])
+        .map_err(|e| anyhow::Error::new(net::BadConfig(format!("{e:#}"))))?;
     let toml = std::fs::read_to_string(&a.scenario)
         .with_context(|| format!("reading {}", a.scenario.display()))?;
     let perfect = rfs::stages::build::estimator(&s)?.is_perfect();
@@ -240,6 +246,7 @@ pub fn run(a: ExportArgs) -> Result<u8> {
         run,
         stage,
         incarnation,
+        Duration::from_secs(a.wait),
         &stop,
         &out_thread,
     );
@@ -271,12 +278,17 @@ fn inbound_loop(
     run: RunId,
     stage: Option<StageId>,
     incarnation: u64,
+    wait: Duration,
     stop: &AtomicBool,
     out_thread: &std::thread::JoinHandle<Result<()>>,
 ) -> Result<u8> {
     let mut last_check = Instant::now();
-    let mut remotes: Vec<u64> = Vec::new();
-    let mut seen_remote = false;
+    // The remote bridge this incarnation relays for: the first one seen. Its stage process is
+    // the one the supervisor restored; when that bridge goes, so does the stage, whatever
+    // other bridge may have connected since (one started again on the remote host runs a
+    // fresh stage, which needs a restart and a restore here).
+    let mut remote: Option<u64> = None;
+    let started = Instant::now();
     let mut latency = Latency::default();
     let status = loop {
         if wire::signals::stop_signal().is_some() || stop.load(Ordering::Relaxed) {
@@ -284,6 +296,18 @@ fn inbound_loop(
         }
         if out_thread.is_finished() {
             break Ok(0);
+        }
+        if let Some(st) = stage
+            && remote.is_none()
+            && started.elapsed() > wait
+        {
+            eprintln!(
+                "no bridge serving the remote {} stage connected within {} s (is `bridge serve ... --stage {}` running on the other host, and can it reach this one?)",
+                st.name(),
+                wait.as_secs(),
+                st.name()
+            );
+            break Ok(1);
         }
         if last_check.elapsed() > Duration::from_millis(500) {
             last_check = Instant::now();
@@ -305,18 +329,21 @@ fn inbound_loop(
                     continue;
                 };
                 if alive {
-                    seen_remote = true;
-                    remotes.push(inc);
-                } else {
-                    remotes.retain(|r| *r != inc);
+                    match remote {
+                        None => remote = Some(inc),
+                        Some(r) if r != inc => tracing::warn!(
+                            "another bridge serving the {} stage connected (incarnation {inc:016x}); this one relays for {r:016x}",
+                            stage.map_or("?", StageId::name)
+                        ),
+                        Some(_) => {}
+                    }
+                } else if remote == Some(inc) {
                     if stop.load(Ordering::Relaxed) {
                         break Ok(0); // the run is over: the remote side left with it
                     }
-                    if seen_remote && remotes.is_empty() {
-                        let st = stage.map_or("?", StageId::name);
-                        eprintln!("the remote bridge serving the {st} stage is gone");
-                        break Ok(1);
-                    }
+                    let st = stage.map_or("?", StageId::name);
+                    eprintln!("the remote bridge serving the {st} stage is gone");
+                    break Ok(1);
                 }
             }
             Incoming::Msg {

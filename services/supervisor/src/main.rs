@@ -93,6 +93,10 @@ enum Cmd {
         /// Pipeline: run STAGE on another host (`bridge serve --stage STAGE` there); needs --zenoh.
         #[arg(long, value_name = "STAGE")]
         remote: Option<StageName>,
+        /// Pipeline: with --remote, how long the stage's bridge here waits for the other host's
+        /// `bridge serve` (at the start and after each restart) before the stage counts as failed.
+        #[arg(long, value_name = "SECS", value_parser = clap::value_parser!(u64).range(1..=3600))]
+        remote_wait: Option<u64>,
     },
     /// Simulate recorded data from a scenario: DIR/scans.jsonl and DIR/truth.jsonl.
     Scans {
@@ -275,8 +279,13 @@ fn main() -> std::process::ExitCode {
         Err(e) => {
             eprintln!("error: {e:#}");
             // Stopped by a signal: the shell's convention, 128 + the signal's number.
+            // A failure a restart would repeat: the stage's own status (3), so that a service
+            // manager or a script does not start the run again for nothing.
             match wire::signals::stop_signal() {
                 Some(s) => std::process::ExitCode::from(s.exit_code()),
+                None if e.chain().any(|c| c.is::<pipeline::NotRetried>()) => {
+                    std::process::ExitCode::from(wire::stage::EXIT_DETERMINISTIC)
+                }
                 None => std::process::ExitCode::FAILURE,
             }
         }
@@ -306,12 +315,32 @@ fn real_main(cli: Cli) -> Result<()> {
             zenoh_connect,
             zenoh_config,
             remote,
+            remote_wait,
         } => {
             let relayed = !zenoh.is_empty() || !zenoh_connect.is_empty() || zenoh_config.is_some();
             if remote.is_some() && !relayed {
                 anyhow::bail!(
                     "--remote needs --zenoh ENDPOINT (where the remote host's bridge connects)"
                 );
+            }
+            if remote_wait.is_some() && remote.is_none() {
+                anyhow::bail!(
+                    "--remote-wait needs --remote STAGE (it bounds the wait for that stage's host)"
+                );
+            }
+            // The endpoints in the user's words before anything starts.
+            for (flag, list) in [("--zenoh", &zenoh), ("--zenoh-connect", &zenoh_connect)] {
+                for e in list {
+                    wire::endpoint::parse(e).map_err(|why| anyhow::anyhow!("{flag}: {why}"))?;
+                }
+            }
+            if let Some(f) = &zenoh_config {
+                std::fs::File::open(f).with_context(|| {
+                    format!(
+                        "--zenoh-config: reading the Zenoh configuration {}",
+                        f.display()
+                    )
+                })?;
             }
             if relayed && (in_process || attach) {
                 anyhow::bail!(
@@ -323,6 +352,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 listen: zenoh,
                 connect: zenoh_connect,
                 config: zenoh_config,
+                wait: remote_wait.unwrap_or(60),
             });
             let s = Scenario::load(&scenario, &set)?;
             // Before anything starts: `out` may be replaced, and its filesystem has room.

@@ -94,10 +94,17 @@ impl Sup<'_, '_> {
         for st in stages {
             expect[*st as usize] = wire::stage::HELLO;
         }
+        // A remote stage's bridge gives up after --remote-wait; its exit is what counts then.
+        let remote_wait = self
+            .opts
+            .remote
+            .as_ref()
+            .filter(|r| r.stage.is_some())
+            .map_or(0, |r| r.wait + 15);
         let limit = if self.opts.attach {
             Duration::from_secs(3600)
         } else {
-            Duration::from_secs(60)
+            Duration::from_secs(60.max(remote_wait))
         };
         self.await_done_for("start of stage", wire::stage::HELLO, expect, limit)?;
         self.barrier()?;

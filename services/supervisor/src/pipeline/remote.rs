@@ -18,6 +18,8 @@ pub struct Remote {
     pub connect: Vec<String>,
     /// A Zenoh configuration file (TLS, authentication).
     pub config: Option<PathBuf>,
+    /// How long a remote stage's bridge here waits for the other host's bridge, seconds.
+    pub wait: u64,
 }
 
 /// The `bridge` executable: beside this one (a cargo build or install puts them together),
@@ -59,7 +61,10 @@ impl Remote {
             .arg(scenario)
             .arg("--monitor");
         if let Some(st) = stage {
-            cmd.arg("--stage").arg(st.name());
+            cmd.arg("--stage")
+                .arg(st.name())
+                .arg("--wait")
+                .arg(self.wait.to_string());
         }
         for e in &self.listen {
             cmd.arg("--listen").arg(e);
@@ -73,22 +78,26 @@ impl Remote {
         Ok(cmd)
     }
 
-    /// What to run on the other host.
+    /// What to run on the other host: it connects to where this host listens, or, when this
+    /// host only dials out (`--zenoh-connect`), listens where this host connects.
     pub(super) fn hint(&self, run: RunId) -> String {
-        let at = self
-            .listen
-            .first()
-            .map(|e| e.replace("0.0.0.0", "HOST").replace("[::]", "HOST"))
-            .unwrap_or_else(|| "tcp/HOST:PORT".into());
+        let how = match (self.listen.first(), self.connect.first()) {
+            (Some(e), _) => format!(
+                "--connect {}",
+                e.replace("0.0.0.0", "HOST").replace("[::]", "HOST")
+            ),
+            (None, Some(e)) => format!("--listen {e}"),
+            (None, None) => "--connect tcp/HOST:PORT".into(),
+        };
         match self.stage {
             Some(st) => format!(
-                "on the host of the {} stage run: bridge serve --connect {at} --run {} --stage {}",
+                "on the host of the {} stage run: bridge serve {how} --run {} --stage {}",
                 st.name(),
                 run.env_value(),
                 st.name()
             ),
             None => format!(
-                "to watch from another host run there: bridge serve --connect {at} --run {} --monitor, then monitor",
+                "to watch from another host run there: bridge serve {how} --run {} --monitor, then monitor",
                 run.env_value()
             ),
         }
