@@ -132,6 +132,20 @@ mod recovery;
 mod remote;
 mod stepping;
 
+/// A stage failed in a way a restart would repeat (its exit status
+/// [`wire::stage::EXIT_DETERMINISTIC`]): the run stops without retrying it, and the supervisor
+/// exits with that status too.
+#[derive(Debug)]
+pub struct NotRetried(pub String);
+
+impl std::fmt::Display for NotRetried {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for NotRetried {}
+
 use barrier::Ports;
 pub use faults::parse_fault;
 use procs::Procs;

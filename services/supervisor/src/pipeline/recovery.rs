@@ -77,10 +77,10 @@ impl Sup<'_, '_> {
                         .lock()
                         .map(|l| l.clone())
                         .unwrap_or_default();
-                    bail!(
+                    return Err(anyhow::Error::new(NotRetried(format!(
                         "the {} stage failed at tick {k} in a way a restart would repeat ({why}): {said}; not retried, no run directory was written",
                         st.name()
-                    );
+                    ))));
                 }
                 self.procs.restarts[i] += 1;
                 let msg = format!(
