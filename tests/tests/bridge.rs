@@ -8,14 +8,25 @@
 //! - c: the host's bridge (standing in for the controller) or the remote controller itself
 //!   killed with SIGKILL mid-run is restarted, and the digest is unchanged.
 //!
+//! The other host failing (README, "Faults"): `bridge serve` SIGKILLed and started again, the
+//! link between the hosts stalled for longer than the stall timeout and restored, or cut for
+//! good. The link goes through [`Proxy`], a TCP relay in the test that can pause or cut it; the
+//! run recovers with the in-process digest, or stops with an error naming the remote stage
+//! after `--max-restarts`. Mutual TLS with certificates the test makes (`rcgen`): the remote
+//! controller and monitor give the in-process digest, and peers without a certificate, or with
+//! one of another CA, are refused while the run goes on. Errors of bad endpoints and
+//! configuration files are in the user's words; a `--zenoh-connect` to nothing is warned about.
+//!
 //! Each test takes a few seconds; each has a bound ([`Deadline`], `RFS_BRIDGE_TEST_LIMIT_S`,
 //! default 45 s) shared by all its waits, so a test that hangs fails within it, naming what it
 //! was waiting for, with the stderr of every process of both hosts. The binaries are built
 //! before a test's clock starts (the first test of a binary may build them: `rfs_tests::bin`).
 
-use std::io::BufRead;
-use std::path::Path;
+use std::io::{BufRead, Read, Write};
+use std::net::{Shutdown, TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
+use std::sync::atomic::{AtomicU8, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -182,6 +193,23 @@ impl Proc {
     }
 }
 
+impl Proc {
+    /// SIGKILL, and the exit reaped.
+    fn kill9(mut self) {
+        if let Some(mut c) = self.child.take() {
+            c.kill().unwrap();
+            c.wait().unwrap();
+        }
+    }
+
+    /// Still running.
+    fn running(&mut self) -> bool {
+        self.child
+            .as_mut()
+            .is_some_and(|c| c.try_wait().unwrap().is_none())
+    }
+}
+
 impl Drop for Proc {
     fn drop(&mut self) {
         if let Some(mut c) = self.child.take() {
@@ -225,6 +253,13 @@ fn host_b(d: &Deadline, args: &[&str]) -> Proc {
         .args(["--wait", &d.secs()])
         .env(DOMAIN_ENV, "b");
     Proc::spawn("host B (bridge serve)", cmd)
+}
+
+/// `bridge serve` on another host `name` (its own domain `domain`), with `args` as given.
+fn other_host(name: &'static str, domain: &str, args: &[&str]) -> Proc {
+    let mut cmd = Command::new(bin("bridge"));
+    cmd.arg("serve").args(args).env(DOMAIN_ENV, domain);
+    Proc::spawn(name, cmd)
 }
 
 /// The iceoryx2 nodes of run `id` in domain `b`.
@@ -458,5 +493,657 @@ fn a_remote_host_refuses_a_run_that_runs_no_stage_remotely() {
         "{err}"
     );
     drop(a);
+    d.done();
+}
+
+// ---- The other host failing: a TCP proxy between the hosts ----
+
+const FORWARD: u8 = 0;
+const PAUSE: u8 = 1;
+const CUT: u8 = 2;
+
+/// A TCP relay on localhost between host B and host A's listening port: forwards the bytes
+/// both ways, stops reading them on [`Proxy::pause`] (the link stalls: nothing is lost, nothing
+/// arrives, no side sees it close), and on [`Proxy::cut`] closes every connection and every new
+/// one at once (the network is gone for good).
+struct Proxy {
+    port: u16,
+    state: Arc<AtomicU8>,
+    /// Bytes forwarded, both directions.
+    bytes: Arc<AtomicU64>,
+    streams: Arc<Mutex<Vec<TcpStream>>>,
+}
+
+impl Proxy {
+    fn start(upstream: u16) -> Self {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let state = Arc::new(AtomicU8::new(FORWARD));
+        let bytes = Arc::new(AtomicU64::new(0));
+        let streams: Arc<Mutex<Vec<TcpStream>>> = Arc::default();
+        let (st, by, ss) = (state.clone(), bytes.clone(), streams.clone());
+        std::thread::spawn(move || {
+            for down in listener.incoming() {
+                let Ok(down) = down else { continue };
+                if st.load(Ordering::SeqCst) == CUT {
+                    let _ = down.shutdown(Shutdown::Both);
+                    continue;
+                }
+                let Ok(up) = TcpStream::connect(("127.0.0.1", upstream)) else {
+                    let _ = down.shutdown(Shutdown::Both);
+                    continue;
+                };
+                ss.lock()
+                    .unwrap()
+                    .extend([down.try_clone().unwrap(), up.try_clone().unwrap()]);
+                for (from, to) in [
+                    (down.try_clone().unwrap(), up.try_clone().unwrap()),
+                    (up, down),
+                ] {
+                    let (st, by) = (st.clone(), by.clone());
+                    std::thread::spawn(move || pump(from, to, &st, &by));
+                }
+            }
+        });
+        Self {
+            port,
+            state,
+            bytes,
+            streams,
+        }
+    }
+
+    fn endpoint(&self) -> String {
+        endpoint(self.port)
+    }
+
+    fn bytes(&self) -> u64 {
+        self.bytes.load(Ordering::SeqCst)
+    }
+
+    /// Waits until `n` more bytes than now have crossed (the run is that far along).
+    fn await_more(&self, n: u64, limit: Duration, who: &[&Proc]) {
+        let want = self.bytes() + n;
+        let start = Instant::now();
+        while self.bytes() < want {
+            assert!(
+                start.elapsed() < limit,
+                "the link carried {} of {want} bytes within {limit:?}{}",
+                self.bytes(),
+                Proc::report(who)
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    fn pause(&self) {
+        self.state.store(PAUSE, Ordering::SeqCst);
+    }
+
+    fn resume(&self) {
+        self.state.store(FORWARD, Ordering::SeqCst);
+    }
+
+    fn cut(&self) {
+        self.state.store(CUT, Ordering::SeqCst);
+        for s in self.streams.lock().unwrap().iter() {
+            let _ = s.shutdown(Shutdown::Both);
+        }
+    }
+}
+
+/// Forwards `from` to `to` as the proxy's state allows; closes both when either side does.
+fn pump(mut from: TcpStream, mut to: TcpStream, state: &AtomicU8, bytes: &AtomicU64) {
+    from.set_read_timeout(Some(Duration::from_millis(20)))
+        .unwrap();
+    let mut buf = vec![0u8; 64 * 1024];
+    loop {
+        match state.load(Ordering::SeqCst) {
+            PAUSE => {
+                std::thread::sleep(Duration::from_millis(5));
+                continue;
+            }
+            CUT => break,
+            _ => {}
+        }
+        match from.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => {
+                if to.write_all(&buf[..n]).is_err() {
+                    break;
+                }
+                bytes.fetch_add(n as u64, Ordering::SeqCst);
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(_) => break,
+        }
+    }
+    let _ = from.shutdown(Shutdown::Both);
+    let _ = to.shutdown(Shutdown::Both);
+}
+
+/// Bytes a few ticks of the remote controller of Case 1 put on the link (each tick: the step,
+/// the mixture, the controls, the done report and their wake-ups, heartbeats): the run is under
+/// way, and far from its end, once that many more have crossed.
+const A_FEW_TICKS: u64 = 16 * 1024;
+
+/// Case 1 with its controller on host B, connected to host A through a [`Proxy`]; `act` acts
+/// while the run is under way and returns host B's process (the same one, or another).
+fn proxied_run(
+    d: &Deadline,
+    extra: &[&str],
+    act: impl FnOnce(&Proxy, &Proc, Proc, &[&str]) -> Proc,
+) -> (
+    Output,
+    String,
+    Proc,
+    PathBuf,
+    String,
+    tempfile::TempDir,
+    RunCleanup,
+) {
+    let scenario = config("case1_l2_near_qn.toml");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let id = unique_run_id();
+    let cleanup = RunCleanup(id.clone());
+    let port_a = free_port();
+    let proxy = Proxy::start(port_a);
+    let ep_a = endpoint(port_a);
+    let mut args = vec![
+        "--zenoh",
+        &ep_a,
+        "--remote",
+        "controller",
+        "--tick-delay-ms",
+        "40",
+    ];
+    args.extend_from_slice(extra);
+    let a = host_a(&scenario, &out, &id, &args);
+    let ep_b = proxy.endpoint();
+    let serve = [
+        "--connect",
+        ep_b.as_str(),
+        "--run",
+        id.as_str(),
+        "--stage",
+        "controller",
+    ];
+    let b = host_b(d, &serve);
+    b.await_line(
+        "started the controller stage",
+        d.left("host B starting the controller"),
+        &[&a],
+    );
+    proxy.await_more(A_FEW_TICKS, d.left("a few ticks over the link"), &[&a, &b]);
+    let b = act(&proxy, &a, b, &serve);
+    let (o, a_err) = a.wait(d.left("the end of the run on host A"), &[&b]);
+    eprintln!("the link carried {} bytes", proxy.bytes());
+    (o, a_err, b, out, id, tmp, cleanup)
+}
+
+#[test]
+fn a_killed_bridge_serve_started_again_gives_the_same_digest() {
+    let d = Deadline::start("a_killed_bridge_serve_started_again_gives_the_same_digest");
+    let want = in_process_digest(&config("case1_l2_near_qn.toml"), &[]);
+    // SIGKILL leaves its controller running, orphaned; the one started again (at once, as a
+    // service manager would) stops that one and runs a fresh one, which the supervisor restores.
+    let (o, a_err, b, out, id, _tmp, _cleanup) = proxied_run(&d, &[], |_, _, b, serve| {
+        b.kill9();
+        host_b(&d, serve)
+    });
+    assert!(o.status.success(), "host A failed:\n{a_err}");
+    let (ob, b_err) = b.wait(d.left("host B leaving after the run"), &[]);
+    assert!(
+        ob.status.success(),
+        "host B (started again) failed:\n{b_err}"
+    );
+    let s = read_summary(&out);
+    assert_eq!(
+        s["digest"].as_str().unwrap(),
+        want,
+        "{a_err}\nhost B:\n{b_err}"
+    );
+    assert_eq!(s["pipeline"]["restarts"]["controller"], 1, "{a_err}");
+    assert!(b_err.contains("started the controller stage"), "{b_err}");
+    assert_eq!(
+        run_files(&id),
+        Vec::<PathBuf>::new(),
+        "files of run {id} left"
+    );
+    d.done();
+}
+
+#[test]
+fn a_link_stalled_past_the_stall_timeout_then_restored_gives_the_same_digest() {
+    let d = Deadline::start(
+        "a_link_stalled_past_the_stall_timeout_then_restored_gives_the_same_digest",
+    );
+    let want = in_process_digest(&config("case1_l2_near_qn.toml"), &[]);
+    // Nothing crosses until the supervisor has judged the remote controller stalled and
+    // restarted its bridge; then the link comes back.
+    let (o, a_err, b, out, _id, _tmp, _cleanup) = proxied_run(&d, &[], |proxy, a, b, _| {
+        proxy.pause();
+        a.await_line(
+            "stalled: no heartbeat",
+            d.left("the supervisor judging the stall"),
+            &[&b],
+        );
+        proxy.resume();
+        b
+    });
+    assert!(o.status.success(), "host A failed:\n{a_err}");
+    let (ob, b_err) = b.wait(d.left("host B leaving after the run"), &[]);
+    assert!(ob.status.success(), "host B failed:\n{b_err}");
+    let s = read_summary(&out);
+    assert_eq!(
+        s["digest"].as_str().unwrap(),
+        want,
+        "{a_err}\nhost B:\n{b_err}"
+    );
+    assert_eq!(s["pipeline"]["restarts"]["controller"], 1, "{a_err}");
+    // Host B ran a fresh controller for the restarted bridge.
+    assert_eq!(
+        b_err.matches("started the controller stage").count(),
+        2,
+        "{b_err}"
+    );
+    d.done();
+}
+
+#[test]
+fn a_link_cut_for_good_stops_the_run_naming_the_remote_stage() {
+    let d = Deadline::start("a_link_cut_for_good_stops_the_run_naming_the_remote_stage");
+    let (o, a_err, b, out, _id, _tmp, _cleanup) = proxied_run(
+        &d,
+        &["--max-restarts", "1", "--remote-wait", "2"],
+        |proxy, _, b, _| {
+            proxy.cut();
+            b
+        },
+    );
+    drop(b);
+    assert!(!o.status.success(), "host A succeeded:\n{a_err}");
+    assert_eq!(o.status.code(), Some(1), "{a_err}");
+    assert!(
+        a_err.contains("the controller stage failed 2 times")
+            && a_err.contains("giving up after --max-restarts 1"),
+        "the error names the stage and the bound:\n{a_err}"
+    );
+    // The restarted bridge waited for the remote host, in vain, and said so.
+    assert!(
+        a_err.contains("no bridge serving the remote controller stage connected within 2 s"),
+        "{a_err}"
+    );
+    assert_eq!(
+        a_err.matches("restart 1 of at most 1").count(),
+        1,
+        "{a_err}"
+    );
+    assert!(!out.exists(), "a run directory was written");
+    d.done();
+}
+
+// ---- Mutual TLS ----
+
+/// Writes a CA's certificate (`<name>-ca.pem`) and, signed by it, a certificate and key for each
+/// host in `hosts` (`<host>-cert.pem`, `<host>-key.pem`), valid for localhost and 127.0.0.1.
+fn make_pki(dir: &Path, name: &str, hosts: &[&str]) {
+    use rcgen::{
+        BasicConstraints, CertificateParams, CertifiedIssuer, DnType, ExtendedKeyUsagePurpose,
+        IsCa, KeyPair, KeyUsagePurpose,
+    };
+    let mut ca = CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    ca.distinguished_name
+        .push(DnType::CommonName, format!("rfs test CA {name}"));
+    ca.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
+    let ca = CertifiedIssuer::self_signed(ca, KeyPair::generate().unwrap()).unwrap();
+    std::fs::write(dir.join(format!("{name}-ca.pem")), ca.pem()).unwrap();
+    for h in hosts {
+        let key = KeyPair::generate().unwrap();
+        let mut p = CertificateParams::new(vec!["localhost".into(), "127.0.0.1".into()]).unwrap();
+        p.distinguished_name.push(DnType::CommonName, *h);
+        p.extended_key_usages = vec![
+            ExtendedKeyUsagePurpose::ServerAuth,
+            ExtendedKeyUsagePurpose::ClientAuth,
+        ];
+        let cert = p.signed_by(&key, &ca).unwrap();
+        std::fs::write(dir.join(format!("{h}-cert.pem")), cert.pem()).unwrap();
+        std::fs::write(dir.join(format!("{h}-key.pem")), key.serialize_pem()).unwrap();
+    }
+}
+
+/// A Zenoh configuration (JSON5) trusting `ca` and, when `me` is given, presenting its
+/// certificate and asking the peer for one (mutual TLS).
+fn tls_config(dir: &Path, file: &str, ca: &str, me: Option<&str>) -> PathBuf {
+    let p = |f: String| dir.join(f).display().to_string();
+    let mut tls = vec![format!(
+        "root_ca_certificate: {:?}",
+        p(format!("{ca}-ca.pem"))
+    )];
+    if let Some(h) = me {
+        for side in ["listen", "connect"] {
+            tls.push(format!(
+                "{side}_private_key: {:?}",
+                p(format!("{h}-key.pem"))
+            ));
+            tls.push(format!(
+                "{side}_certificate: {:?}",
+                p(format!("{h}-cert.pem"))
+            ));
+        }
+    }
+    tls.push(format!("enable_mtls: {}", me.is_some()));
+    let path = dir.join(file);
+    std::fs::write(
+        &path,
+        format!(
+            "{{\n  transport: {{ link: {{ tls: {{\n    {}\n  }} }} }},\n}}\n",
+            tls.join(",\n    ")
+        ),
+    )
+    .unwrap();
+    path
+}
+
+#[test]
+fn over_mutual_tls_the_run_is_relayed_and_peers_without_a_good_certificate_are_refused() {
+    let d = Deadline::start(
+        "over_mutual_tls_the_run_is_relayed_and_peers_without_a_good_certificate_are_refused",
+    );
+    let scenario = config("case1_l2_near_qn.toml");
+    let want = in_process_digest(&scenario, &[]);
+    let pki = tempfile::tempdir().unwrap();
+    make_pki(pki.path(), "ours", &["hostA", "hostB"]);
+    make_pki(pki.path(), "theirs", &["intruder"]);
+    let conf_a = tls_config(pki.path(), "a.json5", "ours", Some("hostA"));
+    let conf_b = tls_config(pki.path(), "b.json5", "ours", Some("hostB"));
+    // No certificate at all, and one of another CA (trusting ours, so it could talk to A).
+    let no_cert = tls_config(pki.path(), "no-cert.json5", "ours", None);
+    let other_ca = tls_config(pki.path(), "other-ca.json5", "ours", Some("intruder"));
+
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let id = unique_run_id();
+    let _cleanup = RunCleanup(id.clone());
+    let ep = format!("tls/127.0.0.1:{}", free_port());
+    let mut a = host_a(
+        &scenario,
+        &out,
+        &id,
+        &[
+            "--zenoh",
+            &ep,
+            "--zenoh-config",
+            conf_a.to_str().unwrap(),
+            "--remote",
+            "controller",
+            "--tick-delay-ms",
+            "60",
+        ],
+    );
+    let b = host_b(
+        &d,
+        &[
+            "--connect",
+            &ep,
+            "--zenoh-config",
+            conf_b.to_str().unwrap(),
+            "--run",
+            &id,
+            "--stage",
+            "controller",
+            "--monitor",
+        ],
+    );
+    b.await_line(
+        "and the monitor topics",
+        d.left("host B serving the controller and the monitor topics"),
+        &[&a],
+    );
+    let mut mon = Command::new(bin("monitor"));
+    mon.args(["--json", "--run", &id]).env(DOMAIN_ENV, "b");
+    let m = Proc::spawn("the monitor on host B", mon);
+    // The intruders ask for any run's offer, as `bridge serve` does without --run: with a
+    // link they would get it at once, and run a controller of their own.
+    let intruders: Vec<Proc> = [
+        ("no certificate", &no_cert, "c"),
+        ("another CA", &other_ca, "d"),
+    ]
+    .into_iter()
+    .map(|(name, conf, domain)| {
+        other_host(
+            if name == "no certificate" {
+                "a peer without a certificate"
+            } else {
+                "a peer with a certificate of another CA"
+            },
+            domain,
+            &[
+                "--connect",
+                &ep,
+                "--zenoh-config",
+                conf.to_str().unwrap(),
+                "--stage",
+                "controller",
+                "--wait",
+                "2",
+            ],
+        )
+    })
+    .collect();
+    for p in intruders {
+        let name = p.name;
+        let (o, err) = p.wait(d.left(name), &[&a, &b]);
+        assert!(!o.status.success(), "{name} was let in:\n{err}");
+        assert!(err.contains("no run's host answered"), "{name}:\n{err}");
+    }
+    // They were refused while the run went on.
+    assert!(
+        a.running(),
+        "the run ended before the intruders were refused"
+    );
+    let (o, a_err) = a.wait(d.left("the end of the run on host A"), &[&b, &m]);
+    assert!(o.status.success(), "host A failed:\n{a_err}");
+    let (mo, m_err) = m.wait(d.left("the monitor on host B leaving"), &[&b]);
+    assert!(
+        mo.status.success(),
+        "the monitor on host B failed:\n{m_err}"
+    );
+    let (ob, b_err) = b.wait(d.left("host B leaving after the run"), &[]);
+    assert!(ob.status.success(), "host B failed:\n{b_err}");
+    let s = read_summary(&out);
+    assert_eq!(s["digest"].as_str().unwrap(), want, "host B:\n{b_err}");
+    assert_eq!(s["pipeline"]["restarts"]["controller"], 0, "{a_err}");
+    let ticks: Vec<u64> = String::from_utf8_lossy(&mo.stdout)
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["tick"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    let first = *ticks.first().expect("the monitor on host B saw no tick");
+    assert_eq!(
+        ticks,
+        (first..=50).collect::<Vec<u64>>(),
+        "every tick from the first"
+    );
+    assert_eq!(run_files(&id), Vec::<PathBuf>::new());
+    d.done();
+}
+
+// ---- Errors in the user's words ----
+
+#[test]
+fn bad_endpoints_and_configuration_files_are_named_in_the_users_words() {
+    let d = Deadline::start("bad_endpoints_and_configuration_files_are_named_in_the_users_words");
+    let tmp = tempfile::tempdir().unwrap();
+    let file = |name: &str, text: &str| {
+        let p = tmp.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    };
+    let syntax = file(
+        "syntax.json5",
+        "{\n  listen: { endpoints: [\"tcp/127.0.0.1:7447\" }\n}\n",
+    );
+    let endpoint_in_file = file(
+        "endpoint.json5",
+        "{ connect: { endpoints: [\"tcp/hostA\"] } }",
+    );
+    let unknown_key = file(
+        "key.json5",
+        "{ transport: { link: { tls: { no_such_key: 1 } } } }",
+    );
+    let missing = tmp.path().join("missing.json5").display().to_string();
+    let run = "0000000000000001";
+    let cases: Vec<(Vec<&str>, Vec<String>)> = vec![
+        (
+            vec!["--connect", "hostA:7447"],
+            vec!["--connect: Zenoh endpoint \"hostA:7447\": no protocol".into()],
+        ),
+        (
+            vec!["--listen", "tcp/0.0.0.0"],
+            vec!["--listen: Zenoh endpoint \"tcp/0.0.0.0\": no port".into()],
+        ),
+        (
+            vec!["--connect", "udp/hostA:7447"],
+            vec!["unknown protocol \"udp\"".into()],
+        ),
+        (
+            vec!["--connect", "tcp/hostA:99999"],
+            vec!["port \"99999\"".into()],
+        ),
+        (
+            vec!["--zenoh-config", &missing],
+            vec![format!("reading the Zenoh configuration {missing}")],
+        ),
+        (
+            vec!["--zenoh-config", &syntax],
+            vec![
+                format!("the Zenoh configuration {syntax}, line 2, column"),
+                "not JSON5".into(),
+            ],
+        ),
+        (
+            vec!["--zenoh-config", &endpoint_in_file],
+            vec![
+                format!("the Zenoh configuration {endpoint_in_file}, connect.endpoints"),
+                "\"tcp/hostA\": no port".into(),
+            ],
+        ),
+        (
+            vec!["--zenoh-config", &unknown_key],
+            vec![
+                format!("the Zenoh configuration {unknown_key}:"),
+                "no_such_key".into(),
+            ],
+        ),
+    ];
+    for (args, says) in &cases {
+        let mut cmd = Command::new(bin("bridge"));
+        cmd.arg("serve")
+            .args(args)
+            .args(["--run", run, "--monitor", "--wait", "1"])
+            .env(DOMAIN_ENV, "e");
+        let (o, err) = Proc::spawn("bridge serve", cmd).wait(d.left("bridge serve refusing"), &[]);
+        assert_eq!(o.status.code(), Some(1), "{args:?}:\n{err}");
+        for s in says {
+            assert!(err.contains(s.as_str()), "{args:?}: no {s:?} in:\n{err}");
+        }
+        for dump in [".rs:", "Json5Err", "Message {", "location:"] {
+            assert!(
+                !err.contains(dump),
+                "{args:?}: a debug dump ({dump:?}):\n{err}"
+            );
+        }
+    }
+    // The supervisor checks its own flags before anything starts.
+    let scenario = config("case1_l2_near_qn.toml");
+    let out = tmp.path().join("run");
+    for (args, says) in [
+        (
+            vec!["--zenoh", "tcp/0.0.0.0"],
+            "--zenoh: Zenoh endpoint \"tcp/0.0.0.0\": no port",
+        ),
+        (
+            vec!["--zenoh-connect", "tcp:1"],
+            "--zenoh-connect: Zenoh endpoint \"tcp:1\": no protocol",
+        ),
+        (
+            vec!["--zenoh", "tcp/0.0.0.0:7447", "--zenoh-config", &missing],
+            "--zenoh-config: reading the Zenoh configuration",
+        ),
+        (
+            vec!["--zenoh", "tcp/0.0.0.0:7447", "--remote-wait", "5"],
+            "--remote-wait needs --remote",
+        ),
+    ] {
+        let mut all = vec![
+            "run",
+            scenario.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        all.extend(args.iter().copied());
+        let o = rfs_tests::supervisor(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(says),
+            "{args:?}: no {says:?} in:\n{err}"
+        );
+        assert!(!err.contains(".rs:"), "{err}");
+    }
+    d.done();
+}
+
+#[test]
+fn a_zenoh_connect_to_where_nothing_listens_is_warned_about() {
+    let d = Deadline::start("a_zenoh_connect_to_where_nothing_listens_is_warned_about");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let id = unique_run_id();
+    let _cleanup = RunCleanup(id.clone());
+    // A port nothing listens on (bound a moment ago, closed since).
+    let ep = endpoint(free_port());
+    let mut cmd = Command::new(bin("supervisor"));
+    cmd.args([
+        "run",
+        config("case1_l2_near_qn.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .args(["--run-id", &id, "--set", "steps=3", "--zenoh-connect", &ep])
+    .env_remove(DOMAIN_ENV);
+    let a = Proc::spawn("host A (supervisor run)", cmd);
+    let (o, err) = a.wait(d.left("the run on host A"), &[]);
+    // The run goes on (Zenoh tries again in the background: the other side may start later).
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains(&format!("nothing answers at {ep}")) && err.contains("Connection refused"),
+        "no warning about {ep}:\n{err}"
+    );
+    // What to run on the other host: listen there, as this host dials out.
+    assert!(
+        err.contains(&format!("bridge serve --listen {ep} --run {id} --monitor")),
+        "{err}"
+    );
+    assert!(!err.contains("bridge serve --connect"), "{err}");
+    // `bridge serve --connect` to nothing: the same warning, then the wait's end.
+    let b = other_host(
+        "host B (bridge serve)",
+        "b",
+        &["--connect", &ep, "--stage", "controller", "--wait", "1"],
+    );
+    let (o, err) = b.wait(d.left("bridge serve giving up"), &[]);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains(&format!("nothing answers at {ep}")), "{err}");
+    assert!(err.contains("no run's host answered"), "{err}");
     d.done();
 }

@@ -7,6 +7,7 @@
 //! - digest: a pipeline run has the in-process digest;
 //! - faults: killed, stalled and hung stages recover with the same digest;
 //! - monitor: monitors attach to a running pipeline;
+//! - not_retried: a failure a restart would repeat is reported once, not retried (exit 3);
 //! - signals: signals that are not a stop (SIGCONT after SIGSTOP) change nothing;
 //! - soak: thousands of ticks lose or repeat no tick (the long soak is opt-in);
 //! - stage_alone: a stage started with no supervisor;
@@ -17,6 +18,7 @@ mod capacity;
 mod digest;
 mod faults;
 mod monitor;
+mod not_retried;
 mod signals;
 mod soak;
 mod stage_alone;
