@@ -884,7 +884,7 @@ fn over_mutual_tls_the_run_is_relayed_and_peers_without_a_good_certificate_are_r
             "--remote",
             "controller",
             "--tick-delay-ms",
-            "60",
+            "100",
         ],
     );
     let b = host_b(
@@ -932,7 +932,7 @@ fn over_mutual_tls_the_run_is_relayed_and_peers_without_a_good_certificate_are_r
                 "--stage",
                 "controller",
                 "--wait",
-                "2",
+                "1",
             ],
         )
     })
