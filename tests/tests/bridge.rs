@@ -654,6 +654,8 @@ fn proxied_run(
     let port_a = free_port();
     let proxy = Proxy::start(port_a);
     let ep_a = endpoint(port_a);
+    // A stall timeout of 2 s: on a loaded machine the default 700 ms can judge a local stage
+    // stalled too (its heartbeat thread not scheduled), which would add a restart to count.
     let mut args = vec![
         "--zenoh",
         &ep_a,
@@ -661,6 +663,8 @@ fn proxied_run(
         "controller",
         "--tick-delay-ms",
         "40",
+        "--stall-timeout-ms",
+        "2000",
     ];
     args.extend_from_slice(extra);
     let a = host_a(&scenario, &out, &id, &args);
@@ -885,6 +889,10 @@ fn over_mutual_tls_the_run_is_relayed_and_peers_without_a_good_certificate_are_r
             "controller",
             "--tick-delay-ms",
             "100",
+            // No restart for a machine too loaded to schedule a heartbeat thread: the count
+            // of restarts below is the intruders' doing only.
+            "--stall-timeout-ms",
+            "5000",
         ],
     );
     let b = host_b(
@@ -968,12 +976,16 @@ fn over_mutual_tls_the_run_is_relayed_and_peers_without_a_good_certificate_are_r
                 .unwrap()
         })
         .collect();
-    let first = *ticks.first().expect("the monitor on host B saw no tick");
-    assert_eq!(
-        ticks,
-        (first..=50).collect::<Vec<u64>>(),
-        "every tick from the first"
+    // The monitor topics cross the link as a monitor's do: never slowing the run, so a sample
+    // the link cannot take at once is dropped (in one run of the whole suite on a loaded
+    // machine 4 ticks of 50 were, while the refused peers were trying). What crossed is in
+    // order, once each, up to the run's last tick.
+    assert!(ticks.len() > 1, "the monitor on host B saw {ticks:?}");
+    assert!(
+        ticks.windows(2).all(|w| w[0] < w[1]),
+        "ticks in order, none twice: {ticks:?}"
     );
+    assert_eq!(ticks.last(), Some(&50), "up to the last tick: {ticks:?}");
     assert_eq!(run_files(&id), Vec::<PathBuf>::new());
     d.done();
 }
