@@ -50,6 +50,7 @@
 
 pub mod cleanup;
 pub mod convert;
+pub mod endpoint;
 pub mod error;
 pub mod logs;
 pub mod payload;
