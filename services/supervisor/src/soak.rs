@@ -20,8 +20,8 @@
 //! quarter by more than a tolerance: 10 % plus a small margin for what outlives a lap (the soak's
 //! own memory and descriptors, /dev/shm, the supervisor's descriptors), 25 % plus 4 MiB for the
 //! memory of the lap's processes, whose peaks move with the load ([`SERIES`]). A soak of one lap is
-//! judged on its samples instead (90th percentiles of the first and last quarter of the time);
-//! two to seven laps are "too short". Throughput (`ticks_per_s`, medians) is judged the other way
+//! judged on its samples instead (90th percentiles of the first and last quarter of the time),
+//! unless a second lap started (a soak stopped during it); two to seven laps are "too short". Throughput (`ticks_per_s`, medians) is judged the other way
 //! round, flat or falling, and reported only: the machine's load moves it. A least-squares slope
 //! (per lap, or per hour for one lap) is reported beside every verdict.
 //!
@@ -390,6 +390,8 @@ struct Soak<'a> {
     recent_restart_ms: VecDeque<f64>,
     /// Whether the livelock warning was given.
     warned_livelock: bool,
+    /// Laps started, finished or not.
+    laps_started: u64,
 }
 
 /// How long a lap gets to stop after SIGTERM before it is SIGKILLed.
@@ -441,6 +443,7 @@ impl<'a> Soak<'a> {
             restart_ms: Walls::default(),
             recent_restart_ms: VecDeque::new(),
             warned_livelock: false,
+            laps_started: 0,
         })
     }
 
@@ -529,6 +532,7 @@ impl<'a> Soak<'a> {
     /// Runs the next lap to its end, sampling and killing meanwhile.
     fn lap(&mut self) -> Result<LapEnd> {
         let n = self.laps + 1;
+        self.laps_started += 1;
         let id = format!("{:016x}", self.tag | (n & 0xffff_ffff));
         let out = self.a.out.join("laps").join("current");
         let mut cmd = Command::new(&self.exe);
@@ -968,7 +972,10 @@ impl<'a> Soak<'a> {
         let t = cols.get(time).cloned().unwrap_or_default();
         for (name, rel, abs, rising_bad) in SERIES {
             let v = cols.get(name).cloned().unwrap_or_default();
-            let tr = if by_lap || self.walls.n <= 1 {
+            // One lap's samples show a leak within it; samples that span the start of a second
+            // lap (a soak stopped during it) show processes starting and stopping instead.
+            let one_lap = self.walls.n <= 1 && self.laps_started <= 1;
+            let tr = if by_lap || one_lap {
                 let (p, min) = if by_lap { (0.5, 2) } else { (0.9, 3) };
                 trend(&t, &v, p, min, rel, abs, rising_bad)
             } else {
