@@ -80,10 +80,17 @@ impl TickRng {
         r * c
     }
 
-    /// Poisson with mean `lambda` (inversion by sequential search; exact for any lambda, O(lambda)).
+    /// Poisson with mean `lambda`. Up to [`POISSON_INVERSION_MAX`]: inversion by sequential
+    /// search (exact, O(lambda); means above 200 are split in halves so exp(-lambda) cannot
+    /// underflow). Above it: Hoermann's transformed rejection (PTRS, exact, O(1) expected), so
+    /// a huge clutter rate costs no more than a small one. The draws below the limit are those of
+    /// every earlier version (the shipped scenarios' digests depend on them).
     pub fn poisson(&mut self, lambda: f64) -> u64 {
         if !(lambda > 0.0) {
             return 0;
+        }
+        if lambda > POISSON_INVERSION_MAX {
+            return self.poisson_ptrs(lambda);
         }
         // Split large means so exp(-lambda) cannot underflow.
         if lambda > 200.0 {
@@ -102,6 +109,34 @@ impl TickRng {
         k
     }
 
+    /// PTRS (W. Hoermann, "The transformed rejection method for generating Poisson random
+    /// variables", 1993) for `lambda >= 10`; saturates at `u64::MAX` for a mean beyond it.
+    fn poisson_ptrs(&mut self, lambda: f64) -> u64 {
+        let slam = lambda.sqrt();
+        let loglam = lambda.ln();
+        let b = 0.931 + 2.53 * slam;
+        let a = -0.059 + 0.02483 * b;
+        let inv_alpha = 1.1239 + 1.1328 / (b - 3.4);
+        let vr = 0.9277 - 3.6224 / (b - 2.0);
+        loop {
+            let u = self.uniform() - 0.5;
+            let v = self.uniform();
+            let us = 0.5 - u.abs();
+            let k = ((2.0 * a / us + b) * u + lambda + 0.43).floor();
+            if us >= 0.07 && v <= vr {
+                return k as u64;
+            }
+            if k < 0.0 || (us < 0.013 && v > us) {
+                continue;
+            }
+            if v.ln() + inv_alpha.ln() - (a / (us * us) + b).ln()
+                <= -lambda + k * loglam - ln_factorial(k)
+            {
+                return k as u64;
+            }
+        }
+    }
+
     /// A sample of N(0, L L^T) given the row-major lower Cholesky factor `l` (`d x d`), into `out`.
     pub fn correlated_normal(&mut self, l: &[f64], out: &mut [f64]) {
         let d = out.len();
@@ -110,6 +145,34 @@ impl TickRng {
             out[r] = (0..=r).map(|c| l[r * d + c] * z[c]).sum();
         }
     }
+}
+
+/// The largest mean [`TickRng::poisson`] draws by inversion (above it, by PTRS).
+pub const POISSON_INVERSION_MAX: f64 = 10_000.0;
+
+/// ln(k!) for a whole `k >= 0`: a table below 10, Stirling's series (error below 1e-10) above.
+fn ln_factorial(k: f64) -> f64 {
+    const SMALL: [f64; 10] = [
+        0.0,
+        0.0,
+        std::f64::consts::LN_2,
+        1.791_759_469_228_055,
+        3.178_053_830_347_945_8,
+        4.787_491_742_782_046,
+        6.579_251_212_010_101,
+        8.525_161_361_065_415,
+        10.604_602_902_745_25,
+        12.801_827_480_081_469,
+    ];
+    if k < 10.0 {
+        return SMALL[k as usize];
+    }
+    let n = k + 1.0;
+    let inv = 1.0 / n;
+    let inv2 = inv * inv;
+    (n - 0.5) * n.ln() - n
+        + 0.5 * (2.0 * std::f64::consts::PI).ln()
+        + inv * (1.0 / 12.0 - inv2 * (1.0 / 360.0 - inv2 / 1260.0))
 }
 
 #[cfg(test)]
@@ -157,5 +220,43 @@ mod tests {
         assert!((m - lam).abs() < 0.1, "poisson mean {m}");
         let big: f64 = (0..2000).map(|_| r.poisson(1000.0) as f64).sum::<f64>() / 2000.0;
         assert!((big - 1000.0).abs() < 3.0, "poisson mean {big}");
+    }
+
+    #[test]
+    fn poisson_draws_of_the_shipped_clutter_rates_are_pinned() {
+        // The inversion draws (lambda up to POISSON_INVERSION_MAX) are what the shipped
+        // scenarios' digests hold: these sums change only if those draws change.
+        let sums: Vec<u64> = [0.5, 64.9, 649.0, 2500.0, 10_000.0]
+            .iter()
+            .map(|&lam| {
+                let mut r = TickRng::new(42, Stream::Sensor, 7);
+                (0..50).map(|_| r.poisson(lam)).sum()
+            })
+            .collect();
+        assert_eq!(sums, PINNED_SUMS, "{sums:?}");
+    }
+
+    const PINNED_SUMS: [u64; 5] = [22, 3228, 32393, 124821, 499262];
+
+    #[test]
+    fn poisson_of_a_large_mean_is_o1_and_has_the_right_moments() {
+        for lam in [10_000.5, 1e5, 1e12] {
+            let mut r = TickRng::new(3, Stream::Sensor, 1);
+            let n = 20_000;
+            let started = std::time::Instant::now();
+            let draws: Vec<f64> = (0..n).map(|_| r.poisson(lam) as f64).collect();
+            // 20000 draws by inversion of 1e12 would take hours; PTRS takes milliseconds.
+            assert!(started.elapsed().as_secs() < 5, "lambda {lam}");
+            let mean = draws.iter().sum::<f64>() / n as f64;
+            let var = draws.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n as f64;
+            let se = (lam / n as f64).sqrt();
+            assert!((mean - lam).abs() < 5.0 * se, "lambda {lam}: mean {mean}");
+            assert!(
+                (var / lam - 1.0).abs() < 0.05,
+                "lambda {lam}: variance {var}"
+            );
+        }
+        assert!((ln_factorial(20.0) - 42.335_616_460_753_485).abs() < 1e-9);
+        assert!((ln_factorial(9.0) - 12.801_827_480_081_469).abs() < 1e-12);
     }
 }
