@@ -35,6 +35,9 @@ pub enum RfsError {
         key: String,
         problem: String,
     },
+    /// A stop was requested (SIGINT, SIGTERM) while `what` ran; see [`crate::stop`].
+    #[error("{what}: stopped")]
+    Stopped { what: String },
     /// An input or output file problem.
     #[error("{path}: {problem}")]
     Io { path: String, problem: String },

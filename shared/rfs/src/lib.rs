@@ -29,6 +29,7 @@ pub mod rng;
 pub mod run;
 pub mod scenario;
 pub mod stages;
+pub mod stop;
 
 pub use error::{Result, RfsError};
 pub use mixture::Mixture;

@@ -391,6 +391,13 @@ pub fn run_pipeline(
         let _ = ports.step.send(&cmd);
     }
     let _ = sup.ring(&StageId::ALL);
+    if wire::signals::stop_signal().is_some() {
+        // A stage inside a long solve reads the Shutdown only after it: SIGTERM ends the solve
+        // within milliseconds (rfs::stop), so a stopped run ends well within a second.
+        for st in StageId::ALL {
+            sup.procs.signal(st, libc::SIGTERM, &sup.cfg);
+        }
+    }
     sup.procs.reap(Duration::from_secs(3));
     let restarts = sup.procs.restarts;
     let sup_window = sup.window;

@@ -285,6 +285,7 @@ impl Ilqr {
                 what: "iLQR initial cost".into(),
             });
         }
+        crate::stop::check("iLQR")?;
         w.derivatives(problem, group);
         let g0 = w.gradient();
         let mut gnorm = g0;
@@ -298,9 +299,11 @@ impl Ilqr {
             reason = StopReason::Gradient;
         }
         while reason == StopReason::MaxIterations && iterations < o.max_iter {
+            crate::stop::check("iLQR")?;
             iterations += 1;
             // Backward pass, restarted with a larger mu while Q~_uu is not positive definite.
             let (dv1, dv2) = loop {
+                crate::stop::check("iLQR")?;
                 match w.backward(dims, group, mu) {
                     Some(dv) => break dv,
                     None => {
@@ -327,6 +330,7 @@ impl Ilqr {
             let mut accepted = None;
             for &alpha in &o.alphas {
                 let c = w.forward(problem, alpha, true);
+                crate::stop::check("iLQR")?;
                 evaluations += 1;
                 let expected = -(alpha * dv1 + alpha * alpha * dv2);
                 let z = (cost - c) / expected;
@@ -475,6 +479,10 @@ impl Work {
         self.x_new[..s].copy_from_slice(p.x0);
         let gains = self.gains.as_ref().expect("sized");
         for k in 0..t {
+            if k % 1024 == 1023 && crate::stop::requested() {
+                // The solver returns its stop error after this pass (see crate::stop).
+                return f64::INFINITY;
+            }
             let un = &mut self.u_new[k * m..(k + 1) * m];
             un.copy_from_slice(&self.u[k * m..(k + 1) * m]);
             if feedback {
@@ -528,6 +536,10 @@ impl Work {
             .enumerate()
             .with_min_len(steps_per_task(n))
             .for_each(|(k, ((g, h), pos))| {
+                if crate::stop::requested() {
+                    // The solver returns its stop error after this pass (see crate::stop).
+                    return;
+                }
                 if group == 1 {
                     costs[k].value_grad_hess_blocks(pos, g, h);
                 } else {
@@ -666,6 +678,11 @@ impl Work {
             self.vxx.iter_mut().for_each(|v| *v = 0.0);
             self.add_cost_terms(dims, group, t - 1);
             'steps: for k in (0..t).rev() {
+                if k % 1024 == 0 && crate::stop::requested() {
+                    // A requested stop voids the pass (the solver returns its error).
+                    ok = false;
+                    break 'steps;
+                }
                 for grp in 0..groups {
                     let md = step_model(&self.ev, &self.btb, &self.bta);
                     let kblk = &mut gains.k

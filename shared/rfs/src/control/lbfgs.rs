@@ -225,6 +225,13 @@ pub fn line_search<O: Objective + ?Sized>(
         ws.xl.copy_from_slice(&ws.xt);
         ws.gl.copy_from_slice(&ws.gt);
     };
+    // A requested stop (crate::stop) ends the search without a step.
+    let stopped = |evaluations: usize, f0: f64| LineSearchResult {
+        alpha: 0.0,
+        f: f0,
+        evaluations,
+        status: LineSearchStatus::Failed,
+    };
     let armijo = |a: f64, f: f64| f <= f0 + c1 * a * dphi0;
     let curvature = |df: f64| df.abs() <= -c2 * dphi0;
 
@@ -235,6 +242,9 @@ pub fn line_search<O: Objective + ?Sized>(
     let mut have_lo = false;
     loop {
         let (f, df) = eval(a, ws, &mut evals);
+        if crate::stop::requested() {
+            return stopped(evals, f0);
+        }
         if !armijo(a, f) || (evals > 1 && f >= f_prev) {
             (lo, flo, dlo, hi, fhi, dhi) = (a_prev, f_prev, d_prev, a, f, df);
             break;
@@ -269,6 +279,9 @@ pub fn line_search<O: Objective + ?Sized>(
 
     // Zoom phase: lo always satisfies sufficient decrease and has the lowest value so far.
     loop {
+        if crate::stop::requested() {
+            return stopped(evals, f0);
+        }
         if evals >= opts.max_linesearch
             || (hi - lo).abs() <= 4.0 * f64::EPSILON * lo.abs().max(hi.abs())
         {
@@ -377,6 +390,17 @@ pub fn minimize<O: Objective + ?Sized>(
     let mut gamma = 1.0;
     let mut iterations = 0;
     while iterations < opts.max_iter {
+        if crate::stop::requested() {
+            // The caller turns a requested stop into its error (see crate::stop).
+            return report(
+                f,
+                iterations,
+                evaluations,
+                gnorm,
+                history,
+                StopReason::MaxIterations,
+            );
+        }
         iterations += 1;
         // Two-loop recursion: d = -H g.
         ws.d.copy_from_slice(&ws.g);

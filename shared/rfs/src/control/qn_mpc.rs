@@ -124,6 +124,7 @@ impl QnMpc {
                 &mut self.ws,
             ))
         };
+        crate::stop::check("QN-MPC")?;
         self.ev.rollout(problem.x0, &u);
         let states = self.ev.xs.clone();
         let diagnostics = match rep {

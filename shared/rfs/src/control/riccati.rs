@@ -335,6 +335,12 @@ fn blocks_sized<const NX: usize, const NU: usize>(
                 add_cost(t - 1, i, vx, vxx);
                 *ok = true;
                 for k in (0..t).rev() {
+                    if k % 1024 == 0 && crate::stop::requested() {
+                        // A requested stop voids the pass (the solver returns its error).
+                        *ok = false;
+                        failed.store(true, Ordering::Relaxed);
+                        return;
+                    }
                     let uk = &u[k * n * nu + i * nu..k * n * nu + (i + 1) * nu];
                     let kblk = &mut kb[k * nu * nx..(k + 1) * nu * nx];
                     let kf = &mut fb[k * nu..(k + 1) * nu];

@@ -375,7 +375,16 @@ pub fn run_in_process_as(
         if let Some(reason) = stop() {
             return Err(stopped(reason));
         }
-        let out = st.tick(k)?;
+        // A stop inside the tick (the solvers ask crate::stop) ends it early with an error.
+        let out = match st.tick(k) {
+            Ok(out) => out,
+            Err(e) => {
+                return Err(match stop() {
+                    Some(reason) => stopped(reason),
+                    None => tick_error(s, k, e),
+                });
+            }
+        };
         times.plant.add(out.plant_ms);
         if st.sensor.is_some() {
             times.sensor.add(out.sensor_ms);
@@ -394,4 +403,19 @@ pub fn run_in_process_as(
     }
     let extra = json!({ "timing": { "stage_ms": times.json() } });
     rec.finish(s, "in-process", wall.elapsed().as_secs_f64(), extra)
+}
+
+/// An error of tick `k`, with the tick and, for a value that overflowed, where to look.
+fn tick_error(s: &Scenario, k: u64, e: RfsError) -> RfsError {
+    match e {
+        RfsError::NotFinite { what } => RfsError::Scenario {
+            file: s.file.clone(),
+            key: "model".into(),
+            problem: format!(
+                "tick {k}: {what} is not finite: the state overflowed (check dt, model.transition and model.control, and the initial values)"
+            ),
+        },
+        e @ (RfsError::Scenario { .. } | RfsError::Io { .. } | RfsError::Stopped { .. }) => e,
+        e => RfsError::invalid(format!("tick {k}"), e.to_string()),
+    }
 }

@@ -89,9 +89,11 @@ impl Stages {
             None => vec![],
         };
         let sensor_ms = ts.elapsed().as_secs_f64() * 1e3;
+        crate::stop::check("tick")?;
         let t0 = Instant::now();
         let estimate = self.estimator.step(k, &truth, &scan, &self.prev_controls)?;
         let filter_ms = t0.elapsed().as_secs_f64() * 1e3;
+        crate::stop::check("tick")?;
         let t1 = Instant::now();
         let control = self.controller.step(k, &estimate.mixture)?;
         let control_ms = if k < steps {
