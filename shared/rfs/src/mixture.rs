@@ -24,6 +24,12 @@ pub struct Mixture {
 }
 
 impl Mixture {
+    /// Bytes a component over `R^dim` takes at most while a mixture grows (weight, mean and
+    /// covariance, with a vector's doubling).
+    pub fn bytes_per_component(dim: usize) -> usize {
+        2 * size_of::<f64>() * (1 + dim + dim * dim)
+    }
+
     /// An empty mixture over `R^dim`.
     pub fn new(dim: usize) -> Result<Self> {
         if !(MIN_DIM..=MAX_DIM).contains(&dim) {

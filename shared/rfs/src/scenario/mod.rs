@@ -4,12 +4,14 @@
 //! errors, reported with their dotted path), then [`Scenario::from_spec`] checks meaning (dimensions,
 //! SPD covariances, ranges) and builds the algorithm inputs. Every error names the file and the key.
 
+mod checks;
 mod model;
 pub mod overrides;
 pub mod patterns;
 mod schedule;
 pub mod spec;
 
+pub use checks::{MAX_MAGNITUDE, MAX_MODEL_ENTRY, num};
 use model::linear_model;
 pub use model::{build_model, cw_mean_motion};
 use schedule::check_schedule;
@@ -20,6 +22,9 @@ use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
 use crate::rng::{Stream, TickRng};
 use std::path::Path;
+
+/// The largest scenario file read (it is read whole; a scenario is a few kilobytes).
+pub const MAX_SCENARIO_BYTES: u64 = 16 << 20;
 
 /// A loaded, validated scenario.
 #[derive(Debug, Clone)]
@@ -46,6 +51,7 @@ impl Scenario {
     /// Reads `path`, applies `overrides` (`key=value`, dotted keys) and validates.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Self> {
         let file = path.display().to_string();
+        crate::phd::io::check_regular_file(path, MAX_SCENARIO_BYTES)?;
         let text = std::fs::read_to_string(path).map_err(|e| RfsError::Io {
             path: file.clone(),
             problem: e.to_string(),
@@ -75,9 +81,18 @@ impl Scenario {
             steps_overridden |= key == "steps";
             overrides::apply(&mut table, &key, value).map_err(|p| err(&key, p))?;
         }
+        let model_value = table.get("model").cloned();
         let mut spec: ScenarioSpec = serde_path_to_error::deserialize(toml::Value::Table(table))
             .map_err(|e| {
                 let path = e.path().to_string();
+                // `[model]` is tagged by its kind, which hides the path inside it: read the
+                // table again as the kind's own fields for the full key.
+                if path == "model"
+                    && let Some((key, problem)) =
+                        model_value.as_ref().and_then(checks::model_key_error)
+                {
+                    return err(&key, problem);
+                }
                 let inner = e.into_inner().to_string();
                 // The TOML deserialiser appends "in `key`" lines: the key is already named.
                 let first = inner.lines().next().unwrap_or_default().to_string();
@@ -104,11 +119,41 @@ impl Scenario {
             problem,
         };
         let wrap = |key: &str, e: RfsError| err(key, e.to_string());
+        let keyed = |(key, problem): checks::KeyProblem| err(&key, problem);
         if !(spec.dt.is_finite() && spec.dt > 0.0) {
             return Err(err(
                 "dt",
-                format!("{} is not a positive number of seconds", spec.dt),
+                format!("{} is not a positive number of seconds", num(spec.dt)),
             ));
+        }
+        if let Some(n) = &spec.name {
+            checks::check_name(n).map_err(keyed)?;
+        }
+        if let Some(f) = &spec.filter {
+            checks::check_filter(f).map_err(keyed)?;
+        }
+        if let Some(c) = &spec.controller {
+            checks::check_controller(c).map_err(keyed)?;
+        }
+        if let Some(d) = &spec.desired {
+            checks::check_pattern_scale(d.pattern_scale).map_err(keyed)?;
+            for (i, p) in d.points.iter().enumerate() {
+                checks::check_magnitude(&format!("desired.points[{i}]"), p).map_err(keyed)?;
+            }
+        }
+        for (i, c) in spec.initial.components.iter().enumerate() {
+            checks::check_magnitude(&format!("initial.components[{i}].mean"), &c.mean)
+                .map_err(keyed)?;
+        }
+        if let Some(r) = &spec.initial.random {
+            checks::check_magnitude("initial.random.position_box", &r.position_box)
+                .map_err(keyed)?;
+        }
+        if let Some(p) = &spec.plant {
+            for (i, b) in p.births.iter().enumerate() {
+                checks::check_magnitude(&format!("plant.births[{i}].mean"), &b.mean)
+                    .map_err(keyed)?;
+            }
         }
         if spec.steps == 0 {
             return Err(err("steps", "must be at least 1".into()));
@@ -122,6 +167,7 @@ impl Scenario {
                 .map_err(|(key, problem)| err(&key, problem))?,
             other => build_model(other, spec.dt).map_err(|e| wrap("model", e))?,
         };
+        checks::check_model_entries(&spec, &model).map_err(keyed)?;
         let (nx, np) = (model.nx(), model.position_indices.len());
 
         // Initial components.
@@ -163,6 +209,22 @@ impl Scenario {
             };
             if !(r.position_box[0] < r.position_box[1]) {
                 return Err(err("initial.random.position_box", "needs lo < hi".into()));
+            }
+            // The components are built here, before any other estimate can run: their memory
+            // is checked first (a count of 1e9 would exhaust it).
+            let need = r.count as f64 * Mixture::bytes_per_component(nx) as f64;
+            if let Some(free) = crate::stages::capacity::available_memory()
+                && need > free as f64
+            {
+                return Err(err(
+                    "initial.random.count",
+                    format!(
+                        "{} agents need about {} of memory for their components alone; this machine has {} available",
+                        r.count,
+                        crate::run::writer::human_bytes(need),
+                        crate::run::writer::human_bytes(free as f64)
+                    ),
+                ));
             }
             if r.drift_free && n_motion <= 0.0 {
                 return Err(err(

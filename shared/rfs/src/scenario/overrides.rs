@@ -15,9 +15,31 @@ pub fn parse_assignment(s: &str) -> Result<(String, Value), String> {
     let raw = raw.trim();
     let value = match format!("v = {raw}").parse::<Table>() {
         Ok(mut t) => t.remove("v").expect("the table has the key v"),
-        Err(_) => Value::String(raw.to_string()),
+        // A bare word is a string (`kind=ilqr`); anything else that is no TOML value (a number
+        // out of range, an unclosed list) is an error, not a string.
+        Err(_) if is_bare_word(raw) => Value::String(raw.to_string()),
+        Err(e) => {
+            let digits = raw.strip_prefix(['-', '+']).unwrap_or(raw);
+            if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit() || b == b'_') {
+                return Err(format!(
+                    "override `{s}`: {raw} is out of range: a whole number is from {} to {}",
+                    i64::MIN,
+                    i64::MAX
+                ));
+            }
+            let why = e.message().trim().trim_end_matches('.').to_string();
+            return Err(format!(
+                "override `{s}`: `{raw}` is not a TOML value: {why}"
+            ));
+        }
     };
     Ok((key.to_string(), value))
+}
+
+/// Text read as a string when it is no TOML value: anything that does not start like a number,
+/// a list, a table or a quoted string (`ilqr`, `my run`).
+fn is_bare_word(raw: &str) -> bool {
+    !raw.starts_with(|c: char| c.is_ascii_digit() || "+-.[{\"'".contains(c))
 }
 
 /// Sets the dotted `key` in `root` to `value`, creating intermediate tables. Array elements are
@@ -39,17 +61,27 @@ pub fn apply(root: &mut Table, key: &str, value: Value) -> Result<(), String> {
                     t.insert(part.to_string(), value);
                     return Ok(());
                 }
+                if !t.contains_key(*part)
+                    && let Some(idx) = parts.get(depth + 1).filter(|p| p.parse::<usize>().is_ok())
+                {
+                    // `plant.births.0.k` where the scenario has no `plant.births`: a list
+                    // cannot be created by an index into it.
+                    let list = parts[..=depth].join(".");
+                    return Err(format!(
+                        "the scenario has no `{list}`, so it has no element {idx} to set (give the whole list, e.g. --set '{list}=[...]')"
+                    ));
+                }
                 t.entry(part.to_string())
                     .or_insert_with(|| Value::Table(Table::new()))
             }
             Value::Array(a) => {
                 let idx: usize = part
                     .parse()
-                    .map_err(|_| format!("{key}: `{part}` is not an index into an array"))?;
+                    .map_err(|_| format!("`{part}` is not an index into an array"))?;
                 let len = a.len();
-                let slot = a.get_mut(idx).ok_or_else(|| {
-                    format!("{key}: index {idx} is past the end ({len} elements)")
-                })?;
+                let slot = a
+                    .get_mut(idx)
+                    .ok_or_else(|| format!("index {idx} is past the end ({len} elements)"))?;
                 if last {
                     *slot = value;
                     return Ok(());
@@ -58,7 +90,7 @@ pub fn apply(root: &mut Table, key: &str, value: Value) -> Result<(), String> {
             }
             _ => {
                 let prefix = parts[..depth].join(".");
-                return Err(format!("{key}: `{prefix}` is not a table"));
+                return Err(format!("`{prefix}` is not a table"));
             }
         };
     }
@@ -86,5 +118,23 @@ mod tests {
         assert!(apply(&mut t, &k, v).unwrap_err().contains("not a table"));
         let (k, v) = parse_assignment("d.7.e=1").unwrap();
         assert!(apply(&mut t, &k, v).is_err());
+        // A number out of range is an error, not a string.
+        let e = parse_assignment("steps=99999999999999999999").unwrap_err();
+        assert!(
+            e.contains("out of range") && e.contains("9223372036854775807"),
+            "{e}"
+        );
+        assert!(parse_assignment("a=[1, 2").is_err());
+        assert_eq!(
+            parse_assignment("kind=qn_mpc").unwrap().1.as_str(),
+            Some("qn_mpc")
+        );
+        // An index into a list the scenario does not have.
+        let (k, v) = parse_assignment("plant.births.0.k=1").unwrap();
+        let e = apply(&mut t, &k, v).unwrap_err();
+        assert!(
+            e.contains("no `plant.births`") && e.contains("element 0"),
+            "{e}"
+        );
     }
 }

@@ -558,7 +558,10 @@ r = 8e-7
             m,
             "t.toml: controller.horizon: receding iLQR needs a horizon"
         );
-        let m = controller_error(&["controller.horizon=0"]);
+        // Ranges are checked as the scenario loads (scenario::checks).
+        let m = Scenario::parse("t.toml", CASE, &["controller.horizon=0".into()], None)
+            .unwrap_err()
+            .to_string();
         assert_eq!(m, "t.toml: controller.horizon: must be at least 1");
     }
 }
