@@ -208,6 +208,18 @@ fn hide_gaps(scans: &[Scan], dt: f64) -> Vec<Scan> {
         .collect()
 }
 
+/// The truth frames with the `t` of the matching scans (track checks that they agree).
+fn truth_at(truth: &[TruthFrame], scans: &[Scan]) -> Vec<TruthFrame> {
+    truth
+        .iter()
+        .zip(scans)
+        .map(|(f, sc)| TruthFrame {
+            t: sc.t,
+            ..f.clone()
+        })
+        .collect()
+}
+
 fn cardinality_at(est: &[EstimateFrame], k: u64) -> f64 {
     est.iter().find(|e| e.k == k).unwrap().cardinality
 }
@@ -223,7 +235,7 @@ fn a_gap_in_vo_scans_is_predicted_over_the_time_that_elapsed() {
     let (_, _, full) = run_track(&s, &scans, Some(&truth));
     let (sum, _, est) = run_track(&s, &gs, Some(&gt));
     let hidden = hide_gaps(&gs, s.spec.dt);
-    let (old_sum, _, old) = run_track(&s, &hidden, Some(&gt));
+    let (old_sum, _, old) = run_track(&s, &hidden, Some(&truth_at(&gt, &hidden)));
     let show = |e: &[EstimateFrame]| {
         (15..19)
             .map(|k| format!("{:.2}", cardinality_at(e, k)))
@@ -285,7 +297,8 @@ fn a_gap_in_linear_model_scans_uses_f_to_the_power_m() {
     let (scans, truth) = simulate_scans(&s).unwrap();
     let (gs, gt) = without(&scans, &truth, 50..=57);
     let (sum, _, est) = run_track(&s, &gs, Some(&gt));
-    let (_, _, old) = run_track(&s, &hide_gaps(&gs, s.spec.dt), Some(&gt));
+    let hidden = hide_gaps(&gs, s.spec.dt);
+    let (_, _, old) = run_track(&s, &hidden, Some(&truth_at(&gt, &hidden)));
     eprintln!(
         "cw_inplane_track without k = 50..57: expected cardinality at k = 58: {:.2} (gap hidden: {:.2}); OSPA mean {:.3}",
         cardinality_at(&est, 58),

@@ -232,6 +232,14 @@ impl Record for TruthFrame {
                 self.x.len()
             ));
         }
+        if let Some(id) = &self.id {
+            let mut seen = std::collections::BTreeSet::new();
+            if let Some(d) = id.iter().find(|i| !seen.insert(**i)) {
+                return Err(format!(
+                    "id: {d} is listed twice: every agent of a frame has its own id"
+                ));
+            }
+        }
         check_vectors("state", &self.x, dim)
     }
 }
@@ -296,6 +304,9 @@ fn parse<T: Record, R: BufRead>(name: &str, reader: R, dim: Option<usize>) -> Re
     let mut lines = Vec::new();
     let mut last: Option<(u64, f64)> = None;
     for (n, line) in reader.lines().enumerate() {
+        if n % 4096 == 0 {
+            crate::stop::check(name)?;
+        }
         let ln = n + 1;
         let line = line.map_err(|e| line_err(name, ln, format!("read failed: {e}")))?;
         if line.trim().is_empty() {
@@ -337,7 +348,50 @@ fn parse<T: Record, R: BufRead>(name: &str, reader: R, dim: Option<usize>) -> Re
     })
 }
 
+/// Refuses what is not a regular file (a FIFO or a device would block or never end) and a file
+/// over `max_bytes`, before opening it. A missing file passes (opening it says so).
+pub fn check_regular_file(path: &Path, max_bytes: u64) -> Result<()> {
+    use std::os::unix::fs::FileTypeExt;
+    let Ok(meta) = std::fs::metadata(path) else {
+        return Ok(());
+    };
+    let t = meta.file_type();
+    let kind = if t.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if t.is_char_device() || t.is_block_device() {
+        "a device"
+    } else if t.is_socket() {
+        "a socket"
+    } else if t.is_dir() {
+        "a directory"
+    } else {
+        ""
+    };
+    let err = |problem: String| RfsError::Io {
+        path: path.display().to_string(),
+        problem,
+    };
+    if !kind.is_empty() {
+        return Err(err(format!(
+            "is {kind}, not a regular file: only regular files are read (copy the data to a file first)"
+        )));
+    }
+    if meta.len() > max_bytes {
+        return Err(err(format!(
+            "is {}, over the limit of {} for this input",
+            crate::run::writer::human_bytes(meta.len() as f64),
+            crate::run::writer::human_bytes(max_bytes as f64)
+        )));
+    }
+    Ok(())
+}
+
+/// The largest scans or truth file read: its records are held in memory (the memory of the
+/// machine bounds it further, see the supervisor's `track`).
+pub const MAX_RECORDED_BYTES: u64 = 64 << 30;
+
 fn open(path: &Path) -> Result<(String, BufReader<File>)> {
+    check_regular_file(path, MAX_RECORDED_BYTES)?;
     let name = path.display().to_string();
     let f = File::open(path).map_err(|e| RfsError::Io {
         path: name.clone(),

@@ -25,6 +25,10 @@ use std::time::Instant;
 /// How far (as a fraction of `dt`) the time between two scans may be from a whole number of steps.
 pub const STEP_TOLERANCE: f64 = 1e-3;
 
+/// The longest gap between two scans, in steps: over a longer one the prediction says nothing
+/// of the swarm (and a `k` of 1e15 is a typo, not a recording).
+pub const MAX_GAP_STEPS: u64 = 1_000_000;
+
 /// Simulated truth and scans for ticks `0..=steps`.
 pub fn simulate_scans(s: &Scenario) -> Result<(Vec<Scan>, Vec<TruthFrame>)> {
     let mut plant = crate::stages::build::plant(s)?;
@@ -37,6 +41,7 @@ pub fn simulate_scans(s: &Scenario) -> Result<(Vec<Scan>, Vec<TruthFrame>)> {
     let mut scans = Vec::new();
     let mut truth = Vec::new();
     for k in 0..=s.spec.steps as u64 {
+        crate::stop::check("scans")?;
         let t = k as f64 * s.spec.dt;
         let agents = plant.agents().to_vec();
         scans.push(Scan {
@@ -95,7 +100,7 @@ fn steps_between(t0: f64, t1: f64, dt: f64) -> std::result::Result<u64, String> 
 }
 
 /// Checks that the truth frames match the scans one for one (same `k`), naming files and lines.
-fn check_truth(scans: &Recorded<Scan>, truth: &Recorded<TruthFrame>) -> Result<()> {
+fn check_truth(scans: &Recorded<Scan>, truth: &Recorded<TruthFrame>, dt: f64) -> Result<()> {
     let at = |loc: String, problem: String| RfsError::Io {
         path: loc,
         problem: format!("{problem}: truth frames must match the scans one for one"),
@@ -103,6 +108,18 @@ fn check_truth(scans: &Recorded<Scan>, truth: &Recorded<TruthFrame>) -> Result<(
     let (ns, nt) = (scans.records.len(), truth.records.len());
     for i in 0..ns.min(nt) {
         let (a, b) = (&truth.records[i], &scans.records[i]);
+        if a.k == b.k && (a.t - b.t).abs() > STEP_TOLERANCE * dt {
+            return Err(at(
+                truth.location(i),
+                format!(
+                    "t {} does not match the scan on {} (k {}, t {})",
+                    a.t,
+                    scans.location(i),
+                    b.k,
+                    b.t
+                ),
+            ));
+        }
         if a.k != b.k {
             return Err(at(
                 truth.location(i),
@@ -157,17 +174,28 @@ pub fn track_recorded(
         });
     }
     if let Some(t) = truth {
-        check_truth(scans, t)?;
+        check_truth(scans, t, s.spec.dt)?;
     }
     let params = crate::stages::build::phd_params(s)?;
     let mut filter = GmPhd::with_prior(params.clone(), s.initial.clone())?;
     // Elapsed whole steps before each scan (the first scan is one step after the prior).
     let mut gaps = vec![1];
     for (i, w) in scans.records.windows(2).enumerate() {
-        let m = steps_between(w[0].t, w[1].t, s.spec.dt).map_err(|p| RfsError::Io {
+        let at = |problem: String| RfsError::Io {
             path: scans.location(i + 1),
-            problem: p,
-        })?;
+            problem,
+        };
+        // `t` decides the steps that elapsed (`k` only labels the scan).
+        let m = steps_between(w[0].t, w[1].t, s.spec.dt).map_err(at)?;
+        if m > MAX_GAP_STEPS {
+            return Err(at(format!(
+                "t = {} is {m} steps of dt = {} s after the previous scan (k {}, t = {}): gaps of more than {MAX_GAP_STEPS} steps are refused (over one the prediction says nothing of the swarm)",
+                crate::scenario::num(w[1].t),
+                s.spec.dt,
+                w[0].k,
+                w[0].t
+            )));
+        }
         gaps.push(m);
     }
     let mut over_gap: BTreeMap<u64, (crate::dynamics::LinearModel, PhdParams)> = BTreeMap::new();
@@ -177,6 +205,7 @@ pub fn track_recorded(
     let mut w = JsonlWriter::create(&dir.path().join("estimates.jsonl"))?;
     let (mut step_ms, mut ospa, mut gospa, mut card) = (vec![], vec![], vec![], vec![]);
     for (i, scan) in scans.records.iter().enumerate() {
+        crate::stop::check("track")?;
         let t0 = Instant::now();
         let fail = |e: RfsError| RfsError::Io {
             path: scans.location(i),
