@@ -33,6 +33,30 @@ pub struct Capacity {
     pub snapshot_bytes: usize,
 }
 
+/// Bytes of memory this process may still take: the smaller of the kernel's `MemAvailable` and
+/// what the cgroup's `memory.max` leaves (`None` when neither is known, e.g. off Linux).
+pub fn available_memory() -> Option<u64> {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").ok().and_then(|t| {
+        t.lines()
+            .find_map(|l| l.strip_prefix("MemAvailable:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+            .map(|kb| kb * 1024)
+    });
+    let read = |f: &str| {
+        std::fs::read_to_string(format!("/sys/fs/cgroup/{f}"))
+            .ok()
+            .and_then(|v| v.trim().parse::<u64>().ok())
+    };
+    let cgroup = match (read("memory.max"), read("memory.current")) {
+        (Some(max), Some(cur)) => Some(max.saturating_sub(cur)),
+        _ => None,
+    };
+    match (meminfo, cgroup) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
 /// The clutter count that a Poisson(`lambda`) draw exceeds with negligible probability.
 pub fn clutter_bound(lambda: f64) -> usize {
     if lambda <= 0.0 {
@@ -44,15 +68,28 @@ pub fn clutter_bound(lambda: f64) -> usize {
 impl Capacity {
     /// The bounds for scenario `s` (builds its stages, which validates it).
     pub fn of(s: &Scenario) -> Result<Self> {
-        let st = super::build::stages(s)?;
+        let controller = super::build::controller(s)?;
+        Self::with_controller(s, Some(&controller))
+    }
+
+    /// The bounds of `s` without a controller (`supervisor scans` and `track`: plant, sensor
+    /// and estimator only).
+    pub fn of_estimation(s: &Scenario) -> Result<Self> {
+        Self::with_controller(s, None)
+    }
+
+    fn with_controller(s: &Scenario, controller: Option<&ControllerStage>) -> Result<Self> {
+        let plant = super::build::plant(s)?;
+        let sensor = super::build::sensor(s)?;
+        let estimator = super::build::estimator(s)?;
         let births: usize = s
             .spec
             .plant
             .as_ref()
             .map_or(0, |p| p.births.iter().map(|b| b.count).sum());
-        let agents = st.plant.agents().len() + births;
-        let measurements = st.sensor.as_ref().map_or(0, |c| max_scan(c, agents));
-        let components = match &st.estimator {
+        let agents = plant.agents().len() + births;
+        let measurements = sensor.as_ref().map_or(0, |c| max_scan(c, agents));
+        let components = match &estimator {
             Estimator::Perfect { .. } => agents,
             Estimator::Phd { filter, .. } => {
                 let p = filter.params();
@@ -71,7 +108,7 @@ impl Capacity {
         let nx = s.model.nx();
         let snapshot_bytes = snapshot::plant_bytes(agents, nx)
             .max(snapshot::estimator_bytes(components, nx))
-            .max(controller_bytes(&st.controller, components, s));
+            .max(controller.map_or(0, |c| controller_bytes(c, components, s)));
         Ok(Self {
             agents,
             measurements,
@@ -83,7 +120,7 @@ impl Capacity {
 
 fn max_scan(c: &SensorConfig, agents: usize) -> usize {
     let detections = if c.model.p_detect > 0.0 { agents } else { 0 };
-    detections + clutter_bound(c.model.clutter_rate)
+    detections.saturating_add(clutter_bound(c.model.clutter_rate))
 }
 
 fn controller_bytes(c: &ControllerStage, components: usize, s: &Scenario) -> usize {

@@ -476,12 +476,14 @@ pub fn decode_controller(b: &[u8]) -> Result<ControllerState> {
 
 /// Upper bound of [`encode_plant`]'s size for `agents` agents with `nx` states each.
 pub fn plant_bytes(agents: usize, nx: usize) -> usize {
-    32 + agents * (8 + 8 + 8 * nx)
+    agents.saturating_mul(8 + 8 + 8 * nx).saturating_add(32)
 }
 
 /// Upper bound of [`encode_estimator`]'s size for a posterior of `components` components.
 pub fn estimator_bytes(components: usize, nx: usize) -> usize {
-    64 + components * 8 * (1 + nx + nx * nx)
+    components
+        .saturating_mul(8 * (1 + nx + nx * nx))
+        .saturating_add(64)
 }
 
 /// Upper bound of [`encode_controller`]'s size for a plan over `t` steps of `n` components
@@ -498,12 +500,14 @@ pub fn controller_bytes(
     full: bool,
     pairing: usize,
 ) -> usize {
+    // In f64: a horizon of 1e18 steps must give a huge size (refused), not a wrapped one.
+    let (n, nx, nu, t, group) = (n as f64, nx as f64, nu as f64, t as f64, group as f64);
     let kept = if full {
-        (t + 1) * n * nx + t * n * group * nu * nx
+        (t + 1.0) * n * nx + t * n * group * nu * nx
     } else {
-        0
+        0.0
     };
-    256 + 8 * (t * n * nu + kept + history + pairing)
+    (256.0 + 8.0 * (t * n * nu + kept + history as f64 + pairing as f64)) as usize
 }
 
 #[cfg(test)]
