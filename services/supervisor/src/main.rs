@@ -4,6 +4,7 @@ mod affinity;
 mod capacity;
 mod columnar;
 mod pipeline;
+mod pipeline_dirs;
 mod plot;
 mod recorder;
 mod soak;
@@ -52,19 +53,21 @@ enum Cmd {
         /// Pipeline: wait for stage processes started by hand (prints their commands) instead of spawning them.
         #[arg(long)]
         attach: bool,
-        /// Pipeline: restarts allowed per stage before the run stops with an error naming the stage.
-        #[arg(long, default_value_t = 3)]
-        max_restarts: u32,
-        /// Pipeline: a stage without heartbeat for this long while a tick waits on it is stalled (killed, restarted).
-        #[arg(long, default_value_t = 700)]
-        stall_timeout_ms: u64,
-        /// Pipeline: CPU for the supervisor and its stages: auto (one CPU, chosen by run id), off, or a CPU number.
-        /// One tick is a serial chain of wake-ups; on one CPU each is a local context switch.
-        #[arg(long, default_value = "auto")]
-        cpu: affinity::Placement,
-        /// Pipeline: ticks the stages may run ahead of what the supervisor has collected, 1-16 (1: strict lock-step).
-        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=16), default_value_t = 1)]
-        window: u64,
+        /// Pipeline: restarts allowed per stage before the run stops with an error naming the stage [default: 3].
+        #[arg(long, allow_negative_numbers = true, value_parser = whole_number::<u32>)]
+        max_restarts: Option<u32>,
+        /// Pipeline: a stage without heartbeat for this long while a tick waits on it is stalled (killed, restarted)
+        /// [default: 700; at least 1].
+        #[arg(long, allow_negative_numbers = true, value_parser = positive_ms)]
+        stall_timeout_ms: Option<u64>,
+        /// Pipeline: CPU for the supervisor and its stages: auto (one CPU, chosen by run id), off, or a CPU number
+        /// [default: auto]. One tick is a serial chain of wake-ups; on one CPU each is a local context switch.
+        #[arg(long)]
+        cpu: Option<affinity::Placement>,
+        /// Pipeline: ticks the stages may run ahead of what the supervisor has collected, 1-16 (1: strict lock-step)
+        /// [default: 1].
+        #[arg(long, allow_negative_numbers = true, value_parser = clap::value_parser!(u64).range(1..=16))]
+        window: Option<u64>,
         /// Pipeline: use this run id (16 hex digits) instead of a fresh one.
         #[arg(long, hide = true)]
         run_id: Option<String>,
@@ -78,8 +81,8 @@ enum Cmd {
         #[arg(long, hide = true, value_name = "STAGE:TICK")]
         hang_at: Vec<String>,
         /// Pipeline test hook: sleep this many milliseconds before every tick.
-        #[arg(long, hide = true, default_value_t = 0)]
-        tick_delay_ms: u64,
+        #[arg(long, hide = true)]
+        tick_delay_ms: Option<u64>,
         /// Pipeline: relay the run over Zenoh, listening on ENDPOINT (repeatable), e.g. tcp/0.0.0.0:7447;
         /// monitors and --remote stages on other hosts connect with `bridge serve` (README, "Across hosts").
         #[arg(long, value_name = "ENDPOINT")]
@@ -102,7 +105,7 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
         /// Seed (overrides the scenario's).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true, value_parser = whole_number::<u64>)]
         seed: Option<u64>,
         /// Override a scenario value (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -258,8 +261,26 @@ impl Progress {
     }
 }
 
+/// A whole number of 0 or more, with a message that says so (clap's own suggests `-- -1`).
+fn whole_number<T: std::str::FromStr>(v: &str) -> Result<T, String> {
+    v.trim()
+        .parse()
+        .map_err(|_| format!("`{v}` is not a whole number of 0 or more"))
+}
+
+/// `--stall-timeout-ms`: at least 1 (0 would call every stage stalled at once).
+fn positive_ms(v: &str) -> Result<u64, String> {
+    match whole_number::<u64>(v)? {
+        0 => Err("0 ms would call every stage stalled at once: give at least 1".into()),
+        n => Ok(n),
+    }
+}
+
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    // SIGINT and SIGTERM end a long solve or loop within milliseconds (rfs::stop): the
+    // solvers ask wire's signal flag, which wire::signals::install sets.
+    rfs::stop::set_check(|| wire::signals::stop_signal().is_some());
     if let Cmd::Stage { stage, args } = cli.cmd {
         return match stage {
             StageName::Plant => plant::run(args),
@@ -318,6 +339,26 @@ fn real_main(cli: Cli) -> Result<()> {
                     "--zenoh relays a pipeline run that spawns its stages: not with --in-process or --attach"
                 );
             }
+            if in_process {
+                // Flags of the pipeline do nothing in process: an error, not a silent no-op.
+                let given = [
+                    ("--attach", attach),
+                    ("--max-restarts", max_restarts.is_some()),
+                    ("--stall-timeout-ms", stall_timeout_ms.is_some()),
+                    ("--cpu", cpu.is_some()),
+                    ("--window", window.is_some()),
+                    ("--run-id", run_id.is_some()),
+                    ("--kill-at", !kill_at.is_empty()),
+                    ("--stall-at", !stall_at.is_empty()),
+                    ("--hang-at", !hang_at.is_empty()),
+                    ("--tick-delay-ms", tick_delay_ms.is_some()),
+                ];
+                if let Some((flag, _)) = given.iter().find(|(_, g)| *g) {
+                    anyhow::bail!(
+                        "{flag} is an option of the pipeline: it does nothing with --in-process (drop one of them)"
+                    );
+                }
+            }
             let remote = relayed.then(|| pipeline::Remote {
                 stage: remote.map(StageName::id),
                 listen: zenoh,
@@ -327,11 +368,17 @@ fn real_main(cli: Cli) -> Result<()> {
             let s = Scenario::load(&scenario, &set)?;
             // Before anything starts: `out` may be replaced, and its filesystem has room.
             rfs::run::writer::check_run_output(&s, &out)?;
+            if in_process {
+                // And the run fits in memory (the pipeline checks its buffers as it starts).
+                capacity::check_in_process(&s)?;
+            } else {
+                pipeline_dirs::check()?;
+            }
             tracing::info!(
                 "running {} ({} ticks of {} s) into {}{}",
                 s.name,
                 s.spec.steps,
-                s.spec.dt,
+                rfs::scenario::num(s.spec.dt),
                 out.display(),
                 if in_process {
                     ", in process"
@@ -356,8 +403,8 @@ fn real_main(cli: Cli) -> Result<()> {
             } else {
                 let opts = pipeline::Options {
                     attach,
-                    max_restarts,
-                    stall_timeout: Duration::from_millis(stall_timeout_ms),
+                    max_restarts: max_restarts.unwrap_or(3),
+                    stall_timeout: Duration::from_millis(stall_timeout_ms.unwrap_or(700)),
                     run_id: run_id.map(|r| wire::RunId::parse(&r)).transpose()?,
                     kill_at: kill_at
                         .iter()
@@ -371,9 +418,9 @@ fn real_main(cli: Cli) -> Result<()> {
                         .iter()
                         .map(|f| pipeline::parse_fault(f))
                         .collect::<Result<_>>()?,
-                    tick_delay: Duration::from_millis(tick_delay_ms),
-                    cpu,
-                    window: Some(window),
+                    tick_delay: Duration::from_millis(tick_delay_ms.unwrap_or(0)),
+                    cpu: cpu.unwrap_or(affinity::Placement::Auto),
+                    window: Some(window.unwrap_or(1)),
                     tables: format.tables(),
                     remote,
                 };
@@ -404,7 +451,10 @@ fn real_main(cli: Cli) -> Result<()> {
                 set.push(format!("seed={seed}"));
             }
             let s = Scenario::load(&scenario, &set)?;
-            let dir = rfs::run::tracking::write_scans(&s, &out)?;
+            capacity::check_scans(&s)?;
+            // SIGINT/SIGTERM end the simulation at the next step; nothing is left behind.
+            wire::signals::install();
+            let dir = rfs::run::tracking::write_scans(&s, &out).map_err(stopped)?;
             tracing::info!("wrote {} steps of scans and truth", s.spec.steps + 1);
             println!("{}", dir.display());
             Ok(())
@@ -417,13 +467,18 @@ fn real_main(cli: Cli) -> Result<()> {
             set,
         } => {
             let s = Scenario::load(&scenario, &set)?;
+            capacity::check_track(&s, &scans)?;
+            wire::signals::install();
             let nz = s.model.position_indices.len();
-            let scans = rfs::phd::io::read_scans_recorded(&scans, Some(nz))?;
+            let scans = rfs::phd::io::read_scans_recorded(&scans, Some(nz)).map_err(stopped)?;
             let truth = match truth {
-                Some(t) => Some(rfs::phd::io::read_truth_recorded(&t, Some(s.model.nx()))?),
+                Some(t) => Some(
+                    rfs::phd::io::read_truth_recorded(&t, Some(s.model.nx())).map_err(stopped)?,
+                ),
                 None => None,
             };
-            let summary = rfs::run::tracking::track_recorded(&s, &scans, truth.as_ref(), &out)?;
+            let summary = rfs::run::tracking::track_recorded(&s, &scans, truth.as_ref(), &out)
+                .map_err(stopped)?;
             tracing::info!(
                 "{} scans: OSPA mean {}, cardinality MAE {}, {} ms per step (median)",
                 summary["scans"],
@@ -465,6 +520,11 @@ fn real_main(cli: Cli) -> Result<()> {
             // A soak directory (soak.csv) gets the soak's figures, a run directory the run's.
             let files = if dir.join("soak.csv").is_file() {
                 soak::plot_soak(&dir)
+            } else if dir.join("estimates.jsonl").is_file() && !dir.join("ticks.csv").exists() {
+                Err(anyhow::anyhow!(
+                    "{} is a `supervisor track` directory (estimates.jsonl): `supervisor plot` draws the directories of `supervisor run` and `supervisor soak`",
+                    dir.display()
+                ))
             } else {
                 plot::plot_run(&dir)
             }
@@ -474,6 +534,18 @@ fn real_main(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+    }
+}
+
+/// An error of `scans` or `track`, which a SIGINT or SIGTERM ends: the signal, and that
+/// nothing was written (their output directory is written whole or not at all).
+fn stopped(e: rfs::RfsError) -> anyhow::Error {
+    match (&e, wire::signals::stop_signal()) {
+        (rfs::RfsError::Stopped { .. }, Some(s)) => anyhow::anyhow!(
+            "stopped by {}: no output directory was written and its temporary directory was removed",
+            s.name()
+        ),
+        _ => e.into(),
     }
 }
 
