@@ -3,17 +3,29 @@
 //! workspace again): a module per concern, run one with
 //! `cargo test --workspace --release --test cli -- MODULE::` (`--workspace`, not
 //! `-p rfs-tests`, which would build the dependencies again with other features).
+//! - bad_inputs: the corpus of bad scenarios, scans and truth in `tests/data/bad/`, each
+//!   refused with the message its first line gives;
+//! - input_files: FIFOs and devices refused, `plot` of a `track` directory, a user without
+//!   access to iceoryx2's directory;
 //! - monitor: `monitor`'s arguments, its live view and `--json`;
 //! - output_dirs: `--out` never overwrites a user's directory, a failed run leaves none;
 //! - parquet: `--format parquet` run directories;
 //! - plot_figures: `supervisor plot`'s figures;
+//! - run_flags: flags that do nothing in a mode are errors, flag and `--set` values in words,
+//!   size checks of `scans` and of clutter;
 //! - scenario_errors, tracking_errors: errors name the file and the key;
-//! - soak: `supervisor soak`.
+//! - soak: `supervisor soak`;
+//! - stop_signals: SIGTERM within a second inside a long tick (in process, pipeline), `scans`
+//!   and `track`.
 
+mod bad_inputs;
+mod input_files;
 mod monitor;
 mod output_dirs;
 mod parquet;
 mod plot_figures;
+mod run_flags;
 mod scenario_errors;
 mod soak;
+mod stop_signals;
 mod tracking_errors;
