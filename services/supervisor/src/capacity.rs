@@ -50,15 +50,21 @@ fn mb(bytes: f64) -> String {
 /// this machine; returns the bounds the buffers are sized with.
 pub fn check(s: &Scenario) -> Result<Capacity> {
     let c = Capacity::of(s)?;
+    // Suggest one process only where it fits.
+    let instead = || match check_in_process(s) {
+        Ok(()) => "run it with --in-process, or make it smaller".to_string(),
+        Err(e) => format!("make it smaller (in one process: {e:#})"),
+    };
     let mut touched = 0f64;
     for (topic, records, size) in buffers(&c) {
         let bytes = records as f64 * size as f64;
         if records > MAX_RECORDS {
             bail!(
-                "scenario {}: the {} buffer would need {records} records ({}) a sample, over the wire's limit of {MAX_RECORDS} records; run it with --in-process, or make it smaller",
+                "scenario {}: the {} buffer would need {records} records ({}) a sample, over the wire's limit of {MAX_RECORDS} records; {}",
                 s.name,
                 topic.name(),
-                mb(bytes)
+                mb(bytes),
+                instead()
             );
         }
         // Samples a topic may hold at once: one per reader plus the writer's own.
@@ -69,10 +75,11 @@ pub fn check(s: &Scenario) -> Result<Capacity> {
         && touched > free as f64
     {
         bail!(
-            "scenario {}: the pipeline's buffers need up to {} of shared memory and /dev/shm has {} free; run it with --in-process, or free /dev/shm",
+            "scenario {}: the pipeline's buffers need up to {} of shared memory and /dev/shm has {} free; {}, or free /dev/shm",
             s.name,
             mb(touched),
-            mb(free as f64)
+            mb(free as f64),
+            instead()
         );
     }
     tracing::debug!(?c, shared_memory = touched, "buffer capacities");

@@ -134,4 +134,9 @@ fn clutter_too_large_for_the_pipeline_and_for_one_process() {
         &run_args(f, out, &["--set", "sensor.clutter_rate=1e12"]),
         "the scan buffer would need",
     );
+    // The pipeline no longer sends the user to --in-process, which cannot run it either.
+    let o = supervisor(&run_args(f, out, &["--set", "sensor.clutter_rate=1e12"]));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("run it with --in-process"), "{err}");
+    assert!(err.contains("in one process: "), "{err}");
 }
