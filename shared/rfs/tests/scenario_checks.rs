@@ -120,7 +120,7 @@ fn linear_model_bad_input_names_the_key() {
         "model.control",
         "no columns",
     );
-    // Serde-level problems name the model table.
+    // Serde-level problems name the key inside the model table (the table for a missing one).
     fails(
         vo,
         &["model.kind=linear", CV_F],
@@ -130,13 +130,13 @@ fn linear_model_bad_input_names_the_key() {
     fails(
         vo,
         &linear(&["model.velocities=[1, 3]"]),
-        "model",
+        "model.velocities",
         "unknown field `velocities`",
     );
     fails(
         vo,
         &linear(&["model.positions=[0, -1]"]),
-        "model",
+        "model.positions[1]",
         "invalid value",
     );
     // Dimension limits: at most 6 states, 1..=3 measured entries.

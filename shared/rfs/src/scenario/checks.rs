@@ -257,7 +257,13 @@ pub(super) fn model_key_error(model: &toml::Value) -> Option<KeyProblem> {
         let path = e.path().to_string();
         let inner = e.into_inner().to_string();
         let first = inner.lines().next().unwrap_or_default().to_string();
-        (format!("model.{path}"), first)
+        // A missing field is reported at the table itself (path ".").
+        let key = if path == "." {
+            "model".to_string()
+        } else {
+            format!("model.{path}")
+        };
+        (key, first)
     };
     match kind.as_str()? {
         "linear" => serde_path_to_error::deserialize::<_, Linear>(v)
