@@ -316,3 +316,11 @@ mod tests {
         }
     }
 }
+
+/// Serialises the tests of one binary that load the machine (`cli/stop_signals.rs`: a long
+/// parallel solve) with those that judge its load (`cli/soak.rs`: growth of memory, files and
+/// descriptors over a lap or two). Hold the guard for the whole test.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}

@@ -64,6 +64,7 @@ fn body(text: &str) -> &str {
 
 #[test]
 fn every_bad_input_of_the_corpus_is_refused_with_its_message() {
+    let _serial = rfs_tests::serial();
     let mut files: Vec<PathBuf> = std::fs::read_dir(corpus())
         .unwrap()
         .map(|e| e.unwrap().path())

@@ -16,6 +16,7 @@ fn mkfifo(p: &Path) {
 
 #[test]
 fn a_fifo_as_the_scenario_or_the_scans_is_refused_at_once() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let fifo = tmp.path().join("pipe.toml");
     mkfifo(&fifo);
@@ -68,6 +69,7 @@ fn a_fifo_as_the_scenario_or_the_scans_is_refused_at_once() {
 
 #[test]
 fn plot_of_a_track_directory_says_what_it_is() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("track");
     let scans = workspace_root().join("tests/data/bad/ok.scans");
@@ -106,6 +108,7 @@ fn shm_files_of(uid: u32) -> Vec<String> {
 
 #[test]
 fn a_user_without_access_to_the_iceoryx2_directory_gets_a_clear_message() {
+    let _serial = rfs_tests::serial();
     use std::os::unix::fs::PermissionsExt;
     const NOBODY: u32 = 65534;
     let root = Path::new("/tmp/iceoryx2");

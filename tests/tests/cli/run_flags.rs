@@ -22,6 +22,7 @@ fn run_args<'a>(f: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
 
 #[test]
 fn pipeline_flags_are_errors_with_in_process() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let (f, out) = (
@@ -48,6 +49,7 @@ fn pipeline_flags_are_errors_with_in_process() {
 
 #[test]
 fn stall_timeout_zero_and_negative_counts_are_refused_in_words() {
+    let _serial = rfs_tests::serial();
     let f = config("case1_l2q_qn.toml");
     let f = f.to_str().unwrap();
     fails(
@@ -68,6 +70,7 @@ fn stall_timeout_zero_and_negative_counts_are_refused_in_words() {
 
 #[test]
 fn set_out_of_range_number_and_index_into_a_missing_list() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let out = out.to_str().unwrap();
@@ -90,6 +93,7 @@ fn set_out_of_range_number_and_index_into_a_missing_list() {
 
 #[test]
 fn scans_of_too_many_steps_are_refused_up_front() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("scans");
     let f = config("vo_lgcv.toml");
@@ -116,6 +120,7 @@ fn scans_of_too_many_steps_are_refused_up_front() {
 
 #[test]
 fn clutter_too_large_for_the_pipeline_and_for_one_process() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let out = out.to_str().unwrap();

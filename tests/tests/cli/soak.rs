@@ -134,6 +134,7 @@ fn check_soak_dir(out: &Path, j: &Value) -> Vec<String> {
 
 #[test]
 fn short_soak_records_and_every_lap_has_the_same_digest() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("soak");
     let j = soak_ok(&out, &["--duration", "20s", "--sample-every", "200ms"]);
@@ -177,6 +178,7 @@ fn short_soak_records_and_every_lap_has_the_same_digest() {
 
 #[test]
 fn killed_stages_are_restarted_and_the_digest_holds() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("soak");
     let j = soak_ok(
@@ -205,6 +207,7 @@ fn killed_stages_are_restarted_and_the_digest_holds() {
 
 #[test]
 fn sigterm_ends_the_soak_with_what_it_measured() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("soak");
     let child = spawn_soak(&out, &["--duration", "1h", "--sample-every", "100ms"]);

@@ -2,7 +2,8 @@
 //! (the solvers and the long loops ask the stop flag), and leaves nothing behind. Each test
 //! measures the time from the signal to the exit and prints it; it asserts a generous bound
 //! (the 1 s, with room for a loaded machine), the exit status 143 (128 + SIGTERM) and
-//! the message.
+//! the message. They hold `rfs_tests::serial()`: their solves load every CPU, which the soak
+//! tests of this binary would judge as growth.
 
 use rfs_tests::{bin, cleanup_run, config, run_files, unique_run_id};
 use std::path::Path;
@@ -70,6 +71,7 @@ fn assert_stopped(what: &str, o: &std::process::Output, took: Duration, dir: &Pa
 
 #[test]
 fn sigterm_inside_a_long_tick_in_process() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let f = config("case1_l2q_ilqr.toml");
@@ -88,6 +90,7 @@ fn sigterm_inside_a_long_tick_in_process() {
 
 #[test]
 fn sigterm_inside_a_long_tick_of_the_pipeline() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let f = config("case1_l2q_ilqr.toml");
@@ -112,6 +115,7 @@ fn sigterm_inside_a_long_tick_of_the_pipeline() {
 
 #[test]
 fn sigterm_while_simulating_scans() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("scans");
     let f = config("vo_lgcv.toml");
@@ -130,6 +134,7 @@ fn sigterm_while_simulating_scans() {
 
 #[test]
 fn sigterm_while_tracking() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
     let f = config("vo_lgcv.toml");
