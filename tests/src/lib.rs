@@ -303,6 +303,14 @@ pub fn ticks_column(dir: &Path) -> Vec<u64> {
         .collect()
 }
 
+/// Serialises the tests of one binary that load the machine (`cli/stop_signals.rs`: a long
+/// parallel solve) with those that judge its load (`cli/soak.rs`: growth of memory, files and
+/// descriptors over a lap or two). Hold the guard for the whole test.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 #[cfg(test)]
 mod tests {
     /// Cargo runs this package's unit tests before its test binaries: the binaries are built
@@ -315,12 +323,4 @@ mod tests {
             assert!(super::bin(b).is_file(), "{b}");
         }
     }
-}
-
-/// Serialises the tests of one binary that load the machine (`cli/stop_signals.rs`: a long
-/// parallel solve) with those that judge its load (`cli/soak.rs`: growth of memory, files and
-/// descriptors over a lap or two). Hold the guard for the whole test.
-pub fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
