@@ -273,6 +273,7 @@ fn bad_options_are_named() {
 /// killed stage is restarted, every lap has lap 1's digest and nothing is left behind.
 #[test]
 fn stages_killed_at_any_moment_every_300ms_change_nothing() {
+    let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("soak");
     let j = soak_ok(
