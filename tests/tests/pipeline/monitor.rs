@@ -35,6 +35,18 @@ fn late_monitor_gets_the_current_tick_and_several_can_watch() {
         std::thread::sleep(Duration::from_millis(50));
         first = snapshot();
     }
+    // Two JSON monitors at once, started now (the run has about 2 s to go), each sees
+    // consecutive later ticks to the end.
+    let a = std::process::Command::new(rfs_tests::bin("monitor"))
+        .args(["--json", "--run", &id])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let b = std::process::Command::new(rfs_tests::bin("monitor"))
+        .args(["--json", "--run", &id])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     std::thread::sleep(Duration::from_millis(300));
     let snap = snapshot();
     assert_eq!(snap["run"], id);
@@ -48,17 +60,6 @@ fn late_monitor_gets_the_current_tick_and_several_can_watch() {
         k > k0 && k <= 50,
         "a late joiner sees the current tick: {k} after {k0} 300 ms earlier"
     );
-    // Two JSON monitors at once, each sees consecutive later ticks.
-    let a = std::process::Command::new(rfs_tests::bin("monitor"))
-        .args(["--json", "--run", &id])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let b = std::process::Command::new(rfs_tests::bin("monitor"))
-        .args(["--json", "--run", &id])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
     let o = run.wait();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for m in [a, b] {
