@@ -24,12 +24,7 @@ fn killed_run(out: &std::path::Path) -> String {
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_millis(500));
-    let pid = run.pid();
-    let children =
-        std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
-    for p in std::iter::once(pid.to_string()).chain(children.split_whitespace().map(String::from)) {
-        let _ = std::process::Command::new("kill").args(["-9", &p]).status();
-    }
+    kill_all(run.pid());
     std::thread::sleep(Duration::from_millis(300));
     assert!(
         !run_files(&id).is_empty(),
@@ -38,6 +33,32 @@ fn killed_run(out: &std::path::Path) -> String {
     // The guard would clean up after the test: forget it, the product must do it.
     std::mem::forget(run);
     id
+}
+
+/// SIGKILLs the supervisor `pid` and every stage it started, as the OOM killer would. It is
+/// stopped first, so it cannot start a stage between the listing of its children and its death
+/// (a stage started then would live on, and its run would rightly not be stale).
+fn kill_all(pid: u32) {
+    // SAFETY: kill(2) on our own child and its children.
+    unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+    let start = std::time::Instant::now();
+    while !std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .is_ok_and(|s| s.rsplit_once(") ").is_some_and(|(_, r)| r.starts_with('T')))
+        && start.elapsed() < Duration::from_secs(5)
+    {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let children =
+        std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
+    for p in children
+        .split_whitespace()
+        .filter_map(|p| p.parse::<i32>().ok())
+    {
+        // SAFETY: as above.
+        unsafe { libc::kill(p, libc::SIGKILL) };
+    }
+    // SAFETY: as above.
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
 }
 
 fn scenario_dir(id: &str) -> std::path::PathBuf {
@@ -144,14 +165,7 @@ fn clean_leaves_nothing_of_runs_killed_at_any_moment() {
         let run = PipelineRun::spawn(&config(SCENARIO), &out, &SLOW);
         let id = run.id.clone();
         std::thread::sleep(Duration::from_millis(delay_ms));
-        let pid = run.pid();
-        let children =
-            std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children")).unwrap_or_default();
-        for p in
-            std::iter::once(pid.to_string()).chain(children.split_whitespace().map(String::from))
-        {
-            let _ = std::process::Command::new("kill").args(["-9", &p]).status();
-        }
+        kill_all(run.pid());
         std::thread::sleep(Duration::from_millis(200));
         let had = everything_of(&id);
         if !had.is_empty() {
