@@ -235,6 +235,229 @@ pub(super) fn step_group(
     Some(dv)
 }
 
+/// The [`StepModel`] of one component as fixed-size arrays (`NX x NX` `A`, `NX x NU` `B`, ...).
+struct FixedModel<const NX: usize, const NU: usize> {
+    a: [[f64; NX]; NX],
+    b: [[f64; NU]; NX],
+    r2: [[f64; NU]; NU],
+    btb: [[f64; NU]; NU],
+    bta: [[f64; NX]; NU],
+}
+
+impl<const NX: usize, const NU: usize> FixedModel<NX, NU> {
+    fn new(md: &StepModel) -> Self {
+        Self {
+            a: std::array::from_fn(|r| std::array::from_fn(|c| md.a[r * NX + c])),
+            b: std::array::from_fn(|r| std::array::from_fn(|c| md.b[r * NU + c])),
+            r2: std::array::from_fn(|r| std::array::from_fn(|c| md.r2[r * NU + c])),
+            btb: std::array::from_fn(|r| std::array::from_fn(|c| md.btb[r * NU + c])),
+            bta: std::array::from_fn(|r| std::array::from_fn(|c| md.bta[r * NX + c])),
+        }
+    }
+}
+
+/// [`step_group`] for one component with `nx = NX`, `nu = NU` known at compile time: the same
+/// equations in the same operation order (so the same results bit for bit, tested), on stack
+/// arrays instead of the scratch vectors, so that the loops unroll and nothing is bounds-checked.
+#[inline(always)]
+fn step_fixed<const NX: usize, const NU: usize>(
+    m: &FixedModel<NX, NU>,
+    mu: f64,
+    uk: &[f64],
+    vx: &mut [f64; NX],
+    vxx: &mut [[f64; NX]; NX],
+    kblk: &mut [[f64; NX]; NU],
+    kf: &mut [f64; NU],
+) -> Option<(f64, f64)> {
+    let (a, b, r2) = (&m.a, &m.b, &m.r2);
+    // W = V_xx' B and Y = V_xx' A.
+    let mut w = [[0.0; NU]; NX];
+    let mut y = [[0.0; NX]; NX];
+    for r in 0..NX {
+        for c in 0..NU {
+            let mut t = 0.0;
+            for q in 0..NX {
+                t += vxx[r][q] * b[q][c];
+            }
+            w[r][c] = t;
+        }
+        for c in 0..NX {
+            let mut t = 0.0;
+            for q in 0..NX {
+                t += vxx[r][q] * a[q][c];
+            }
+            y[r][c] = t;
+        }
+    }
+    let mut qu = [0.0; NU];
+    for c in 0..NU {
+        let mut t = 0.0;
+        for e in 0..NU {
+            t += r2[c][e] * uk[e];
+        }
+        for q in 0..NX {
+            t += b[q][c] * vx[q];
+        }
+        qu[c] = t;
+    }
+    let mut qx = [0.0; NX];
+    for c in 0..NX {
+        let mut t = 0.0;
+        for q in 0..NX {
+            t += a[q][c] * vx[q];
+        }
+        qx[c] = t;
+    }
+    let mut quu = [[0.0; NU]; NU];
+    let mut qux = [[0.0; NX]; NU];
+    for c in 0..NU {
+        for col in 0..NU {
+            let mut t = 0.0;
+            for q in 0..NX {
+                t += b[q][c] * w[q][col];
+            }
+            quu[c][col] = t;
+        }
+        for col in 0..NX {
+            let mut t = 0.0;
+            for q in 0..NX {
+                t += b[q][c] * y[q][col];
+            }
+            qux[c][col] = t;
+        }
+        for e in 0..NU {
+            quu[c][e] += r2[c][e];
+        }
+    }
+    let mut qxx = [[0.0; NX]; NX];
+    for c in 0..NX {
+        for col in 0..NX {
+            let mut t = 0.0;
+            for q in 0..NX {
+                t += a[q][c] * y[q][col];
+            }
+            qxx[c][col] = t;
+        }
+    }
+    for r in 0..NU {
+        for c in 0..r {
+            let v = 0.5 * (quu[r][c] + quu[c][r]);
+            quu[r][c] = v;
+            quu[c][r] = v;
+        }
+    }
+    let mut l = quu;
+    let mut quxr = qux;
+    if mu != 0.0 {
+        for c in 0..NU {
+            for e in 0..NU {
+                l[c][e] += mu * m.btb[c][e];
+            }
+            for e in 0..NX {
+                quxr[c][e] += mu * m.bta[c][e];
+            }
+        }
+    }
+    // Cholesky (the recurrence and acceptance of `cholesky_in_place`).
+    let tol = NU.max(1) as f64 * f64::EPSILON;
+    for j in 0..NU {
+        let orig = l[j][j];
+        let mut d = orig;
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if !(d.is_finite() && d > tol * orig.abs() && d > 0.0) {
+            return None;
+        }
+        let ljj = d.sqrt();
+        l[j][j] = ljj;
+        for i in (j + 1)..NU {
+            let mut s = l[i][j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s / ljj;
+        }
+        for i in 0..j {
+            l[i][j] = 0.0;
+        }
+    }
+    // K = -Q~_uu^-1 Q~_ux, k = -Q~_uu^-1 Q_u (the solves of `cholesky_solve_in_place`).
+    *kblk = quxr;
+    *kf = qu;
+    for i in 0..NU {
+        let lii = l[i][i];
+        for k in 0..i {
+            let lik = l[i][k];
+            if lik != 0.0 {
+                for c in 0..NX {
+                    kblk[i][c] -= lik * kblk[k][c];
+                }
+                kf[i] -= lik * kf[k];
+            }
+        }
+        for c in 0..NX {
+            kblk[i][c] /= lii;
+        }
+        kf[i] /= lii;
+    }
+    for i in (0..NU).rev() {
+        let lii = l[i][i];
+        for k in (i + 1)..NU {
+            let lki = l[k][i];
+            if lki != 0.0 {
+                for c in 0..NX {
+                    kblk[i][c] -= lki * kblk[k][c];
+                }
+                kf[i] -= lki * kf[k];
+            }
+        }
+        for c in 0..NX {
+            kblk[i][c] /= lii;
+        }
+        kf[i] /= lii;
+    }
+    kblk.iter_mut().flatten().for_each(|v| *v = -*v);
+    kf.iter_mut().for_each(|v| *v = -*v);
+    // h = Q_uu k + Q_u, G = Q_uu K + Q_ux.
+    let mut h = [0.0; NU];
+    let mut g = [[0.0; NX]; NU];
+    for r in 0..NU {
+        h[r] = dot(&quu[r], &kf[..]) + qu[r];
+        for col in 0..NX {
+            let mut t = qux[r][col];
+            for c in 0..NU {
+                t += quu[r][c] * kblk[c][col];
+            }
+            g[r][col] = t;
+        }
+    }
+    let dv = (dot(kf, &qu), 0.5 * (dot(kf, &h) - dot(kf, &qu)));
+    // V_x = Q_x + K^T h + Q_ux^T k; V_xx = Q_xx + K^T G + Q_ux^T K (symmetrised).
+    for r in 0..NX {
+        let mut t = qx[r];
+        for c in 0..NU {
+            t += kblk[c][r] * h[c] + qux[c][r] * kf[c];
+        }
+        vx[r] = t;
+    }
+    for r in 0..NX {
+        for col in 0..NX {
+            let mut t = qxx[r][col];
+            for c in 0..NU {
+                t += kblk[c][r] * g[c][col] + qux[c][r] * kblk[c][col];
+            }
+            y[r][col] = t;
+        }
+    }
+    for r in 0..NX {
+        for col in 0..NX {
+            vxx[r][col] = 0.5 * (y[r][col] + y[col][r]);
+        }
+    }
+    Some(dv)
+}
+
 /// Per-component outputs of [`backward_blocks`], component-major (`t` steps each).
 #[derive(Debug, Clone, Default)]
 pub(super) struct BlockOut {
@@ -270,14 +493,54 @@ pub(super) fn backward_blocks(
     with_dim!(
         (md.nx, md.nu),
         [(6, 3), (4, 2)],
-        blocks_sized::<0, 0>(md, pidx, n, t, mu, u, grads, hess, out),
-        (NX, NU) => blocks_sized::<NX, NU>(md, pidx, n, t, mu, u, grads, hess, out)
+        blocks_runtime(md, pidx, n, t, mu, u, grads, hess, out),
+        (NX, NU) => blocks_fixed::<NX, NU>(md, pidx, n, t, mu, u, grads, hess, out)
     )
 }
 
-/// [`backward_blocks`] with `nx = NX`, `nu = NU` known at compile time (`0`: read from `md`).
+/// The common driver of the per-component backward passes: sizes `out`, runs `body(scratch, i,
+/// gains, feedforward, dv)` for every component `i` in parallel (`init` makes a thread's scratch)
+/// and records its verdict; once one component fails (or a stop is requested) the others are
+/// skipped, as the pass is void.
+fn per_component<S>(
+    nx: usize,
+    nu: usize,
+    n: usize,
+    t: usize,
+    out: &mut BlockOut,
+    init: impl Fn() -> S + Sync + Send,
+    body: impl Fn(&mut S, usize, &mut [f64], &mut [f64], &mut [f64]) -> bool + Sync + Send,
+) -> bool {
+    let (kn, fn_) = (t * nu * nx, t * nu);
+    out.k.resize(n * kn, 0.0);
+    out.kf.resize(n * fn_, 0.0);
+    out.dv.resize(n * t * 2, 0.0);
+    out.ok.resize(n, false);
+    let failed = AtomicBool::new(false);
+    out.k
+        .par_chunks_mut(kn)
+        .zip(out.kf.par_chunks_mut(fn_))
+        .zip(out.dv.par_chunks_mut(t * 2))
+        .zip(out.ok.par_iter_mut())
+        .enumerate()
+        .with_min_len(BLOCKS_PER_TASK)
+        .for_each_init(init, |s, (i, (((kb, fb), dvb), ok))| {
+            if failed.load(Ordering::Relaxed) || crate::stop::requested() {
+                *ok = false;
+                failed.store(true, Ordering::Relaxed);
+                return;
+            }
+            *ok = body(s, i, kb, fb, dvb);
+            if !*ok {
+                failed.store(true, Ordering::Relaxed);
+            }
+        });
+    out.ok.iter().all(|&v| v)
+}
+
+/// [`backward_blocks`] for any `nx`, `nu` (read from `md`), on [`step_group`].
 #[allow(clippy::too_many_arguments)]
-fn blocks_sized<const NX: usize, const NU: usize>(
+fn blocks_runtime(
     md: StepModel,
     pidx: &[usize],
     n: usize,
@@ -288,22 +551,7 @@ fn blocks_sized<const NX: usize, const NU: usize>(
     hess: &[f64],
     out: &mut BlockOut,
 ) -> bool {
-    let md = if NX > 0 {
-        StepModel {
-            nx: NX,
-            nu: NU,
-            ..md
-        }
-    } else {
-        md
-    };
     let (nx, nu, d) = (md.nx, md.nu, pidx.len());
-    let (kn, fn_) = (t * nu * nx, t * nu);
-    out.k.resize(n * kn, 0.0);
-    out.kf.resize(n * fn_, 0.0);
-    out.dv.resize(n * t * 2, 0.0);
-    out.ok.resize(n, false);
-    let failed = AtomicBool::new(false);
     let add_cost = |k: usize, i: usize, vx: &mut [f64], vxx: &mut [f64]| {
         for (a, &pa) in pidx.iter().enumerate() {
             vx[pa] += grads[k * n * d + i * d + a];
@@ -315,53 +563,98 @@ fn blocks_sized<const NX: usize, const NU: usize>(
             }
         }
     };
-    out.k
-        .par_chunks_mut(kn)
-        .zip(out.kf.par_chunks_mut(fn_))
-        .zip(out.dv.par_chunks_mut(t * 2))
-        .zip(out.ok.par_iter_mut())
-        .enumerate()
-        .with_min_len(BLOCKS_PER_TASK)
-        .for_each_init(
-            || (Scratch::sized(1, nx, nu), vec![0.0; nx], vec![0.0; nx * nx]),
-            |(s, vx, vxx), (i, (((kb, fb), dvb), ok))| {
-                // Once a component has failed the pass is void (its outputs are discarded): skip.
-                if failed.load(Ordering::Relaxed) {
-                    *ok = false;
-                    return;
+    per_component(
+        nx,
+        nu,
+        n,
+        t,
+        out,
+        || (Scratch::sized(1, nx, nu), vec![0.0; nx], vec![0.0; nx * nx]),
+        |(s, vx, vxx), i, kb, fb, dvb| {
+            vx.iter_mut().for_each(|v| *v = 0.0);
+            vxx.iter_mut().for_each(|v| *v = 0.0);
+            add_cost(t - 1, i, vx, vxx);
+            for k in (0..t).rev() {
+                let uk = &u[k * n * nu + i * nu..k * n * nu + (i + 1) * nu];
+                let kblk = &mut kb[k * nu * nx..(k + 1) * nu * nx];
+                let kf = &mut fb[k * nu..(k + 1) * nu];
+                let Some((a, b)) = step_group(md, 1, mu, uk, vx, vxx, kblk, kf, s) else {
+                    return false;
+                };
+                dvb[2 * k] = a;
+                dvb[2 * k + 1] = b;
+                if k >= 1 {
+                    add_cost(k - 1, i, vx, vxx);
                 }
-                vx.iter_mut().for_each(|v| *v = 0.0);
-                vxx.iter_mut().for_each(|v| *v = 0.0);
-                add_cost(t - 1, i, vx, vxx);
-                *ok = true;
-                for k in (0..t).rev() {
-                    if k % 1024 == 0 && crate::stop::requested() {
-                        // A requested stop voids the pass (the solver returns its error).
-                        *ok = false;
-                        failed.store(true, Ordering::Relaxed);
-                        return;
-                    }
-                    let uk = &u[k * n * nu + i * nu..k * n * nu + (i + 1) * nu];
-                    let kblk = &mut kb[k * nu * nx..(k + 1) * nu * nx];
-                    let kf = &mut fb[k * nu..(k + 1) * nu];
-                    match step_group(md, 1, mu, uk, vx, vxx, kblk, kf, s) {
-                        Some((a, b)) => {
-                            dvb[2 * k] = a;
-                            dvb[2 * k + 1] = b;
-                        }
-                        None => {
-                            *ok = false;
-                            failed.store(true, Ordering::Relaxed);
-                            return;
-                        }
-                    }
-                    if k >= 1 {
-                        add_cost(k - 1, i, vx, vxx);
-                    }
+            }
+            true
+        },
+    )
+}
+
+/// [`backward_blocks`] with `nx = NX`, `nu = NU` known at compile time, on [`step_fixed`]: the
+/// same results as [`blocks_runtime`] bit for bit.
+#[allow(clippy::too_many_arguments)]
+fn blocks_fixed<const NX: usize, const NU: usize>(
+    md: StepModel,
+    pidx: &[usize],
+    n: usize,
+    t: usize,
+    mu: f64,
+    u: &[f64],
+    grads: &[f64],
+    hess: &[f64],
+    out: &mut BlockOut,
+) -> bool {
+    let d = pidx.len();
+    let m = FixedModel::<NX, NU>::new(&md);
+    let add_cost = |k: usize, i: usize, vx: &mut [f64; NX], vxx: &mut [[f64; NX]; NX]| {
+        let g = &grads[k * n * d + i * d..k * n * d + (i + 1) * d];
+        for (a, &pa) in pidx.iter().enumerate() {
+            vx[pa] += g[a];
+        }
+        let h = &hess[(k * n + i) * d * d..(k * n + i + 1) * d * d];
+        for (a, &pa) in pidx.iter().enumerate() {
+            for (bb, &pb) in pidx.iter().enumerate() {
+                vxx[pa][pb] += h[a * d + bb];
+            }
+        }
+    };
+    per_component(
+        NX,
+        NU,
+        n,
+        t,
+        out,
+        || (),
+        |_, i, kb, fb, dvb| {
+            let mut vx = [0.0; NX];
+            let mut vxx = [[0.0; NX]; NX];
+            let mut kblk = [[0.0; NX]; NU];
+            let mut kf = [0.0; NU];
+            add_cost(t - 1, i, &mut vx, &mut vxx);
+            for k in (0..t).rev() {
+                let uk = &u[k * n * NU + i * NU..k * n * NU + (i + 1) * NU];
+                let Some((a, b)) = step_fixed(&m, mu, uk, &mut vx, &mut vxx, &mut kblk, &mut kf)
+                else {
+                    return false;
+                };
+                for (dst, src) in kb[k * NU * NX..(k + 1) * NU * NX]
+                    .chunks_exact_mut(NX)
+                    .zip(&kblk)
+                {
+                    dst.copy_from_slice(src);
                 }
-            },
-        );
-    out.ok.iter().all(|&v| v)
+                fb[k * NU..(k + 1) * NU].copy_from_slice(&kf);
+                dvb[2 * k] = a;
+                dvb[2 * k + 1] = b;
+                if k >= 1 {
+                    add_cost(k - 1, i, &mut vx, &mut vxx);
+                }
+            }
+            true
+        },
+    )
 }
 
 /// Coupled groups at least this large (`group * nx` states) take [`step_dense`]: blocked

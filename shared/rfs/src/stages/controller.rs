@@ -27,6 +27,7 @@ use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::metrics::{PairingOptions, PairingState, PairingStats, kept_pairing};
 use crate::mixture::Mixture;
+use rayon::prelude::*;
 
 /// How the stage plans: one of the tick controllers of [`crate::control`], which hold the plan
 /// between ticks.
@@ -203,7 +204,9 @@ impl ControllerStage {
             1
         };
         let t_start = std::time::Instant::now();
+        // One cost per horizon step, built in parallel (each is independent of the others).
         let costs: Vec<DistanceCost> = (0..horizon)
+            .into_par_iter()
             .map(|j| {
                 self.distance_cost(
                     &pos,
