@@ -170,15 +170,19 @@ impl Grid {
         let mut hi = [0usize; 3];
         for a in 0..k {
             let t = (x[a] - self.lo[a]) * self.h_inv;
-            // Cells c with |t - (c + 0.5)| < 1.5 can hold points within one cell width.
-            let a_lo = (t - 1.0).floor();
-            let a_hi = (t + 1.0).floor();
-            let max = (self.nc[a] - 1) as f64;
-            if !(a_hi >= 0.0 && a_lo <= max) {
+            // Cells c with |t - (c + 0.5)| < 1.5 can hold points within one cell width: from
+            // floor(t - 1) to floor(t + 1), clamped (truncation is the floor where it is kept).
+            let (t_lo, t_hi) = (t - 1.0, t + 1.0);
+            let max = self.nc[a] - 1;
+            if !(t_hi >= 0.0 && t_lo < (max + 1) as f64) {
                 return 0;
             }
-            lo[a] = a_lo.max(0.0) as usize;
-            hi[a] = a_hi.min(max) as usize;
+            lo[a] = if t_lo > 0.0 { t_lo as i64 as usize } else { 0 };
+            hi[a] = if t_hi < max as f64 {
+                t_hi as i64 as usize
+            } else {
+                max
+            };
         }
         let (n0, n1) = (self.nc[0], if k > 1 { self.nc[1] } else { 1 });
         let mut n = 0;

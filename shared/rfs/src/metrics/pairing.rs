@@ -14,7 +14,7 @@
 //!    (a filter's estimates are not), so this is how a row is recognised.
 //! 2. **Leftovers.** Rows without a target (births, new estimates, the first tick) and targets
 //!    without a holder are assigned exactly when either side has at most
-//!    [`PairingOptions::exact_up_to`] points; a larger problem (a whole swarm at its first tick) is
+//!    [`PairingOptions::exact_up_to`] (500) points; a larger problem (a whole swarm at its first tick) is
 //!    split into angular sectors of about [`SECTOR`] points around each set's centroid, each
 //!    solved exactly: a swarm deployed in a box spreads radially into the pattern.
 //! 3. **Local repair.** Sweeps of 2-exchanges (two rows swap targets when that shortens their
@@ -38,7 +38,9 @@ pub const SECTOR: usize = 64;
 /// Options of [`kept_pairing`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PairingOptions {
-    /// Leftover problems with at most this many points on one side are solved exactly.
+    /// Leftover problems with at most this many points on one side are solved exactly. 500: a
+    /// whole 1,000-agent swarm's first pairing took 236 ms exactly and takes 20 ms in sectors,
+    /// with the same formation (BENCHMARKS.md, "Every tick bounded").
     pub exact_up_to: usize,
     /// The transfer gate as a fraction of the pattern's spacing (the median distance of a target
     /// to its nearest other target).
@@ -52,7 +54,7 @@ pub struct PairingOptions {
 impl Default for PairingOptions {
     fn default() -> Self {
         Self {
-            exact_up_to: 1500,
+            exact_up_to: 500,
             gate: 0.5,
             neighbours: 8,
             sweeps: 6,

@@ -11,6 +11,7 @@ use crate::error::{Result, RfsError};
 use crate::scenario::Scenario;
 use crate::stages::tick::TickOutputs;
 use crate::stages::{Agent, ControlStep, Estimate, assign_controls};
+use rayon::prelude::*;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::sync::Arc;
@@ -113,13 +114,11 @@ impl RunRecorder {
             .iter()
             .map(|a| self.position_indices.iter().map(|&i| a.x[i]).collect())
             .collect();
-        let mut err_axis = Vec::new();
-        let mut err_euclid = Vec::new();
-        for p in &positions {
-            let (a, e) = nearest_target_error(p, &targets);
-            err_axis.push(a);
-            err_euclid.push(e);
-        }
+        // Each agent's nearest target, agents in parallel (each result is its own).
+        let (err_axis, err_euclid): (Vec<Vec<f64>>, Vec<f64>) = positions
+            .par_iter()
+            .map(|p| nearest_target_error(p, &targets))
+            .unzip();
         let settling: Vec<Value> = last
             .agents
             .iter()

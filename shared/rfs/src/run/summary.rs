@@ -1,16 +1,31 @@
 //! End-of-run figures: final errors to the targets, settling times, timing statistics.
 
-/// Per-axis and Euclidean distance from `p` to the nearest of `targets`.
+/// Per-axis and Euclidean distance from `p` to the nearest of `targets` (the first on ties).
 pub fn nearest_target_error(p: &[f64], targets: &[Vec<f64>]) -> (Vec<f64>, f64) {
-    let mut best = (vec![f64::NAN; p.len()], f64::INFINITY);
-    for t in targets {
-        let axis: Vec<f64> = p.iter().zip(t).map(|(a, b)| (a - b).abs()).collect();
-        let e = axis.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let mut best = (None, f64::INFINITY);
+    for (j, t) in targets.iter().enumerate() {
+        // The sum in the order of the axes, without a per-target allocation.
+        let e = p
+            .iter()
+            .zip(t)
+            .map(|(a, b)| (a - b).abs())
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
         if e < best.1 {
-            best = (axis, e);
+            best = (Some(j), e);
         }
     }
-    best
+    match best.0 {
+        Some(j) => (
+            p.iter()
+                .zip(&targets[j])
+                .map(|(a, b)| (a - b).abs())
+                .collect(),
+            best.1,
+        ),
+        None => (vec![f64::NAN; p.len()], best.1),
+    }
 }
 
 /// Settling time of a sampled signal with the usual 2 % band: the first time after which every
