@@ -27,7 +27,7 @@
 //! Deterministic: one thread, fixed orders, ties to the lower index.
 
 use super::grid::{Coords, Grid, d2};
-use super::{PointCost, assign_points};
+use super::{PointCost, assign_points, dense};
 use crate::error::{Result, RfsError};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -405,15 +405,20 @@ fn sectors(a: &[&[f64]], b: &[&[f64]], d: usize) -> Result<Vec<Option<usize>>> {
     };
     let (oa, ob) = (order(a), order(b));
     let k = (a.len().min(b.len()) / SECTOR).max(1);
-    let all: Vec<usize> = (0..d).collect();
     let solved: Vec<Vec<(usize, usize)>> = (0..k)
         .into_par_iter()
         .map(|s| {
             let ra = s * a.len() / k..(s + 1) * a.len() / k;
             let rb = s * b.len() / k..(s + 1) * b.len() / k;
-            let sa: Vec<&[f64]> = oa[ra.clone()].iter().map(|&i| a[i]).collect();
-            let sb: Vec<&[f64]> = ob[rb.clone()].iter().map(|&j| b[j]).collect();
-            let pairs = assign_points(&sa, &sb, &all, PointCost::Distance)?.a_to_b;
+            // A sector's points face each other across the swarm (a deployment box and the
+            // pattern's arms): the nearest-neighbour lists of the sparse solver say nothing there,
+            // so the sector is solved densely (the Hungarian method on its 64 x 64 distances).
+            let (sa, sb) = (&oa[ra.clone()], &ob[rb.clone()]);
+            let cost: Vec<f64> = sa
+                .iter()
+                .flat_map(|&i| sb.iter().map(move |&j| d2(a[i], b[j]).sqrt()))
+                .collect();
+            let pairs = dense::assign(&cost, sa.len(), sb.len())?.row_to_col;
             Ok(pairs
                 .iter()
                 .enumerate()
