@@ -1,19 +1,13 @@
 //! The buffer bounds of `rfs::stages::Capacity` hold on real runs: every scan, estimated mixture
 //! and stage snapshot of a closed loop fits the bound computed before the loop starts.
 
+use crate::support::{config, load};
 use rfs::scenario::Scenario;
 use rfs::stages::build;
 use rfs::stages::{Capacity, snapshot};
 
-fn config(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../config")
-        .join(name)
-}
-
 fn check_bounds(file: &str, set: &[&str]) {
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    let s = Scenario::load(&config(file), &set).unwrap();
+    let s = load(file, set).unwrap();
     let cap = Capacity::of(&s).unwrap();
     let mut st = build::stages(&s).unwrap();
     let (mut scans, mut comps, mut snap) = (0usize, 0usize, 0usize);

@@ -2,6 +2,8 @@
 //! binary of its own, each linked with `rfs` and proptest again). Each former file is a module,
 //! so a test is named by its file: `cargo test -p rfs --test all phd_vo::` runs one of them.
 
+mod support;
+
 mod assignment_pairing;
 mod assignment_scale;
 mod capacity;

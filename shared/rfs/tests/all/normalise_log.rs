@@ -1,20 +1,15 @@
 //! `distance.normalise_log`: the log term divided by the desired mixture's total weight. With it,
 //! alpha means the same at any swarm size; without it (the default) the paper's numbers hold.
 
+use crate::support::{config, load};
 use rfs::scenario::Scenario;
 use rfs::stages::build;
 
-fn config(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../config")
-        .join(name)
-}
-
 /// The first tick's controls and distance of `cw77_perfect` with the given overrides.
 fn first_step(set: &[&str]) -> (Vec<f64>, f64) {
-    let mut set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    set.push("steps=2".into());
-    let s = Scenario::load(&config("cw77_perfect.toml"), &set).unwrap();
+    let mut set = set.to_vec();
+    set.push("steps=2");
+    let s = load("cw77_perfect.toml", &set).unwrap();
     let mut st = build::stages(&s).unwrap();
     let truth = st.plant.agents().to_vec();
     let est = st.estimator.step(0, &truth, &[], &[]).unwrap();

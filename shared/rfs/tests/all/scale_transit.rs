@@ -10,9 +10,8 @@ use rfs::stages::build::stages;
 
 fn scenario(n: usize) -> Scenario {
     let h = 3.6037 * (n as f64 / 1000.0).sqrt();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
     Scenario::load(
-        &root.join("cw1000_perfect.toml"),
+        &crate::support::config("cw1000_perfect.toml"),
         &[
             format!("initial.random.count={n}"),
             format!("desired.pattern_count={n}"),

@@ -2,19 +2,7 @@
 //! last step, deaths of agents that do not exist, more deaths than agents alive) as errors naming
 //! the file and the key.
 
-use rfs::scenario::Scenario;
-use std::path::{Path, PathBuf};
-
-fn cfg(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../config")
-        .join(name)
-}
-
-fn try_load(name: &str, set: &[&str]) -> rfs::Result<Scenario> {
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&cfg(name), &set)
-}
+use crate::support::{config, load as try_load};
 
 /// The error of loading `name` with `set`, which must start with `file: key: ` and contain `needle`.
 fn fails(name: &str, set: &[&str], key: &str, needle: &str) {
@@ -22,7 +10,7 @@ fn fails(name: &str, set: &[&str], key: &str, needle: &str) {
         Ok(_) => panic!("{set:?} should fail"),
         Err(e) => e.to_string(),
     };
-    let head = format!("{}: {key}: ", cfg(name).display());
+    let head = format!("{}: {key}: ", config(name).display());
     assert!(
         e.starts_with(&head),
         "{set:?}: expected `{head}...`, got:\n{e}"

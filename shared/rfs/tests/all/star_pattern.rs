@@ -2,15 +2,8 @@
 
 use rfs::scenario::Scenario;
 
-fn config(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../config")
-        .join(name)
-}
-
 fn load(set: &[&str]) -> Result<Scenario, String> {
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&config("cw1000_perfect.toml"), &set).map_err(|e| e.to_string())
+    crate::support::load("cw1000_perfect.toml", set).map_err(|e| e.to_string())
 }
 
 #[test]

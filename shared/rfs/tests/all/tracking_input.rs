@@ -7,11 +7,9 @@ use rfs::phd::io::{
 };
 use rfs::run::tracking::{simulate_scans, track, track_recorded};
 use rfs::scenario::Scenario;
-use std::path::Path;
 
 fn vo() -> Scenario {
-    let f = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/vo_lgcv.toml");
-    Scenario::load(&f, &[]).unwrap()
+    Scenario::load(&crate::support::config("vo_lgcv.toml"), &[]).unwrap()
 }
 
 #[test]

@@ -4,17 +4,9 @@
 use rfs::phd::io::{EstimateFrame, Scan, TruthFrame, read_estimates};
 use rfs::run::tracking::{simulate_scans, track};
 use rfs::scenario::Scenario;
-use std::path::{Path, PathBuf};
-
-fn cfg(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../config")
-        .join(name)
-}
 
 fn load(name: &str, set: &[&str]) -> Scenario {
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&cfg(name), &set).unwrap()
+    crate::support::load(name, set).unwrap()
 }
 
 /// Tracks `scans` with `s` into a fresh directory; returns the summary, the estimates file's bytes
