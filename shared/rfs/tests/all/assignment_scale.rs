@@ -549,7 +549,7 @@ fn degenerate_inputs() {
 }
 
 /// Timings and solver statistics (not a test):
-/// `cargo test -p rfs --release --test assignment_scale -- --ignored --nocapture measure`.
+/// `cargo test -p rfs --release --test all -- --ignored --nocapture assignment_scale::measure`.
 #[test]
 #[ignore]
 fn measure() {

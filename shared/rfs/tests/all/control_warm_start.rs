@@ -3,7 +3,7 @@
 //! `config/cw77_perfect.toml`, embedded below so that the test does not depend on the file).
 //!
 //! The measurement behind `notes/bench-warmstart.md`:
-//! `cargo test -p rfs --release --test control_warm_start -- --ignored --nocapture measure`.
+//! `cargo test -p rfs --release --test all -- --ignored --nocapture control_warm_start::measure`.
 
 use rfs::Mixture;
 use rfs::control::{
