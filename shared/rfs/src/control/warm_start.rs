@@ -57,6 +57,7 @@ use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError, ensure_finite};
 use crate::linalg::slice::{cholesky_in_place, cholesky_solve_in_place};
 use crate::metrics::{PointCost, assign_points};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// `rho = w dt^4 / r` of the authors' tracking controller (target weight 4, `R = 8 I`, `dt = 1 s`).
@@ -482,23 +483,23 @@ pub fn tracking_plan(
         aclt[k * nx * nx..(k + 1) * nx * nx].copy_from_slice(&at);
     }
 
-    // 3. Per component: the reference, the affine recursion s_k = Acl_k^T h_k with
-    // h_k = s_{k+1} - 2 w C^T ref_{k+1}, feedforward kff_k = -G_k h_k, and the rollout.
+    // 3. Per component (in parallel, each into its own rows): the reference, the affine
+    // recursion s_k = Acl_k^T h_k with h_k = s_{k+1} - 2 w C^T ref_{k+1}, feedforward
+    // kff_k = -G_k h_k, and the rollout with the terms of its tracking cost in order.
     let dims = Dims { n, nx, nu, d, t };
     let (sn, mn) = (n * nx, n * nu);
-    let mut plan = vec![0.0; t * mn];
-    let mut states = vec![0.0; (t + 1) * sn];
-    states[..sn].copy_from_slice(x0);
-    let mut gains = FeedbackGains::zeros(dims, 1);
-    let per_step = gains.per_step();
-    let mut tracking_cost = 0.0;
-    let mut refs = vec![0.0; t * d];
-    let mut kff = vec![0.0; t * nu];
-    let mut sv = vec![0.0; nx];
-    let mut hv = vec![0.0; nx];
-    let mut x = vec![0.0; nx];
-    let mut xn = vec![0.0; nx];
-    for i in 0..n {
+    let terms = t * (nu + d);
+    let mut plan_c = vec![0.0; n * t * nu];
+    let mut states_c = vec![0.0; n * t * nx];
+    let mut terms_c = vec![0.0; n * terms];
+    let mut tracked_c = vec![false; n];
+    let one = |i: usize,
+               plan_i: &mut [f64],
+               states_i: &mut [f64],
+               terms_i: &mut [f64],
+               refs: &mut [f64],
+               kff: &mut [f64]|
+     -> bool {
         let tracked = match assignment[i] {
             Some(j) => {
                 for k in 0..t {
@@ -532,8 +533,9 @@ pub fn tracking_plan(
                 }
             },
         };
+        let mut sv = vec![0.0; nx];
+        let mut hv = vec![0.0; nx];
         if tracked {
-            sv.iter_mut().for_each(|v| *v = 0.0);
             for k in (0..t).rev() {
                 hv.copy_from_slice(&sv);
                 for (a_, &p) in pidx.iter().enumerate() {
@@ -549,30 +551,68 @@ pub fn tracking_plan(
                 }
             }
         }
-        x.copy_from_slice(&x0[i * nx..(i + 1) * nx]);
+        let mut x = x0[i * nx..(i + 1) * nx].to_vec();
+        let mut xn = vec![0.0; nx];
+        let mut e_at = 0;
         for k in 0..t {
-            let u = &mut plan[k * mn + i * nu..k * mn + (i + 1) * nu];
+            let u = &mut plan_i[k * nu..(k + 1) * nu];
             if tracked {
                 let kk = &ks[k * nu * nx..(k + 1) * nu * nx];
                 for c in 0..nu {
                     u[c] = kff[k * nu + c] + (0..nx).map(|q| kk[c * nx + q] * x[q]).sum::<f64>();
                 }
-                gains.k[k * per_step + i * nu * nx..k * per_step + (i + 1) * nu * nx]
-                    .copy_from_slice(kk);
             }
             model.step_into(&x, u, &mut xn);
             for rr in 0..nu {
                 let ru: f64 = (0..nu).map(|c| r[rr * nu + c] * u[c]).sum();
-                tracking_cost += u[rr] * ru;
+                terms_i[e_at] = u[rr] * ru;
+                e_at += 1;
             }
             if tracked {
                 for (a_, &p) in pidx.iter().enumerate() {
                     let e = xn[p] - refs[k * d + a_];
-                    tracking_cost += w * e * e;
+                    terms_i[e_at] = w * e * e;
+                    e_at += 1;
                 }
             }
-            states[(k + 1) * sn + i * nx..(k + 1) * sn + (i + 1) * nx].copy_from_slice(&xn);
+            states_i[k * nx..(k + 1) * nx].copy_from_slice(&xn);
             std::mem::swap(&mut x, &mut xn);
+        }
+        tracked
+    };
+    plan_c
+        .par_chunks_mut(t * nu)
+        .zip(states_c.par_chunks_mut(t * nx))
+        .zip(terms_c.par_chunks_mut(terms))
+        .zip(tracked_c.par_iter_mut())
+        .enumerate()
+        .with_min_len(64)
+        .for_each_init(
+            || (vec![0.0; t * d], vec![0.0; t * nu]),
+            |(refs, kff), (i, (((p, st), te), tr))| *tr = one(i, p, st, te, refs, kff),
+        );
+    // Gathered step-major, and the tracking cost summed in the order of the components and
+    // steps (the order of a sequential pass: the same total on any number of threads).
+    let mut plan = vec![0.0; t * mn];
+    let mut states = vec![0.0; (t + 1) * sn];
+    states[..sn].copy_from_slice(x0);
+    let mut gains = FeedbackGains::zeros(dims, 1);
+    let per_step = gains.per_step();
+    let mut tracking_cost = 0.0;
+    for i in 0..n {
+        for k in 0..t {
+            plan[k * mn + i * nu..k * mn + (i + 1) * nu]
+                .copy_from_slice(&plan_c[(i * t + k) * nu..(i * t + k + 1) * nu]);
+            states[(k + 1) * sn + i * nx..(k + 1) * sn + (i + 1) * nx]
+                .copy_from_slice(&states_c[(i * t + k) * nx..(i * t + k + 1) * nx]);
+            if tracked_c[i] {
+                gains.k[k * per_step + i * nu * nx..k * per_step + (i + 1) * nu * nx]
+                    .copy_from_slice(&ks[k * nu * nx..(k + 1) * nu * nx]);
+            }
+        }
+        let used = if tracked_c[i] { terms } else { t * nu };
+        for v in &terms_c[i * terms..i * terms + used] {
+            tracking_cost += v;
         }
     }
     ensure_finite("tracking plan", &plan)?;

@@ -167,31 +167,29 @@ impl ControllerStage {
         Ok(cost.value(pos.means()))
     }
 
+    /// The step of a tick without a solve: the run's final state (its distance, no control:
+    /// nothing is applied after it), or an empty estimate (the plan is dropped).
+    fn no_solve(&mut self, k: u64, n: usize, nu: usize, distance: f64) -> ControlStep {
+        if k < self.steps {
+            self.policy.ctl().restore(ControllerState::default());
+        }
+        ControlStep {
+            controls: vec![0.0; n * nu],
+            distance,
+            effort: 0.0,
+            iterations: 0,
+            objective: f64::NAN,
+        }
+    }
+
     /// The controls at tick `k` for the estimated mixture `est` (full state). At the final tick
     /// (`k >= steps`) only the distance is computed and the controls are zero.
     pub fn step(&mut self, k: u64, est: &Mixture) -> Result<ControlStep> {
         let (nx, nu) = (self.model.nx(), self.model.nu());
         let n = est.len();
-        let distance = self.distance_at(k, est)?;
-        if k >= self.steps {
-            // The run's final state: its distance, and no control (nothing is applied after it).
-            return Ok(ControlStep {
-                controls: vec![0.0; n * nu],
-                distance,
-                effort: 0.0,
-                iterations: 0,
-                objective: f64::NAN,
-            });
-        }
-        if n == 0 {
-            self.policy.ctl().restore(ControllerState::default());
-            return Ok(ControlStep {
-                controls: vec![],
-                distance,
-                effort: 0.0,
-                iterations: 0,
-                objective: f64::NAN,
-            });
+        if k >= self.steps || n == 0 {
+            let distance = self.distance_at(k, est)?;
+            return Ok(self.no_solve(k, n, nu, distance));
         }
         let pos = est.marginal(&self.model.position_indices)?;
         let x0 = est.means();
@@ -204,16 +202,23 @@ impl ControllerStage {
             1
         };
         let t_start = std::time::Instant::now();
-        // One cost per horizon step, built in parallel (each is independent of the others).
-        let costs: Vec<DistanceCost> = (0..horizon)
-            .into_par_iter()
-            .map(|j| {
-                self.distance_cost(
-                    &pos,
-                    &self.desired.mixture_at((k + j as u64 + 1) as f64 * self.dt),
-                )
-            })
-            .collect::<Result<_>>()?;
+        // The tick's distance (a metric) beside one cost per horizon step, built in parallel
+        // (each is independent of the others).
+        let (distance, costs) = rayon::join(
+            || self.distance_at(k, est),
+            || {
+                (0..horizon)
+                    .into_par_iter()
+                    .map(|j| {
+                        self.distance_cost(
+                            &pos,
+                            &self.desired.mixture_at((k + j as u64 + 1) as f64 * self.dt),
+                        )
+                    })
+                    .collect::<Result<Vec<DistanceCost>>>()
+            },
+        );
+        let (distance, costs) = (distance?, costs?);
         let cost_refs: Vec<&dyn PositionCost> =
             costs.iter().map(|c| c as &dyn PositionCost).collect();
         let problem = ControlProblem::new(&self.model, x0, &self.r, &cost_refs)?;
