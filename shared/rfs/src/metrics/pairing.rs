@@ -14,9 +14,9 @@
 //!    (a filter's estimates are not), so this is how a row is recognised.
 //! 2. **Leftovers.** Rows without a target (births, new estimates, the first tick) and targets
 //!    without a holder are assigned exactly when either side has at most
-//!    [`PairingOptions::exact_up_to`] (500) points; a larger problem (a whole swarm at its first tick) is
-//!    split into angular sectors of about [`SECTOR`] points around each set's centroid, each
-//!    solved exactly: a swarm deployed in a box spreads radially into the pattern.
+//!    [`PairingOptions::exact_up_to`] (500) points; a larger problem (a whole swarm at its first
+//!    tick) is split into angular sectors of about [`SECTOR`] points around each set's centroid,
+//!    each solved exactly (densely): a swarm deployed in a box spreads radially into the pattern.
 //! 3. **Local repair.** Sweeps of 2-exchanges (two rows swap targets when that shortens their
 //!    summed distance, which uncrosses crossing paths), moves to free targets and takeovers by
 //!    rows without a target, among each row's nearest targets.
