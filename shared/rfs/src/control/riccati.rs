@@ -7,6 +7,7 @@
 //! afterwards in the sequential order (step `T - 1` down to 0, component 0 up), so the result is the
 //! same bit for bit on any number of threads.
 
+use crate::linalg::fixed::{cholesky_by, mul, mul_at};
 use crate::linalg::slice::{cholesky_in_place, cholesky_solve_in_place, dot};
 use crate::linalg::with_dim;
 use rayon::prelude::*;
@@ -271,24 +272,8 @@ fn step_fixed<const NX: usize, const NU: usize>(
 ) -> Option<(f64, f64)> {
     let (a, b, r2) = (&m.a, &m.b, &m.r2);
     // W = V_xx' B and Y = V_xx' A.
-    let mut w = [[0.0; NU]; NX];
-    let mut y = [[0.0; NX]; NX];
-    for r in 0..NX {
-        for c in 0..NU {
-            let mut t = 0.0;
-            for q in 0..NX {
-                t += vxx[r][q] * b[q][c];
-            }
-            w[r][c] = t;
-        }
-        for c in 0..NX {
-            let mut t = 0.0;
-            for q in 0..NX {
-                t += vxx[r][q] * a[q][c];
-            }
-            y[r][c] = t;
-        }
-    }
+    let w = mul(vxx, b);
+    let mut y = mul(vxx, a);
     let mut qu = [0.0; NU];
     for c in 0..NU {
         let mut t = 0.0;
@@ -308,37 +293,15 @@ fn step_fixed<const NX: usize, const NU: usize>(
         }
         qx[c] = t;
     }
-    let mut quu = [[0.0; NU]; NU];
-    let mut qux = [[0.0; NX]; NU];
+    // Q_uu = B^T W + R + R^T, Q_ux = B^T Y, Q_xx = A^T Y.
+    let mut quu = mul_at(b, &w);
     for c in 0..NU {
-        for col in 0..NU {
-            let mut t = 0.0;
-            for q in 0..NX {
-                t += b[q][c] * w[q][col];
-            }
-            quu[c][col] = t;
-        }
-        for col in 0..NX {
-            let mut t = 0.0;
-            for q in 0..NX {
-                t += b[q][c] * y[q][col];
-            }
-            qux[c][col] = t;
-        }
         for e in 0..NU {
             quu[c][e] += r2[c][e];
         }
     }
-    let mut qxx = [[0.0; NX]; NX];
-    for c in 0..NX {
-        for col in 0..NX {
-            let mut t = 0.0;
-            for q in 0..NX {
-                t += a[q][c] * y[q][col];
-            }
-            qxx[c][col] = t;
-        }
-    }
+    let qux = mul_at(b, &y);
+    let qxx = mul_at(a, &y);
     for r in 0..NU {
         for c in 0..r {
             let v = 0.5 * (quu[r][c] + quu[c][r]);
@@ -346,42 +309,24 @@ fn step_fixed<const NX: usize, const NU: usize>(
             quu[c][r] = v;
         }
     }
-    let mut l = quu;
+    let mut lreg = quu;
     let mut quxr = qux;
     if mu != 0.0 {
         for c in 0..NU {
             for e in 0..NU {
-                l[c][e] += mu * m.btb[c][e];
+                lreg[c][e] += mu * m.btb[c][e];
             }
             for e in 0..NX {
                 quxr[c][e] += mu * m.bta[c][e];
             }
         }
     }
-    // Cholesky (the recurrence and acceptance of `cholesky_in_place`).
+    // The acceptance of `cholesky_in_place`: a pivot finite, positive and above `nu eps` times
+    // its diagonal entry.
     let tol = NU.max(1) as f64 * f64::EPSILON;
-    for j in 0..NU {
-        let orig = l[j][j];
-        let mut d = orig;
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
-        }
-        if !(d.is_finite() && d > tol * orig.abs() && d > 0.0) {
-            return None;
-        }
-        let ljj = d.sqrt();
-        l[j][j] = ljj;
-        for i in (j + 1)..NU {
-            let mut s = l[i][j];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
-            l[i][j] = s / ljj;
-        }
-        for i in 0..j {
-            l[i][j] = 0.0;
-        }
-    }
+    let l = cholesky_by(&lreg, |j, d| {
+        d.is_finite() && d > tol * lreg[j][j].abs() && d > 0.0
+    })?;
     // K = -Q~_uu^-1 Q~_ux, k = -Q~_uu^-1 Q_u (the solves of `cholesky_solve_in_place`).
     *kblk = quxr;
     *kf = qu;

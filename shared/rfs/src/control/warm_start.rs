@@ -493,12 +493,13 @@ pub fn tracking_plan(
     let mut states_c = vec![0.0; n * t * nx];
     let mut terms_c = vec![0.0; n * terms];
     let mut tracked_c = vec![false; n];
+    // Per thread: the reference, the feedforward, s, h, x and x' of one component.
+    type Scratch = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
     let one = |i: usize,
                plan_i: &mut [f64],
                states_i: &mut [f64],
                terms_i: &mut [f64],
-               refs: &mut [f64],
-               kff: &mut [f64]|
+               (refs, kff, sv, hv, x, xn): &mut Scratch|
      -> bool {
         let tracked = match assignment[i] {
             Some(j) => {
@@ -533,11 +534,10 @@ pub fn tracking_plan(
                 }
             },
         };
-        let mut sv = vec![0.0; nx];
-        let mut hv = vec![0.0; nx];
         if tracked {
+            sv.iter_mut().for_each(|v| *v = 0.0);
             for k in (0..t).rev() {
-                hv.copy_from_slice(&sv);
+                hv.copy_from_slice(sv);
                 for (a_, &p) in pidx.iter().enumerate() {
                     hv[p] -= 2.0 * w * refs[k * d + a_];
                 }
@@ -551,8 +551,7 @@ pub fn tracking_plan(
                 }
             }
         }
-        let mut x = x0[i * nx..(i + 1) * nx].to_vec();
-        let mut xn = vec![0.0; nx];
+        x.copy_from_slice(&x0[i * nx..(i + 1) * nx]);
         let mut e_at = 0;
         for k in 0..t {
             let u = &mut plan_i[k * nu..(k + 1) * nu];
@@ -562,7 +561,7 @@ pub fn tracking_plan(
                     u[c] = kff[k * nu + c] + (0..nx).map(|q| kk[c * nx + q] * x[q]).sum::<f64>();
                 }
             }
-            model.step_into(&x, u, &mut xn);
+            model.step_into(x, u, xn);
             for rr in 0..nu {
                 let ru: f64 = (0..nu).map(|c| r[rr * nu + c] * u[c]).sum();
                 terms_i[e_at] = u[rr] * ru;
@@ -575,8 +574,8 @@ pub fn tracking_plan(
                     e_at += 1;
                 }
             }
-            states_i[k * nx..(k + 1) * nx].copy_from_slice(&xn);
-            std::mem::swap(&mut x, &mut xn);
+            states_i[k * nx..(k + 1) * nx].copy_from_slice(xn);
+            std::mem::swap(x, xn);
         }
         tracked
     };
@@ -588,8 +587,11 @@ pub fn tracking_plan(
         .enumerate()
         .with_min_len(64)
         .for_each_init(
-            || (vec![0.0; t * d], vec![0.0; t * nu]),
-            |(refs, kff), (i, (((p, st), te), tr))| *tr = one(i, p, st, te, refs, kff),
+            || {
+                let v = |len| vec![0.0; len];
+                (v(t * d), v(t * nu), v(nx), v(nx), v(nx), v(nx))
+            },
+            |scratch, (i, (((p, st), te), tr))| *tr = one(i, p, st, te, scratch),
         );
     // Gathered step-major, and the tracking cost summed in the order of the components and
     // steps (the order of a sequential pass: the same total on any number of threads).

@@ -60,6 +60,25 @@ pub(crate) fn mul<const R: usize, const K: usize, const C: usize>(
     o
 }
 
+/// `A^T B`, each entry summed over the shared row index in order.
+#[inline(always)]
+pub(crate) fn mul_at<const K: usize, const R: usize, const C: usize>(
+    a: &Mat<K, R>,
+    b: &Mat<K, C>,
+) -> Mat<R, C> {
+    let mut o = [[0.0; C]; R];
+    for r in 0..R {
+        for c in 0..C {
+            let mut s = 0.0;
+            for k in 0..K {
+                s += a[k][r] * b[k][c];
+            }
+            o[r][c] = s;
+        }
+    }
+    o
+}
+
 /// `A B^T`.
 #[inline(always)]
 pub(crate) fn mul_bt<const R: usize, const K: usize, const C: usize>(
@@ -116,12 +135,12 @@ pub(crate) fn norm2<const N: usize>(y: &[f64; N]) -> f64 {
 }
 
 /// Lower Cholesky factor `L` with `A = L L^T` (only the lower triangle of `A` is read; `L` is zero
-/// above the diagonal), or `None` as soon as a pivot (the value whose square root becomes `L_jj`)
-/// fails `pivot_ok`.
+/// above the diagonal), or `None` as soon as a pivot `j` (the value whose square root becomes
+/// `L_jj`) fails `pivot_ok(j, pivot)`.
 #[inline(always)]
 pub(crate) fn cholesky_by<const N: usize>(
     a: &Mat<N>,
-    pivot_ok: impl Fn(f64) -> bool,
+    pivot_ok: impl Fn(usize, f64) -> bool,
 ) -> Option<Mat<N>> {
     let mut l = [[0.0; N]; N];
     for j in 0..N {
@@ -129,7 +148,7 @@ pub(crate) fn cholesky_by<const N: usize>(
         for k in 0..j {
             d -= l[j][k] * l[j][k];
         }
-        if !pivot_ok(d) {
+        if !pivot_ok(j, d) {
             return None;
         }
         let ljj = d.sqrt();
@@ -149,7 +168,7 @@ pub(crate) fn cholesky_by<const N: usize>(
 /// positive definite or not finite.
 #[inline(always)]
 pub(crate) fn cholesky<const N: usize>(a: &Mat<N>) -> Option<Mat<N>> {
-    cholesky_by(a, |d| d > 0.0 && d.is_finite())
+    cholesky_by(a, |_, d| d > 0.0 && d.is_finite())
 }
 
 /// Reciprocals of the diagonal of `L`.
@@ -224,7 +243,7 @@ impl<const D: usize> Tri<D> {
     /// (NaN included; unlike [`cholesky`], an infinite pivot is accepted).
     #[inline]
     pub fn new(a: &Mat<D>) -> Option<Self> {
-        cholesky_by(a, |d| d > 0.0).map(|l| Self { l })
+        cholesky_by(a, |_, d| d > 0.0).map(|l| Self { l })
     }
 
     /// Factor of `a + b` (row-major slices, lower triangles read).
