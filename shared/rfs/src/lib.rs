@@ -27,6 +27,7 @@ pub mod mixture;
 pub mod phd;
 pub mod rng;
 pub mod run;
+pub mod safety;
 pub mod scenario;
 pub mod stages;
 pub mod stop;

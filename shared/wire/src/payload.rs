@@ -268,7 +268,7 @@ impl DoneStatus {
 /// A stage's report that it finished a command, with its scalar outputs. 88 bytes.
 ///
 /// `values` by stage: filter `[expected_count, 0, 0, 0]`; controller `[distance, effort,
-/// objective, 0]` with `iterations`; plant and sensor `[count of records published, 0, 0, 0]`.
+/// objective, agents the safety filter braked]` with `iterations`; plant and sensor `[count of records published, 0, 0, 0]`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("rfs_swarm::wire::DoneReport::v3")]

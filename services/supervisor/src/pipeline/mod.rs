@@ -596,6 +596,7 @@ fn lock_step(
                 effort: c.values[1],
                 iterations: c.iterations,
                 objective: c.values[2],
+                braked: c.values[3] as u64,
             },
             dones,
             round_trip: rt,

@@ -406,6 +406,20 @@ impl Grid {
         found
     }
 
+    /// Calls `f(j)` for every point `j` of the cells that may hold points within `radius` of `q`
+    /// (a superset: the caller checks the distance), cell by cell outwards from `q`.
+    pub fn near(&self, q: &[f64], radius: f64, f: &mut impl FnMut(u32)) {
+        self.search(q, &mut |e| match e {
+            Event::Cell(c, lb) => {
+                if lb <= radius {
+                    self.items(c).iter().for_each(|&j| f(j));
+                }
+                false
+            }
+            Event::Ring(b) => b > radius,
+        });
+    }
+
     /// The cell of point `j` (of the grid's own points).
     #[inline]
     pub fn cell_of_point(&self, j: u32) -> u32 {

@@ -5,6 +5,7 @@
 //! to the same writer and digest.
 
 use super::record::{AgentRecord, RunDigest, TickRecord};
+use super::separation::{SeparationLog, SeparationMeter};
 use super::summary::{LogHistogram, StageTimes, nearest_target_error, settling_time};
 use super::writer::{Columns, Csv, RunWriter, TableFormat};
 use crate::error::{Result, RfsError};
@@ -38,6 +39,8 @@ pub struct RunRecorder {
     /// Running sums and count of OSPA, GOSPA and |extracted - true| (constant memory).
     tracking_sums: [f64; 3],
     tracking_n: u64,
+    separation: SeparationMeter,
+    separation_log: SeparationLog,
 }
 
 impl RunRecorder {
@@ -68,12 +71,20 @@ impl RunRecorder {
             tracking,
             tracking_sums: [0.0; 3],
             tracking_n: 0,
+            separation: SeparationMeter::of(s)?,
+            separation_log: SeparationLog::default(),
         })
     }
 
     /// Records one tick.
-    pub fn record(&mut self, r: TickRecord) -> Result<()> {
+    pub fn record(&mut self, mut r: TickRecord) -> Result<()> {
         self.digest.update(&r);
+        let xs: Vec<&[f64]> = r.agents.iter().map(|a| a.x.as_slice()).collect();
+        let us: Vec<&[f64]> = r.agents.iter().map(|a| a.u.as_slice()).collect();
+        let sep = self.separation.measure(r.k, &xs, &us);
+        self.separation_log.add(r.k, sep, r.braked);
+        r.min_separation = sep.at_tick;
+        r.min_separation_between = sep.between;
         self.writer.write_tick(&r)?;
         if r.iterations > 0 || r.control_ms > 0.0 {
             self.control_ms.add(r.control_ms);
@@ -197,6 +208,10 @@ impl RunRecorder {
                 }}),
             );
         }
+        merge(
+            &mut summary,
+            json!({ "safety": self.separation_log.summary(s) }),
+        );
         merge(&mut summary, extra);
         self.writer.finish(&summary)?;
         Ok(RunOutcome { summary, digest })
@@ -323,6 +338,9 @@ fn tick_record(
         iterations: ctrl.iterations,
         control_ms: timing.0,
         filter_ms: timing.1,
+        braked: ctrl.braked,
+        min_separation: f64::NAN,
+        min_separation_between: f64::NAN,
     })
 }
 

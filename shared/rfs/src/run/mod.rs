@@ -2,6 +2,7 @@
 
 pub mod closed_loop;
 pub mod record;
+pub mod separation;
 pub mod summary;
 pub mod tracking;
 pub mod writer;

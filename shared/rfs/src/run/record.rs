@@ -44,6 +44,15 @@ pub struct TickRecord {
     pub control_ms: f64,
     /// Wall time of the filter step, ms (not part of the digest).
     pub filter_ms: f64,
+    /// Agents (components) the safety filter braked at this tick (in the digest through the
+    /// controls they apply).
+    pub braked: u64,
+    /// Closest pair of true agents at this tick, m; filled in by the recorder (not part of the
+    /// digest: it follows from the agents).
+    pub min_separation: f64,
+    /// Closest approach of true agents during the step to the next tick, m (NaN at the last);
+    /// filled in by the recorder.
+    pub min_separation_between: f64,
 }
 
 /// A running SHA-256 over the tick records' bit patterns, in tick order.

@@ -542,7 +542,7 @@ pub fn estimate_run_bytes(s: &Scenario) -> f64 {
     let axes = npos.min(3.0);
     let targets = s.targets.len() as f64;
     let row = kw + F; // k, t
-    let per_tick = (row + 6.0 * F + 4.0 * SMALL + n0 * axes * F) // ticks.csv
+    let per_tick = (row + 8.0 * F + 4.0 * SMALL + n0 * axes * F) // ticks.csv
         + agents * (row + 2.0 * SMALL + (nx + nu) * F) // agents.csv
         + agents * (row + SMALL + nx * F) // estimates.csv (about one estimate per agent)
         + targets * (row + SMALL + npos * F) // targets.csv
@@ -760,6 +760,8 @@ pub fn run_tables(c: &Columns) -> Vec<TableSpec> {
                 ("extracted_count", I),
                 ("ospa", F),
                 ("iterations", I),
+                ("min_separation", F),
+                ("min_separation_between", F),
             ],
         ),
         TableSpec::new("agents", &["k", "t", "id", "alive"], &[])
@@ -994,6 +996,8 @@ impl RunWriter {
             count(r.estimates.len()),
             Cell::Float(r.ospa),
             Cell::Int(r.iterations),
+            Cell::Float(r.min_separation),
+            Cell::Float(r.min_separation_between),
         ]);
         sinks[TICKS].write_row(row)?;
         for a in &r.agents {
@@ -1221,7 +1225,7 @@ mod tests {
         w.finish(&serde_json::json!({"ok": true})).unwrap();
         // ticks.csv: per-tick scalars only, whatever the swarm; the agent is in agents.csv.
         let ticks = fs::read_to_string(out.join("ticks.csv")).unwrap();
-        assert!(ticks.lines().all(|l| l.split(',').count() == 10), "{ticks}");
+        assert!(ticks.lines().all(|l| l.split(',').count() == 12), "{ticks}");
         let agents = fs::read_to_string(out.join("agents.csv")).unwrap();
         let lines: Vec<&str> = agents.lines().collect();
         assert_eq!(lines[0], "k,t,id,alive,x,y,vx,vy,ax,ay");

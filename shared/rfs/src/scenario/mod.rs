@@ -8,6 +8,7 @@ mod checks;
 mod model;
 pub mod overrides;
 pub mod patterns;
+pub mod safety;
 mod schedule;
 pub mod spec;
 
@@ -235,14 +236,25 @@ impl Scenario {
                     ),
                 ));
             }
-            for _ in 0..r.count {
+            // With min_spacing, Poisson-disk positions (the planar axis last, at 0).
+            let spaced = match r.min_spacing {
+                Some(sp) => {
+                    let random_axes = if r.planar { np.min(2) } else { np };
+                    Some(
+                        safety::poisson_box(&mut rng, r.count, r.position_box, np, random_axes, sp)
+                            .map_err(keyed)?,
+                    )
+                }
+                None => None,
+            };
+            for i in 0..r.count {
                 let mut x = vec![0.0; nx];
                 for (a, &pi) in model.position_indices.iter().enumerate() {
                     let planar_axis = r.planar && a == 2;
-                    x[pi] = if planar_axis {
-                        0.0
-                    } else {
-                        rng.uniform_in(r.position_box[0], r.position_box[1])
+                    x[pi] = match &spaced {
+                        Some(p) => p[i][a],
+                        None if planar_axis => 0.0,
+                        None => rng.uniform_in(r.position_box[0], r.position_box[1]),
                     };
                 }
                 if r.drift_free && n_motion > 0.0 {
@@ -387,6 +399,7 @@ impl Scenario {
             crate::gaussian::cholesky("control weight R", &r, nu)
                 .map_err(|e| wrap("controller.r", e))?;
         }
+        safety::check_section(&spec, &targets).map_err(keyed)?;
         let name = spec
             .name
             .clone()

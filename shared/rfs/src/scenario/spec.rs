@@ -214,6 +214,9 @@ pub struct RandomInitSpec {
     /// Clohessy-Wiltshire drift-free velocity `vy = -2 n x` (otherwise velocities are zero).
     #[serde(default)]
     pub drift_free: bool,
+    /// No two agents closer than this (m): Poisson-disk sampling in the box (dart throwing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_spacing: Option<f64>,
 }
 
 /// `[initial]`: the initial swarm.
@@ -445,6 +448,29 @@ pub struct ScenarioSpec {
     pub sensor: Option<SensorSection>,
     /// Filter.
     pub filter: Option<FilterSection>,
+    /// Minimum separation: measured always, enforced with `min_separation`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safety: Option<SafetySection>,
+}
+
+/// `[safety]`: the minimum separation between agents, measured every tick (`ticks.csv`,
+/// `summary.json`) and, with `min_separation`, enforced by the safety filter on each tick's
+/// controls.
+#[derive(Debug, Clone, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SafetySection {
+    /// No two agents closer than this (m) at any tick or between ticks: the safety filter.
+    pub min_separation: Option<f64>,
+    /// Pairs closer than this (m) count in the summary's `pairs_below` (default: `min_separation`,
+    /// else 0.5).
+    pub radius: Option<f64>,
+    /// Bound on every entry of the applied control, `|u_a| <= max_control`.
+    pub max_control: Option<f64>,
+    /// Sub-steps per step at which the filter holds pairs apart (default 8, at most 64).
+    pub substeps: Option<usize>,
+    /// Under imperfect information, a pair of estimates keeps `min_separation + k (s_i + s_j)`
+    /// apart, `s` the root of the trace of an estimate's position covariance (default k = 2).
+    pub sigma_margin: Option<f64>,
 }
 
 impl Default for InitialSpec {

@@ -402,7 +402,35 @@ pub fn controller(s: &Scenario) -> Result<ControllerStage> {
         dt: s.spec.dt,
         steps: s.spec.steps as u64,
         policy,
+        safety: safety_filter(s)?,
     })
+}
+
+/// The safety filter of `[safety] min_separation` (`None` without it): checked at
+/// `safety.substeps` sub-steps of the model, with the covariance margin under a filter.
+pub fn safety_filter(s: &Scenario) -> Result<Option<crate::safety::SafetyFilter>> {
+    let Some(sec) = s.spec.safety.as_ref() else {
+        return Ok(None);
+    };
+    let Some(d) = sec.min_separation else {
+        return Ok(None);
+    };
+    let count = sec.substeps.unwrap_or(8);
+    let sub = crate::scenario::build_model(&s.spec.model, s.spec.dt / count as f64)
+        .map_err(|e| scenario_error(s, "safety.substeps", e))?;
+    let filtered = s
+        .spec
+        .filter
+        .as_ref()
+        .is_some_and(|f| f.kind == FilterKind::Phd);
+    let k = if filtered {
+        sec.sigma_margin.unwrap_or(2.0)
+    } else {
+        0.0
+    };
+    crate::safety::SafetyFilter::new(&s.model, &sub, count, d, k, sec.max_control)
+        .map(Some)
+        .map_err(|e| scenario_error(s, "safety", e))
 }
 
 /// An error at `controller.<key>`.

@@ -27,6 +27,7 @@ use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::metrics::{PairingOptions, PairingState, PairingStats, kept_pairing};
 use crate::mixture::Mixture;
+use crate::safety::SafetyFilter;
 use rayon::prelude::*;
 
 /// How the stage plans: one of the tick controllers of [`crate::control`], which hold the plan
@@ -83,6 +84,9 @@ pub struct ControlStep {
     pub iterations: u64,
     /// Total cost of the solve at this tick (NaN when no solve).
     pub objective: f64,
+    /// Components the safety filter braked at this tick (no control within the bound kept them
+    /// apart; 0 without `[safety] min_separation`).
+    pub braked: u64,
 }
 
 /// The controller stage.
@@ -113,6 +117,9 @@ pub struct ControllerStage {
     pub(super) pairing: Option<PairingState>,
     /// The kept pairing's statistics at the last tick that made one (not part of the state).
     pub(super) last_pairing: Option<PairingStats>,
+    /// The safety filter on the applied controls (`[safety] min_separation`); the plan the
+    /// policy keeps is its own.
+    pub(super) safety: Option<SafetyFilter>,
 }
 
 /// `controller.assignment = "auto"` keeps the pairing for patterns of more points than this.
@@ -179,6 +186,7 @@ impl ControllerStage {
             effort: 0.0,
             iterations: 0,
             objective: f64::NAN,
+            braked: 0,
         }
     }
 
@@ -293,13 +301,31 @@ impl ControllerStage {
             }
             out
         };
-        let effort = self.effort(&out.controls);
+        let mut controls = out.controls;
+        let mut braked = 0;
+        if let Some(f) = &self.safety {
+            let t = std::time::Instant::now();
+            let rep = f.apply(est, &mut controls)?;
+            braked = rep.braked;
+            tracing::debug!(
+                tick = k,
+                pairs = rep.pairs,
+                adjusted = rep.adjusted,
+                braked = rep.braked,
+                rounds = rep.rounds,
+                unconverged = rep.unconverged,
+                safety_ms = t.elapsed().as_secs_f64() * 1e3,
+                "safety filter"
+            );
+        }
+        let effort = self.effort(&controls);
         Ok(ControlStep {
             iterations: out.diagnostics.as_ref().map_or(0, |d| d.iterations as u64),
             objective: out.objective.unwrap_or(f64::NAN),
-            controls: out.controls,
+            controls,
             distance,
             effort,
+            braked,
         })
     }
 

@@ -18,6 +18,7 @@ mod phd_parts;
 mod phd_vo;
 mod scale_transit;
 mod scenario_checks;
+mod safety;
 mod star_pattern;
 mod tracking_input;
 mod tracking_models;

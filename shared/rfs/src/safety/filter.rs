@@ -1,0 +1,594 @@
+//! The safety filter: the smallest change to a tick's controls that keeps every pair of estimated
+//! agents at least `d` apart over the next step.
+//!
+//! For each pair that comes near (its relative motion, straight between the filter's sub-steps,
+//! closer than `d` plus a buffer), the filter takes the line of sight `n` at the start of the step
+//! and asks that the pair stay on its own side of the plane `n . p = d` at every sub-step:
+//! `n . (C A(tau_s) (x_i - x_j) + C B(tau_s) (u_i - u_j)) >= d`, linear in the two controls, exact
+//! under the model's zero-order hold. A half-space is convex, so the straight path between two
+//! sub-steps that satisfy it satisfies it too, and `|p| >= n . p`: the pair is at least `d` apart at
+//! every sub-step and on the straight segments between them (buffered Voronoi cells, Zhou et al.
+//! 2017, over a step of the agents' own dynamics). The controls closest to the planned ones (least
+//! squares) under these constraints and the per-axis control bound are a small quadratic programme
+//! per cluster of coupled agents, solved by Hildreth's dual coordinate ascent in a fixed order; the
+//! clusters are independent and run in parallel. The result is checked, pairs that the change
+//! brought near are added, and the programme is solved again (at most [`ROUNDS`] times). A cluster
+//! with no feasible control within the bound (two agents already too close and too fast) brakes:
+//! each agent of a pair still too close accelerates away from its neighbours along the line of
+//! sight at the bound, and the report counts it.
+//!
+//! Under imperfect information the agents are the estimate's components of weight at least
+//! `min_weight`, and a pair must keep `d + k (s_i + s_j)` apart, `s` the square root of the trace of
+//! a component's position covariance.
+
+use super::separation::segment_min;
+use crate::dynamics::LinearModel;
+use crate::error::{Result, RfsError};
+use crate::mixture::Mixture;
+use rayon::prelude::*;
+
+/// Rounds of solve-and-check before the filter brakes the pairs still too close.
+pub const ROUNDS: usize = 16;
+/// Samples of the coast after the step: a pair must stay apart if both stopped thrusting at the
+/// end of the step for one more step, which bounds how fast it may close (without it, a pair
+/// could end a step just apart and closing too fast for any bounded control to stop it).
+const COAST: usize = 4;
+/// Sweeps of the dual coordinate ascent per solve.
+const SWEEPS: usize = 2000;
+/// The solver asks each pair for this much more than it needs, m ...
+const TIGHTEN: f64 = 1e-6;
+/// ... and stops when no constraint is short by more than this, m.
+const TOLERANCE: f64 = 5e-7;
+
+/// What one application of the filter did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SafetyReport {
+    /// Pairs constrained.
+    pub pairs: u64,
+    /// Agents (components) whose control the filter changed.
+    pub adjusted: u64,
+    /// Agents braked because no control within the bound kept them apart.
+    pub braked: u64,
+    /// Solve-and-check rounds run.
+    pub rounds: u32,
+    /// Cluster solves that stopped at the sweep limit before meeting every constraint.
+    pub unconverged: u64,
+}
+
+/// The filter of a model (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct SafetyFilter {
+    /// The minimum separation `d`.
+    pub min_separation: f64,
+    /// `k`: the margin per standard deviation of each estimate's position (0 under perfect
+    /// information).
+    pub sigma_margin: f64,
+    /// Bound on every control entry, `|u_a| <= b` (`None`: unbounded).
+    pub max_control: Option<f64>,
+    /// Components lighter than this are not agents: their controls pass unchanged.
+    pub min_weight: f64,
+    /// `(C A(tau_s), C B(tau_s))` (row-major, position rows) at `tau_s = s dt / S`, `s = 1..=S`.
+    subs: Vec<(Vec<f64>, Vec<f64>)>,
+    /// The same after the step and a coast (zero control) of `m dt / COAST`, `m = 1..=COAST`.
+    coast: Vec<(Vec<f64>, Vec<f64>)>,
+    pidx: Vec<usize>,
+    nx: usize,
+    nu: usize,
+    /// Sub-step length, s.
+    h: f64,
+}
+
+/// One constraint `g . (u_e - u_f) >= h` (`g` at `g0..g0 + nu` of the cluster's coefficients).
+#[derive(Debug, Clone, Copy)]
+struct Con {
+    e: usize,
+    f: usize,
+    g0: usize,
+    h: f64,
+}
+
+impl SafetyFilter {
+    /// The filter for steps of `model`, checked at `count` sub-steps (`sub` is the model over
+    /// `dt / count`).
+    pub fn new(
+        model: &LinearModel,
+        sub: &LinearModel,
+        count: usize,
+        min_separation: f64,
+        sigma_margin: f64,
+        max_control: Option<f64>,
+    ) -> Result<Self> {
+        if !(min_separation.is_finite() && min_separation > 0.0) {
+            return Err(RfsError::invalid(
+                "safety.min_separation",
+                format!("{min_separation} is not a positive distance"),
+            ));
+        }
+        if let Some(b) = max_control
+            && !(b.is_finite() && b > 0.0)
+        {
+            return Err(RfsError::invalid(
+                "safety.max_control",
+                format!("{b} is not a positive bound"),
+            ));
+        }
+        if count == 0 || sub.nx() != model.nx() || sub.nu() != model.nu() {
+            return Err(RfsError::invalid(
+                "safety.substeps",
+                "needs at least one sub-step of the same model",
+            ));
+        }
+        let (nx, nu) = (model.nx(), model.nu());
+        let pidx = model.position_indices.clone();
+        let mut a = nalgebra::DMatrix::<f64>::identity(nx, nx);
+        let mut b = nalgebra::DMatrix::<f64>::zeros(nx, nu);
+        let rows = |m: &nalgebra::DMatrix<f64>| -> Vec<f64> {
+            pidx.iter()
+                .flat_map(|&p| (0..m.ncols()).map(move |c| m[(p, c)]))
+                .collect()
+        };
+        let mut subs = Vec::with_capacity(count);
+        let mut free = Vec::with_capacity(count);
+        let mut f = nalgebra::DMatrix::<f64>::identity(nx, nx);
+        for _ in 0..count {
+            b = &sub.a * &b + &sub.b;
+            a = &sub.a * &a;
+            f = &sub.a * &f;
+            subs.push((rows(&a), rows(&b)));
+            free.push(f.clone());
+        }
+        // Coasting one more step: the free response A(sigma) after the step.
+        let per = count.div_ceil(COAST).max(1);
+        let coast = free
+            .iter()
+            .skip(per - 1)
+            .step_by(per)
+            .map(|fm| (rows(&(fm * &a)), rows(&(fm * &b))))
+            .collect();
+        Ok(Self {
+            min_separation,
+            sigma_margin,
+            max_control,
+            min_weight: 0.5,
+            subs,
+            coast,
+            pidx,
+            nx,
+            nu,
+            h: sub.dt,
+        })
+    }
+
+    /// Sub-steps per step.
+    pub fn substeps(&self) -> usize {
+        self.subs.len()
+    }
+
+    /// Filters `controls` (one row of `nu` per component of `est`) in place.
+    pub fn apply(&self, est: &Mixture, controls: &mut [f64]) -> Result<SafetyReport> {
+        let (nx, nu) = (self.nx, self.nu);
+        let n = est.len();
+        if controls.len() != n * nu || est.dim() != nx {
+            return Err(RfsError::dimension(
+                "safety filter controls",
+                n * nu,
+                controls.len(),
+            ));
+        }
+        let planned = controls.to_vec();
+        if let Some(b) = self.max_control {
+            controls.iter_mut().for_each(|v| *v = v.clamp(-b, b));
+        }
+        let agents: Vec<usize> = (0..n)
+            .filter(|&i| {
+                est.weights()[i] >= self.min_weight && est.mean(i).iter().all(|v| v.is_finite())
+            })
+            .collect();
+        let mut report = SafetyReport::default();
+        if agents.len() >= 2 {
+            let margin: Vec<f64> = agents
+                .iter()
+                .map(|&i| {
+                    let c = est.cov(i);
+                    let tr: f64 = self.pidx.iter().map(|&p| c[p * nx + p]).sum();
+                    self.sigma_margin * tr.max(0.0).sqrt()
+                })
+                .collect();
+            let x: Vec<&[f64]> = agents.iter().map(|&i| est.mean(i)).collect();
+            let u0: Vec<f64> = agents
+                .iter()
+                .flat_map(|&i| controls[i * nu..(i + 1) * nu].iter().copied())
+                .collect();
+            let u = self.filter(&x, &u0, &margin, &mut report);
+            for (e, &i) in agents.iter().enumerate() {
+                controls[i * nu..(i + 1) * nu].copy_from_slice(&u[e * nu..(e + 1) * nu]);
+            }
+        }
+        report.adjusted = (0..n)
+            .filter(|&i| controls[i * nu..(i + 1) * nu] != planned[i * nu..(i + 1) * nu])
+            .count() as u64;
+        if report.braked > 0 {
+            tracing::warn!(
+                braked = report.braked,
+                pairs = report.pairs,
+                "safety filter: no control within the bound keeps every pair {} m apart; braking",
+                self.min_separation
+            );
+        }
+        Ok(report)
+    }
+
+    /// The filtered controls of agents `x` planning `u0` (bounded already), with margins.
+    fn filter(
+        &self,
+        x: &[&[f64]],
+        u0: &[f64],
+        margin: &[f64],
+        report: &mut SafetyReport,
+    ) -> Vec<f64> {
+        let nu = self.nu;
+        // The path bends away from the straight segment between sub-steps by |p''| h^2 / 8;
+        // |p''| of a pair is the difference of the two controls (the drift terms of
+        // Clohessy-Wiltshire over a sub-step are far smaller and left out). The allowance takes
+        // twice the largest planned control entry (the bound would make it needlessly large).
+        let top = 2.0 * u0.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let bend = self.h * self.h / 8.0 * 2.0 * top * (nu as f64).sqrt();
+        let need = |e: usize, f: usize| self.min_separation + margin[e] + margin[f];
+        let need_c = |e: usize, f: usize| need(e, f) + bend;
+        let m_max = margin.iter().copied().fold(0.0, f64::max);
+        let buffer = 0.5 * self.min_separation;
+        let mut u = u0.to_vec();
+        let mut pairs: Vec<(usize, usize)> = Vec::new();
+        let mut cons: Vec<Con> = Vec::new();
+        let mut coef: Vec<f64> = Vec::new();
+        for round in 0..ROUNDS {
+            let path = self.path(x, &u);
+            // The first round constrains every pair that comes near; later rounds those the
+            // change brought too close (or a solve left too close).
+            let slack = if round == 0 { buffer } else { 0.0 };
+            let near = near_pairs(&path, self.pidx.len(), margin, m_max, slack, &need);
+            // A pair constrained already gets nothing new from the same constraints again.
+            let new: Vec<(usize, usize)> = near
+                .into_iter()
+                .filter(|p| pairs.binary_search(p).is_err())
+                .collect();
+            if new.is_empty() {
+                break;
+            }
+            report.rounds = round as u32 + 1;
+            for &(e, f) in &new {
+                self.constrain(x, &u, e, f, need_c(e, f), &mut cons, &mut coef);
+            }
+            pairs.extend(new);
+            pairs.sort_unstable();
+            pairs.dedup();
+            u = self.solve(u0, &cons, &coef, report);
+        }
+        report.pairs = pairs.len() as u64;
+        // Pairs still too close: brake them.
+        let path = self.path(x, &u);
+        let close = near_pairs(&path, self.pidx.len(), margin, m_max, 0.0, &need);
+        let close: Vec<(usize, usize)> = close
+            .into_iter()
+            .filter(|&(e, f)| {
+                // Within rounding of the requirement is kept.
+                let (m, _) = self.pair_min(&path, e, f);
+                m < need(e, f) * (1.0 - 1e-9)
+            })
+            .collect();
+        if !close.is_empty() {
+            let d = self.pidx.len();
+            let bound = self.max_control.unwrap_or_else(|| {
+                u0.iter().map(|v| v.abs()).fold(0.0, f64::max)
+            });
+            let mut dir = vec![0.0; x.len() * d];
+            let mut braked = vec![false; x.len()];
+            for &(e, f) in &close {
+                let los = self.line_of_sight(&path, e, f);
+                for k in 0..d {
+                    dir[e * d + k] += los[k];
+                    dir[f * d + k] -= los[k];
+                }
+                braked[e] = true;
+                braked[f] = true;
+            }
+            for (e, _) in braked.iter().enumerate().filter(|b| *b.1) {
+                // Away from the neighbours along the position axes the controls act on (one
+                // control per position axis; other models brake to zero control).
+                let v = &dir[e * d..(e + 1) * d];
+                let top = v.iter().map(|c| c.abs()).fold(0.0, f64::max);
+                for a in 0..nu {
+                    u[e * nu + a] = if nu == d && top > 0.0 {
+                        bound * v[a] / top
+                    } else {
+                        0.0
+                    };
+                }
+            }
+            report.braked = braked.iter().filter(|b| **b).count() as u64;
+        }
+        u
+    }
+
+    /// Positions of every agent at the `S + 1` instants of the step (row-major, `d` per agent).
+    /// (and of the coast after it, which the constraints also hold).
+    fn path(&self, x: &[&[f64]], u: &[f64]) -> Vec<Vec<f64>> {
+        let (nx, nu, d) = (self.nx, self.nu, self.pidx.len());
+        let mut out = Vec::with_capacity(self.subs.len() + self.coast.len() + 1);
+        out.push(
+            x.iter()
+                .flat_map(|xi| self.pidx.iter().map(move |&p| xi[p]))
+                .collect(),
+        );
+        for (ca, cb) in self.subs.iter().chain(&self.coast) {
+            let mut p = vec![0.0; x.len() * d];
+            for (e, xi) in x.iter().enumerate() {
+                let ui = &u[e * nu..(e + 1) * nu];
+                for r in 0..d {
+                    let ax: f64 = (0..nx).map(|c| ca[r * nx + c] * xi[c]).sum();
+                    let bu: f64 = (0..nu).map(|c| cb[r * nu + c] * ui[c]).sum();
+                    p[e * d + r] = ax + bu;
+                }
+            }
+            out.push(p);
+        }
+        out
+    }
+
+    /// The smallest distance of pair `(e, f)` over the step (straight between the instants).
+    fn pair_min(&self, path: &[Vec<f64>], e: usize, f: usize) -> (f64, f64) {
+        let d = self.pidx.len();
+        let seg = |p: &Vec<f64>, i: usize| p[i * d..(i + 1) * d].to_vec();
+        (0..path.len() - 1)
+            .map(|s| {
+                let (a, b) = (&path[s], &path[s + 1]);
+                segment_min(&seg(a, e), &seg(a, f), &seg(b, e), &seg(b, f))
+            })
+            .fold((f64::INFINITY, 0.0), |m, v| if v.0 < m.0 { v } else { m })
+    }
+
+    /// The unit line of sight from `f` to `e` at the start of the step (at the end when they
+    /// coincide, the first axis when they coincide throughout).
+    fn line_of_sight(&self, path: &[Vec<f64>], e: usize, f: usize) -> Vec<f64> {
+        let d = self.pidx.len();
+        for p in [&path[0], &path[path.len() - 1]] {
+            let r: Vec<f64> = (0..d).map(|k| p[e * d + k] - p[f * d + k]).collect();
+            let len = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if len > 1e-12 {
+                return r.iter().map(|v| v / len).collect();
+            }
+        }
+        let mut r = vec![0.0; d];
+        r[0] = 1.0;
+        r
+    }
+
+    /// Adds the constraints of pair `(e, f)`: on its side of the plane at distance `need` along
+    /// the line of sight, at every sub-step.
+    #[allow(clippy::too_many_arguments)]
+    fn constrain(
+        &self,
+        x: &[&[f64]],
+        u: &[f64],
+        e: usize,
+        f: usize,
+        need: f64,
+        cons: &mut Vec<Con>,
+        coef: &mut Vec<f64>,
+    ) {
+        let (nx, nu, d) = (self.nx, self.nu, self.pidx.len());
+        let path = self.path(
+            &[x[e], x[f]],
+            &[&u[e * nu..(e + 1) * nu], &u[f * nu..(f + 1) * nu]].concat(),
+        );
+        // The plane: normal to the pair's direction where it planned to come closest, if the
+        // pair is on its side of it now (a pair passing by keeps passing by), else normal to the
+        // line of sight now.
+        let rel_at = |p: &Vec<f64>| -> Vec<f64> { (0..d).map(|k| p[k] - p[d + k]).collect() };
+        let (s_min, _) = (0..path.len())
+            .map(|s| (s, rel_at(&path[s]).iter().map(|v| v * v).sum::<f64>()))
+            .fold((0, f64::INFINITY), |m, v| if v.1 < m.1 { v } else { m });
+        let r0 = rel_at(&path[0]);
+        let r_min = rel_at(&path[s_min]);
+        let len = r_min.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let n = if len > 1e-12 && r0.iter().zip(&r_min).map(|(a, b)| a * b).sum::<f64>() / len >= need
+        {
+            r_min.iter().map(|v| v / len).collect()
+        } else {
+            self.line_of_sight(&path, 0, 1)
+        };
+        let rel: Vec<f64> = (0..nx).map(|c| x[e][c] - x[f][c]).collect();
+        // A hair above the requirement, so that the solver's tolerance stays on the safe side.
+        let target = need + TIGHTEN;
+        for (ca, cb) in self.subs.iter().chain(&self.coast) {
+            let nc: f64 = (0..d)
+                .map(|r| n[r] * (0..nx).map(|c| ca[r * nx + c] * rel[c]).sum::<f64>())
+                .sum();
+            let g0 = coef.len();
+            coef.extend((0..nu).map(|c| (0..d).map(|r| n[r] * cb[r * nu + c]).sum::<f64>()));
+            if coef[g0..].iter().all(|v| *v == 0.0) {
+                coef.truncate(g0);
+                continue;
+            }
+            cons.push(Con {
+                e,
+                f,
+                g0,
+                h: target - nc,
+            });
+        }
+    }
+
+    /// The controls nearest `u0` under `cons` and the bound: per cluster of coupled agents, in
+    /// parallel.
+    fn solve(&self, u0: &[f64], cons: &[Con], coef: &[f64], report: &mut SafetyReport) -> Vec<f64> {
+        let nu = self.nu;
+        let n = u0.len() / nu;
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(p: &mut [usize], mut i: usize) -> usize {
+            while p[i] != i {
+                p[i] = p[p[i]];
+                i = p[i];
+            }
+            i
+        }
+        for c in cons {
+            let (a, b) = (root(&mut parent, c.e), root(&mut parent, c.f));
+            let (lo, hi) = (a.min(b), a.max(b));
+            parent[hi] = lo;
+        }
+        let mut by_root: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
+        for (k, c) in cons.iter().enumerate() {
+            by_root.entry(root(&mut parent, c.e)).or_default().push(k);
+        }
+        let clusters: Vec<Vec<usize>> = by_root.into_values().collect();
+        let solved: Vec<(Vec<(usize, Vec<f64>)>, bool)> = clusters
+            .par_iter()
+            .map(|ks| self.solve_cluster(u0, cons, coef, ks))
+            .collect();
+        let mut u = u0.to_vec();
+        for (cluster, converged) in solved {
+            // A cluster that did not converge has no feasible control (the iterate of an
+            // infeasible programme grows without bound): its agents keep their planned controls,
+            // and those of its pairs still too close brake.
+            report.unconverged += u64::from(!converged);
+            if converged {
+                for (e, ue) in cluster {
+                    u[e * nu..(e + 1) * nu].copy_from_slice(&ue);
+                }
+            }
+        }
+        u
+    }
+
+    /// Hildreth's method on one cluster (constraints `ks`): `u = u0 + sum lambda_c g_c`,
+    /// `lambda >= 0`, one coordinate at a time in a fixed order.
+    fn solve_cluster(
+        &self,
+        u0: &[f64],
+        cons: &[Con],
+        coef: &[f64],
+        ks: &[usize],
+    ) -> (Vec<(usize, Vec<f64>)>, bool) {
+        let nu = self.nu;
+        let mut members: Vec<usize> = ks.iter().flat_map(|&k| [cons[k].e, cons[k].f]).collect();
+        members.sort_unstable();
+        members.dedup();
+        let local = |e: usize| members.binary_search(&e).unwrap_or(0);
+        let mut u: Vec<f64> = members
+            .iter()
+            .flat_map(|&e| u0[e * nu..(e + 1) * nu].iter().copied())
+            .collect();
+        let lc: Vec<(usize, usize, &[f64], f64, f64)> = ks
+            .iter()
+            .map(|&k| {
+                let c = cons[k];
+                let g = &coef[c.g0..c.g0 + nu];
+                let gg = 2.0 * g.iter().map(|v| v * v).sum::<f64>();
+                (local(c.e), local(c.f), g, c.h, gg)
+            })
+            .collect();
+        let mut lam = vec![0.0; lc.len()];
+        // Bound multipliers: upper (u <= b) and lower (u >= -b) per entry.
+        let mut up = vec![0.0; u.len()];
+        let mut lo = vec![0.0; u.len()];
+        let mut converged = false;
+        for _ in 0..SWEEPS {
+            let mut worst = 0.0_f64;
+            for (c, l) in lc.iter().zip(lam.iter_mut()) {
+                let (e, f, g, h, gg) = *c;
+                let gu: f64 = (0..nu).map(|a| g[a] * (u[e * nu + a] - u[f * nu + a])).sum();
+                worst = worst.max(h - gu);
+                let step = ((h - gu) / gg).max(-*l);
+                if step != 0.0 {
+                    *l += step;
+                    for a in 0..nu {
+                        u[e * nu + a] += step * g[a];
+                        u[f * nu + a] -= step * g[a];
+                    }
+                }
+            }
+            if let Some(b) = self.max_control {
+                for k in 0..u.len() {
+                    // u <= b: multiplier pulls down; u >= -b: pushes up.
+                    worst = worst.max(u[k] - b).max(-b - u[k]);
+                    let s = (u[k] - b).max(-up[k]);
+                    up[k] += s;
+                    u[k] -= s;
+                    let s = (-b - u[k]).max(-lo[k]);
+                    lo[k] += s;
+                    u[k] += s;
+                }
+            }
+            if worst <= TOLERANCE {
+                converged = true;
+                break;
+            }
+        }
+        let out = members
+            .iter()
+            .enumerate()
+            .map(|(l, &e)| (e, u[l * nu..(l + 1) * nu].to_vec()))
+            .collect();
+        (out, converged)
+    }
+}
+
+/// The pairs whose straight-between-instants distance comes below `need(e, f) + slack`, sorted.
+fn near_pairs(
+    path: &[Vec<f64>],
+    d: usize,
+    margin: &[f64],
+    m_max: f64,
+    slack: f64,
+    need: &(dyn Fn(usize, usize) -> f64 + Sync),
+) -> Vec<(usize, usize)> {
+    use crate::metrics::grid::{Coords, Grid};
+    let n = margin.len();
+    let mut out: Vec<(usize, usize)> = (0..path.len() - 1)
+        .into_par_iter()
+        .flat_map_iter(|s| {
+            let (a, b) = (&path[s], &path[s + 1]);
+            let len: Vec<f64> = (0..n)
+                .map(|i| {
+                    (0..d)
+                        .map(|k| (b[i * d + k] - a[i * d + k]).powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+                })
+                .collect();
+            let coords = Coords {
+                n,
+                d,
+                x: a.clone(),
+            };
+            let g = Grid::new(&coords, 2.0);
+            let mut found = Vec::new();
+            for i in 0..n {
+                // A pair is found from the agent that moves farther (the lower index on ties):
+                // the pair can come near only if its start distance is below `reach`.
+                let reach = need(i, i) - margin[i] + m_max + slack + 2.0 * len[i];
+                g.near(coords.pt(i), reach, &mut |j| {
+                    let j = j as usize;
+                    if j == i || len[j] > len[i] || (len[j] == len[i] && j < i) {
+                        return;
+                    }
+                    let (i, j) = (i.min(j), i.max(j));
+                    let (m, _) = segment_min(
+                        &a[i * d..(i + 1) * d],
+                        &a[j * d..(j + 1) * d],
+                        &b[i * d..(i + 1) * d],
+                        &b[j * d..(j + 1) * d],
+                    );
+                    if m < need(i, j) + slack {
+                        found.push((i, j));
+                    }
+                });
+            }
+            found
+        })
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}

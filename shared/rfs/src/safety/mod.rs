@@ -1,0 +1,9 @@
+//! Separation between agents: measured ([`separation`]: the closest pair at an instant and during
+//! a step, O(N) through a bucket grid) and enforced ([`filter`]: the smallest change to a tick's
+//! controls that keeps every pair at least `d` apart over the step).
+
+pub mod filter;
+pub mod separation;
+
+pub use filter::{SafetyFilter, SafetyReport};
+pub use separation::{Closest, SubSteps, closest_during, closest_pair, pairs_within};

@@ -1,0 +1,193 @@
+//! The safety filter's guarantee, checked by brute force: every pair at least `d` apart at every
+//! one of 64 exact sub-steps of the step after the filter, on random dense problems; the cases
+//! with no feasible control brake and say so.
+
+use rfs::Mixture;
+use rfs::dynamics::{LinearModel, clohessy_wiltshire, double_integrator};
+use rfs::safety::SafetyFilter;
+
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// The closest distance of any pair over the step, from the exact positions at `m` sub-steps.
+fn brute_min(fine: &LinearModel, m: usize, xs: &[Vec<f64>], u: &[f64]) -> f64 {
+    let nu = fine.nu();
+    let pidx = &fine.position_indices;
+    let mut states = xs.to_vec();
+    let mut best = f64::INFINITY;
+    for s in 0..=m {
+        for i in 0..states.len() {
+            for j in i + 1..states.len() {
+                let r: f64 = pidx
+                    .iter()
+                    .map(|&p| (states[i][p] - states[j][p]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                best = best.min(r);
+            }
+        }
+        if s < m {
+            for (i, x) in states.iter_mut().enumerate() {
+                *x = fine.step(x, &u[i * nu..(i + 1) * nu]);
+            }
+        }
+    }
+    best
+}
+
+/// `n` agents at least `spacing` apart in a `side` box, velocities up to `vmax`, planned controls
+/// up to `umax` towards the box's centre (they converge).
+fn problem(
+    r: &mut Lcg,
+    model: &LinearModel,
+    n: usize,
+    side: f64,
+    spacing: f64,
+    vmax: f64,
+    umax: f64,
+) -> (Mixture, Vec<Vec<f64>>, Vec<f64>) {
+    let nx = model.nx();
+    let pidx = model.position_indices.clone();
+    let vidx = model.velocity_indices.clone();
+    let mut xs: Vec<Vec<f64>> = Vec::new();
+    while xs.len() < n {
+        let mut x = vec![0.0; nx];
+        for (a, &p) in pidx.iter().enumerate() {
+            x[p] = if a < 2 { side * (r.next() - 0.5) } else { 0.0 };
+            if let Some(&v) = vidx.get(a)
+                && a < 2
+            {
+                x[v] = vmax * (2.0 * r.next() - 1.0);
+            }
+        }
+        let ok = xs.iter().all(|y| {
+            pidx.iter()
+                .map(|&p| (x[p] - y[p]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                >= spacing
+        });
+        if ok {
+            xs.push(x);
+        }
+    }
+    let mut cov = vec![0.0; nx * nx];
+    (0..nx).for_each(|a| cov[a * nx + a] = 0.01);
+    let mut mix = Mixture::new(nx).unwrap();
+    for x in &xs {
+        mix.push(1.0, x, &cov).unwrap();
+    }
+    let nu = model.nu();
+    let u: Vec<f64> = xs
+        .iter()
+        .flat_map(|x| {
+            (0..nu).map(move |a| {
+                let p = x[model.position_indices[a]];
+                -umax * p.signum()
+            })
+        })
+        .collect();
+    (mix, xs, u)
+}
+
+#[test]
+fn the_filter_keeps_every_pair_apart_on_dense_random_problems() {
+    let d = 0.5;
+    // (model, the model over 1/64 of its step, the filter's sub-step model, seed)
+    let di = |dt: f64| double_integrator(dt).unwrap();
+    let n_orbit = 0.00110678;
+    let cw = |dt: f64| clohessy_wiltshire(n_orbit, dt).unwrap();
+    let cases: Vec<(LinearModel, LinearModel, LinearModel, f64, f64, u64)> = vec![
+        (di(1.0), di(1.0 / 64.0), di(1.0 / 8.0), 0.4, 1.0, 1),
+        (di(1.0), di(1.0 / 64.0), di(1.0 / 8.0), 0.4, 1.0, 2),
+        (cw(30.0), cw(30.0 / 64.0), cw(30.0 / 8.0), 0.01, 2e-3, 3),
+    ];
+    for (model, fine, sub, vmax, umax, seed) in cases {
+        let mut r = Lcg(seed);
+        let (mut unsafe_plans, mut braked) = (0, 0);
+        for trial in 0..20 {
+            let (mix, xs, mut u) = problem(&mut r, &model, 40, 6.0, d * 1.05, vmax, umax);
+            let planned = u.clone();
+            let before = brute_min(&fine, 64, &xs, &planned);
+            let f = SafetyFilter::new(&model, &sub, 8, d, 0.0, Some(4.0 * umax)).unwrap();
+            let rep = f.apply(&mix, &mut u).unwrap();
+            let after = brute_min(&fine, 64, &xs, &u);
+            assert!(u.iter().all(|v| v.abs() <= 4.0 * umax), "bound");
+            unsafe_plans += usize::from(before < d);
+            braked += usize::from(rep.braked > 0);
+            if rep.braked == 0 {
+                assert!(
+                    after >= d,
+                    "seed {seed} trial {trial}: {after} < {d} (before {before}, {rep:?})"
+                );
+            }
+            if before >= d + 0.1 && rep.pairs == 0 {
+                assert_eq!(u, planned, "nothing near: the plan passes unchanged");
+            }
+        }
+        // The plans did bring pairs too close, and the filter kept them apart without braking.
+        eprintln!("seed {seed}: {unsafe_plans} unsafe plans of 20, {braked} braked");
+        assert!(unsafe_plans >= 10, "seed {seed}: {unsafe_plans}");
+        assert!(braked <= 2, "seed {seed}: {braked}");
+    }
+}
+
+#[test]
+fn a_pair_too_fast_to_stop_brakes_along_the_line_of_sight() {
+    let model = double_integrator(1.0).unwrap();
+    let sub = double_integrator(0.125).unwrap();
+    // Two agents 0.6 m apart closing at 2 m/s, controls bounded by 0.1 m/s^2: no control keeps
+    // 0.5 m.
+    let mut mix = Mixture::new(4).unwrap();
+    let cov = [
+        0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01,
+    ];
+    mix.push(1.0, &[0.0, 0.0, 1.0, 0.0], &cov).unwrap();
+    mix.push(1.0, &[0.6, 0.0, -1.0, 0.0], &cov).unwrap();
+    let mut u = vec![0.0; 4];
+    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, Some(0.1)).unwrap();
+    let rep = f.apply(&mix, &mut u).unwrap();
+    assert_eq!(rep.braked, 2, "{rep:?}");
+    // Each accelerates away from the other at the bound.
+    assert_eq!(u, vec![-0.1, 0.0, 0.1, 0.0]);
+}
+
+#[test]
+fn a_light_component_is_not_an_agent() {
+    let model = double_integrator(1.0).unwrap();
+    let sub = double_integrator(0.125).unwrap();
+    let mut mix = Mixture::new(4).unwrap();
+    let cov = [
+        0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01,
+    ];
+    mix.push(1.0, &[0.0, 0.0, 0.0, 0.0], &cov).unwrap();
+    mix.push(0.2, &[0.1, 0.0, 0.0, 0.0], &cov).unwrap();
+    let mut u = vec![0.0; 4];
+    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, None).unwrap();
+    let rep = f.apply(&mix, &mut u).unwrap();
+    assert_eq!((rep.pairs, rep.adjusted), (0, 0));
+}
+
+#[test]
+fn bad_settings_are_named() {
+    let model = double_integrator(1.0).unwrap();
+    let sub = double_integrator(0.125).unwrap();
+    for (d, b, key) in [
+        (0.0, None, "safety.min_separation"),
+        (f64::NAN, None, "safety.min_separation"),
+        (0.5, Some(-1.0), "safety.max_control"),
+    ] {
+        let e = SafetyFilter::new(&model, &sub, 8, d, 0.0, b)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(key), "{e}");
+    }
+}
