@@ -1,5 +1,5 @@
 //! What single iceoryx2 operations cost, in one process (no wake-ups): the pieces a pipeline
-//! tick is made of. `cargo run --release -p wire --example ops`
+//! tick is made of. `cargo run --release -p bench --bin ops`
 //!
 //! Prints the median over many repetitions of: receiving from an empty topic, sending a small
 //! fixed sample and receiving it, publishing a 4-record slice quietly and receiving it,

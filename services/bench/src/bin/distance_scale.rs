@@ -4,7 +4,7 @@
 //! value_grad_hess_blocks; median of `--reps`), single-threaded.
 //!
 //! ```text
-//! cargo run --release -p rfs --example distance_scale -- [--scenario FILE] [--reps R] [--only box|formed] [--set K=V]...
+//! cargo run --release -p bench --bin distance_scale -- [--scenario FILE] [--reps R] [--only box|formed] [--set K=V]...
 //! ```
 
 use rfs::cost::PositionCost;

@@ -5,9 +5,9 @@
 //! supervisor [reads mixture(k) fully]. Every wait is a blocking WaitSet wait.
 //!
 //! ```text
-//! cargo run --release -p wire --example roundtrip -- --ticks 100000 --components 0
-//! cargo run --release -p wire --example roundtrip -- --ticks 20000 --components 1000
-//! cargo run --release -p wire --example roundtrip -- --ticks 20000 --components 1000 --fixed
+//! cargo run --release -p bench --bin roundtrip -- --ticks 100000 --components 0
+//! cargo run --release -p bench --bin roundtrip -- --ticks 20000 --components 1000
+//! cargo run --release -p bench --bin roundtrip -- --ticks 20000 --components 1000 --fixed
 //! ```
 //! `--components 0` sends no mixture; `--fixed` uses a fixed-capacity 4096-component payload
 //! instead of the slice payload, for comparison.

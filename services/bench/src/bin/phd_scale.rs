@@ -4,7 +4,7 @@
 //! shared, so CPU time moves less with the load than the wall clock), and a hash of the posteriors
 //! of three further steps (to check that a change leaves the results bit for bit).
 //!
-//! `cargo run --release -p rfs --example phd_scale -- [REPS] [TARGETS]` (TARGETS: 10, 80, 1000 or
+//! `cargo run --release -p bench --bin phd_scale -- [REPS] [TARGETS]` (TARGETS: 10, 80, 1000 or
 //! 10000; all four by default).
 use rfs::Mixture;
 use rfs::phd::{

@@ -10,7 +10,7 @@
 //! `no_gate` the optimised filter with the gate and the likelihood cut-off disabled (every pair
 //! evaluated); neither runs at 10,000 targets (about 20 s and hours per step).
 //!
-//! `cargo bench -p rfs --bench phd -- --warm-up-time 1 --measurement-time 3`
+//! `cargo bench -p bench --bench phd -- --warm-up-time 1 --measurement-time 3`
 
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use rfs::Mixture;

@@ -4,7 +4,7 @@
 //! bound on its distance from the optimum.
 //!
 //! ```text
-//! cargo run --release -p rfs --example assign_scale -- [N] [--exact] [--ticks K] [--step F]
+//! cargo run --release -p bench --bin assign_scale -- [N] [--exact] [--ticks K] [--step F]
 //! ```
 //! The scenario is `config/cw1000_perfect.toml` made N agents (count, pattern_count and the box
 //! half-width `3.6037 sqrt(N / 1000)` m), as `scale-bench` makes it.
