@@ -350,7 +350,11 @@ fn spawn_heartbeat(
 }
 
 /// Runs the stage until shutdown. Returns `Ok` on a shutdown command or signal.
-pub fn run_stage<L: StageLogic>(ctx: &StageCtx, ports: &Ports, logic: &mut L) -> Result<()> {
+pub fn run_stage<L: StageLogic + ?Sized>(
+    ctx: &StageCtx,
+    ports: &Ports,
+    logic: &mut L,
+) -> Result<()> {
     let mut io = Io {
         ports,
         inputs: Inputs::new(ctx.sizing.nx).map_err(|e| WireError::Config {
@@ -584,7 +588,12 @@ impl Control<'_> {
     /// Reads every pending command: steps for this stage join the queue; a restore abandons the
     /// queue and the tick in progress (they belong to the attempt being undone) and is carried
     /// out at once. True on shutdown.
-    fn read<L: StageLogic>(&self, cmds: &mut Commands, io: &mut Io, logic: &mut L) -> Result<bool> {
+    fn read<L: StageLogic + ?Sized>(
+        &self,
+        cmds: &mut Commands,
+        io: &mut Io,
+        logic: &mut L,
+    ) -> Result<bool> {
         let (run, me) = (self.ctx.run, self.ctx.stage);
         while let Some(cmd) = self.steps.try_recv()? {
             cmds.idle_since = Instant::now();
@@ -625,7 +634,7 @@ impl Control<'_> {
     }
 
     /// Restores the state `cmd` asks for from this stage's blob and reports.
-    fn restore<L: StageLogic>(
+    fn restore<L: StageLogic + ?Sized>(
         &self,
         cmd: &crate::StepCommand,
         io: &mut Io,
@@ -745,6 +754,22 @@ pub fn stage_main<L: StageLogic>(
     args: StageArgs,
     build: impl FnOnce(&rfs::scenario::Scenario) -> StageResult<L>,
 ) -> std::process::ExitCode {
+    // The runner is compiled once, here, for `dyn StageLogic`: generic over `L` it was compiled
+    // again in each of the four stage crates (about 10 CPU s each; one virtual call per tick).
+    let mut build = Some(build);
+    stage_main_dyn(stage, args, &mut |s| {
+        let build = build.take().expect("a stage is built once");
+        Ok(Box::new(build(s)?))
+    })
+}
+
+/// [`stage_main`] for a logic behind `dyn`.
+#[allow(clippy::type_complexity)]
+fn stage_main_dyn<'a>(
+    stage: StageId,
+    args: StageArgs,
+    build: &mut dyn FnMut(&rfs::scenario::Scenario) -> StageResult<Box<dyn StageLogic + 'a>>,
+) -> std::process::ExitCode {
     init_stage_logs();
     // A failure that a restart would repeat (the scenario, a buffer too small) exits with
     // EXIT_DETERMINISTIC, so the supervisor stops the run instead of retrying it.
@@ -768,7 +793,7 @@ pub fn stage_main<L: StageLogic>(
         let ctx = StageCtx::connect(run, stage, sizing).map_err(|e| (false, e.to_string()))?;
         let io = Ports::open(&ctx.node, run, stage, perfect, sizing)
             .map_err(|e| (false, e.to_string()))?;
-        run_stage(&ctx, &io, &mut logic).map_err(|e| {
+        run_stage(&ctx, &io, &mut *logic).map_err(|e| {
             (
                 matches!(e, WireError::CountOverCapacity { .. }),
                 e.to_string(),
