@@ -30,7 +30,12 @@ impl StageLogic for ControllerLogic {
             snapshot::encode_controller(&self.ctrl.snapshot())
         });
         Ok(Outcome {
-            values: [step.distance, step.effort, step.objective, step.braked as f64],
+            values: [
+                step.distance,
+                step.effort,
+                step.objective,
+                step.braked as f64,
+            ],
             iterations: step.iterations,
             snapshot: snap,
         })

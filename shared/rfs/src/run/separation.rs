@@ -125,7 +125,9 @@ impl SeparationLog {
     /// `summary.json`'s `safety` section.
     pub fn summary(&self, s: &Scenario) -> Value {
         let sec = s.spec.safety.as_ref();
-        let pair = |m: Option<(f64, u64)>| m.map_or((Value::Null, Value::Null), |(v, k)| (json!(v), json!(k)));
+        let pair = |m: Option<(f64, u64)>| {
+            m.map_or((Value::Null, Value::Null), |(v, k)| (json!(v), json!(k)))
+        };
         let (min, min_k) = pair(self.min);
         let (between, between_k) = pair(self.min_between);
         json!({

@@ -1111,7 +1111,7 @@ mod tests {
             .iter()
             .map(|(_, k)| if *k == ColumnKind::Int { 'i' } else { 'f' })
             .collect();
-        assert_eq!(kinds, "iffffififi");
+        assert_eq!(kinds, "iffffifififf");
         assert_eq!(t[TARGETS].column_names(), ["k", "t", "index", "x", "y"]);
         assert_eq!(t[TIMING].index("filter_ms"), Some(2));
     }

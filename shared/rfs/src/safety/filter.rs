@@ -78,6 +78,9 @@ pub struct SafetyFilter {
     h: f64,
 }
 
+/// A cluster's agents and their controls.
+type Solved = Vec<(usize, Vec<f64>)>;
+
 /// One constraint `g . (u_e - u_f) >= h` (`g` at `g0..g0 + nu` of the cluster's coefficients).
 #[derive(Debug, Clone, Copy)]
 struct Con {
@@ -230,8 +233,8 @@ impl SafetyFilter {
         // The path bends away from the straight segment between sub-steps by |p''| h^2 / 8;
         // |p''| of a pair is the difference of the two controls (the drift terms of
         // Clohessy-Wiltshire over a sub-step are far smaller and left out). The allowance takes
-        // twice the largest planned control entry (the bound would make it needlessly large).
-        let top = 2.0 * u0.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        // the largest planned control entry (the bound would make it needlessly large).
+        let top = u0.iter().map(|v| v.abs()).fold(0.0, f64::max);
         let bend = self.h * self.h / 8.0 * 2.0 * top * (nu as f64).sqrt();
         let need = |e: usize, f: usize| self.min_separation + margin[e] + margin[f];
         let need_c = |e: usize, f: usize| need(e, f) + bend;
@@ -278,9 +281,9 @@ impl SafetyFilter {
             .collect();
         if !close.is_empty() {
             let d = self.pidx.len();
-            let bound = self.max_control.unwrap_or_else(|| {
-                u0.iter().map(|v| v.abs()).fold(0.0, f64::max)
-            });
+            let bound = self
+                .max_control
+                .unwrap_or_else(|| u0.iter().map(|v| v.abs()).fold(0.0, f64::max));
             let mut dir = vec![0.0; x.len() * d];
             let mut braked = vec![false; x.len()];
             for &(e, f) in &close {
@@ -391,7 +394,8 @@ impl SafetyFilter {
         let r0 = rel_at(&path[0]);
         let r_min = rel_at(&path[s_min]);
         let len = r_min.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let n = if len > 1e-12 && r0.iter().zip(&r_min).map(|(a, b)| a * b).sum::<f64>() / len >= need
+        let n = if len > 1e-12
+            && r0.iter().zip(&r_min).map(|(a, b)| a * b).sum::<f64>() / len >= need
         {
             r_min.iter().map(|v| v / len).collect()
         } else {
@@ -442,7 +446,7 @@ impl SafetyFilter {
             by_root.entry(root(&mut parent, c.e)).or_default().push(k);
         }
         let clusters: Vec<Vec<usize>> = by_root.into_values().collect();
-        let solved: Vec<(Vec<(usize, Vec<f64>)>, bool)> = clusters
+        let solved: Vec<(Solved, bool)> = clusters
             .par_iter()
             .map(|ks| self.solve_cluster(u0, cons, coef, ks))
             .collect();
@@ -469,7 +473,7 @@ impl SafetyFilter {
         cons: &[Con],
         coef: &[f64],
         ks: &[usize],
-    ) -> (Vec<(usize, Vec<f64>)>, bool) {
+    ) -> (Solved, bool) {
         let nu = self.nu;
         let mut members: Vec<usize> = ks.iter().flat_map(|&k| [cons[k].e, cons[k].f]).collect();
         members.sort_unstable();
@@ -497,7 +501,9 @@ impl SafetyFilter {
             let mut worst = 0.0_f64;
             for (c, l) in lc.iter().zip(lam.iter_mut()) {
                 let (e, f, g, h, gg) = *c;
-                let gu: f64 = (0..nu).map(|a| g[a] * (u[e * nu + a] - u[f * nu + a])).sum();
+                let gu: f64 = (0..nu)
+                    .map(|a| g[a] * (u[e * nu + a] - u[f * nu + a]))
+                    .sum();
                 worst = worst.max(h - gu);
                 let step = ((h - gu) / gg).max(-*l);
                 if step != 0.0 {
@@ -557,11 +563,7 @@ fn near_pairs(
                         .sqrt()
                 })
                 .collect();
-            let coords = Coords {
-                n,
-                d,
-                x: a.clone(),
-            };
+            let coords = Coords { n, d, x: a.clone() };
             let g = Grid::new(&coords, 2.0);
             let mut found = Vec::new();
             for i in 0..n {

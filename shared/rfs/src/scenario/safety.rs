@@ -154,11 +154,20 @@ pub(super) fn poisson_box(
         let k = key_of(&p);
         let mut ok = true;
         'scan: for dx in -reach..=reach {
-            for dy in if random_axes > 1 { -reach..=reach } else { 0..=0 } {
-                for dz in if random_axes > 2 { -reach..=reach } else { 0..=0 } {
+            for dy in if random_axes > 1 {
+                -reach..=reach
+            } else {
+                0..=0
+            } {
+                for dz in if random_axes > 2 {
+                    -reach..=reach
+                } else {
+                    0..=0
+                } {
                     if let Some(v) = cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
                         for &j in v {
-                            let d2: f64 = (0..random_axes).map(|a| (p[a] - out[j][a]).powi(2)).sum();
+                            let d2: f64 =
+                                (0..random_axes).map(|a| (p[a] - out[j][a]).powi(2)).sum();
                             if d2 < spacing * spacing {
                                 ok = false;
                                 break 'scan;

@@ -191,3 +191,44 @@ fn bad_settings_are_named() {
         assert!(e.contains(key), "{e}");
     }
 }
+
+/// `[safety]` and `initial.random.min_spacing` mistakes are named with their key and numbers.
+#[test]
+fn bad_safety_settings_in_a_scenario_are_named() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/cw77_safe.toml"
+    ))
+    .unwrap();
+    let parse = |sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        rfs::scenario::Scenario::parse("cw77_safe.toml", &text, &sets, None)
+    };
+    assert!(parse(&[]).is_ok());
+    for (sets, key, words) in [
+        (
+            &["safety.min_separation=0.0"][..],
+            "safety.min_separation",
+            "positive",
+        ),
+        (
+            &["safety.min_separation=2.0"],
+            "safety.min_separation",
+            "pattern's spacing",
+        ),
+        (
+            &["safety.max_control=-1.0"],
+            "safety.max_control",
+            "positive",
+        ),
+        (&["safety.substeps=0"], "safety.substeps", "1..=64"),
+        (
+            &["initial.random.min_spacing=2.0"],
+            "initial.random.min_spacing",
+            "do not fit",
+        ),
+    ] {
+        let e = parse(sets).unwrap_err().to_string();
+        assert!(e.contains(key) && e.contains(words), "{sets:?}: {e}");
+    }
+}
