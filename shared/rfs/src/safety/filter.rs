@@ -451,12 +451,17 @@ impl SafetyFilter {
             .map(|ks| self.solve_cluster(u0, cons, coef, ks))
             .collect();
         let mut u = u0.to_vec();
+        // The iterate of a cluster that did not converge is kept unless it has grown far beyond
+        // the planned controls (an infeasible programme's iterate grows without bound): then its
+        // agents keep their planned controls. Pairs still too close brake either way.
+        let plan_top = u0.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let limit = 10.0 * self.max_control.unwrap_or(0.0).max(plan_top);
         for (cluster, converged) in solved {
-            // A cluster that did not converge has no feasible control (the iterate of an
-            // infeasible programme grows without bound): its agents keep their planned controls,
-            // and those of its pairs still too close brake.
             report.unconverged += u64::from(!converged);
-            if converged {
+            let sane = cluster
+                .iter()
+                .all(|(_, ue)| ue.iter().all(|v| v.is_finite() && v.abs() <= limit));
+            if converged || sane {
                 for (e, ue) in cluster {
                     u[e * nu..(e + 1) * nu].copy_from_slice(&ue);
                 }
