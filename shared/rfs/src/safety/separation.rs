@@ -68,14 +68,24 @@ pub fn closest_pair(pos: &[f64], d: usize) -> Option<Closest> {
         return None;
     }
     let (c, g) = grid_of(pos, d);
+    // An upper bound on the closest pair: the closest of neighbours in the order of the first
+    // coordinate. No point searches beyond it, so a far outlier stops after a ring or two instead
+    // of walking every empty ring out to the swarm.
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| c.pt(a)[0].total_cmp(&c.pt(b)[0]).then(a.cmp(&b)));
+    let ub = order
+        .windows(2)
+        .map(|w| dist(c.pt(w[0]), c.pt(w[1])))
+        .fold(f64::INFINITY, f64::min);
     (0..n)
         .into_par_iter()
         .map(|i| {
             let q = c.pt(i);
             let mut best: Option<Closest> = None;
+            let limit = |best: &Option<Closest>| best.map_or(ub, |b| b.distance.min(ub));
             g.search(q, &mut |e| match e {
                 Event::Cell(cell, lb) => {
-                    if best.is_some_and(|b| lb > b.distance) {
+                    if lb > limit(&best) {
                         return false;
                     }
                     for &j in g.items(cell) {
@@ -93,7 +103,7 @@ pub fn closest_pair(pos: &[f64], d: usize) -> Option<Closest> {
                     }
                     false
                 }
-                Event::Ring(b) => best.is_some_and(|x| b > x.distance),
+                Event::Ring(b) => b > limit(&best),
             });
             best
         })
