@@ -62,6 +62,9 @@ pub mod sync;
 pub mod tick;
 pub mod topology;
 
+#[cfg(test)]
+mod ipc_tests;
+
 pub use convert::{
     Expect, check_done, check_stamp, check_step, component_of, mixture_header, read_mixture,
     read_mixture_into, read_mixture_strict, validate,

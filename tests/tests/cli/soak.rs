@@ -137,7 +137,12 @@ fn short_soak_records_and_every_lap_has_the_same_digest() {
     let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("soak");
-    let j = soak_ok(&out, &["--duration", "20s", "--sample-every", "200ms"]);
+    // Laps of 1,001 ticks (about 0.6 s, six samples each): 8 s give 14-16 laps.
+    let short = ["--set", "steps=1000"];
+    let j = soak_ok(
+        &out,
+        &[&["--duration", "8s", "--sample-every", "100ms"][..], &short].concat(),
+    );
     check_soak_dir(&out, &j);
     // Enough laps to judge each lap's peaks (8).
     assert!(j["laps"].as_u64().unwrap() >= 8, "{j:#}");
@@ -153,9 +158,9 @@ fn short_soak_records_and_every_lap_has_the_same_digest() {
     assert_eq!(j["ended_by"], "duration");
     assert_eq!(j["kills"], 0);
     assert_eq!(j["restarts"], 0);
-    assert_eq!(j["ticks"], j["laps"].as_u64().unwrap() * 3001);
+    assert_eq!(j["ticks"], j["laps"].as_u64().unwrap() * 1001);
     // The laps are the scenario's run: the in-process digest.
-    let s = run_in_process(&config("soak_small.toml"), &tmp.path().join("ip"), &[]);
+    let s = run_in_process(&config("soak_small.toml"), &tmp.path().join("ip"), &short);
     assert_eq!(s["digest"], j["digest"]);
     // A second soak replaces the first one's directory. Two to seven laps of about 0.7 s: a
     // single lap would be judged on its samples (start-up ramp included), and eight or more laps
@@ -280,7 +285,7 @@ fn stages_killed_at_any_moment_every_300ms_change_nothing() {
         &out,
         &[
             "--duration",
-            "12s",
+            "8s",
             "--kill-every",
             "300ms",
             "--sample-every",

@@ -27,7 +27,9 @@ fn digest_with_threads(scenario: &str, extra: &[&str], threads: usize) -> String
 #[test]
 fn digests_do_not_depend_on_the_thread_count() {
     for (scenario, extra) in [
-        ("cw77_imperfect.toml", &[][..]),
+        // The first 30 of 80 ticks: births (tick 10) and deaths (tick 25), the filter's merging
+        // and pruning, the controller's parallel passes; the rest of the run adds no code path.
+        ("cw77_imperfect.toml", &["--set", "steps=30"][..]),
         ("cw1000_perfect.toml", &["--set", "steps=3"][..]),
     ] {
         let one = digest_with_threads(scenario, extra, 1);

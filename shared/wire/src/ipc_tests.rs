@@ -1,12 +1,13 @@
-//! In-process iceoryx2 tests: each test has its own run prefix and a [`RunGuard`] that removes
-//! every resource of the run even when the test fails.
+//! In-process iceoryx2 tests, a module of the unit tests (one test binary less to link): each
+//! test has its own run prefix and a [`RunGuard`] that removes every resource of the run even
+//! when the test fails.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use crate::*;
 use iceoryx2::prelude::SemanticString;
 use rfs::Mixture;
-use wire::*;
 
 fn setup() -> RunGuard {
     iceoryx_logs_to_tracing();
@@ -309,7 +310,7 @@ fn dead_node_is_detected_and_cleaned() {
         let rx = done.receiver(ReaderKind::Pipeline).unwrap();
         let status = std::process::Command::new(std::env::current_exe().unwrap())
             .args([
-                "child_creates_node_then_aborts",
+                "ipc_tests::child_creates_node_then_aborts",
                 "--exact",
                 "--ignored",
                 "--quiet",
