@@ -26,6 +26,7 @@ use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
 use rayon::prelude::*;
+use std::collections::BTreeMap;
 
 /// Rounds of solve-and-check before the filter brakes the pairs still too close.
 pub const ROUNDS: usize = 16;
@@ -34,7 +35,11 @@ pub const ROUNDS: usize = 16;
 /// could end a step just apart and closing too fast for any bounded control to stop it).
 const COAST: usize = 4;
 /// Sweeps of the dual coordinate ascent per solve.
-const SWEEPS: usize = 2000;
+const SWEEPS: usize = 10000;
+/// Over-relaxation of each pair's dual step (projected successive over-relaxation converges for
+/// any factor in (0, 2); 1 is Hildreth's method, 1.5 needed about a third of its sweeps on the
+/// dense random problems of the tests).
+const OVERRELAX: f64 = 1.5;
 /// The solver asks each pair for this much more than it needs, m ...
 const TIGHTEN: f64 = 1e-6;
 /// ... and stops when no constraint is short by more than this, m.
@@ -80,6 +85,15 @@ pub struct SafetyFilter {
 
 /// A cluster's agents and their controls.
 type Solved = Vec<(usize, Vec<f64>)>;
+
+/// A pair's plane `n . p >= target`: at each instant `g . (u_e - u_f) >= target - nc`, and which
+/// instants are in the programme.
+#[derive(Debug, Clone)]
+struct Plane {
+    rows: Vec<(Vec<f64>, f64)>,
+    taken: Vec<bool>,
+    target: f64,
+}
 
 /// One constraint `g . (u_e - u_f) >= h` (`g` at `g0..g0 + nu` of the cluster's coefficients).
 #[derive(Debug, Clone, Copy)]
@@ -162,11 +176,6 @@ impl SafetyFilter {
         })
     }
 
-    /// Sub-steps per step.
-    pub fn substeps(&self) -> usize {
-        self.subs.len()
-    }
-
     /// Filters `controls` (one row of `nu` per component of `est`) in place.
     pub fn apply(&self, est: &Mixture, controls: &mut [f64]) -> Result<SafetyReport> {
         let (nx, nu) = (self.nx, self.nu);
@@ -238,10 +247,25 @@ impl SafetyFilter {
         let bend = self.h * self.h / 8.0 * 2.0 * top * (nu as f64).sqrt();
         let need = |e: usize, f: usize| self.min_separation + margin[e] + margin[f];
         let need_c = |e: usize, f: usize| need(e, f) + bend;
+        // What the straight segments between instants must keep under controls `u` for the
+        // curve to keep `need`: the pair's own bend, `h^2 / 8 |u_e - u_f|`.
+        let bend_of = |u: &[f64], e: usize, f: usize| -> f64 {
+            let r2: f64 = (0..nu)
+                .map(|a| (u[e * nu + a] - u[f * nu + a]).powi(2))
+                .sum();
+            self.h * self.h / 8.0 * r2.sqrt()
+        };
+        let bend_max = |u: &[f64]| {
+            2.0 * self.h * self.h / 8.0
+                * u.iter().map(|v| v.abs()).fold(0.0, f64::max)
+                * (nu as f64).sqrt()
+        };
         let m_max = margin.iter().copied().fold(0.0, f64::max);
         let buffer = 0.5 * self.min_separation;
         let mut u = u0.to_vec();
-        let mut pairs: Vec<(usize, usize)> = Vec::new();
+        // Each constrained pair's plane (fixed when the pair is first constrained) and the
+        // instants constrained so far.
+        let mut planes: BTreeMap<(usize, usize), Plane> = BTreeMap::new();
         let mut cons: Vec<Con> = Vec::new();
         let mut coef: Vec<f64> = Vec::new();
         for round in 0..ROUNDS {
@@ -250,33 +274,69 @@ impl SafetyFilter {
             // change brought too close (or a solve left too close).
             let slack = if round == 0 { buffer } else { 0.0 };
             let near = near_pairs(&path, self.pidx.len(), margin, m_max, slack, &need);
-            // A pair constrained already gets nothing new from the same constraints again.
-            let new: Vec<(usize, usize)> = near
-                .into_iter()
-                .filter(|p| pairs.binary_search(p).is_err())
-                .collect();
-            if new.is_empty() {
+            let before = cons.len();
+            for (e, f) in near {
+                let plane = planes
+                    .entry((e, f))
+                    .or_insert_with(|| self.plane(x, &u, e, f, need_c(e, f)));
+                // The instant the current controls miss by most (in the first round, the
+                // tightest even if met): one constraint per pair and round keeps the programme
+                // small and well conditioned (for the double integrator every instant's
+                // constraint is parallel, so the tightest implies the others).
+                let du: Vec<f64> = (0..nu).map(|a| u[e * nu + a] - u[f * nu + a]).collect();
+                let pick = plane
+                    .rows
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, _)| !plane.taken[*k])
+                    .map(|(k, (g, nc))| {
+                        let gu: f64 = g.iter().zip(&du).map(|(a, b)| a * b).sum();
+                        let len = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+                        (k, (plane.target - nc - gu) / len)
+                    })
+                    .fold(None, |m: Option<(usize, f64)>, v| match m {
+                        Some(m) if m.1 >= v.1 => Some(m),
+                        _ => Some(v),
+                    });
+                match pick {
+                    Some((k, miss)) if round == 0 || miss > TOLERANCE => {
+                        plane.taken[k] = true;
+                        let (g, nc) = &plane.rows[k];
+                        cons.push(Con {
+                            e,
+                            f,
+                            g0: coef.len(),
+                            h: plane.target - nc,
+                        });
+                        coef.extend_from_slice(g);
+                    }
+                    _ => {}
+                }
+            }
+            if cons.len() == before {
                 break;
             }
             report.rounds = round as u32 + 1;
-            for &(e, f) in &new {
-                self.constrain(x, &u, e, f, need_c(e, f), &mut cons, &mut coef);
-            }
-            pairs.extend(new);
-            pairs.sort_unstable();
-            pairs.dedup();
             u = self.solve(u0, &cons, &coef, report);
         }
-        report.pairs = pairs.len() as u64;
+        report.pairs = planes.len() as u64;
         // Pairs still too close: brake them.
         let path = self.path(x, &u);
-        let close = near_pairs(&path, self.pidx.len(), margin, m_max, 0.0, &need);
+        let req = |e: usize, f: usize| need(e, f) + bend_of(&u, e, f);
+        let close = near_pairs(
+            &path,
+            self.pidx.len(),
+            margin,
+            m_max + bend_max(&u),
+            0.0,
+            &req,
+        );
         let close: Vec<(usize, usize)> = close
             .into_iter()
             .filter(|&(e, f)| {
                 // Within rounding of the requirement is kept.
                 let (m, _) = self.pair_min(&path, e, f);
-                m < need(e, f) * (1.0 - 1e-9)
+                m < req(e, f) * (1.0 - 1e-9)
             })
             .collect();
         if !close.is_empty() {
@@ -366,19 +426,9 @@ impl SafetyFilter {
         r
     }
 
-    /// Adds the constraints of pair `(e, f)`: on its side of the plane at distance `need` along
-    /// the line of sight, at every sub-step.
-    #[allow(clippy::too_many_arguments)]
-    fn constrain(
-        &self,
-        x: &[&[f64]],
-        u: &[f64],
-        e: usize,
-        f: usize,
-        need: f64,
-        cons: &mut Vec<Con>,
-        coef: &mut Vec<f64>,
-    ) {
+    /// The plane of pair `(e, f)` at distance `need` and its constraint at every instant of the
+    /// step and the coast.
+    fn plane(&self, x: &[&[f64]], u: &[f64], e: usize, f: usize, need: f64) -> Plane {
         let (nx, nu, d) = (self.nx, self.nu, self.pidx.len());
         let path = self.path(
             &[x[e], x[f]],
@@ -394,7 +444,7 @@ impl SafetyFilter {
         let r0 = rel_at(&path[0]);
         let r_min = rel_at(&path[s_min]);
         let len = r_min.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let n = if len > 1e-12
+        let n: Vec<f64> = if len > 1e-12
             && r0.iter().zip(&r_min).map(|(a, b)| a * b).sum::<f64>() / len >= need
         {
             r_min.iter().map(|v| v / len).collect()
@@ -402,24 +452,25 @@ impl SafetyFilter {
             self.line_of_sight(&path, 0, 1)
         };
         let rel: Vec<f64> = (0..nx).map(|c| x[e][c] - x[f][c]).collect();
-        // A hair above the requirement, so that the solver's tolerance stays on the safe side.
-        let target = need + TIGHTEN;
-        for (ca, cb) in self.subs.iter().chain(&self.coast) {
-            let nc: f64 = (0..d)
-                .map(|r| n[r] * (0..nx).map(|c| ca[r * nx + c] * rel[c]).sum::<f64>())
-                .sum();
-            let g0 = coef.len();
-            coef.extend((0..nu).map(|c| (0..d).map(|r| n[r] * cb[r * nu + c]).sum::<f64>()));
-            if coef[g0..].iter().all(|v| *v == 0.0) {
-                coef.truncate(g0);
-                continue;
-            }
-            cons.push(Con {
-                e,
-                f,
-                g0,
-                h: target - nc,
-            });
+        let rows: Vec<(Vec<f64>, f64)> = self
+            .subs
+            .iter()
+            .chain(&self.coast)
+            .filter_map(|(ca, cb)| {
+                let nc: f64 = (0..d)
+                    .map(|r| n[r] * (0..nx).map(|c| ca[r * nx + c] * rel[c]).sum::<f64>())
+                    .sum();
+                let g: Vec<f64> = (0..nu)
+                    .map(|c| (0..d).map(|r| n[r] * cb[r * nu + c]).sum::<f64>())
+                    .collect();
+                g.iter().any(|v| *v != 0.0).then_some((g, nc))
+            })
+            .collect();
+        Plane {
+            taken: vec![false; rows.len()],
+            rows,
+            // A hair above the requirement, so that the solver's tolerance stays on the safe side.
+            target: need + TIGHTEN,
         }
     }
 
@@ -470,8 +521,7 @@ impl SafetyFilter {
         u
     }
 
-    /// Hildreth's method on one cluster (constraints `ks`): `u = u0 + sum lambda_c g_c`,
-    /// `lambda >= 0`, one coordinate at a time in a fixed order.
+    /// One cluster (constraints `ks`), jointly.
     fn solve_cluster(
         &self,
         u0: &[f64],
@@ -484,45 +534,54 @@ impl SafetyFilter {
         members.sort_unstable();
         members.dedup();
         let local = |e: usize| members.binary_search(&e).unwrap_or(0);
-        let mut u: Vec<f64> = members
-            .iter()
-            .flat_map(|&e| u0[e * nu..(e + 1) * nu].iter().copied())
-            .collect();
-        let lc: Vec<(usize, usize, &[f64], f64, f64)> = ks
+        let g_of = |k: usize| &coef[cons[k].g0..cons[k].g0 + nu];
+        let start = |e: usize| u0[e * nu..(e + 1) * nu].to_vec();
+        let mut u: Vec<f64> = members.iter().flat_map(|&e| start(e)).collect();
+        let rows: Vec<Row> = ks
             .iter()
             .map(|&k| {
                 let c = cons[k];
-                let g = &coef[c.g0..c.g0 + nu];
-                let gg = 2.0 * g.iter().map(|v| v * v).sum::<f64>();
-                (local(c.e), local(c.f), g, c.h, gg)
+                Row::new(&[(local(c.e), 1.0), (local(c.f), -1.0)], g_of(k), c.h)
             })
             .collect();
-        let mut lam = vec![0.0; lc.len()];
+        let converged = self.hildreth(&mut u, &rows);
+        let out = members
+            .iter()
+            .enumerate()
+            .map(|(l, &e)| (e, u[l * nu..(l + 1) * nu].to_vec()))
+            .collect();
+        (out, converged)
+    }
+
+    /// Hildreth's method from `u` (the planned controls): the nearest controls with every row
+    /// met and within the bound, `u = u0 + sum lambda_r s g_r`, `lambda >= 0`, one coordinate at a
+    /// time in a fixed order, over-relaxed. Whether every row is met within [`TOLERANCE`].
+    fn hildreth(&self, u: &mut [f64], rows: &[Row]) -> bool {
+        let nu = self.nu;
+        let mut lam = vec![0.0; rows.len()];
         // Bound multipliers: upper (u <= b) and lower (u >= -b) per entry.
         let mut up = vec![0.0; u.len()];
         let mut lo = vec![0.0; u.len()];
-        let mut converged = false;
         for _ in 0..SWEEPS {
             let mut worst = 0.0_f64;
-            for (c, l) in lc.iter().zip(lam.iter_mut()) {
-                let (e, f, g, h, gg) = *c;
-                let gu: f64 = (0..nu)
-                    .map(|a| g[a] * (u[e * nu + a] - u[f * nu + a]))
+            for (r, l) in rows.iter().zip(lam.iter_mut()) {
+                let gu: f64 = r
+                    .terms()
+                    .map(|(e, s)| s * (0..nu).map(|a| r.g[a] * u[e * nu + a]).sum::<f64>())
                     .sum();
-                worst = worst.max(h - gu);
-                let step = ((h - gu) / gg).max(-*l);
+                let step = (OVERRELAX * (r.h - gu) / r.gg).max(-*l);
                 if step != 0.0 {
                     *l += step;
-                    for a in 0..nu {
-                        u[e * nu + a] += step * g[a];
-                        u[f * nu + a] -= step * g[a];
+                    for (e, s) in r.terms() {
+                        for a in 0..nu {
+                            u[e * nu + a] += step * s * r.g[a];
+                        }
                     }
                 }
             }
             if let Some(b) = self.max_control {
                 for k in 0..u.len() {
                     // u <= b: multiplier pulls down; u >= -b: pushes up.
-                    worst = worst.max(u[k] - b).max(-b - u[k]);
                     let s = (u[k] - b).max(-up[k]);
                     up[k] += s;
                     u[k] -= s;
@@ -531,26 +590,63 @@ impl SafetyFilter {
                     u[k] += s;
                 }
             }
+            // Every row's shortfall once the sweep is done (a row's own step can pass it, and
+            // later rows' steps move it back).
+            for r in rows {
+                let gu: f64 = r
+                    .terms()
+                    .map(|(e, s)| s * (0..nu).map(|a| r.g[a] * u[e * nu + a]).sum::<f64>())
+                    .sum();
+                worst = worst.max(r.h - gu);
+            }
+            if let Some(b) = self.max_control {
+                worst = u.iter().fold(worst, |w, v| w.max(v - b).max(-b - v));
+            }
             if worst <= TOLERANCE {
-                converged = true;
-                break;
+                return true;
             }
         }
-        let out = members
-            .iter()
-            .enumerate()
-            .map(|(l, &e)| (e, u[l * nu..(l + 1) * nu].to_vec()))
-            .collect();
-        (out, converged)
+        false
     }
 }
 
-/// The pairs whose straight-between-instants distance comes below `need(e, f) + slack`, sorted.
+/// A row of Hildreth's method: `sum_t s_t g . u_{e_t} >= h` over one or two agents `e_t` with
+/// signs `s_t`.
+struct Row<'a> {
+    terms: [(usize, f64); 2],
+    len: usize,
+    g: &'a [f64],
+    h: f64,
+    /// `sum_t s_t^2 |g|^2`: the row's dual curvature.
+    gg: f64,
+}
+
+impl<'a> Row<'a> {
+    fn new(terms: &[(usize, f64)], g: &'a [f64], h: f64) -> Self {
+        let n2: f64 = g.iter().map(|v| v * v).sum();
+        let mut t = [(0, 0.0); 2];
+        t[..terms.len()].copy_from_slice(terms);
+        Self {
+            terms: t,
+            len: terms.len(),
+            g,
+            h,
+            gg: terms.iter().map(|t| t.1 * t.1 * n2).sum(),
+        }
+    }
+
+    fn terms(&self) -> impl Iterator<Item = (usize, f64)> + '_ {
+        self.terms[..self.len].iter().copied()
+    }
+}
+
+/// The pairs whose straight-between-instants distance comes below `need(e, f) + slack`, sorted
+/// (`extra`: at least the most that `need(i, j)` exceeds `need(i, i) - margin[i]`, for any `j`).
 fn near_pairs(
     path: &[Vec<f64>],
     d: usize,
     margin: &[f64],
-    m_max: f64,
+    extra: f64,
     slack: f64,
     need: &(dyn Fn(usize, usize) -> f64 + Sync),
 ) -> Vec<(usize, usize)> {
@@ -574,7 +670,7 @@ fn near_pairs(
             for i in 0..n {
                 // A pair is found from the agent that moves farther (the lower index on ties):
                 // the pair can come near only if its start distance is below `reach`.
-                let reach = need(i, i) - margin[i] + m_max + slack + 2.0 * len[i];
+                let reach = need(i, i) - margin[i] + extra + slack + 2.0 * len[i];
                 g.near(coords.pt(i), reach, &mut |j| {
                     let j = j as usize;
                     if j == i || len[j] > len[i] || (len[j] == len[i] && j < i) {

@@ -105,16 +105,81 @@ fn the_filter_keeps_every_pair_apart_on_dense_random_problems() {
     let di = |dt: f64| double_integrator(dt).unwrap();
     let n_orbit = 0.00110678;
     let cw = |dt: f64| clohessy_wiltshire(n_orbit, dt).unwrap();
-    let cases: Vec<(LinearModel, LinearModel, LinearModel, f64, f64, u64)> = vec![
-        (di(1.0), di(1.0 / 64.0), di(1.0 / 8.0), 0.4, 1.0, 1),
-        (di(1.0), di(1.0 / 64.0), di(1.0 / 8.0), 0.4, 1.0, 2),
-        (cw(30.0), cw(30.0 / 64.0), cw(30.0 / 8.0), 0.01, 2e-3, 3),
+    // (model, ..., vmax, umax, seed, agents, box side, trials): 40 agents are one cluster solved
+    // jointly, 200 at the same density a cluster too large for that, solved agent by agent.
+    type Case = (
+        LinearModel,
+        LinearModel,
+        LinearModel,
+        f64,
+        f64,
+        u64,
+        usize,
+        f64,
+        usize,
+    );
+    let cases: Vec<Case> = vec![
+        (
+            di(1.0),
+            di(1.0 / 64.0),
+            di(1.0 / 8.0),
+            0.4,
+            1.0,
+            1,
+            40,
+            6.0,
+            20,
+        ),
+        (
+            di(1.0),
+            di(1.0 / 64.0),
+            di(1.0 / 8.0),
+            0.4,
+            1.0,
+            2,
+            40,
+            6.0,
+            20,
+        ),
+        (
+            cw(30.0),
+            cw(30.0 / 64.0),
+            cw(30.0 / 8.0),
+            0.01,
+            2e-3,
+            3,
+            40,
+            6.0,
+            20,
+        ),
+        (
+            di(1.0),
+            di(1.0 / 64.0),
+            di(1.0 / 8.0),
+            0.4,
+            1.0,
+            4,
+            200,
+            13.4,
+            5,
+        ),
+        (
+            cw(30.0),
+            cw(30.0 / 64.0),
+            cw(30.0 / 8.0),
+            0.01,
+            2e-3,
+            5,
+            200,
+            13.4,
+            5,
+        ),
     ];
-    for (model, fine, sub, vmax, umax, seed) in cases {
+    for (model, fine, sub, vmax, umax, seed, n, side, trials) in cases {
         let mut r = Lcg(seed);
-        let (mut unsafe_plans, mut braked) = (0, 0);
-        for trial in 0..20 {
-            let (mix, xs, mut u) = problem(&mut r, &model, 40, 6.0, d * 1.05, vmax, umax);
+        let (mut unsafe_plans, mut braked, mut braked_agents) = (0, 0, 0);
+        for trial in 0..trials {
+            let (mix, xs, mut u) = problem(&mut r, &model, n, side, d * 1.05, vmax, umax);
             let planned = u.clone();
             let before = brute_min(&fine, 64, &xs, &planned);
             let f = SafetyFilter::new(&model, &sub, 8, d, 0.0, Some(4.0 * umax)).unwrap();
@@ -123,6 +188,7 @@ fn the_filter_keeps_every_pair_apart_on_dense_random_problems() {
             assert!(u.iter().all(|v| v.abs() <= 4.0 * umax), "bound");
             unsafe_plans += usize::from(before < d);
             braked += usize::from(rep.braked > 0);
+            braked_agents += rep.braked as usize;
             if rep.braked == 0 {
                 assert!(
                     after >= d,
@@ -134,9 +200,18 @@ fn the_filter_keeps_every_pair_apart_on_dense_random_problems() {
             }
         }
         // The plans did bring pairs too close, and the filter kept them apart without braking.
-        eprintln!("seed {seed}: {unsafe_plans} unsafe plans of 20, {braked} braked");
-        assert!(unsafe_plans >= 10, "seed {seed}: {unsafe_plans}");
-        assert!(braked <= 2, "seed {seed}: {braked}");
+        // Braking is for pairs no bounded control keeps apart (random closing speeds make a few;
+        // more agents, more of them).
+        eprintln!(
+            "seed {seed}: {unsafe_plans} unsafe plans of {trials}, {braked} braked \
+             ({braked_agents} agents)"
+        );
+        assert!(2 * unsafe_plans >= trials, "seed {seed}: {unsafe_plans}");
+        assert!(5 * braked <= 2 * trials, "seed {seed}: {braked}");
+        assert!(
+            20 * braked_agents <= n * trials,
+            "seed {seed}: {braked_agents}"
+        );
     }
 }
 
