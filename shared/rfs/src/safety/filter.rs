@@ -34,6 +34,8 @@ pub const ROUNDS: usize = 16;
 /// end of the step for one more step, which bounds how fast it may close (without it, a pair
 /// could end a step just apart and closing too fast for any bounded control to stop it).
 const COAST: usize = 4;
+/// Chords per sub-step of the final check's polyline.
+const CURVE: usize = 8;
 /// Sweeps of the dual coordinate ascent per solve.
 const SWEEPS: usize = 10000;
 /// Over-relaxation of each pair's dual step (projected successive over-relaxation converges for
@@ -262,6 +264,19 @@ impl SafetyFilter {
         };
         let m_max = margin.iter().copied().fold(0.0, f64::max);
         let buffer = 0.5 * self.min_separation;
+        // The pairs whose curved path under `u` comes closer than `need + slack`: found by
+        // their chords (which the curve can undercut by its bend), checked on the curve.
+        let too_close = |path: &[Vec<f64>], u: &[f64], slack: f64| -> Vec<(usize, usize)> {
+            let req = |e: usize, f: usize| need(e, f) + bend_of(u, e, f);
+            let extra = m_max + bend_max(u);
+            near_pairs(path, self.pidx.len(), margin, extra, slack, &req)
+                .into_iter()
+                .filter(|&(e, f)| {
+                    // Within rounding of the requirement is kept.
+                    self.curve_min(path, u, e, f) < (need(e, f) + slack) * (1.0 - 1e-9)
+                })
+                .collect()
+        };
         let mut u = u0.to_vec();
         // Each constrained pair's plane (fixed when the pair is first constrained) and the
         // instants constrained so far.
@@ -273,7 +288,7 @@ impl SafetyFilter {
             // The first round constrains every pair that comes near; later rounds those the
             // change brought too close (or a solve left too close).
             let slack = if round == 0 { buffer } else { 0.0 };
-            let near = near_pairs(&path, self.pidx.len(), margin, m_max, slack, &need);
+            let near = too_close(&path, &u, slack);
             let before = cons.len();
             for (e, f) in near {
                 let plane = planes
@@ -322,23 +337,7 @@ impl SafetyFilter {
         report.pairs = planes.len() as u64;
         // Pairs still too close: brake them.
         let path = self.path(x, &u);
-        let req = |e: usize, f: usize| need(e, f) + bend_of(&u, e, f);
-        let close = near_pairs(
-            &path,
-            self.pidx.len(),
-            margin,
-            m_max + bend_max(&u),
-            0.0,
-            &req,
-        );
-        let close: Vec<(usize, usize)> = close
-            .into_iter()
-            .filter(|&(e, f)| {
-                // Within rounding of the requirement is kept.
-                let (m, _) = self.pair_min(&path, e, f);
-                m < req(e, f) * (1.0 - 1e-9)
-            })
-            .collect();
+        let close = too_close(&path, &u, 0.0);
         if !close.is_empty() {
             let d = self.pidx.len();
             let bound = self
@@ -398,16 +397,47 @@ impl SafetyFilter {
         out
     }
 
-    /// The smallest distance of pair `(e, f)` over the step (straight between the instants).
-    fn pair_min(&self, path: &[Vec<f64>], e: usize, f: usize) -> (f64, f64) {
-        let d = self.pidx.len();
-        let seg = |p: &Vec<f64>, i: usize| p[i * d..(i + 1) * d].to_vec();
-        (0..path.len() - 1)
-            .map(|s| {
-                let (a, b) = (&path[s], &path[s + 1]);
-                segment_min(&seg(a, e), &seg(a, f), &seg(b, e), &seg(b, f))
+    /// A lower bound on the distance of pair `(e, f)` along its curved path: over each sub-step
+    /// of the step the chord bent by the pair's relative acceleration (`-a h^2 t (1 - t) / 2` at
+    /// `t` in [0, 1]; the coast is straight), as a polyline of [`CURVE`] chords per sub-step, less
+    /// what the curve can bend away from them.
+    fn curve_min(&self, path: &[Vec<f64>], u: &[f64], e: usize, f: usize) -> f64 {
+        let (d, nu) = (self.pidx.len(), self.nu);
+        // One control per position axis (double integrator, Clohessy-Wiltshire); other models
+        // are taken as straight between instants.
+        let a: Vec<f64> = (0..d)
+            .map(|k| {
+                if nu == d {
+                    u[e * nu + k] - u[f * nu + k]
+                } else {
+                    0.0
+                }
             })
-            .fold((f64::INFINITY, 0.0), |m, v| if v.0 < m.0 { v } else { m })
+            .collect();
+        let a_len = a.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let h2 = self.h * self.h;
+        let residual = a_len * h2 / (8.0 * (CURVE * CURVE) as f64);
+        let rel = |p: &[f64]| -> Vec<f64> { (0..d).map(|k| p[e * d + k] - p[f * d + k]).collect() };
+        let mut best = f64::INFINITY;
+        for s in 0..path.len() - 1 {
+            let (r0, r1) = (rel(&path[s]), rel(&path[s + 1]));
+            let bent = if s < self.subs.len() { 0.5 * h2 } else { 0.0 };
+            let at = |k: usize| -> Vec<f64> {
+                let t = k as f64 / CURVE as f64;
+                (0..d)
+                    .map(|c| r0[c] + (r1[c] - r0[c]) * t - bent * t * (1.0 - t) * a[c])
+                    .collect()
+            };
+            let zero = vec![0.0; d];
+            let mut prev = at(0);
+            for k in 1..=CURVE {
+                let next = at(k);
+                let (m, _) = segment_min(&prev, &zero, &next, &zero);
+                best = best.min(m - if bent > 0.0 { residual } else { 0.0 });
+                prev = next;
+            }
+        }
+        best
     }
 
     /// The unit line of sight from `f` to `e` at the start of the step (at the end when they
