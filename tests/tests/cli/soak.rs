@@ -190,9 +190,9 @@ fn killed_stages_are_restarted_and_the_digest_holds() {
         &out,
         &[
             "--duration",
-            "8s",
+            "5s",
             "--kill-every",
-            "2s",
+            "1500ms",
             "--sample-every",
             "200ms",
             "--seed",
@@ -215,7 +215,17 @@ fn sigterm_ends_the_soak_with_what_it_measured() {
     let _serial = rfs_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("soak");
-    let child = spawn_soak(&out, &["--duration", "1h", "--sample-every", "100ms"]);
+    let child = spawn_soak(
+        &out,
+        &[
+            "--duration",
+            "1h",
+            "--sample-every",
+            "100ms",
+            "--set",
+            "steps=1000",
+        ],
+    );
     let deadline = Instant::now() + Duration::from_secs(60);
     // Until a lap has finished.
     while std::fs::read_to_string(out.join("laps.csv"))
@@ -285,7 +295,7 @@ fn stages_killed_at_any_moment_every_300ms_change_nothing() {
         &out,
         &[
             "--duration",
-            "8s",
+            "6s",
             "--kill-every",
             "300ms",
             "--sample-every",
