@@ -1,21 +1,24 @@
 //! The safety filter: the smallest change to a tick's controls that keeps every pair of estimated
 //! agents at least `d` apart over the next step.
 //!
-//! For each pair that comes near (its relative motion, straight between the filter's sub-steps,
-//! closer than `d` plus a buffer), the filter takes the line of sight `n` at the start of the step
-//! and asks that the pair stay on its own side of the plane `n . p = d` at every sub-step:
-//! `n . (C A(tau_s) (x_i - x_j) + C B(tau_s) (u_i - u_j)) >= d`, linear in the two controls, exact
-//! under the model's zero-order hold. A half-space is convex, so the straight path between two
-//! sub-steps that satisfy it satisfies it too, and `|p| >= n . p`: the pair is at least `d` apart at
-//! every sub-step and on the straight segments between them (buffered Voronoi cells, Zhou et al.
-//! 2017, over a step of the agents' own dynamics). The controls closest to the planned ones (least
-//! squares) under these constraints and the per-axis control bound are a small quadratic programme
-//! per cluster of coupled agents, solved by Hildreth's dual coordinate ascent in a fixed order; the
-//! clusters are independent and run in parallel. The result is checked, pairs that the change
-//! brought near are added, and the programme is solved again (at most [`ROUNDS`] times). A cluster
-//! with no feasible control within the bound (two agents already too close and too fast) brakes:
-//! each agent of a pair still too close accelerates away from its neighbours along the line of
-//! sight at the bound, and the report counts it.
+//! For each pair that comes near (its relative motion closer than `d` plus a buffer), the filter
+//! takes a plane between the two (normal `n`: the line of sight at the start of the step, or the
+//! direction of the planned closest approach if the pair is on its side of it) and asks that the
+//! pair stay on its own side of it at the step's sub-steps and a one-step coast:
+//! `n . (C A(tau_s) (x_i - x_j) + C B(tau_s) (u_i - u_j)) >= d + bend`, linear in the two controls,
+//! exact under the model's zero-order hold. A half-space is convex, so the chords between
+//! sub-steps that satisfy it satisfy it too, and `bend` allows for the curve's departure from its
+//! chords (buffered Voronoi cells, Zhou et al. 2017, over a step of the agents' own dynamics).
+//! Each round adds, per pair, the one sub-step its controls miss by most (for the double
+//! integrator every sub-step's constraint is parallel, so one suffices). The controls closest to
+//! the planned ones (least squares) under these constraints and the per-axis control bound are a
+//! quadratic programme per cluster of coupled agents, solved by over-relaxed Hildreth's dual
+//! coordinate ascent in a fixed order; the clusters are independent and run in parallel. The
+//! result is checked on each pair's curved path (its chords bent by the pair's relative
+//! acceleration), pairs still or newly too close get constraints, and the programme is solved
+//! again (at most [`ROUNDS`] times). Pairs the last solve leaves too close (no feasible control
+//! within the bound: two agents already too close and too fast) brake: each accelerates away from
+//! its neighbours along the line of sight at the bound, and the report counts it.
 //!
 //! Under imperfect information the agents are the estimate's components of weight at least
 //! `min_weight`, and a pair must keep `d + k (s_i + s_j)` apart, `s` the square root of the trace of
