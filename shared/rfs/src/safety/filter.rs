@@ -40,10 +40,9 @@ const COAST: usize = 4;
 /// Chords per sub-step of the final check's polyline.
 const CURVE: usize = 8;
 /// Sweeps of the dual coordinate ascent per solve.
-const SWEEPS: usize = 10000;
+const SWEEPS: usize = 2000;
 /// Over-relaxation of each pair's dual step (projected successive over-relaxation converges for
-/// any factor in (0, 2); 1 is Hildreth's method, 1.5 needed about a third of its sweeps on the
-/// dense random problems of the tests).
+/// any factor in (0, 2); 1 is Hildreth's method).
 const OVERRELAX: f64 = 1.5;
 /// The solver asks each pair for this much more than it needs, m ...
 const TIGHTEN: f64 = 1e-6;
@@ -574,7 +573,7 @@ impl SafetyFilter {
             .iter()
             .map(|&k| {
                 let c = cons[k];
-                Row::new(&[(local(c.e), 1.0), (local(c.f), -1.0)], g_of(k), c.h)
+                Row::new(local(c.e), local(c.f), g_of(k), c.h)
             })
             .collect();
         let converged = self.hildreth(&mut u, &rows);
@@ -587,8 +586,8 @@ impl SafetyFilter {
     }
 
     /// Hildreth's method from `u` (the planned controls): the nearest controls with every row
-    /// met and within the bound, `u = u0 + sum lambda_r s g_r`, `lambda >= 0`, one coordinate at a
-    /// time in a fixed order, over-relaxed. Whether every row is met within [`TOLERANCE`].
+    /// met and within the bound, `u = u0 + sum lambda_r g_r (e_e - e_f)`, `lambda >= 0`, one
+    /// coordinate at a time in a fixed order, over-relaxed. Whether every row is met within [`TOLERANCE`].
     fn hildreth(&self, u: &mut [f64], rows: &[Row]) -> bool {
         let nu = self.nu;
         let mut lam = vec![0.0; rows.len()];
@@ -598,17 +597,12 @@ impl SafetyFilter {
         for _ in 0..SWEEPS {
             let mut worst = 0.0_f64;
             for (r, l) in rows.iter().zip(lam.iter_mut()) {
-                let gu: f64 = r
-                    .terms()
-                    .map(|(e, s)| s * (0..nu).map(|a| r.g[a] * u[e * nu + a]).sum::<f64>())
-                    .sum();
-                let step = (OVERRELAX * (r.h - gu) / r.gg).max(-*l);
+                let step = (OVERRELAX * (r.h - r.value(u)) / r.gg).max(-*l);
                 if step != 0.0 {
                     *l += step;
-                    for (e, s) in r.terms() {
-                        for a in 0..nu {
-                            u[e * nu + a] += step * s * r.g[a];
-                        }
+                    for a in 0..nu {
+                        u[r.e * nu + a] += step * r.g[a];
+                        u[r.f * nu + a] -= step * r.g[a];
                     }
                 }
             }
@@ -626,11 +620,7 @@ impl SafetyFilter {
             // Every row's shortfall once the sweep is done (a row's own step can pass it, and
             // later rows' steps move it back).
             for r in rows {
-                let gu: f64 = r
-                    .terms()
-                    .map(|(e, s)| s * (0..nu).map(|a| r.g[a] * u[e * nu + a]).sum::<f64>())
-                    .sum();
-                worst = worst.max(r.h - gu);
+                worst = worst.max(r.h - r.value(u));
             }
             if let Some(b) = self.max_control {
                 worst = u.iter().fold(worst, |w, v| w.max(v - b).max(-b - v));
@@ -643,33 +633,28 @@ impl SafetyFilter {
     }
 }
 
-/// A row of Hildreth's method: `sum_t s_t g . u_{e_t} >= h` over one or two agents `e_t` with
-/// signs `s_t`.
+/// A row of Hildreth's method: `g . (u_e - u_f) >= h` (cluster-local agents `e`, `f`).
 struct Row<'a> {
-    terms: [(usize, f64); 2],
-    len: usize,
+    e: usize,
+    f: usize,
     g: &'a [f64],
     h: f64,
-    /// `sum_t s_t^2 |g|^2`: the row's dual curvature.
+    /// `2 |g|^2`: the row's dual curvature.
     gg: f64,
 }
 
 impl<'a> Row<'a> {
-    fn new(terms: &[(usize, f64)], g: &'a [f64], h: f64) -> Self {
-        let n2: f64 = g.iter().map(|v| v * v).sum();
-        let mut t = [(0, 0.0); 2];
-        t[..terms.len()].copy_from_slice(terms);
-        Self {
-            terms: t,
-            len: terms.len(),
-            g,
-            h,
-            gg: terms.iter().map(|t| t.1 * t.1 * n2).sum(),
-        }
+    fn new(e: usize, f: usize, g: &'a [f64], h: f64) -> Self {
+        let gg = 2.0 * g.iter().map(|v| v * v).sum::<f64>();
+        Self { e, f, g, h, gg }
     }
 
-    fn terms(&self) -> impl Iterator<Item = (usize, f64)> + '_ {
-        self.terms[..self.len].iter().copied()
+    /// `g . (u_e - u_f)`.
+    fn value(&self, u: &[f64]) -> f64 {
+        let nu = self.g.len();
+        (0..nu)
+            .map(|a| self.g[a] * (u[self.e * nu + a] - u[self.f * nu + a]))
+            .sum()
     }
 }
 
