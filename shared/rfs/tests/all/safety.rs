@@ -101,81 +101,25 @@ fn problem(
 #[test]
 fn the_filter_keeps_every_pair_apart_on_dense_random_problems() {
     let d = 0.5;
-    // (model, the model over 1/64 of its step, the filter's sub-step model, seed)
     let di = |dt: f64| double_integrator(dt).unwrap();
     let n_orbit = 0.00110678;
     let cw = |dt: f64| clohessy_wiltshire(n_orbit, dt).unwrap();
-    // (model, ..., vmax, umax, seed, agents, box side, trials): 40 agents are one cluster solved
-    // jointly, 200 at the same density a cluster too large for that, solved agent by agent.
-    type Case = (
-        LinearModel,
-        LinearModel,
-        LinearModel,
-        f64,
-        f64,
-        u64,
-        usize,
-        f64,
-        usize,
-    );
-    let cases: Vec<Case> = vec![
-        (
-            di(1.0),
-            di(1.0 / 64.0),
-            di(1.0 / 8.0),
-            0.4,
-            1.0,
-            1,
-            40,
-            6.0,
-            20,
-        ),
-        (
-            di(1.0),
-            di(1.0 / 64.0),
-            di(1.0 / 8.0),
-            0.4,
-            1.0,
-            2,
-            40,
-            6.0,
-            20,
-        ),
-        (
-            cw(30.0),
-            cw(30.0 / 64.0),
-            cw(30.0 / 8.0),
-            0.01,
-            2e-3,
-            3,
-            40,
-            6.0,
-            20,
-        ),
-        (
-            di(1.0),
-            di(1.0 / 64.0),
-            di(1.0 / 8.0),
-            0.4,
-            1.0,
-            4,
-            200,
-            13.4,
-            5,
-        ),
-        (
-            cw(30.0),
-            cw(30.0 / 64.0),
-            cw(30.0 / 8.0),
-            0.01,
-            2e-3,
-            5,
-            200,
-            13.4,
-            5,
-        ),
+    // (model, seed, agents, box side, trials): 40 agents make one cluster; 200 at the same
+    // density, one five times as large.
+    let cases = [
+        ("di", 1, 40, 6.0, 20),
+        ("di", 2, 40, 6.0, 20),
+        ("cw", 3, 40, 6.0, 20),
+        ("di", 4, 200, 13.4, 5),
+        ("cw", 5, 200, 13.4, 5),
     ];
-    for (model, fine, sub, vmax, umax, seed, n, side, trials) in cases {
+    for (kind, seed, n, side, trials) in cases {
+        // (model, the model over 1/64 of its step, the filter's sub-step model, vmax, umax)
+        let (model, fine, sub, vmax, umax) = if kind == "di" {
+            (di(1.0), di(1.0 / 64.0), di(1.0 / 8.0), 0.4, 1.0)
+        } else {
+            (cw(30.0), cw(30.0 / 64.0), cw(30.0 / 8.0), 0.01, 2e-3)
+        };
         let mut r = Lcg(seed);
         let (mut unsafe_plans, mut braked, mut braked_agents) = (0, 0, 0);
         for trial in 0..trials {
