@@ -31,6 +31,8 @@ pub mod safety;
 pub mod scenario;
 pub mod stages;
 pub mod stop;
+#[cfg(test)]
+mod test_rng;
 
 pub use error::{Result, RfsError};
 pub use mixture::Mixture;

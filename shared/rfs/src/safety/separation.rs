@@ -278,16 +278,7 @@ pub fn segment_min(ai: &[f64], aj: &[f64], bi: &[f64], bj: &[f64]) -> (f64, f64)
 mod tests {
     use super::*;
 
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::test_rng::Lcg;
 
     fn brute(pos: &[f64], d: usize) -> (f64, usize, usize) {
         let n = pos.len() / d;

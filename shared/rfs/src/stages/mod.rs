@@ -147,17 +147,7 @@ mod tests {
     use super::*;
     use crate::mixture::Mixture;
 
-    /// Deterministic numbers in [0, 1).
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::test_rng::Lcg;
 
     #[test]
     fn the_grid_search_chooses_what_the_full_scan_chooses() {
