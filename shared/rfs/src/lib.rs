@@ -22,6 +22,7 @@ pub mod dynamics;
 pub mod error;
 pub mod gaussian;
 mod linalg;
+pub mod lmb;
 pub mod metrics;
 pub mod mixture;
 pub mod phd;

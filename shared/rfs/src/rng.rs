@@ -16,6 +16,8 @@ pub enum Stream {
     Init = 3,
     /// Recorded-scan simulation (`supervisor scans`).
     Scans = 4,
+    /// The labeled filter's sampled data associations.
+    Filter = 5,
 }
 
 const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;

@@ -110,6 +110,44 @@ pub fn update<Z: AsRef<[f64]>>(
     out: &mut Mixture,
     ws: &mut UpdateWorkspace,
 ) -> Result<UpdateStats> {
+    if out.dim() != params.nx() {
+        *out = Mixture::new(params.nx())?;
+    }
+    out.clear();
+    let mut stats = gate(params, predicted, scan, ws)?;
+    let zflat = std::mem::take(&mut ws.zflat);
+    let nx = params.nx();
+    let r = with_dim!(
+        (nx, params.nz()),
+        [
+            (1, 1), (2, 1), (2, 2), (3, 1), (3, 2), (3, 3), (4, 1), (4, 2),
+            (4, 3), (5, 1), (5, 2), (5, 3), (6, 1), (6, 2), (6, 3),
+        ],
+        Err(RfsError::invalid(
+            "H (measurement matrix)",
+            "unsupported dimensions"
+        )),
+        (NX, NZ) => {
+            normalise_fixed::<NX, NZ>(params, predicted, &zflat, min_weight, out, ws);
+            Ok(())
+        }
+    );
+    ws.zflat = zflat;
+    r?;
+    stats.components = out.len();
+    Ok(stats)
+}
+
+/// The first half of the update, for filters that normalise the likelihoods their own way (the
+/// labeled multi-Bernoulli filter): per component of `predicted` the predicted measurement, gain and
+/// posterior covariance, and every (measurement, component) pair inside the gate with the log of
+/// `p_D w q(z)`, grouped by measurement (read them with [`UpdateWorkspace::pairs_of`]).
+pub(crate) fn gate<Z: AsRef<[f64]>>(
+    params: &PhdParams,
+    predicted: &Mixture,
+    scan: &[Z],
+    ws: &mut UpdateWorkspace,
+) -> Result<UpdateStats> {
     let (nx, nz) = (params.nx(), params.nz());
     if predicted.dim() != nx {
         return Err(RfsError::dimension(
@@ -126,10 +164,6 @@ pub fn update<Z: AsRef<[f64]>>(
         });
     }
     check_scan(scan, nz)?;
-    if out.dim() != nx {
-        *out = Mixture::new(nx)?;
-    }
-    out.clear();
     let mut zflat = std::mem::take(&mut ws.zflat);
     zflat.clear();
     for z in scan {
@@ -146,18 +180,16 @@ pub fn update<Z: AsRef<[f64]>>(
             "H (measurement matrix)",
             "unsupported dimensions"
         )),
-        (NX, NZ) => update_fixed::<NX, NZ>(params, predicted, &zflat, min_weight, out, ws)
+        (NX, NZ) => gate_fixed::<NX, NZ>(params, predicted, &zflat, ws)
     );
     ws.zflat = zflat;
     r
 }
 
-fn update_fixed<const NX: usize, const NZ: usize>(
+fn gate_fixed<const NX: usize, const NZ: usize>(
     params: &PhdParams,
     predicted: &Mixture,
     zflat: &[f64],
-    min_weight: f64,
-    out: &mut Mixture,
     ws: &mut UpdateWorkspace,
 ) -> Result<UpdateStats> {
     let h: Mat<NZ, NX> = load(&to_row_major(&params.h()));
@@ -198,7 +230,6 @@ fn update_fixed<const NX: usize, const NZ: usize>(
 
     let ln_pd = p_d.ln();
     let kappa = params.kappa();
-    let ln_kappa = kappa.ln();
     let ln_cut = if params.likelihood_cutoff > 0.0 && kappa > 0.0 {
         (params.likelihood_cutoff * kappa).ln()
     } else {
@@ -329,6 +360,53 @@ fn update_fixed<const NX: usize, const NZ: usize>(
         }
     }
 
+    Ok(stats)
+}
+
+impl UpdateWorkspace {
+    /// The gated pairs of measurement `q` after [`gate`]: (component, `ln(p_D w q(z))`), components
+    /// ascending.
+    pub(crate) fn pairs_of(&self, q: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let (a, b) = (self.starts[q] as usize, self.starts[q + 1] as usize);
+        self.sorted_pairs[a..b]
+            .iter()
+            .map(|p| (p.comp as usize, p.ln))
+    }
+
+    /// The posterior mean of component `c` (mean `m`) updated with measurement `z`, into `out`.
+    pub(crate) fn updated_mean(&self, c: usize, m: &[f64], z: &[f64], out: &mut [f64]) {
+        let (nx, nz) = (m.len(), z.len());
+        let zp = &self.zp[c * nz..(c + 1) * nz];
+        let k = &self.gain[c * nx * nz..(c + 1) * nx * nz];
+        for i in 0..nx {
+            let mut s = m[i];
+            for a in 0..nz {
+                s += k[i * nz + a] * (z[a] - zp[a]);
+            }
+            out[i] = s;
+        }
+    }
+
+    /// The posterior covariance of component `c` (row-major, `nx x nx`), the same for every
+    /// measurement.
+    pub(crate) fn updated_cov(&self, c: usize, nx: usize) -> &[f64] {
+        &self.pcov[c * nx * nx..(c + 1) * nx * nx]
+    }
+}
+
+/// The PHD's half of the update: missed detections, then the detections normalised per
+/// measurement against `kappa`.
+fn normalise_fixed<const NX: usize, const NZ: usize>(
+    params: &PhdParams,
+    predicted: &Mixture,
+    zflat: &[f64],
+    min_weight: f64,
+    out: &mut Mixture,
+    ws: &UpdateWorkspace,
+) {
+    let (nj, nm) = (predicted.len(), zflat.len() / NZ);
+    let p_d = params.sensor.p_detect;
+    let ln_kappa = params.kappa().ln();
     // Missed detections.
     let q_miss = 1.0 - p_d;
     for c in 0..nj {
@@ -380,6 +458,4 @@ fn update_fixed<const NX: usize, const NZ: usize>(
             out.push_unchecked(w, &mean, &ws.pcov[c * NX * NX..(c + 1) * NX * NX]);
         }
     }
-    stats.components = out.len();
-    Ok(stats)
 }
