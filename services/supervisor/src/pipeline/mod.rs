@@ -589,6 +589,8 @@ fn lock_step(
                 mixture: mix,
                 points,
                 expected_count: f.values[0],
+                // The wire carries no track labels yet: the records use none of them.
+                labeled: None,
             },
             ctrl: ControlStep {
                 controls,

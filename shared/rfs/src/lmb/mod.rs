@@ -4,17 +4,22 @@
 //!
 //! One step:
 //! 1. **Predict**: every track's components `A m + B u, A P A^T + Q` (the GM-PHD's prediction, one
-//!    control row per component), `r <- p_S r`; each birth component of the scenario becomes a new
-//!    track of existence its weight, labelled (this step, its index).
+//!    control row per component), `r <- p_S r`.
 //! 2. **Gate** the tracks' components against the scan (the GM-PHD's gate, with weights `r w`), and
 //!    split tracks and measurements into independent groups (tracks that share no gated measurement,
-//!    directly or through others, do not interact).
+//!    directly or through others, do not interact). New agents are born as the GM-PHD's are: the
+//!    scenario's birth intensity `b(x)` is a Poisson process, so a measurement `z` that no track
+//!    takes is clutter or a new agent, with weight `kappa + e(z)`, `e(z) = p_D int b(x) g(z|x) dx`
+//!    (as in the track-oriented marginal MeMBer filter, Williams 2015). Any number of agents may
+//!    appear at once, where one birth track per birth component would take one of them.
 //! 3. **Associate** each group: the marginal probability that track `t` takes measurement `z`, or
 //!    none, over all one-to-one assignments ([`assoc::exact`] while the group's hypotheses fit the
 //!    budget, else sampled with [`assoc::gibbs`], reported in [`GroupStats`]).
 //! 4. **Update**: `r' = P(none) r (1 - p_D) / (1 - r p_D) + sum_z P(z)`; the density is the mixture
 //!    of the missed and of each measurement's Kalman update, weighted by those probabilities. This is
 //!    the LMB that matches the first moment of the exact labeled (delta-GLMB) posterior on each track.
+//!    Each measurement `z` starts a track, labelled (this step + 1, the index of `z`), of existence
+//!    `P(z untaken) e(z) / (kappa + e(z))` and density the birth intensity updated with `z`.
 //! 5. **Prune** tracks below the existence threshold, reduce each track's mixture (prune, merge,
 //!    cap), and **extract** the most probable number `n` of tracks: the `n` of highest existence.
 //!
@@ -36,12 +41,12 @@ use crate::rng::{Stream, TickRng};
 use assoc::{Marginals, TrackOptions};
 
 /// A track's identity: the step it was born at (0 for the prior's tracks, `s + 1` for births at the
-/// filter's step `s`) and its index among that step's births.
+/// filter's step `s`) and its index: the prior component's, or the measurement's that started it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Label {
     /// Birth step.
     pub birth: u64,
-    /// Index among the step's births.
+    /// The prior component's or the measurement's index.
     pub index: u32,
 }
 
@@ -51,8 +56,8 @@ impl std::fmt::Display for Label {
     }
 }
 
-/// Parameters of the LMB filter: the GM-PHD's model, sensor, birth and reduction parameters (the
-/// birth intensity's components become birth tracks of existence their weight) and the filter's own.
+/// Parameters of the LMB filter: the GM-PHD's model, sensor, birth intensity (a Poisson process of
+/// new agents, as in the GM-PHD) and reduction parameters, and the filter's own.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LmbParams {
     /// Model, sensor, birth, gate and the per-track reduction (prune `T`, merge `U`).
@@ -92,15 +97,6 @@ impl LmbParams {
                 "the labeled filter weighs each detection against clutter: the clutter intensity \
                  must be positive",
             ));
-        }
-        for i in 0..self.phd.birth.len() {
-            let w = self.phd.birth.weight(i);
-            if !(w > 0.0 && w < 1.0) {
-                return Err(RfsError::invalid(
-                    format!("birth component {i}: weight"),
-                    format!("{w} is outside (0, 1): a birth track's existence probability"),
-                ));
-            }
         }
         if !self.phd.spawn.is_empty() {
             return Err(RfsError::invalid(
@@ -304,6 +300,8 @@ pub struct Lmb {
     track_mix: Mixture,
     reduced: Mixture,
     uws: UpdateWorkspace,
+    /// The birth intensity's gate.
+    bws: UpdateWorkspace,
     rws: ReduceWorkspace,
 }
 
@@ -328,6 +326,7 @@ impl Lmb {
             track_mix: Mixture::new(nx)?,
             reduced: Mixture::new(nx)?,
             uws: UpdateWorkspace::default(),
+            bws: UpdateWorkspace::default(),
             rws: ReduceWorkspace::default(),
         })
     }
@@ -397,7 +396,7 @@ impl Lmb {
         let phd = &self.params.phd;
         check_scan(scan, phd.nz())?;
         let nx = phd.nx();
-        // 1. Predict the tracks, then append the birth tracks.
+        // 1. Predict the tracks.
         predict(
             &self.motion,
             model,
@@ -405,19 +404,9 @@ impl Lmb {
             controls,
             &mut self.predicted,
         )?;
-        let mut labels = self.state.labels.clone();
-        let mut existence: Vec<f64> = self.state.existence.iter().map(|r| phd.p_s * r).collect();
-        let mut offsets = self.state.offsets.clone();
-        for b in 0..phd.birth.len() {
-            self.predicted
-                .push_unchecked(1.0, phd.birth.mean(b), phd.birth.cov(b));
-            labels.push(Label {
-                birth: self.state.steps + 1,
-                index: b as u32,
-            });
-            existence.push(phd.birth.weight(b));
-            offsets.push(self.predicted.len() as u32);
-        }
+        let labels = &self.state.labels;
+        let existence: Vec<f64> = self.state.existence.iter().map(|r| phd.p_s * r).collect();
+        let offsets = &self.state.offsets;
         let nt = labels.len();
         let track_of: Vec<u32> = (0..nt)
             .flat_map(|t| (offsets[t]..offsets[t + 1]).map(move |_| t as u32))
@@ -430,6 +419,17 @@ impl Lmb {
         }
         let stats = gate(phd, &self.weighted, scan, &mut self.uws)?;
         let nm = scan.len();
+        // The birth intensity's term e(z) of each measurement, as ln(kappa + e(z)).
+        gate(phd, &phd.birth, scan, &mut self.bws)?;
+        let ln_kappa = phd.kappa().ln();
+        let mut ln_e = vec![f64::NEG_INFINITY; nm];
+        for (q, le) in ln_e.iter_mut().enumerate() {
+            *le = log_sum_exp(self.bws.pairs_of(q).map(|(_, ln)| ln));
+        }
+        let ln_untaken: Vec<f64> = ln_e
+            .iter()
+            .map(|&le| log_sum_exp([ln_kappa, le].into_iter()))
+            .collect();
         let mut cands: Vec<Candidate> = Vec::new();
         for q in 0..nm {
             let mut run: Option<(u32, f64, f64)> = None; // (track, max, sum of exp(ln - max))
@@ -523,7 +523,6 @@ impl Lmb {
 
         // 3. Associate each group.
         let p_d = phd.sensor.p_detect;
-        let ln_kappa = phd.kappa().ln();
         let mut gstats = GroupStats {
             groups: groups.len(),
             ..GroupStats::default()
@@ -546,7 +545,7 @@ impl Lmb {
                                 local[q] = meas.len() as u32;
                                 meas.push(c.meas);
                             }
-                            (local[q], c.ln_sum - ln_kappa)
+                            (local[q], c.ln_sum - ln_untaken[q])
                         })
                         .collect();
                     TrackOptions {
@@ -599,6 +598,10 @@ impl Lmb {
         };
         let mut mean = vec![0.0; nx];
         let zs: Vec<&[f64]> = scan.iter().map(|z| z.as_ref()).collect();
+        let mut taken = vec![0.0; nm];
+        for (c, &p) in by_track.iter().zip(&p_cand) {
+            taken[c.meas as usize] += p;
+        }
         for t in 0..nt {
             let r = existence[t];
             let denom = 1.0 - r * p_d;
@@ -639,30 +642,48 @@ impl Lmb {
                         .push_unchecked(w, &mean, self.uws.updated_cov(c, nx));
                 }
             }
-            let mix = if self.track_mix.len() > 1 {
-                reduce_with(
-                    &self.track_mix,
-                    phd.prune_threshold,
-                    phd.merge_threshold,
-                    ComponentCap::Fixed(self.params.track_components),
-                    &mut self.reduced,
-                    &mut self.rws,
-                )?;
-                &self.reduced
-            } else {
-                &self.track_mix
-            };
-            let total = mix.total_weight();
-            if !(total > 0.0) {
+            push_track(
+                &self.params,
+                &self.track_mix,
+                &mut self.reduced,
+                &mut self.rws,
+                &mut new,
+                labels[t],
+                r_post,
+            )?;
+        }
+        // New tracks from the measurements no track took.
+        for q in 0..nm {
+            if ln_e[q] == f64::NEG_INFINITY {
                 continue;
             }
-            for c in 0..mix.len() {
-                new.density
-                    .push_unchecked(mix.weight(c) / total, mix.mean(c), mix.cov(c));
+            let r_new = (1.0 - taken[q]).max(0.0) * (ln_e[q] - ln_untaken[q]).exp();
+            if !(r_new >= self.params.existence_prune) {
+                continue;
             }
-            new.labels.push(labels[t]);
-            new.existence.push(r_post.min(1.0));
-            new.offsets.push(new.density.len() as u32);
+            self.track_mix.clear();
+            for (b, ln) in self.bws.pairs_of(q) {
+                self.bws
+                    .updated_mean(b, phd.birth.mean(b), zs[q], &mut mean);
+                self.track_mix.push_unchecked(
+                    (ln - ln_e[q]).exp(),
+                    &mean,
+                    self.bws.updated_cov(b, nx),
+                );
+            }
+            let label = Label {
+                birth: self.state.steps + 1,
+                index: q as u32,
+            };
+            push_track(
+                &self.params,
+                &self.track_mix,
+                &mut self.reduced,
+                &mut self.rws,
+                &mut new,
+                label,
+                r_new,
+            )?;
         }
         tracing::debug!(
             step = self.state.steps,
@@ -675,6 +696,7 @@ impl Lmb {
         );
         let step = self.state.steps;
         self.state = new;
+        self.predicted.clear();
         let (cardinality, chosen) = self.extract();
         Ok(LmbReport {
             step,
@@ -690,6 +712,53 @@ impl Lmb {
             tracks_extracted: chosen,
         })
     }
+}
+
+/// Reduces the track mixture `mix` (prune, merge, cap into `reduced`), normalises it and appends it
+/// to `new` as the track `label` of existence `r`.
+fn push_track(
+    params: &LmbParams,
+    mix: &Mixture,
+    reduced: &mut Mixture,
+    rws: &mut ReduceWorkspace,
+    new: &mut LmbState,
+    label: Label,
+    r: f64,
+) -> Result<()> {
+    let mix = if mix.len() > 1 {
+        reduce_with(
+            mix,
+            params.phd.prune_threshold,
+            params.phd.merge_threshold,
+            ComponentCap::Fixed(params.track_components),
+            reduced,
+            rws,
+        )?;
+        &*reduced
+    } else {
+        mix
+    };
+    let total = mix.total_weight();
+    if !(total > 0.0) {
+        return Ok(());
+    }
+    for c in 0..mix.len() {
+        new.density
+            .push_unchecked(mix.weight(c) / total, mix.mean(c), mix.cov(c));
+    }
+    new.labels.push(label);
+    new.existence.push(r.min(1.0));
+    new.offsets.push(new.density.len() as u32);
+    Ok(())
+}
+
+/// `ln sum exp(x)` (`-inf` for no terms).
+fn log_sum_exp(xs: impl Iterator<Item = f64> + Clone) -> f64 {
+    let max = xs.clone().fold(f64::NEG_INFINITY, f64::max);
+    if max == f64::NEG_INFINITY {
+        return max;
+    }
+    max + xs.map(|x| (x - max).exp()).sum::<f64>().ln()
 }
 
 #[cfg(test)]

@@ -297,12 +297,9 @@ fn bad_input_names_the_problem() {
     let e = Lmb::with_prior(p, &Mixture::new(2).unwrap()).unwrap_err();
     assert!(e.to_string().contains("existence_prune"), "{e}");
     let mut p = params.clone();
-    p.phd
-        .birth
-        .push(1.5, &[0.0, 0.0], &[1.0, 0.0, 0.0, 1.0])
-        .unwrap();
+    p.track_components = 0;
     let e = Lmb::with_prior(p, &Mixture::new(2).unwrap()).unwrap_err();
-    assert!(e.to_string().contains("birth component 0"), "{e}");
+    assert!(e.to_string().contains("track_components"), "{e}");
     let mut p = params.clone();
     p.phd.sensor.clutter_rate = 0.0;
     let e = Lmb::with_prior(p, &Mixture::new(2).unwrap()).unwrap_err();
@@ -317,4 +314,41 @@ fn bad_input_names_the_problem() {
     let mut broken = before.clone();
     broken.existence[0] = 1.5;
     assert!(f.restore(broken).is_err());
+}
+
+#[test]
+fn a_measurement_no_track_takes_starts_a_track_from_the_birth_intensity() {
+    let (rn, p_d, clutter) = (0.2, 0.9, 4.0);
+    let kappa = clutter / 400.0;
+    let (model, mut params) = walk(rn, p_d, clutter);
+    let (wb, pb) = (0.1, 2.0);
+    params
+        .phd
+        .birth
+        .push(wb, &[1.0, 1.0], &[pb, 0.0, 0.0, pb])
+        .unwrap();
+    // One track far from the birth; three measurements: its own, two near the birth.
+    let mut f = Lmb::with_prior(params, &prior(&[0.9], &[[-6.0, -6.0]], 0.3)).unwrap();
+    let z = [[-6.1, -5.9], [1.2, 0.8], [0.7, 1.3]];
+    f.step(&model, None, &z).unwrap();
+    let st = f.state();
+    assert_eq!(st.len(), 3, "the track and two new ones");
+    assert_eq!(st.labels[1], Label { birth: 1, index: 1 });
+    assert_eq!(st.labels[2], Label { birth: 1, index: 2 });
+    for (i, zj) in [(1, z[1]), (2, z[2])] {
+        let e = p_d * wb * ln_normal(&zj, &[1.0, 1.0], pb + rn).exp();
+        let want = e / (kappa + e);
+        assert!(
+            (st.existence[i] - want).abs() < 1e-12,
+            "{} vs {want}",
+            st.existence[i]
+        );
+        let g = pb / (pb + rn);
+        let m = posterior_mean(&f, i);
+        for a in 0..2 {
+            assert!((m[a] - (1.0 + g * (zj[a] - 1.0))).abs() < 1e-12);
+        }
+    }
+    // The far track kept its measurement (and the near ones are not explained by it).
+    assert!(st.existence[0] > 0.99);
 }

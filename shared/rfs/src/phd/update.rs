@@ -366,7 +366,7 @@ fn gate_fixed<const NX: usize, const NZ: usize>(
 impl UpdateWorkspace {
     /// The gated pairs of measurement `q` after [`gate`]: (component, `ln(p_D w q(z))`), components
     /// ascending.
-    pub(crate) fn pairs_of(&self, q: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+    pub(crate) fn pairs_of(&self, q: usize) -> impl Iterator<Item = (usize, f64)> + Clone + '_ {
         let (a, b) = (self.starts[q] as usize, self.starts[q + 1] as usize);
         self.sorted_pairs[a..b]
             .iter()

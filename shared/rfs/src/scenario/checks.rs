@@ -137,6 +137,35 @@ pub(super) fn check_filter(f: &FilterSection) -> Result<(), KeyProblem> {
         "prunes every component: a target's component has weight of about 1, so the threshold must be at least 0 and below 1 (default 1e-5)",
     )?;
     check(
+        "existence_prune",
+        f.existence_prune,
+        |v| v > 0.0 && v < 1.0,
+        "is outside (0, 1): tracks whose existence probability falls below it are removed (default 1e-3)",
+    )?;
+    for (k, v) in [
+        ("track_components", f.track_components),
+        ("hypotheses", f.hypotheses),
+        ("gibbs_sweeps", f.gibbs_sweeps),
+    ] {
+        if v == Some(0) {
+            return bad(&key(k), "must be at least 1".into());
+        }
+    }
+    let lmb_only = [
+        ("existence_prune", f.existence_prune.is_some()),
+        ("track_components", f.track_components.is_some()),
+        ("hypotheses", f.hypotheses.is_some()),
+        ("gibbs_sweeps", f.gibbs_sweeps.is_some()),
+    ];
+    if f.kind != super::spec::FilterKind::Lmb
+        && let Some((k, _)) = lmb_only.iter().find(|(_, set)| *set)
+    {
+        return bad(
+            &key(k),
+            "configures the labeled filter: it needs kind = \"lmb\"".into(),
+        );
+    }
+    check(
         "merge_threshold",
         f.merge_threshold,
         |v| v.is_finite() && v >= 0.0,
@@ -337,12 +366,21 @@ mod tests {
             ("p_survive = 1.5", "filter.p_survive"),
             ("gate = -1.0", "filter.gate"),
             ("max_components = 0", "filter.max_components"),
+            ("existence_prune = 1.0", "filter.existence_prune"),
+            ("track_components = 0", "filter.track_components"),
+            ("gibbs_sweeps = 0", "filter.gibbs_sweeps"),
         ] {
             let f: FilterSection = toml::from_str(&format!("kind = \"phd\"\n{set}")).unwrap();
             assert_eq!(check_filter(&f).unwrap_err().0, key, "{set}");
         }
         let ok: FilterSection = toml::from_str("kind = \"phd\"\nprune_threshold = 1e-5").unwrap();
         assert!(check_filter(&ok).is_ok());
+        let f: FilterSection = toml::from_str("kind = \"phd\"\nhypotheses = 50").unwrap();
+        let (key, p) = check_filter(&f).unwrap_err();
+        assert_eq!(key, "filter.hypotheses");
+        assert!(p.contains("kind = \"lmb\""), "{p}");
+        let f: FilterSection = toml::from_str("kind = \"lmb\"\nhypotheses = 50").unwrap();
+        assert!(check_filter(&f).is_ok());
     }
 
     #[test]

@@ -147,6 +147,8 @@ pub enum FilterKind {
     Perfect,
     /// `"phd"`: the GM-PHD filter.
     Phd,
+    /// `"lmb"`: the labeled multi-Bernoulli filter (labeled tracks, a non-Poisson count).
+    Lmb,
 }
 
 /// `[model]`: the agent dynamics.
@@ -414,6 +416,15 @@ pub struct FilterSection {
     pub ospa_cutoff: Option<f64>,
     /// OSPA order p (default 1).
     pub ospa_order: Option<f64>,
+    /// `lmb`: tracks whose existence falls below this are removed (default 1e-3).
+    pub existence_prune: Option<f64>,
+    /// `lmb`: Gaussian components kept per track (default 5).
+    pub track_components: Option<usize>,
+    /// `lmb`: association groups with at most this many hypotheses are solved exactly, larger ones
+    /// sampled (default 10,000).
+    pub hypotheses: Option<usize>,
+    /// `lmb`: Gibbs sweeps per sampled group (default 1,000).
+    pub gibbs_sweeps: Option<usize>,
 }
 
 /// The whole scenario file.

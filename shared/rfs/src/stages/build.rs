@@ -12,6 +12,7 @@ use crate::control::{
 };
 use crate::distance::{DistanceSpec, EvalOptions};
 use crate::error::{Result, RfsError};
+use crate::lmb::{Lmb, LmbParams};
 use crate::mixture::Mixture;
 use crate::phd::{ComponentCap, GmPhd, PhdParams};
 use crate::scenario::{
@@ -211,7 +212,34 @@ pub fn estimator(s: &Scenario) -> Result<Estimator> {
                 model: s.model.clone(),
             }
         }
+        Some(FilterKind::Lmb) => {
+            let filter =
+                Lmb::with_prior(lmb_params(s)?, &s.initial).map_err(|e| bad("filter", e))?;
+            Estimator::Lmb {
+                filter: Box::new(filter),
+                model: s.model.clone(),
+            }
+        }
     })
+}
+
+/// The labeled filter's parameters: the GM-PHD's (model, sensor, births, gate, the per-track
+/// reduction) and `[filter]`'s `existence_prune`, `track_components`, `hypotheses`,
+/// `gibbs_sweeps`; the Gibbs draws are keyed by the scenario's seed.
+pub fn lmb_params(s: &Scenario) -> Result<LmbParams> {
+    let f = s
+        .spec
+        .filter
+        .as_ref()
+        .ok_or_else(|| scenario_error(s, "filter", "missing section".to_string()))?;
+    let mut p = LmbParams::new(phd_params(s)?);
+    p.existence_prune = f.existence_prune.unwrap_or(p.existence_prune);
+    p.track_components = f.track_components.unwrap_or(p.track_components);
+    p.hypotheses = f.hypotheses.unwrap_or(p.hypotheses);
+    p.gibbs_sweeps = f.gibbs_sweeps.unwrap_or(p.gibbs_sweeps);
+    p.seed = s.spec.seed;
+    p.validate().map_err(|e| scenario_error(s, "filter", e))?;
+    Ok(p)
 }
 
 /// The GM-PHD parameters: `[filter]` for the filter's own settings, `[sensor]` (the sensor's

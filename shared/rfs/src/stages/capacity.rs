@@ -89,20 +89,34 @@ impl Capacity {
             .map_or(0, |p| p.births.iter().map(|b| b.count).sum());
         let agents = plant.agents().len() + births;
         let measurements = sensor.as_ref().map_or(0, |c| max_scan(c, agents));
+        // The GM-PHD's bound on its expected cardinality: what the measurements and births can
+        // sustain against missed detections.
+        let n_max = |p: &crate::phd::PhdParams, now: f64| {
+            let b = p.birth.total_weight() + p.spawn.len() as f64 * agents as f64;
+            let p_d = p.sensor.p_detect;
+            let keep = (1.0 - p_d) * p.p_s;
+            if keep < 1.0 {
+                (measurements as f64 + (1.0 - p_d) * b) / (1.0 - keep)
+            } else {
+                f64::INFINITY
+            }
+            .max(now)
+        };
         let components = match &estimator {
             Estimator::Perfect { .. } => agents,
             Estimator::Phd { filter, .. } => {
                 let p = filter.params();
-                let b = p.birth.total_weight() + p.spawn.len() as f64 * agents as f64;
-                let p_d = p.sensor.p_detect;
-                let keep = (1.0 - p_d) * p.p_s;
-                let n_max = if keep < 1.0 {
-                    (measurements as f64 + (1.0 - p_d) * b) / (1.0 - keep)
-                } else {
-                    f64::INFINITY
-                }
-                .max(filter.expected_cardinality());
-                p.cap.cap(n_max.max(agents as f64))
+                p.cap
+                    .cap(n_max(p, filter.expected_cardinality()).max(agents as f64))
+            }
+            Estimator::Lmb { filter, .. } => {
+                // Every measurement may start or keep a track; each track keeps at most
+                // `track_components` components.
+                let p = filter.params();
+                // Births that no measurement confirms linger for at most two steps.
+                let tracks =
+                    (measurements.max(agents) + 4 * p.phd.birth.len()).max(filter.state().len());
+                tracks.saturating_mul(p.track_components)
             }
         };
         let nx = s.model.nx();

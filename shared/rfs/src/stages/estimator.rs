@@ -3,6 +3,7 @@
 use super::plant::Agent;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
+use crate::lmb::{Label, Lmb, LmbState};
 use crate::mixture::Mixture;
 use crate::phd::{GmPhd, PhdState};
 
@@ -15,6 +16,20 @@ pub struct Estimate {
     pub points: Vec<Vec<f64>>,
     /// Expected number of agents (sum of weights).
     pub expected_count: f64,
+    /// The labeled filter's extra: each point's track label and existence, and the count's
+    /// variance (`None` for the other estimators).
+    pub labeled: Option<Labeled>,
+}
+
+/// What the labeled filter adds to an estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Labeled {
+    /// Track label of each point (aligned with [`Estimate::points`]).
+    pub labels: Vec<Label>,
+    /// Existence probability of each point's track.
+    pub existence: Vec<f64>,
+    /// Variance of the cardinality, `sum r (1 - r)`.
+    pub variance: f64,
 }
 
 /// Perfect information (the truth as a mixture) or the GM-PHD filter.
@@ -36,6 +51,14 @@ pub enum Estimator {
         /// The dynamics used in the prediction (with the controls).
         model: LinearModel,
     },
+    /// The labeled multi-Bernoulli filter, stepped as the GM-PHD is; the controller acts on its
+    /// intensity (each track's components weighted by its existence).
+    Lmb {
+        /// The filter.
+        filter: Box<Lmb>,
+        /// The dynamics used in the prediction (with the controls).
+        model: LinearModel,
+    },
 }
 
 /// The estimator's mutable state, for snapshot and restore.
@@ -45,6 +68,8 @@ pub enum EstimatorState {
     Perfect,
     /// The filter's state.
     Phd(PhdState),
+    /// The labeled filter's tracks.
+    Lmb(LmbState),
 }
 
 impl Estimator {
@@ -69,6 +94,7 @@ impl Estimator {
                     expected_count: truth.len() as f64,
                     mixture: m,
                     points,
+                    labeled: None,
                 })
             }
             Estimator::Phd { filter, model } => {
@@ -82,6 +108,28 @@ impl Estimator {
                     expected_count: post.total_weight(),
                     mixture: post,
                     points,
+                    labeled: None,
+                })
+            }
+            Estimator::Lmb { filter, model } => {
+                if k > 0 {
+                    let controls = (!controls.is_empty()).then_some(controls);
+                    filter.step(model, controls, scan)?;
+                }
+                let (card, chosen) = filter.extract();
+                let st = filter.state();
+                Ok(Estimate {
+                    expected_count: card.mean,
+                    mixture: st.intensity(),
+                    points: chosen
+                        .iter()
+                        .map(|&i| filter.track_mean(i).to_vec())
+                        .collect(),
+                    labeled: Some(Labeled {
+                        labels: chosen.iter().map(|&i| st.labels[i]).collect(),
+                        existence: chosen.iter().map(|&i| st.existence[i]).collect(),
+                        variance: card.variance,
+                    }),
                 })
             }
         }
@@ -97,6 +145,7 @@ impl Estimator {
         match self {
             Estimator::Perfect { .. } => EstimatorState::Perfect,
             Estimator::Phd { filter, .. } => EstimatorState::Phd(filter.snapshot()),
+            Estimator::Lmb { filter, .. } => EstimatorState::Lmb(filter.snapshot()),
         }
     }
 
@@ -105,6 +154,7 @@ impl Estimator {
         match (self, s) {
             (Estimator::Perfect { .. }, EstimatorState::Perfect) => Ok(()),
             (Estimator::Phd { filter, .. }, EstimatorState::Phd(st)) => filter.restore(st),
+            (Estimator::Lmb { filter, .. }, EstimatorState::Lmb(st)) => filter.restore(st),
             _ => Err(RfsError::invalid(
                 "estimator restore",
                 "snapshot of a different estimator kind",

@@ -15,6 +15,7 @@ use super::estimator::EstimatorState;
 use super::plant::{Agent, PlantState};
 use crate::control::{Diagnostics, Dims, FeedbackGains, Solution, StopReason};
 use crate::error::{Result, RfsError};
+use crate::lmb::{Label, LmbState};
 use crate::mixture::Mixture;
 use crate::phd::PhdState;
 
@@ -256,6 +257,21 @@ pub fn encode_estimator(s: &EstimatorState) -> Vec<u8> {
             e.u64(*steps);
             encode_mixture(&mut e, posterior);
         }
+        EstimatorState::Lmb(s) => {
+            e.u32(2);
+            e.u64(s.steps);
+            e.usize(s.labels.len());
+            for l in &s.labels {
+                e.u64(l.birth);
+                e.u32(l.index);
+            }
+            e.f64s(&s.existence);
+            e.usize(s.offsets.len());
+            for &o in &s.offsets {
+                e.u32(o);
+            }
+            encode_mixture(&mut e, &s.density);
+        }
     }
     e.buf
 }
@@ -270,6 +286,34 @@ pub fn decode_estimator(b: &[u8]) -> Result<EstimatorState> {
             let steps = d.u64()?;
             let posterior = decode_mixture(&mut d)?;
             EstimatorState::Phd(PhdState { steps, posterior })
+        }
+        2 => {
+            let steps = d.u64()?;
+            let n = d.len(12)?;
+            let mut labels = Vec::with_capacity(n);
+            for _ in 0..n {
+                labels.push(Label {
+                    birth: d.u64()?,
+                    index: d.u32()?,
+                });
+            }
+            let existence = d.f64s()?;
+            let m = d.len(4)?;
+            let mut offsets = Vec::with_capacity(m);
+            for _ in 0..m {
+                offsets.push(d.u32()?);
+            }
+            let density = decode_mixture(&mut d)?;
+            let s = LmbState {
+                steps,
+                labels,
+                existence,
+                offsets,
+                density,
+            };
+            s.validate(s.density.dim())
+                .map_err(|e| d.err(format!("labeled tracks: {e}")))?;
+            EstimatorState::Lmb(s)
         }
         t => return Err(d.err(format!("estimator kind {t}"))),
     };
@@ -482,7 +526,9 @@ pub fn plant_bytes(agents: usize, nx: usize) -> usize {
 /// Upper bound of [`encode_estimator`]'s size for a posterior of `components` components.
 pub fn estimator_bytes(components: usize, nx: usize) -> usize {
     components
-        .saturating_mul(8 * (1 + nx + nx * nx))
+        // A component's weight, mean and covariance; with the labeled filter at most one track
+        // per component (label 12 bytes, existence 8, offset 4).
+        .saturating_mul(8 * (1 + nx + nx * nx) + 24)
         .saturating_add(64)
 }
 
