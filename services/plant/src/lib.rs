@@ -4,7 +4,7 @@
 //! the first step and on the restore.
 //!
 //! The agents' controls are computed here by the very function the supervisor records them with
-//! (`rfs::stages::assign_controls`, which `rfs::run::closed_loop::make_record` applies to the
+//! (`rfs::stages::assign_controls_by`, which `rfs::run::closed_loop::make_record` applies to the
 //! same truth, estimated mixture and component controls), so the plant never waits for the
 //! supervisor and both sides agree bit for bit, whatever the assignment rule is.
 //!
@@ -23,6 +23,8 @@ struct PlantLogic {
     steps: u64,
     nu: usize,
     position_indices: Vec<usize>,
+    /// How the controls reach the agents (one to one for the labeled filter's tracks).
+    rule: rfs::stages::ControlRule,
     /// The tick whose truth was published last (at the end of the tick before, or on restore).
     truth_for: Option<u64>,
 }
@@ -65,7 +67,8 @@ impl StageLogic for PlantLogic {
             )));
         }
         // The very rule the recorded tick applies (`make_record` calls it on the same inputs).
-        let agent_u = rfs::stages::assign_controls(
+        let agent_u = rfs::stages::assign_controls_by(
+            self.rule,
             self.plant.agents(),
             mixture,
             controls,
@@ -120,6 +123,7 @@ pub fn run(args: StageArgs) -> std::process::ExitCode {
             steps: s.spec.steps as u64,
             nu: s.model.nu(),
             position_indices: s.model.position_indices.clone(),
+            rule: rfs::stages::build::control_rule(s),
             plant,
             truth_for: None,
         })

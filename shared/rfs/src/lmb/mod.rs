@@ -21,7 +21,7 @@
 //!    Each measurement `z` starts a track, labelled (this step + 1, the index of `z`), of existence
 //!    `P(z untaken) e(z) / (kappa + e(z))` and density the birth intensity updated with `z`.
 //! 5. **Prune** tracks below the existence threshold, reduce each track's mixture (prune, merge,
-//!    cap), and **extract** the most probable number `n` of tracks: the `n` of highest existence.
+//!    cap), and **extract** the tracks of existence at least the extraction threshold (0.5).
 //!
 //! Everything is deterministic (fixed orders; the Gibbs draws come from a counter-based stream keyed
 //! by the seed and the step).
@@ -229,6 +229,54 @@ impl LmbState {
         Ok(())
     }
 
+    /// One Gaussian per track (its mixture's mean and covariance), weighted by its existence: what
+    /// the controller acts on, one control per track.
+    pub fn collapsed(&self) -> Mixture {
+        let nx = self.density.dim();
+        let mut out = Mixture::new(nx).expect("the state's dimension is valid");
+        let (mut mean, mut cov) = (vec![0.0; nx], vec![0.0; nx * nx]);
+        for i in 0..self.len() {
+            let d = &self.density;
+            mean.fill(0.0);
+            cov.fill(0.0);
+            for c in self.components(i) {
+                for (a, m) in mean.iter_mut().zip(d.mean(c)) {
+                    *a += d.weight(c) * m;
+                }
+            }
+            for c in self.components(i) {
+                let (w, m, p) = (d.weight(c), d.mean(c), d.cov(c));
+                for a in 0..nx {
+                    for b in 0..nx {
+                        cov[a * nx + b] +=
+                            w * (p[a * nx + b] + (m[a] - mean[a]) * (m[b] - mean[b]));
+                    }
+                }
+            }
+            out.push_unchecked(self.existence[i], &mean, &cov);
+        }
+        out
+    }
+
+    /// Per-component control rows from per-track rows (`nu` values each): every component of a
+    /// track moves with its track's control.
+    pub fn controls_per_component(&self, per_track: &[f64], nu: usize) -> Result<Vec<f64>> {
+        if per_track.len() != self.len() * nu {
+            return Err(RfsError::dimension(
+                "controls (one row of nu values per track)",
+                self.len() * nu,
+                per_track.len(),
+            ));
+        }
+        let mut out = Vec::with_capacity(self.density.len() * nu);
+        for i in 0..self.len() {
+            for _ in self.components(i) {
+                out.extend_from_slice(&per_track[i * nu..(i + 1) * nu]);
+            }
+        }
+        Ok(out)
+    }
+
     /// The intensity (first moment) of the set: track `i`'s components weighted by `r_i`. Its
     /// components are the density's, in order (controls align with them).
     pub fn intensity(&self) -> Mixture {
@@ -354,19 +402,17 @@ impl Lmb {
         self.state.existence.iter().sum()
     }
 
-    /// The extraction of the current state: the most probable cardinality `n`, then the `n` tracks
-    /// of highest existence (ties: track order), returned in track order.
+    /// The extraction of the current state: the tracks whose existence is at least the extraction
+    /// threshold (`phd.extraction_threshold`, default 0.5), in track order, and the cardinality
+    /// distribution. (Reuter et al. extract the `n` most likely tracks at the most probable
+    /// cardinality `n`; with a survival probability below the truth's, a track missed once, at
+    /// `r = 0.8`, then drops out although its agent is there.)
     pub fn extract(&self) -> (Cardinality, Vec<usize>) {
         let card = Cardinality::of(&self.state.existence);
-        let n = card.map().min(self.state.len());
-        let mut order: Vec<usize> = (0..self.state.len()).collect();
-        order.sort_by(|&a, &b| {
-            self.state.existence[b]
-                .total_cmp(&self.state.existence[a])
-                .then(a.cmp(&b))
-        });
-        let mut chosen = order[..n].to_vec();
-        chosen.sort_unstable();
+        let t = self.params.phd.extraction_threshold;
+        let chosen = (0..self.state.len())
+            .filter(|&i| self.state.existence[i] >= t)
+            .collect();
         (card, chosen)
     }
 

@@ -46,6 +46,7 @@ mod geometric;
 pub(crate) mod grid;
 mod pairing;
 mod sparse;
+pub mod tracks;
 
 pub use dense::{Assignment, assign};
 pub use geometric::{

@@ -61,6 +61,15 @@ pub struct EstimateFrame {
     /// The covariance of that component, as rows (aligned with `x`).
     #[serde(rename = "P")]
     pub p: Vec<Vec<Vec<f64>>>,
+    /// The labeled filter: each estimate's track label `[birth step, index]` (aligned with `x`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub label: Option<Vec<[u64; 2]>>,
+    /// The labeled filter: each estimate's existence probability (aligned with `x`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub r: Option<Vec<f64>>,
+    /// The labeled filter: the variance of the cardinality (`cardinality` is its mean).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cardinality_var: Option<f64>,
 }
 
 impl EstimateFrame {
@@ -102,7 +111,56 @@ impl EstimateFrame {
             x,
             w,
             p,
+            label: None,
+            r: None,
+            cardinality_var: None,
         })
+    }
+
+    /// The estimates line of a labeled filter step: each extracted track's estimate (the mean of its
+    /// heaviest component, with that component's covariance), its existence as the weight `w` and
+    /// as `r`, and its label.
+    pub fn from_lmb(
+        k: u64,
+        t: f64,
+        report: &crate::lmb::LmbReport,
+        filter: &crate::lmb::Lmb,
+    ) -> Self {
+        let st = filter.state();
+        let n = st.density.dim();
+        let (mut p, mut label, mut r) = (vec![], vec![], vec![]);
+        for &i in &report.tracks_extracted {
+            let best = st
+                .components(i)
+                .max_by(|&a, &b| {
+                    st.density
+                        .weight(a)
+                        .total_cmp(&st.density.weight(b))
+                        .then(b.cmp(&a))
+                })
+                .expect("a track has a component");
+            p.push(
+                st.density
+                    .cov(best)
+                    .chunks(n)
+                    .map(<[f64]>::to_vec)
+                    .collect(),
+            );
+            label.push([st.labels[i].birth, u64::from(st.labels[i].index)]);
+            r.push(st.existence[i]);
+        }
+        Self {
+            k,
+            t,
+            cardinality: report.cardinality.mean,
+            components: report.components,
+            x: report.estimates.clone(),
+            w: r.clone(),
+            p,
+            label: Some(label),
+            r: Some(r),
+            cardinality_var: Some(report.cardinality.variance),
+        }
     }
 }
 
@@ -245,7 +303,18 @@ impl Record for TruthFrame {
 }
 
 impl Record for EstimateFrame {
-    const KEYS: &'static [&'static str] = &["k", "t", "cardinality", "components", "x", "w", "P"];
+    const KEYS: &'static [&'static str] = &[
+        "k",
+        "t",
+        "cardinality",
+        "components",
+        "x",
+        "w",
+        "P",
+        "label",
+        "r",
+        "cardinality_var",
+    ];
     fn from_json(j: &Json) -> std::result::Result<Self, String> {
         j.check_keys(Self::KEYS)?;
         Ok(Self {
@@ -260,6 +329,34 @@ impl Record for EstimateFrame {
                 .map(|v| v.as_f64("w"))
                 .collect::<std::result::Result<_, _>>()?,
             p: j.field("P")?.as_matrices("P")?,
+            label: match j.get("label") {
+                None | Some(Json::Null) => None,
+                Some(v) => Some(
+                    v.as_array("label")?
+                        .iter()
+                        .map(|l| {
+                            let a = l.as_array("label")?;
+                            match a {
+                                [b, i] => Ok([b.as_index("label")?, i.as_index("label")?]),
+                                _ => Err("label: not a [birth step, index] pair".to_string()),
+                            }
+                        })
+                        .collect::<std::result::Result<_, _>>()?,
+                ),
+            },
+            r: match j.get("r") {
+                None | Some(Json::Null) => None,
+                Some(v) => Some(
+                    v.as_array("r")?
+                        .iter()
+                        .map(|x| x.as_f64("r"))
+                        .collect::<std::result::Result<_, _>>()?,
+                ),
+            },
+            cardinality_var: match j.get("cardinality_var") {
+                None | Some(Json::Null) => None,
+                Some(v) => Some(v.as_f64("cardinality_var")?),
+            },
         })
     }
     fn k(&self) -> u64 {
@@ -283,6 +380,19 @@ impl Record for EstimateFrame {
         }
         if let Some(i) = self.w.iter().position(|w| !(w.is_finite() && *w > 0.0)) {
             return Err(format!("w {i}: not a finite positive weight"));
+        }
+        if let Some(l) = &self.label
+            && l.len() != n
+        {
+            return Err(format!("label: {} labels for {n} estimates", l.len()));
+        }
+        if let Some(r) = &self.r {
+            if r.len() != n {
+                return Err(format!("r: {} existences for {n} estimates", r.len()));
+            }
+            if let Some(i) = r.iter().position(|v| !(0.0..=1.0).contains(v)) {
+                return Err(format!("r {i}: not a probability"));
+            }
         }
         if let Some(d) = *dim {
             for (i, p) in self.p.iter().enumerate() {

@@ -11,7 +11,7 @@ use super::writer::{Columns, Csv, RunWriter, TableFormat};
 use crate::error::{Result, RfsError};
 use crate::scenario::Scenario;
 use crate::stages::tick::TickOutputs;
-use crate::stages::{Agent, ControlStep, Estimate, assign_controls};
+use crate::stages::{Agent, ControlStep, Estimate, assign_controls_by};
 use rayon::prelude::*;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -250,7 +250,7 @@ impl OspaSettings {
 }
 
 /// Assembles the record of tick `k` from what the stages produced, and the controls each true agent
-/// applies from `k` to `k + 1` (see [`assign_controls`]). The pipeline's supervisor calls this and
+/// applies from `k` to `k + 1` (see [`assign_controls_by`]). The pipeline's supervisor calls this and
 /// the in-process loop [`record_of`] (the same record from [`crate::stages::Stages::tick`]'s outputs), so their
 /// records, and hence their digests, are the same.
 #[allow(clippy::too_many_arguments)]
@@ -265,7 +265,8 @@ pub fn make_record(
     timing: (f64, f64),
 ) -> Result<(TickRecord, Vec<Vec<f64>>)> {
     let nu = s.model.nu();
-    let agent_u = assign_controls(
+    let agent_u = assign_controls_by(
+        crate::stages::build::control_rule(s),
         truth,
         &est.mixture,
         &ctrl.controls,

@@ -14,8 +14,11 @@ use super::closed_loop::OspaSettings;
 use super::summary::median_p99;
 use super::writer::{AtomicDir, OutputKind};
 use crate::error::{Result, RfsError};
+use crate::lmb::Lmb;
+use crate::metrics::tracks::{LabelSwitches, Tracks, ospa2};
 use crate::phd::io::{EstimateFrame, JsonlWriter, Recorded, Scan, TruthFrame};
 use crate::phd::{GmPhd, PhdParams, PhdState};
+use crate::scenario::FilterKind;
 use crate::scenario::Scenario;
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -177,7 +180,18 @@ pub fn track_recorded(
         check_truth(scans, t, s.spec.dt)?;
     }
     let params = crate::stages::build::phd_params(s)?;
-    let mut filter = GmPhd::with_prior(params.clone(), s.initial.clone())?;
+    let labeled = s.spec.filter.as_ref().map(|f| f.kind) == Some(FilterKind::Lmb);
+    let mut filter = if labeled {
+        Tracker::Lmb(Box::new(Lmb::with_prior(
+            crate::stages::build::lmb_params(s)?,
+            &s.initial,
+        )?))
+    } else {
+        Tracker::Phd(Box::new(GmPhd::with_prior(
+            params.clone(),
+            s.initial.clone(),
+        )?))
+    };
     // Elapsed whole steps before each scan (the first scan is one step after the prior).
     let mut gaps = vec![1];
     for (i, w) in scans.records.windows(2).enumerate() {
@@ -199,6 +213,9 @@ pub fn track_recorded(
         gaps.push(m);
     }
     let mut over_gap: BTreeMap<u64, (crate::dynamics::LinearModel, PhdParams)> = BTreeMap::new();
+    let mut switches = LabelSwitches::default();
+    let (mut true_tracks, mut est_tracks) = (Tracks::new(), Tracks::new());
+    let mut card_var = Vec::new();
     let ospa_cfg = OspaSettings::of(s);
     let pos = &s.model.position_indices;
     let dir = AtomicDir::create(out, OutputKind::Track)?;
@@ -212,32 +229,21 @@ pub fn track_recorded(
             problem: format!("scan k = {}: {e}", scan.k),
         };
         let m = gaps[i];
-        let frame = if m == 1 {
-            let rep = filter.step(&s.model, None, &scan.z).map_err(fail)?;
-            EstimateFrame::from_step(scan.k, scan.t, &rep, &filter)?
+        let gap = if m == 1 {
+            None
         } else {
-            // A gap: one prediction over m steps, by a filter with the interval's parameters
-            // started from this one's posterior; its posterior then continues here.
-            let (model, gp) = match over_gap.entry(m) {
-                std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            Some(match over_gap.entry(m) {
+                std::collections::btree_map::Entry::Occupied(e) => &*e.into_mut(),
                 std::collections::btree_map::Entry::Vacant(e) => {
                     let (model, q) = s.model_over_steps(m, &params.q).map_err(fail)?;
                     let mut gp = params.clone();
                     gp.q = q;
                     gp.p_s = params.p_s.powf(m as f64);
-                    e.insert((model, gp))
+                    &*e.insert((model, gp))
                 }
-            };
-            let mut g = GmPhd::with_prior(gp.clone(), filter.posterior().clone()).map_err(fail)?;
-            let rep = g.step(model, None, &scan.z).map_err(fail)?;
-            let frame = EstimateFrame::from_step(scan.k, scan.t, &rep, &g)?;
-            let steps = filter.state().steps + 1;
-            filter.restore(PhdState {
-                steps,
-                posterior: g.posterior().clone(),
-            })?;
-            frame
+            })
         };
+        let frame = filter.step(s, gap, scan).map_err(fail)?;
         step_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         w.write_estimate(&frame)?;
         if let Some(t) = truth {
@@ -245,7 +251,20 @@ pub fn track_recorded(
             ospa.push(crate::metrics::ospa(x, &frame.x, pos, ospa_cfg.c, ospa_cfg.p)?.distance);
             gospa.push(crate::metrics::gospa(x, &frame.x, pos, ospa_cfg.c, ospa_cfg.p)?.distance);
             card.push((frame.x.len() as f64 - x.len() as f64).abs());
+            if let (Some(labels), Some(ids)) = (&frame.label, &t.records[i].id) {
+                switches.add(x, ids, &frame.x, labels, pos, ospa_cfg.c)?;
+                for (xi, id) in x.iter().zip(ids) {
+                    true_tracks
+                        .entry([*id, 0])
+                        .or_default()
+                        .insert(i, xi.clone());
+                }
+                for (e, l) in frame.x.iter().zip(labels) {
+                    est_tracks.entry(*l).or_default().insert(i, e.clone());
+                }
+            }
         }
+        card_var.extend(frame.cardinality_var);
     }
     w.finish()?;
     let (m, p99) = median_p99(&step_ms);
@@ -273,6 +292,23 @@ pub fn track_recorded(
             "ospa_p": ospa_cfg.p,
             "final_expected_cardinality": filter.expected_cardinality(),
         },
+        "filter": if labeled { "lmb" } else { "phd" },
+        // The labeled filter: the count's spread and the tracks' identities against the truth's ids.
+        "labeled": if labeled {
+            json!({
+                "cardinality_var_mean": mean(&card_var),
+                "tracks": est_tracks.len(),
+                "label_switches": truth.map(|_| switches.switches),
+                "target_scans": truth.map(|_| switches.target_scans),
+                "switches_per_100_target_scans": truth.map(|_| switches.per_100()),
+                "ospa2": match truth {
+                    Some(_) => json!(ospa2(&true_tracks, &est_tracks, pos, ospa_cfg.c, ospa_cfg.p)?),
+                    None => serde_json::Value::Null,
+                },
+            })
+        } else {
+            serde_json::Value::Null
+        },
         "timing": { "filter_step_ms": { "median": m, "p99": p99 }, "wall_s": wall.elapsed().as_secs_f64() },
     });
     std::fs::write(
@@ -285,4 +321,61 @@ pub fn track_recorded(
     })?;
     dir.commit()?;
     Ok(summary)
+}
+
+/// The filter `track` runs: the GM-PHD or the labeled filter.
+enum Tracker {
+    Phd(Box<GmPhd>),
+    Lmb(Box<Lmb>),
+}
+
+impl Tracker {
+    /// One scan after one step, or after `gap` (the model and the GM-PHD parameters over several
+    /// steps): a filter with the gap's parameters continues from this one's state, which then
+    /// continues from its.
+    fn step(
+        &mut self,
+        s: &Scenario,
+        gap: Option<&(crate::dynamics::LinearModel, PhdParams)>,
+        scan: &Scan,
+    ) -> Result<EstimateFrame> {
+        match (self, gap) {
+            (Tracker::Phd(f), None) => {
+                let rep = f.step(&s.model, None, &scan.z)?;
+                EstimateFrame::from_step(scan.k, scan.t, &rep, f)
+            }
+            (Tracker::Phd(f), Some((model, gp))) => {
+                let mut g = GmPhd::with_prior(gp.clone(), f.posterior().clone())?;
+                let rep = g.step(model, None, &scan.z)?;
+                let frame = EstimateFrame::from_step(scan.k, scan.t, &rep, &g)?;
+                let steps = f.state().steps + 1;
+                f.restore(PhdState {
+                    steps,
+                    posterior: g.posterior().clone(),
+                })?;
+                Ok(frame)
+            }
+            (Tracker::Lmb(f), None) => {
+                let rep = f.step(&s.model, None, &scan.z)?;
+                Ok(EstimateFrame::from_lmb(scan.k, scan.t, &rep, f))
+            }
+            (Tracker::Lmb(f), Some((model, gp))) => {
+                let mut lp = f.params().clone();
+                lp.phd = gp.clone();
+                let mut g = Lmb::with_prior(lp, &crate::mixture::Mixture::new(gp.nx())?)?;
+                g.restore(f.snapshot())?;
+                let rep = g.step(model, None, &scan.z)?;
+                let frame = EstimateFrame::from_lmb(scan.k, scan.t, &rep, &g);
+                f.restore(g.snapshot())?;
+                Ok(frame)
+            }
+        }
+    }
+
+    fn expected_cardinality(&self) -> f64 {
+        match self {
+            Tracker::Phd(f) => f.expected_cardinality(),
+            Tracker::Lmb(f) => f.expected_cardinality(),
+        }
+    }
 }

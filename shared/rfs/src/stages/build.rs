@@ -223,6 +223,14 @@ pub fn estimator(s: &Scenario) -> Result<Estimator> {
     })
 }
 
+/// How the plant gives the controls to the agents: one to one for the labeled filter's tracks.
+pub fn control_rule(s: &Scenario) -> super::ControlRule {
+    match s.spec.filter.as_ref().map(|f| f.kind) {
+        Some(FilterKind::Lmb) => super::ControlRule::OneToOne,
+        _ => super::ControlRule::Responsibility,
+    }
+}
+
 /// The labeled filter's parameters: the GM-PHD's (model, sensor, births, gate, the per-track
 /// reduction) and `[filter]`'s `existence_prune`, `track_components`, `hypotheses`,
 /// `gibbs_sweeps`; the Gibbs draws are keyed by the scenario's seed.

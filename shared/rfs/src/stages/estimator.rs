@@ -51,8 +51,9 @@ pub enum Estimator {
         /// The dynamics used in the prediction (with the controls).
         model: LinearModel,
     },
-    /// The labeled multi-Bernoulli filter, stepped as the GM-PHD is; the controller acts on its
-    /// intensity (each track's components weighted by its existence).
+    /// The labeled multi-Bernoulli filter, stepped as the GM-PHD is; the controller acts on one
+    /// Gaussian per track (its mixture collapsed, weighted by its existence), so each control is a
+    /// track's, and the plant gives each track's control to one agent ([`super::ControlRule`]).
     Lmb {
         /// The filter.
         filter: Box<Lmb>,
@@ -113,14 +114,22 @@ impl Estimator {
             }
             Estimator::Lmb { filter, model } => {
                 if k > 0 {
-                    let controls = (!controls.is_empty()).then_some(controls);
-                    filter.step(model, controls, scan)?;
+                    let per_comp = if controls.is_empty() {
+                        None
+                    } else {
+                        Some(
+                            filter
+                                .state()
+                                .controls_per_component(controls, model.nu())?,
+                        )
+                    };
+                    filter.step(model, per_comp.as_deref(), scan)?;
                 }
                 let (card, chosen) = filter.extract();
                 let st = filter.state();
                 Ok(Estimate {
                     expected_count: card.mean,
-                    mixture: st.intensity(),
+                    mixture: st.collapsed(),
                     points: chosen
                         .iter()
                         .map(|&i| filter.track_mean(i).to_vec())
@@ -132,6 +141,14 @@ impl Estimator {
                     }),
                 })
             }
+        }
+    }
+
+    /// How the plant gives this estimator's per-component controls to the agents.
+    pub fn control_rule(&self) -> super::ControlRule {
+        match self {
+            Estimator::Lmb { .. } => super::ControlRule::OneToOne,
+            _ => super::ControlRule::Responsibility,
         }
     }
 

@@ -48,6 +48,80 @@ pub fn assign_controls(
     assign_with(agents, &pos, component_controls, nu, position_indices, grid)
 }
 
+/// How the plant gives the controller's per-component controls to the true agents.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ControlRule {
+    /// Every agent takes the control of its most responsible component ([`assign_controls`]):
+    /// the GM-PHD's components are not agents (one may stand for two, or for none).
+    Responsibility,
+    /// The labeled filter's components are tracks, each at most one agent: the tracks of existence
+    /// at least 0.5 are paired one to one with the agents (the nearest pairing, least sum of
+    /// squared position distances), so every such track's control moves exactly one agent, the
+    /// one the track follows; agents left over take the responsibility rule. Two agents never
+    /// take one track's control, which would leave the other track predicting a motion nobody
+    /// flies.
+    OneToOne,
+}
+
+/// [`assign_controls`] under `rule`.
+pub fn assign_controls_by(
+    rule: ControlRule,
+    agents: &[Agent],
+    estimate: &crate::mixture::Mixture,
+    component_controls: &[f64],
+    nu: usize,
+    position_indices: &[usize],
+) -> crate::error::Result<Vec<Vec<f64>>> {
+    let mut out = assign_controls(agents, estimate, component_controls, nu, position_indices)?;
+    if rule == ControlRule::OneToOne {
+        let strong: Vec<usize> = (0..estimate.len())
+            .filter(|&j| estimate.weight(j) >= 0.5)
+            .collect();
+        if strong.is_empty() {
+            return Ok(out);
+        }
+        let of = |x: &[f64]| -> Vec<f64> { position_indices.iter().map(|&i| x[i]).collect() };
+        let a: Vec<Vec<f64>> = agents.iter().map(|a| of(&a.x)).collect();
+        let b: Vec<Vec<f64>> = strong.iter().map(|&j| of(estimate.mean(j))).collect();
+        let idx: Vec<usize> = (0..position_indices.len()).collect();
+        // Pairs farther apart than PAIR_SIGMAS standard deviations of a typical track are not
+        // paired: a forced complete pairing (a track of an agent that just died, say) would
+        // shift agents onto their neighbours' tracks in a chain, and each would fly a
+        // neighbour's command from its own place, where no track expects it.
+        let pos = estimate.marginal(position_indices)?;
+        let d = pos.dim();
+        let mut sd: Vec<f64> = strong
+            .iter()
+            .map(|&j| {
+                let p = pos.cov(j);
+                (0..d).map(|i| p[i * d + i]).fold(0.0, f64::max).sqrt()
+            })
+            .collect();
+        sd.sort_by(f64::total_cmp);
+        let c = PAIR_SIGMAS * sd[sd.len() / 2];
+        if !(c.is_finite() && c > 0.0) {
+            return Ok(out);
+        }
+        let pairs = crate::metrics::assign_points(
+            &a,
+            &b,
+            &idx,
+            crate::metrics::PointCost::CutOff { c, p: 2.0 },
+        )?;
+        for (i, j) in pairs.a_to_b.iter().enumerate() {
+            if let Some(j) = *j {
+                let c = strong[j];
+                out[i] = component_controls[c * nu..(c + 1) * nu].to_vec();
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// How far (in a typical track's position standard deviations) [`ControlRule::OneToOne`] pairs an
+/// agent with a track.
+pub const PAIR_SIGMAS: f64 = 6.0;
+
 /// Agent-component pairs from which [`assign_controls`] searches a grid instead of every pair.
 const GRID_MIN_PAIRS: usize = 1 << 16;
 

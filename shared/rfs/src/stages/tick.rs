@@ -37,7 +37,7 @@ pub struct TickOutputs {
     pub estimate: Estimate,
     /// The controller's output at tick `k`.
     pub control: ControlStep,
-    /// The control each true agent applies from `k` to `k + 1` (see [`super::assign_controls`]).
+    /// The control each true agent applies from `k` to `k + 1` (see [`super::assign_controls_by`]).
     pub agent_controls: Vec<Vec<f64>>,
     /// The desired target points at tick `k`.
     pub targets: Vec<Vec<f64>>,
@@ -107,7 +107,8 @@ impl Stages {
             .points_at(k as f64 * self.controller.dt);
         let tp = Instant::now();
         let model = self.plant.model();
-        let agent_controls = super::assign_controls(
+        let agent_controls = super::assign_controls_by(
+            self.estimator.control_rule(),
             &truth,
             &estimate.mixture,
             &control.controls,

@@ -30,6 +30,9 @@ fn simulated_scans_and_truth_round_trip() {
                     .map(|r| (0..4).map(|c| f64::from(u8::from(r == c))).collect())
                     .collect(),
             ],
+            label: Some(vec![[3, 1]]),
+            r: Some(vec![0.97]),
+            cardinality_var: Some(0.03),
         },
         EstimateFrame {
             k: 1,
@@ -39,6 +42,9 @@ fn simulated_scans_and_truth_round_trip() {
             x: vec![],
             w: vec![],
             p: vec![],
+            label: None,
+            r: None,
+            cardinality_var: None,
         },
     ];
     let ep = dir.path().join("est.jsonl");

@@ -1,0 +1,138 @@
+//! Track-level scores of a labeled filter against truth with identities: label switches and
+//! OSPA-2 (Beard, Vo & Vo 2017), the OSPA between the sets of tracks over a window.
+
+use super::{PointCost, assign, assign_points};
+use crate::error::Result;
+use std::collections::BTreeMap;
+
+/// Label switches: at each scan the truth is paired with the estimates (the OSPA pairing, pairs
+/// closer than `c`); a switch is a true target paired with a different label than at its last
+/// pairing.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LabelSwitches {
+    last: BTreeMap<u64, [u64; 2]>,
+    /// Switches counted.
+    pub switches: usize,
+    /// (target, scan) pairs with a paired estimate.
+    pub target_scans: usize,
+}
+
+impl LabelSwitches {
+    /// Scores one scan: truth `x` with identities `id`, estimates `y` with labels `labels`, over
+    /// the coordinates `idx`, cut-off `c`.
+    pub fn add(
+        &mut self,
+        x: &[Vec<f64>],
+        id: &[u64],
+        y: &[Vec<f64>],
+        labels: &[[u64; 2]],
+        idx: &[usize],
+        c: f64,
+    ) -> Result<()> {
+        let a = assign_points(x, y, idx, PointCost::CutOff { c, p: 1.0 })?;
+        for (i, j) in a.a_to_b.iter().enumerate() {
+            if let Some(j) = *j {
+                self.target_scans += 1;
+                if let Some(prev) = self.last.insert(id[i], labels[j])
+                    && prev != labels[j]
+                {
+                    self.switches += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Switches per 100 target-scans (0 when nothing was paired).
+    pub fn per_100(&self) -> f64 {
+        if self.target_scans == 0 {
+            0.0
+        } else {
+            100.0 * self.switches as f64 / self.target_scans as f64
+        }
+    }
+}
+
+/// Tracks over a window of scans: for each track key, its state at each scan index where it exists.
+pub type Tracks = BTreeMap<[u64; 2], BTreeMap<usize, Vec<f64>>>;
+
+/// OSPA-2 of order `p`, cut-off `c` between the true tracks and the estimated ones over the scans
+/// `0..scans`: the OSPA between the two sets of tracks whose base distance is the mean over the
+/// scans where either exists of `min(c, |x_t - y_t|)` (`c` where only one exists).
+pub fn ospa2(truth: &Tracks, est: &Tracks, idx: &[usize], c: f64, p: f64) -> Result<f64> {
+    let (tx, ty): (Vec<_>, Vec<_>) = (truth.values().collect(), est.values().collect());
+    let (n, m) = (tx.len(), ty.len());
+    if n.max(m) == 0 {
+        return Ok(0.0);
+    }
+    let base = |a: &BTreeMap<usize, Vec<f64>>, b: &BTreeMap<usize, Vec<f64>>| {
+        let mut times: Vec<usize> = a.keys().chain(b.keys()).copied().collect();
+        times.sort_unstable();
+        times.dedup();
+        let sum: f64 = times
+            .iter()
+            .map(|t| match (a.get(t), b.get(t)) {
+                (Some(u), Some(v)) => {
+                    let d2: f64 = idx.iter().map(|&i| (u[i] - v[i]) * (u[i] - v[i])).sum();
+                    d2.sqrt().min(c)
+                }
+                _ => c,
+            })
+            .sum();
+        sum / times.len() as f64
+    };
+    let (small, large, flip) = if n <= m {
+        (&tx, &ty, false)
+    } else {
+        (&ty, &tx, true)
+    };
+    let mut cost = Vec::with_capacity(small.len() * large.len());
+    for a in small.iter() {
+        for b in large.iter() {
+            let d = if flip { base(b, a) } else { base(a, b) };
+            cost.push(d.powf(p));
+        }
+    }
+    let total = if small.is_empty() {
+        0.0
+    } else {
+        assign(&cost, small.len(), large.len())?.cost
+    };
+    let extra = (large.len() - small.len()) as f64 * c.powf(p);
+    Ok(((total + extra) / large.len() as f64).powf(1.0 / p))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn track(points: &[(usize, f64)]) -> BTreeMap<usize, Vec<f64>> {
+        points.iter().map(|&(t, x)| (t, vec![x, 0.0])).collect()
+    }
+
+    #[test]
+    fn ospa2_is_zero_on_equal_tracks_and_counts_gaps_and_extras() {
+        let truth: Tracks = [([0, 0], track(&[(0, 0.0), (1, 1.0), (2, 2.0)]))].into();
+        assert_eq!(ospa2(&truth, &truth, &[0, 1], 10.0, 1.0).unwrap(), 0.0);
+        // The estimate misses scan 2: mean of (0, 0, c) = c/3.
+        let est: Tracks = [([1, 0], track(&[(0, 0.0), (1, 1.0)]))].into();
+        assert!((ospa2(&truth, &est, &[0, 1], 9.0, 1.0).unwrap() - 3.0).abs() < 1e-12);
+        // Plus a false track: (3 + 9) / 2.
+        let mut est2 = est.clone();
+        est2.insert([2, 0], track(&[(1, 50.0)]));
+        assert!((ospa2(&truth, &est2, &[0, 1], 9.0, 1.0).unwrap() - 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_swap_of_labels_is_one_switch_per_target() {
+        let mut s = LabelSwitches::default();
+        let x = vec![vec![0.0, 0.0], vec![10.0, 0.0]];
+        s.add(&x, &[7, 8], &x, &[[1, 0], [1, 1]], &[0, 1], 2.0)
+            .unwrap();
+        s.add(&x, &[7, 8], &x, &[[1, 0], [1, 1]], &[0, 1], 2.0)
+            .unwrap();
+        s.add(&x, &[7, 8], &x, &[[1, 1], [1, 0]], &[0, 1], 2.0)
+            .unwrap();
+        assert_eq!((s.switches, s.target_scans), (2, 6));
+    }
+}
