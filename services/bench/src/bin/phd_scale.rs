@@ -7,10 +7,7 @@
 //! `cargo run --release -p bench --bin phd_scale -- [REPS] [TARGETS]` (TARGETS: 10, 80, 1000 or
 //! 10000; all four by default).
 use rfs::Mixture;
-use rfs::phd::{
-    GmPhd, PhdParams, ReduceWorkspace, UpdateWorkspace, predict, reduce, sim, update, vo,
-};
-use rfs::rng::{Stream, TickRng};
+use rfs::phd::{GmPhd, PhdParams, ReduceWorkspace, UpdateWorkspace, predict, reduce, update, vo};
 
 /// Thread CPU time, s.
 fn cpu() -> f64 {
@@ -34,54 +31,18 @@ impl Instant {
 }
 
 fn case(n: usize, clutter: f64) -> (PhdParams, GmPhd, Vec<Vec<f64>>) {
-    let half = if n <= 80 {
-        1000.0
-    } else {
-        1000.0 * (n as f64 / 80.0).sqrt()
-    };
-    let mut r = TickRng::new(42, Stream::Init, n as u64);
-    let targets: Vec<sim::TargetSpec> = (0..n)
-        .map(|_| sim::TargetSpec {
-            birth: 0,
-            death: None,
-            x0: vec![
-                r.uniform_in(-0.8 * half, 0.8 * half),
-                5.0 * r.normal(),
-                r.uniform_in(-0.8 * half, 0.8 * half),
-                5.0 * r.normal(),
-            ],
-        })
-        .collect();
-    let mut sensor = vo::sensor(clutter);
-    sensor.region = vec![[-half, half]; 2];
-    let sp = sim::SimParams {
-        model: vo::cv_model(1.0).unwrap(),
-        process_noise: vo::cv_process_noise(1.0, 1.0),
-        targets: targets.clone(),
-        steps: 7,
-        sensor: sensor.clone(),
-        seed: 9,
-        drop_outside: false,
-    };
-    let s = sim::simulate(&sp).unwrap();
-    let mut params = vo::phd_params();
-    params.sensor = sensor.clone();
-    let cov: Vec<f64> = [
-        100.0, 0.0, 0.0, 0.0, 0.0, 25.0, 0.0, 0.0, 0.0, 0.0, 100.0, 0.0,
-    ]
-    .into_iter()
-    .chain([0.0, 0.0, 0.0, 25.0])
-    .collect();
-    let mut prior = Mixture::new(4).unwrap();
-    for t in &targets {
-        prior.push(1.0, &t.x0, &cov).unwrap();
-    }
+    let vo::ScaleScene {
+        params,
+        prior,
+        scans,
+        ..
+    } = vo::scale_scene(n, clutter).unwrap();
     let model = vo::cv_model(1.0).unwrap();
     let mut filter = GmPhd::with_prior(params.clone(), prior).unwrap();
-    for scan in &s.scans[1..6] {
-        filter.step(&model, None, &scan.z).unwrap();
+    for scan in &scans[1..6] {
+        filter.step(&model, None, scan).unwrap();
     }
-    (params, filter, s.scans[6].z.clone())
+    (params, filter, scans[6].clone())
 }
 
 fn hash(m: &Mixture, h: &mut u64) {

@@ -5,9 +5,11 @@ use super::{PointCost, assign, assign_points};
 use crate::error::Result;
 use std::collections::BTreeMap;
 
-/// Label switches: at each scan the truth is paired with the estimates (the OSPA pairing, pairs
-/// closer than `c`); a switch is a true target paired with a different label than at its last
-/// pairing.
+/// Label switches, counted as CLEAR MOT counts identity switches (Bernardin & Stiefelhagen
+/// 2008): at each scan a true target keeps its previous label while that label's estimate is
+/// still within `c` of it; the targets and estimates left are paired by the OSPA pairing (pairs
+/// closer than `c`). A switch is a target paired with another label than at its last pairing.
+/// (Where targets cross, a fresh pairing at every scan would swap labels that the filter kept.)
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LabelSwitches {
     last: BTreeMap<u64, [u64; 2]>,
@@ -29,8 +31,38 @@ impl LabelSwitches {
         idx: &[usize],
         c: f64,
     ) -> Result<()> {
-        let a = assign_points(x, y, idx, PointCost::CutOff { c, p: 1.0 })?;
-        for (i, j) in a.a_to_b.iter().enumerate() {
+        let dist = |a: &[f64], b: &[f64]| {
+            idx.iter()
+                .map(|&i| (a[i] - b[i]) * (a[i] - b[i]))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let by_label: BTreeMap<[u64; 2], usize> =
+            labels.iter().enumerate().map(|(j, l)| (*l, j)).collect();
+        let mut paired: Vec<Option<usize>> = vec![None; x.len()];
+        let mut taken = vec![false; y.len()];
+        for (i, xi) in x.iter().enumerate() {
+            if let Some(&j) = self.last.get(&id[i]).and_then(|l| by_label.get(l))
+                && !taken[j]
+                && dist(xi, &y[j]) < c
+            {
+                paired[i] = Some(j);
+                taken[j] = true;
+            }
+        }
+        let (rest_x, rest_y): (Vec<usize>, Vec<usize>) = (
+            (0..x.len()).filter(|&i| paired[i].is_none()).collect(),
+            (0..y.len()).filter(|&j| !taken[j]).collect(),
+        );
+        let xs: Vec<&Vec<f64>> = rest_x.iter().map(|&i| &x[i]).collect();
+        let ys: Vec<&Vec<f64>> = rest_y.iter().map(|&j| &y[j]).collect();
+        let a = assign_points(&xs, &ys, idx, PointCost::CutOff { c, p: 1.0 })?;
+        for (k, j) in a.a_to_b.iter().enumerate() {
+            if let Some(j) = *j {
+                paired[rest_x[k]] = Some(rest_y[j]);
+            }
+        }
+        for (i, j) in paired.iter().enumerate() {
             if let Some(j) = *j {
                 self.target_scans += 1;
                 if let Some(prev) = self.last.insert(id[i], labels[j])

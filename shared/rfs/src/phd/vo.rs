@@ -131,3 +131,76 @@ pub fn sim_params(seed: u64, sigma_truth: f64) -> Result<SimParams> {
         drop_outside: true,
     })
 }
+
+/// The scaling scene of the benchmarks: `n` constant-velocity targets (this model, `p_D = 0.98`,
+/// `R = 10^2 I`, truth process noise `sigma_v = 1`) uniform in a square region sized to keep the
+/// 80-target density (`[-1000, 1000]^2` up to 80 targets), `clutter` false alarms per scan, and
+/// seven scans `k = 0..=6`.
+#[cfg(any(test, feature = "testing"))]
+#[derive(Debug, Clone)]
+pub struct ScaleScene {
+    /// Vo's filter parameters with this scene's sensor.
+    pub params: PhdParams,
+    /// The true initial states as a prior, one component of weight 1 per target (position
+    /// variance 100, velocity variance 25).
+    pub prior: Mixture,
+    /// The scans.
+    pub scans: Vec<Vec<Vec<f64>>>,
+    /// The true states at each scan.
+    pub truth: Vec<Vec<Vec<f64>>>,
+}
+
+/// The [`ScaleScene`] of `n` targets and `clutter` false alarms per scan (deterministic).
+#[cfg(any(test, feature = "testing"))]
+pub fn scale_scene(n: usize, clutter: f64) -> Result<ScaleScene> {
+    use crate::rng::{Stream, TickRng};
+    let half = if n <= 80 {
+        1000.0
+    } else {
+        1000.0 * (n as f64 / 80.0).sqrt()
+    };
+    let mut r = TickRng::new(42, Stream::Init, n as u64);
+    let targets: Vec<TargetSpec> = (0..n)
+        .map(|_| TargetSpec {
+            birth: 0,
+            death: None,
+            x0: vec![
+                r.uniform_in(-0.8 * half, 0.8 * half),
+                5.0 * r.normal(),
+                r.uniform_in(-0.8 * half, 0.8 * half),
+                5.0 * r.normal(),
+            ],
+        })
+        .collect();
+    let mut sensor = sensor(clutter);
+    sensor.region = vec![[-half, half]; 2];
+    let sp = SimParams {
+        model: cv_model(1.0)?,
+        process_noise: cv_process_noise(1.0, 1.0),
+        targets: targets.clone(),
+        steps: 7,
+        sensor: sensor.clone(),
+        seed: 9,
+        drop_outside: false,
+    };
+    let s = super::sim::simulate(&sp)?;
+    let mut params = phd_params();
+    params.sensor = sensor;
+    let cov: Vec<f64> = (0..16)
+        .map(|i| match i {
+            0 | 10 => 100.0,
+            5 | 15 => 25.0,
+            _ => 0.0,
+        })
+        .collect();
+    let mut prior = Mixture::new(4)?;
+    for t in &targets {
+        prior.push(1.0, &t.x0, &cov)?;
+    }
+    Ok(ScaleScene {
+        params,
+        prior,
+        scans: s.scans.into_iter().map(|sc| sc.z).collect(),
+        truth: s.truth.into_iter().map(|t| t.x).collect(),
+    })
+}

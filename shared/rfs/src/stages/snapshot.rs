@@ -635,6 +635,35 @@ mod tests {
     }
 
     #[test]
+    fn labeled_tracks_round_trip_and_a_broken_layout_is_refused() {
+        let mut density = Mixture::new(2).unwrap();
+        density.push_unchecked(0.25, &[1.0, 2.0], &[2.0, 0.1, 0.1, 3.0]);
+        density.push_unchecked(0.75, &[1.5, 2.0], &[2.0, 0.0, 0.0, 3.0]);
+        density.push_unchecked(1.0, &[-4.0, 0.1], &[1.0, 0.0, 0.0, 1.0]);
+        let st = LmbState {
+            steps: 9,
+            labels: vec![
+                Label { birth: 0, index: 3 },
+                Label {
+                    birth: 7,
+                    index: 12,
+                },
+            ],
+            existence: vec![0.999, 0.3],
+            offsets: vec![0, 2, 3],
+            density,
+        };
+        let s = EstimatorState::Lmb(st.clone());
+        assert_eq!(decode_estimator(&encode_estimator(&s)).unwrap(), s);
+        let mut bad = st;
+        bad.offsets = vec![0, 3, 2];
+        let e = decode_estimator(&encode_estimator(&EstimatorState::Lmb(bad)))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("labeled tracks"), "{e}");
+    }
+
+    #[test]
     fn controller_round_trip_is_bit_exact() {
         assert_eq!(
             decode_controller(&encode_controller(&ControllerState::default())).unwrap(),
