@@ -60,3 +60,9 @@ fn cw77_perfect_pipeline_equals_in_process() {
 fn cw77_imperfect_pipeline_equals_in_process() {
     same_run("cw77_imperfect.toml", &["--set", "steps=5"]);
 }
+
+#[test]
+fn cw77_with_the_labeled_filter_pipeline_equals_in_process() {
+    // Through the births at tick 10: the tracks they start travel in the snapshot.
+    same_run("cw77_imperfect_lmb.toml", &["--set", "steps=12"]);
+}

@@ -68,6 +68,18 @@ fn killed_filter_recovers_with_equal_digest() {
 }
 
 #[test]
+fn a_killed_labeled_filter_recovers_its_tracks_with_equal_digest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let lmb = config("cw77_imperfect_lmb.toml");
+    let reference = run_in_process(&lmb, &tmp.path().join("ref"), &SHORT)["digest"].clone();
+    let mut extra: Vec<&str> = SHORT.to_vec();
+    extra.extend_from_slice(&["--kill-at", "filter:5"]);
+    let s = run_pipeline(&lmb, &tmp.path().join("run"), &extra);
+    assert_eq!(s["digest"], reference);
+    assert_eq!(s["pipeline"]["restarts"]["filter"], 1);
+}
+
+#[test]
 fn killed_controller_recovers_with_equal_digest() {
     let s = faulty_run(&["--kill-at", "controller:0", "--kill-at", "controller:5"]);
     assert_eq!(s["pipeline"]["restarts"]["controller"], 2);

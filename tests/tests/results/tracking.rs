@@ -115,6 +115,65 @@ fn vo_scenario_is_tracked_within_the_reference_figures() {
     assert!(s["timing"]["filter_step_ms"]["median"].as_f64().unwrap() > 0.0);
 }
 
+/// The labeled filter on the same scans: a count at most half the GM-PHD's error, an OSPA at most
+/// 0.85 of it, labels that hold (under 1 switch per 100 target-scans), and every estimate with its
+/// label and existence.
+#[test]
+fn the_labeled_filter_counts_better_and_keeps_its_labels_on_vos_scans() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let scen = config("vo_lgcv.toml");
+    let scen = scen.to_str().unwrap();
+    ok(&["scans", scen, "--out", data.to_str().unwrap()]);
+    let (scans, truth) = (data.join("scans.jsonl"), data.join("truth.jsonl"));
+    let track = |name: &str, extra: &[&str]| -> Value {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "track",
+            scen,
+            "--scans",
+            scans.to_str().unwrap(),
+            "--truth",
+            truth.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        ok(&args);
+        let est = lines(&out.join("estimates.jsonl"));
+        for e in &est {
+            let n = e["x"].as_array().unwrap().len();
+            if extra.is_empty() {
+                assert!(e.get("label").is_none() && e.get("r").is_none());
+            } else {
+                assert_eq!(e["label"].as_array().unwrap().len(), n);
+                assert_eq!(e["r"].as_array().unwrap().len(), n);
+                assert!(e["cardinality_var"].as_f64().unwrap() >= 0.0);
+            }
+        }
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    };
+    let phd = track("phd", &[]);
+    let lmb = track("lmb", &["--set", "filter.kind=lmb"]);
+    let get = |s: &Value, k: &str| s["tracking"][k].as_f64().unwrap();
+    assert_eq!(lmb["filter"], "lmb");
+    assert!(
+        get(&lmb, "cardinality_mae") <= 0.5 * get(&phd, "cardinality_mae"),
+        "count: LMB {} vs GM-PHD {}",
+        get(&lmb, "cardinality_mae"),
+        get(&phd, "cardinality_mae")
+    );
+    assert!(get(&lmb, "ospa_mean") <= 0.85 * get(&phd, "ospa_mean"));
+    let l = &lmb["labeled"];
+    assert!(
+        l["switches_per_100_target_scans"].as_f64().unwrap() < 1.0,
+        "{l}"
+    );
+    assert!(l["target_scans"].as_u64().unwrap() > 600, "{l}");
+    assert!(l["ospa2"].as_f64().unwrap() < 100.0, "{l}");
+    assert!(phd["labeled"].is_null());
+}
+
 #[test]
 fn bad_scans_are_rejected_with_the_line_and_nothing_is_left() {
     let dir = tempfile::tempdir().unwrap();

@@ -603,7 +603,7 @@ r = 8e-7
             (
                 "filter.kind=ekf",
                 "filter.kind",
-                "`perfect`, `phd` or `lmb`",
+                "`perfect`, `phd`, `lmb`",
             ),
         ] {
             let m = parse(&[set]).unwrap_err().to_string();
