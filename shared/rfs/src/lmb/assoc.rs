@@ -188,10 +188,14 @@ pub fn gibbs(
             if pick > 0 {
                 owner[opts.detections[pick - 1].0 as usize] = t as u32;
             }
-            // Every state of the chain is a valid hypothesis: keep each one it passes through.
-            if !seen.contains(&choice) {
+            // Every state of the chain is a valid hypothesis: in small groups keep each one it
+            // passes through (cheap, and more of the mass), in large ones each sweep's last.
+            if n <= EVERY_MOVE && !seen.contains(&choice) {
                 seen.insert(choice.clone());
             }
+        }
+        if n > EVERY_MOVE && !seen.contains(&choice) {
+            seen.insert(choice.clone());
         }
     }
     let mut acc = Accumulator::new(tracks);
@@ -211,6 +215,10 @@ pub fn gibbs(
     }
     acc.finish()
 }
+
+/// Groups of at most this many tracks keep every state of the chain, larger ones the state after
+/// each sweep (keeping every state costs `O(tracks^2)` per sweep).
+const EVERY_MOVE: usize = 16;
 
 /// An index drawn with probabilities proportional to `exp(lnw)`.
 fn sample_log(lnw: &[f64], rng: &mut TickRng) -> usize {

@@ -352,3 +352,31 @@ fn a_measurement_no_track_takes_starts_a_track_from_the_birth_intensity() {
     // The far track kept its measurement (and the near ones are not explained by it).
     assert!(st.existence[0] > 0.99);
 }
+
+#[test]
+fn a_group_far_over_the_budget_is_sampled_and_stays_a_distribution() {
+    // 40 tracks and 40 measurements, every pair gated: one group of about 41^40 hypotheses.
+    let (model, mut params) = walk(0.2, 0.9, 4.0);
+    params.gibbs_sweeps = 200;
+    let r: Vec<f64> = (0..40).map(|i| 0.5 + 0.012 * i as f64).collect();
+    let means: Vec<[f64; 2]> = (0..40).map(|i| [0.02 * i as f64, 0.0]).collect();
+    let z: Vec<[f64; 2]> = (0..40).map(|i| [0.02 * i as f64 + 0.005, 0.01]).collect();
+    let mut f = Lmb::with_prior(params, &prior(&r, &means, 0.3)).unwrap();
+    let rep = f.step(&model, None, &z).unwrap();
+    assert_eq!(
+        (rep.groups.groups, rep.groups.largest, rep.groups.sampled),
+        (1, 40, 1)
+    );
+    assert!(rep.groups.hypotheses > 1);
+    let st = f.state();
+    assert_eq!(st.labels.iter().filter(|l| l.birth == 0).count(), 40);
+    for &e in &st.existence {
+        assert!((0.0..=1.0).contains(&e));
+    }
+    // Detected with p_D = 0.9 against little clutter: every track is confirmed.
+    assert!(
+        st.existence[..40].iter().all(|&e| e > 0.9),
+        "{:?}",
+        st.existence
+    );
+}

@@ -600,11 +600,7 @@ r = 8e-7
                 "desired.pattern",
                 "`star77` or `star`",
             ),
-            (
-                "filter.kind=ekf",
-                "filter.kind",
-                "`perfect`, `phd`, `lmb`",
-            ),
+            ("filter.kind=ekf", "filter.kind", "`perfect`, `phd`, `lmb`"),
         ] {
             let m = parse(&[set]).unwrap_err().to_string();
             let value = set.split_once('=').unwrap().1;
