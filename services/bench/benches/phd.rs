@@ -14,8 +14,7 @@
 
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use rfs::Mixture;
-use rfs::phd::{GmPhd, PhdParams, reference, sim, vo};
-use rfs::rng::{Stream, TickRng};
+use rfs::phd::{GmPhd, PhdParams, reference, vo};
 use std::hint::black_box;
 
 struct Case {

@@ -322,8 +322,8 @@ mod tests {
                     (got.none[t] - none[t]).abs() < 1e-12,
                     "seed {seed} track {t}"
                 );
-                for o in 0..det[t].len() {
-                    assert!((got.detections[t][o] - det[t][o]).abs() < 1e-12);
+                for (g, d) in got.detections[t].iter().zip(&det[t]) {
+                    assert!((g - d).abs() < 1e-12);
                 }
                 let sum: f64 = got.none[t] + got.detections[t].iter().sum::<f64>();
                 assert!((sum - 1.0).abs() < 1e-12);

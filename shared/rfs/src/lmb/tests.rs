@@ -134,7 +134,9 @@ fn posterior_mean(f: &Lmb, i: usize) -> [f64; 2] {
 fn the_update_matches_an_enumeration_of_every_labeled_hypothesis() {
     let (p0, rn, p_d, clutter) = (0.3, 0.2, 0.9, 4.0);
     let kappa = clutter / 400.0;
-    let cases: [(&[f64], &[[f64; 2]], &[[f64; 2]]); 4] = [
+    // (existences, track means, measurements)
+    type Case<'a> = (&'a [f64], &'a [[f64; 2]], &'a [[f64; 2]]);
+    let cases: [Case; 4] = [
         (
             &[0.9, 0.6],
             &[[0.0, 0.0], [0.8, 0.1]],
