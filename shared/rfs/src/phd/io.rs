@@ -70,6 +70,23 @@ pub struct EstimateFrame {
     /// The labeled filter: the variance of the cardinality (`cardinality` is its mean).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cardinality_var: Option<f64>,
+    /// The labeled filter: the cardinality distribution, `P(n = offset + i) = p[i]` (tails below
+    /// 1e-15 trimmed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cardinality_dist: Option<CardinalityDist>,
+    /// The labeled filter: association groups over the hypothesis budget, sampled (Gibbs) rather
+    /// than enumerated.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sampled_groups: Option<usize>,
+}
+
+/// A cardinality distribution in `estimates.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CardinalityDist {
+    /// The smallest cardinality listed.
+    pub offset: usize,
+    /// `P(n = offset + i)`.
+    pub p: Vec<f64>,
 }
 
 impl EstimateFrame {
@@ -114,6 +131,8 @@ impl EstimateFrame {
             label: None,
             r: None,
             cardinality_var: None,
+            cardinality_dist: None,
+            sampled_groups: None,
         })
     }
 
@@ -160,6 +179,11 @@ impl EstimateFrame {
             label: Some(label),
             r: Some(r),
             cardinality_var: Some(report.cardinality.variance),
+            cardinality_dist: Some(CardinalityDist {
+                offset: report.cardinality.offset,
+                p: report.cardinality.pmf.clone(),
+            }),
+            sampled_groups: Some(report.groups.sampled),
         }
     }
 }
@@ -314,6 +338,8 @@ impl Record for EstimateFrame {
         "label",
         "r",
         "cardinality_var",
+        "cardinality_dist",
+        "sampled_groups",
     ];
     fn from_json(j: &Json) -> std::result::Result<Self, String> {
         j.check_keys(Self::KEYS)?;
@@ -357,6 +383,21 @@ impl Record for EstimateFrame {
                 None | Some(Json::Null) => None,
                 Some(v) => Some(v.as_f64("cardinality_var")?),
             },
+            cardinality_dist: match j.get("cardinality_dist") {
+                None | Some(Json::Null) => None,
+                Some(v) => Some(CardinalityDist {
+                    offset: v.field("offset")?.as_index("cardinality_dist.offset")? as usize,
+                    p: v.field("p")?
+                        .as_array("cardinality_dist.p")?
+                        .iter()
+                        .map(|x| x.as_f64("cardinality_dist.p"))
+                        .collect::<std::result::Result<_, _>>()?,
+                }),
+            },
+            sampled_groups: match j.get("sampled_groups") {
+                None | Some(Json::Null) => None,
+                Some(v) => Some(v.as_index("sampled_groups")? as usize),
+            },
         })
     }
     fn k(&self) -> u64 {
@@ -393,6 +434,11 @@ impl Record for EstimateFrame {
             if let Some(i) = r.iter().position(|v| !(0.0..=1.0).contains(v)) {
                 return Err(format!("r {i}: not a probability"));
             }
+        }
+        if let Some(d) = &self.cardinality_dist
+            && let Some(i) = d.p.iter().position(|v| !(0.0..=1.0).contains(v))
+        {
+            return Err(format!("cardinality_dist.p {i}: not a probability"));
         }
         if let Some(d) = *dim {
             for (i, p) in self.p.iter().enumerate() {

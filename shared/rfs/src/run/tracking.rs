@@ -216,6 +216,7 @@ pub fn track_recorded(
     let mut switches = LabelSwitches::default();
     let (mut true_tracks, mut est_tracks) = (Tracks::new(), Tracks::new());
     let mut card_var = Vec::new();
+    let mut sampled = 0usize;
     let ospa_cfg = OspaSettings::of(s);
     let pos = &s.model.position_indices;
     let dir = AtomicDir::create(out, OutputKind::Track)?;
@@ -265,6 +266,7 @@ pub fn track_recorded(
             }
         }
         card_var.extend(frame.cardinality_var);
+        sampled += frame.sampled_groups.unwrap_or(0);
     }
     w.finish()?;
     let (m, p99) = median_p99(&step_ms);
@@ -297,6 +299,8 @@ pub fn track_recorded(
         "labeled": if labeled {
             json!({
                 "cardinality_var_mean": mean(&card_var),
+                // Association groups over `filter.hypotheses`, whose marginals were sampled.
+                "sampled_groups": sampled,
                 "tracks": est_tracks.len(),
                 "label_switches": truth.map(|_| switches.switches),
                 "target_scans": truth.map(|_| switches.target_scans),

@@ -33,6 +33,11 @@ fn simulated_scans_and_truth_round_trip() {
             label: Some(vec![[3, 1]]),
             r: Some(vec![0.97]),
             cardinality_var: Some(0.03),
+            cardinality_dist: Some(rfs::phd::io::CardinalityDist {
+                offset: 0,
+                p: vec![0.03, 0.97],
+            }),
+            sampled_groups: Some(0),
         },
         EstimateFrame {
             k: 1,
@@ -45,6 +50,8 @@ fn simulated_scans_and_truth_round_trip() {
             label: None,
             r: None,
             cardinality_var: None,
+            cardinality_dist: None,
+            sampled_groups: None,
         },
     ];
     let ep = dir.path().join("est.jsonl");
