@@ -22,11 +22,29 @@ impl StageLogic for FilterLogic {
             .est
             .step(k, input.truth(), input.scan(), input.controls())?;
         out.mixture(k, &est.mixture)?;
-        out.estimates(k, &est.points)?;
+        let labels: Option<Vec<[u64; 2]>> = est.labeled.as_ref().map(|l| {
+            l.labels
+                .iter()
+                .map(|l| [l.birth, u64::from(l.index)])
+                .collect()
+        });
+        out.estimates(
+            k,
+            &est.points,
+            labels
+                .as_deref()
+                .zip(est.labeled.as_ref().map(|l| l.existence.as_slice())),
+        )?;
         let snap =
             (!self.est.is_perfect()).then(|| snapshot::encode_estimator(&self.est.snapshot()));
         Ok(Outcome {
-            values: [est.expected_count, est.mixture.len() as f64, 0.0, 0.0],
+            // [expected count, components, the labeled filter's count variance, -]
+            values: [
+                est.expected_count,
+                est.mixture.len() as f64,
+                est.labeled.as_ref().map_or(0.0, |l| l.variance),
+                0.0,
+            ],
             iterations: 0,
             snapshot: snap,
         })

@@ -315,6 +315,55 @@ pub fn read_points(header: &Header, body: &[AgentState]) -> Vec<Vec<f64>> {
     body.iter().map(|r| r.x[..d].to_vec()).collect()
 }
 
+/// `alive` of an estimates record that carries a labeled filter's track: `u` holds the track's
+/// label and existence, `[birth step, index, r]` (the labels as exact integers in `f64`).
+pub const LABELED: u32 = 2;
+
+/// Marks the estimates records `recs` (aligned with `labels` and `existence`) as a labeled
+/// filter's tracks ([`LABELED`]).
+pub fn label_records(
+    topic: &str,
+    recs: &mut [AgentState],
+    labels: &[[u64; 2]],
+    existence: &[f64],
+) -> Result<()> {
+    if labels.len() != recs.len() || existence.len() != recs.len() {
+        return Err(WireError::InvalidValue {
+            topic: topic.into(),
+            what: format!(
+                "{} labels and {} existences for {} estimates",
+                labels.len(),
+                existence.len(),
+                recs.len()
+            ),
+        });
+    }
+    for ((r, l), e) in recs.iter_mut().zip(labels).zip(existence) {
+        if l.iter().any(|&v| v >= 1 << 53) {
+            return Err(WireError::InvalidValue {
+                topic: topic.into(),
+                what: format!("label {l:?} does not fit the wire's f64 exactly"),
+            });
+        }
+        r.alive = LABELED;
+        r.u = [l[0] as f64, l[1] as f64, *e];
+    }
+    Ok(())
+}
+
+/// The labels and existences of a validated estimates sample, if its records carry them.
+pub fn read_labels(body: &[AgentState]) -> Option<(Vec<[u64; 2]>, Vec<f64>)> {
+    if body.is_empty() || body.iter().any(|r| r.alive != LABELED) {
+        return None;
+    }
+    Some((
+        body.iter()
+            .map(|r| [r.u[0] as u64, r.u[1] as u64])
+            .collect(),
+        body.iter().map(|r| r.u[2]).collect(),
+    ))
+}
+
 /// Measurement records of a scan (`nz` entries each).
 pub fn scan_records(topic: &str, nz: usize, scan: &[Vec<f64>]) -> Result<Vec<Measurement>> {
     dim_ok(topic, "measurement", nz, MEAS_DIM)?;
@@ -410,6 +459,33 @@ mod tests {
 
     fn bits(v: &[f64]) -> Vec<u64> {
         v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    #[test]
+    fn estimate_labels_round_trip_and_bad_ones_are_refused() {
+        let pts = [vec![1.0, 2.0], vec![3.0, 4.0]];
+        let mut recs = Vec::new();
+        let states = pts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (i as u64, p.as_slice()));
+        states_records("est", 1, 2, 2, states, &mut recs).unwrap();
+        assert_eq!(
+            read_labels(&recs),
+            None,
+            "unlabeled records carry no labels"
+        );
+        let labels = [[0, 7], [12, 3]];
+        label_records("est", &mut recs, &labels, &[0.9, 0.5]).unwrap();
+        assert_eq!(read_labels(&recs), Some((labels.to_vec(), vec![0.9, 0.5])));
+        let e = label_records("est", &mut recs, &labels[..1], &[0.9]).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("1 labels and 1 existences for 2 estimates"),
+            "{e}"
+        );
+        let e = label_records("est", &mut recs, &[[1 << 53, 0], [0, 0]], &[0.9, 0.5]).unwrap_err();
+        assert!(e.to_string().contains("does not fit"), "{e}");
     }
 
     #[test]

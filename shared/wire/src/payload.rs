@@ -109,6 +109,9 @@ pub struct Control {
 }
 
 /// One agent's true state: id, alive flag, state `x[..dim]` and the control it applied. 80 bytes.
+/// On the estimates topic a record is one point estimate (id: its index); a labeled filter's
+/// points have `alive = 2` and `u = [label birth step, label index, existence]`
+/// (`convert::label_records`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("rfs_swarm::wire::AgentState::v1")]

@@ -450,8 +450,14 @@ impl<'a> Outputs<'a> {
         Ok(())
     }
 
-    /// Publishes the extracted point estimates of tick `k` (their index as id).
-    pub fn estimates(&mut self, k: u64, points: &[Vec<f64>]) -> StageResult<()> {
+    /// Publishes the extracted point estimates of tick `k` (their index as id) and, from a
+    /// labeled filter, each one's track label and existence.
+    pub fn estimates(
+        &mut self,
+        k: u64,
+        points: &[Vec<f64>],
+        labeled: Option<(&[[u64; 2]], &[f64])>,
+    ) -> StageResult<()> {
         let out = self.io.estimates_out()?;
         let states = points
             .iter()
@@ -460,6 +466,9 @@ impl<'a> Outputs<'a> {
         let nx = self.io.sizing.nx;
         let h =
             crate::convert::states_records(out.name(), self.io.run, k, nx, states, &mut self.recs)?;
+        if let Some((labels, existence)) = labeled {
+            crate::convert::label_records(out.name(), &mut self.recs, labels, existence)?;
+        }
         out.publish_slice_quiet(h, &self.recs)?;
         Ok(())
     }

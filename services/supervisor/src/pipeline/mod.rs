@@ -60,11 +60,13 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::prelude::Node;
 use rfs::Mixture;
+use rfs::lmb::Label;
 use rfs::run::RunOutcome;
 use rfs::run::closed_loop::{OspaSettings, RunRecorder};
 use rfs::run::summary::LogHistogram;
 use rfs::scenario::Scenario;
 use rfs::stages::build::estimator as build_estimator;
+use rfs::stages::estimator::Labeled;
 use rfs::stages::{Agent, ControlStep, Estimate};
 use serde_json::json;
 use wire::convert::{read_agents, read_controls, read_points};
@@ -175,7 +177,14 @@ fn window_for(requested: Option<u64>) -> u64 {
 }
 
 /// Truth, extracted points and controls of one tick.
-type TickOutputs = (Vec<Agent>, Vec<Vec<f64>>, Vec<f64>);
+/// What [`Sup::collect`] reads of a tick: the truth, the point estimates, the controls and, from
+/// a labeled filter, the points' labels and existences.
+type TickOutputs = (
+    Vec<Agent>,
+    Vec<Vec<f64>>,
+    Vec<f64>,
+    Option<(Vec<[u64; 2]>, Vec<f64>)>,
+);
 
 struct Sup<'a, 'w> {
     /// Every stage's doorbell (factories, for the barrier) and the notifiers ringing them.
@@ -563,7 +572,7 @@ fn lock_step(
             .unwrap_or_else(Instant::now);
         let rt = sent.elapsed();
         let mut mix = Mixture::new(sup.s.model.nx())?;
-        let (truth, points, controls) = sup.collect(k, &mut mix)?;
+        let (truth, points, controls, labels) = sup.collect(k, &mut mix)?;
         sup.in_flight.pop_front();
         sup.grant_upto(k + sup.window)?;
         // The chain's period: the plant finishing tick k after tick k - 1.
@@ -589,8 +598,17 @@ fn lock_step(
                 mixture: mix,
                 points,
                 expected_count: f.values[0],
-                // The wire carries no track labels yet: the records use none of them.
-                labeled: None,
+                labeled: labels.map(|(l, r)| Labeled {
+                    labels: l
+                        .iter()
+                        .map(|l| Label {
+                            birth: l[0],
+                            index: l[1] as u32,
+                        })
+                        .collect(),
+                    existence: r,
+                    variance: f.values[2],
+                }),
             },
             ctrl: ControlStep {
                 controls,

@@ -310,6 +310,7 @@ impl Sup<'_, '_> {
         drop(s);
         let s = recv_tick(&p.estimates, run, k)?.ok_or_else(|| missing(p.estimates.name()))?;
         let points = read_points(s.user_header(), s.payload());
+        let labels = wire::convert::read_labels(s.payload());
         drop(s);
         let s = recv_tick(&p.controls, run, k)?.ok_or_else(|| missing(p.controls.name()))?;
         let controls = read_controls(s.user_header(), s.payload());
@@ -339,6 +340,6 @@ impl Sup<'_, '_> {
             }
         }
         self.prev_controls.clone_from(&controls);
-        Ok((truth, points, controls))
+        Ok((truth, points, controls, labels))
     }
 }

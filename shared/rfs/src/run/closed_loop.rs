@@ -59,7 +59,7 @@ impl RunRecorder {
     ) -> Result<Self> {
         let toml =
             toml::to_string(&s.spec).map_err(|e| RfsError::invalid("scenario", e.to_string()))?;
-        let writer = RunWriter::create_as(out, &Columns::of(&s.model), &toml, format)?;
+        let writer = RunWriter::create_as(out, &columns_of(s), &toml, format)?;
         Ok(Self {
             writer,
             digest: RunDigest::default(),
@@ -114,7 +114,7 @@ impl RunRecorder {
         extra: Value,
     ) -> Result<RunOutcome> {
         let histories = self.writer.agent_histories(&self.position_indices)?;
-        let columns = Columns::of(&s.model);
+        let columns = columns_of(s);
         let last = self
             .last
             .clone()
@@ -334,6 +334,13 @@ fn tick_record(
             .collect(),
         expected_count: est.expected_count,
         estimates: est.points.clone(),
+        labels: est.labeled.as_ref().map_or(vec![], |l| {
+            l.labels
+                .iter()
+                .map(|l| [l.birth, u64::from(l.index)])
+                .collect()
+        }),
+        existence: est.labeled.as_ref().map_or(vec![], |l| l.existence.clone()),
         targets,
         ospa,
         iterations: ctrl.iterations,
@@ -436,4 +443,11 @@ fn tick_error(s: &Scenario, k: u64, e: RfsError) -> RfsError {
         e @ (RfsError::Scenario { .. } | RfsError::Io { .. } | RfsError::Stopped { .. }) => e,
         e => RfsError::invalid(format!("tick {k}"), e.to_string()),
     }
+}
+
+/// The run directory's columns for scenario `s`: its model's, with labels under the labeled filter.
+fn columns_of(s: &Scenario) -> Columns {
+    let mut c = Columns::of(&s.model);
+    c.labeled = s.spec.filter.as_ref().map(|f| f.kind) == Some(crate::scenario::FilterKind::Lmb);
+    c
 }

@@ -33,6 +33,10 @@ pub struct TickRecord {
     pub expected_count: f64,
     /// Extracted estimates (full state each).
     pub estimates: Vec<Vec<f64>>,
+    /// The labeled filter: each estimate's track label `[birth step, index]` (empty otherwise).
+    pub labels: Vec<[u64; 2]>,
+    /// The labeled filter: each estimate's existence probability (empty otherwise).
+    pub existence: Vec<f64>,
     /// Desired target points at this tick (positions; not part of the digest: they follow from the
     /// scenario).
     pub targets: Vec<Vec<f64>>,
@@ -87,6 +91,14 @@ impl RunDigest {
         h.update((r.estimates.len() as u64).to_le_bytes());
         for e in &r.estimates {
             e.iter().for_each(|v| h.update(v.to_bits().to_le_bytes()));
+        }
+        // Only a labeled filter's records have labels: the others' digests are as before.
+        if !r.labels.is_empty() {
+            for (l, e) in r.labels.iter().zip(&r.existence) {
+                h.update(l[0].to_le_bytes());
+                h.update(l[1].to_le_bytes());
+                h.update(e.to_bits().to_le_bytes());
+            }
         }
     }
 

@@ -636,6 +636,9 @@ pub struct Columns {
     pub control: Vec<String>,
     /// The positions' entries (targets.csv): the state's names at the position indices.
     pub position: Vec<String>,
+    /// The estimates are a labeled filter's tracks: estimates.csv adds `label_birth`,
+    /// `label_index` and `r` after `index`.
+    pub labeled: bool,
 }
 
 impl Columns {
@@ -649,6 +652,7 @@ impl Columns {
             .collect();
         Self {
             control: model.control_names(),
+            labeled: false,
             state,
             position,
         }
@@ -767,7 +771,16 @@ pub fn run_tables(c: &Columns) -> Vec<TableSpec> {
         TableSpec::new("agents", &["k", "t", "id", "alive"], &[])
             .with_floats(&c.state)
             .with_floats(&c.control),
-        TableSpec::new("estimates", &["k", "t", "index"], &[]).with_floats(&c.state),
+        if c.labeled {
+            TableSpec::new(
+                "estimates",
+                &["k", "t", "index", "label_birth", "label_index"],
+                &[("r", F)],
+            )
+        } else {
+            TableSpec::new("estimates", &["k", "t", "index"], &[])
+        }
+        .with_floats(&c.state),
         TableSpec::new("targets", &["k", "t", "index"], &[]).with_floats(&c.position),
         TableSpec::new("timing", &["k"], &[("control_ms", F), ("filter_ms", F)]),
     ]
@@ -923,6 +936,7 @@ pub struct RunWriter {
     nx: usize,
     nu: usize,
     npos: usize,
+    labeled: bool,
 }
 
 impl RunWriter {
@@ -963,6 +977,7 @@ impl RunWriter {
             nx: columns.state.len(),
             nu: columns.control.len(),
             npos: columns.position.len(),
+            labeled: columns.labeled,
         })
     }
 
@@ -1010,6 +1025,14 @@ impl RunWriter {
         for (i, e) in r.estimates.iter().enumerate() {
             row.clear();
             row.extend([k, t, count(i)]);
+            if self.labeled {
+                match (r.labels.get(i), r.existence.get(i)) {
+                    (Some(l), Some(e)) => {
+                        row.extend([Cell::Int(l[0]), Cell::Int(l[1]), Cell::Float(*e)])
+                    }
+                    _ => row.extend([Cell::Missing; 3]),
+                }
+            }
             fill(row, e, self.nx);
             sinks[ESTIMATES].write_row(row)?;
         }
