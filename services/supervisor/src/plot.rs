@@ -10,6 +10,8 @@
 //!   to the data.
 //! - `ospa`: OSPA between true and estimated positions over time, with its cut-off c and order p
 //!   (tracking runs only).
+//! - `tracks`: runs of the labeled filter only: the estimated tracks in the x-y plane, one colour
+//!   per label, with the final targets ([`tracks`]).
 //! - `density`: large swarms only (more than [`DENSE_AGENTS`] agents): at the last tick, agents
 //!   counted per cell (logarithmic scale) beside agents minus targets per cell (blue a surplus,
 //!   red a deficit, grey balanced). The snapshot panels of such runs draw agents as small dots
@@ -18,6 +20,8 @@
 //! Axes are named after the model: radial x, along-track y and cross-track z (LVLH) for
 //! Clohessy-Wiltshire runs, plain x, y, z otherwise. Legends sit beside or above the plot area, never
 //! on the data.
+
+mod tracks;
 
 use crate::table::Table;
 use anyhow::{Context, Result, bail};
@@ -69,6 +73,10 @@ mod cols {
     pub const EXTRACTED_COUNT: &str = "extracted_count";
     /// OSPA of the estimates (ticks.csv).
     pub const OSPA: &str = "ospa";
+    /// A labeled filter's track label (estimates.csv).
+    pub const LABEL_BIRTH: &str = "label_birth";
+    /// A labeled filter's track label, its index part (estimates.csv).
+    pub const LABEL_INDEX: &str = "label_index";
 
     /// The names of the per-agent columns, as the run wrote them into summary.json
     /// (`model.state_columns`, `model.control_columns`: `x, y, z, vx, ...` after the model); a
@@ -195,6 +203,8 @@ struct RunData {
     tick_time: BTreeMap<u64, f64>,
     /// Extracted estimates per tick (x-y), when the run had a filter.
     estimates: BTreeMap<u64, Vec<[f64; 2]>>,
+    /// The labeled filter's estimates by track label (x-y, in tick order); empty for other runs.
+    labeled: BTreeMap<[u64; 2], Vec<[f64; 2]>>,
     /// True when the estimates came from a filter (summary.json has `tracking`); under perfect
     /// information they are the true agents again.
     filtered: bool,
@@ -298,6 +308,7 @@ fn load(dir: &Path) -> Result<RunData> {
         .unwrap_or(1.0);
 
     let mut estimates: BTreeMap<u64, Vec<[f64; 2]>> = BTreeMap::new();
+    let mut labeled: BTreeMap<[u64; 2], Vec<[f64; 2]>> = BTreeMap::new();
     if let Ok(et) = Table::read(&dir.join(ESTIMATES))
         && let (Some(k), Some(a), Some(b)) = (
             et.col(cols::K),
@@ -305,8 +316,18 @@ fn load(dir: &Path) -> Result<RunData> {
             et.col(&names.state(pos_idx[1])),
         )
     {
+        let label = et.col(cols::LABEL_BIRTH).zip(et.col(cols::LABEL_INDEX));
         for r in &et.rows {
             estimates.entry(r[k] as u64).or_default().push([r[a], r[b]]);
+            if let Some((lb, li)) = label
+                && r[lb].is_finite()
+                && r[li].is_finite()
+            {
+                labeled
+                    .entry([r[lb] as u64, r[li] as u64])
+                    .or_default()
+                    .push([r[a], r[b]]);
+            }
         }
     }
 
@@ -321,6 +342,7 @@ fn load(dir: &Path) -> Result<RunData> {
         ticks,
         tick_time,
         estimates,
+        labeled,
         ospa: ospa_settings(dir, &summary),
         filtered: summary.get("tracking").is_some_and(|t| t.is_object()),
     })
@@ -380,6 +402,10 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>> {
     both!("cardinality", cardinality);
     if has_ospa(&data) {
         both!("ospa", ospa);
+    }
+    if !data.labeled.is_empty() {
+        use tracks::tracks;
+        both!("tracks", tracks);
     }
     if is_dense(&data) {
         both!("density", density);

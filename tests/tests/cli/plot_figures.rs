@@ -90,3 +90,38 @@ fn figures_name_their_axes_and_state_what_they_draw() {
     let ospa = texts(&cw, "ospa");
     assert!(has(&ospa, "c = 1 m, p = 1"), "OSPA settings stated");
 }
+
+#[test]
+fn a_labeled_filter_run_gets_its_tracks_figure_and_others_do_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let lmb = dir.path().join("lmb");
+    run_in_process(
+        &config("cw77_imperfect_lmb.toml"),
+        &lmb,
+        &["--set", "steps=12"],
+    );
+    plot(&lmb);
+    let t = texts(&lmb, "tracks");
+    // 77 prior tracks and the 3 started by the births at tick 10 (and maybe a clutter track).
+    let title = t
+        .iter()
+        .find(|(_, s)| s.contains("estimated tracks, one colour per label"))
+        .expect("the tracks figure's title");
+    let n: usize = title
+        .1
+        .split(": ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((80..=85).contains(&n), "{}", title.1);
+    legend_outside(&t, "track 0.0");
+    assert!(has(&t, "radial x [m]"));
+    let phd = dir.path().join("phd");
+    run_in_process(&config("cw77_imperfect.toml"), &phd, &["--set", "steps=3"]);
+    plot(&phd);
+    assert!(!phd.join("figures").join("tracks.svg").exists());
+}
