@@ -95,11 +95,14 @@ fn figures_name_their_axes_and_state_what_they_draw() {
 fn a_labeled_filter_run_gets_its_tracks_figure_and_others_do_not() {
     let dir = tempfile::tempdir().unwrap();
     let lmb = dir.path().join("lmb");
-    run_in_process(
+    let s = run_in_process(
         &config("cw77_imperfect_lmb.toml"),
         &lmb,
         &["--set", "steps=12"],
     );
+    // The labeled filter's count is nearly certain; the GM-PHD's is Poisson (variance 77-80).
+    let var = s["tracking"]["cardinality_var_mean"].as_f64().unwrap();
+    assert!(var < 5.0, "{var}");
     plot(&lmb);
     let t = texts(&lmb, "tracks");
     // 77 prior tracks and the 3 started by the births at tick 10 (and maybe a clutter track).
@@ -121,7 +124,9 @@ fn a_labeled_filter_run_gets_its_tracks_figure_and_others_do_not() {
     legend_outside(&t, "track 0.0");
     assert!(has(&t, "radial x [m]"));
     let phd = dir.path().join("phd");
-    run_in_process(&config("cw77_imperfect.toml"), &phd, &["--set", "steps=3"]);
+    let s = run_in_process(&config("cw77_imperfect.toml"), &phd, &["--set", "steps=3"]);
+    let var = s["tracking"]["cardinality_var_mean"].as_f64().unwrap();
+    assert!((70.0..90.0).contains(&var), "{var}");
     plot(&phd);
     assert!(!phd.join("figures").join("tracks.svg").exists());
 }

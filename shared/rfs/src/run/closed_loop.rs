@@ -37,7 +37,7 @@ pub struct RunRecorder {
     ticks: u64,
     tracking: Option<OspaSettings>,
     /// Running sums and count of OSPA, GOSPA and |extracted - true| (constant memory).
-    tracking_sums: [f64; 3],
+    tracking_sums: [f64; 4],
     tracking_n: u64,
     separation: SeparationMeter,
     separation_log: SeparationLog,
@@ -69,7 +69,7 @@ impl RunRecorder {
             last: None,
             ticks: 0,
             tracking,
-            tracking_sums: [0.0; 3],
+            tracking_sums: [0.0; 4],
             tracking_n: 0,
             separation: SeparationMeter::of(s)?,
             separation_log: SeparationLog::default(),
@@ -95,7 +95,8 @@ impl RunRecorder {
             let g = crate::metrics::gospa(&xs, &r.estimates, &self.position_indices, o.c, o.p)?
                 .distance;
             let card = (r.estimates.len() as f64 - r.agents.len() as f64).abs();
-            for (sum, v) in self.tracking_sums.iter_mut().zip([r.ospa, g, card]) {
+            let var = r.cardinality_var;
+            for (sum, v) in self.tracking_sums.iter_mut().zip([r.ospa, g, card, var]) {
                 *sum += v;
             }
             self.tracking_n += 1;
@@ -203,6 +204,9 @@ impl RunRecorder {
                     "ospa_mean": mean(0),
                     "gospa_mean": mean(1),
                     "cardinality_mae": mean(2),
+                    // The filter's own spread of the count: Poisson for the GM-PHD (the
+                    // expected count), sum r (1 - r) for the labeled filter.
+                    "cardinality_var_mean": mean(3),
                     "ospa_c": o.c,
                     "ospa_p": o.p,
                 }}),
@@ -341,6 +345,10 @@ fn tick_record(
                 .collect()
         }),
         existence: est.labeled.as_ref().map_or(vec![], |l| l.existence.clone()),
+        cardinality_var: est
+            .labeled
+            .as_ref()
+            .map_or(est.expected_count, |l| l.variance),
         targets,
         ospa,
         iterations: ctrl.iterations,

@@ -37,6 +37,9 @@ pub struct TickRecord {
     pub labels: Vec<[u64; 2]>,
     /// The labeled filter: each estimate's existence probability (empty otherwise).
     pub existence: Vec<f64>,
+    /// The variance of the filter's cardinality: the GM-PHD's is Poisson (its expected count),
+    /// the labeled filter's `sum r (1 - r)` (not part of the digest: it follows from the state).
+    pub cardinality_var: f64,
     /// Desired target points at this tick (positions; not part of the digest: they follow from the
     /// scenario).
     pub targets: Vec<Vec<f64>>,
