@@ -55,11 +55,11 @@ pub enum ControlRule {
     /// the GM-PHD's components are not agents (one may stand for two, or for none).
     Responsibility,
     /// The labeled filter's components are tracks, each at most one agent: the tracks of existence
-    /// at least 0.5 are paired one to one with the agents (the nearest pairing, least sum of
-    /// squared position distances), so every such track's control moves exactly one agent, the
-    /// one the track follows; agents left over take the responsibility rule. Two agents never
-    /// take one track's control, which would leave the other track predicting a motion nobody
-    /// flies.
+    /// at least 0.5 are paired one to one with the agents within [`PAIR_SIGMAS`] (the nearest
+    /// pairing, least sum of squared position distances), so every paired track's control moves
+    /// exactly one agent, the one the track follows. Two paired agents never share a track's
+    /// control, which would leave the other track predicting a motion nobody flies. An agent no
+    /// track is near (one the filter lost) takes the responsibility rule.
     OneToOne,
 }
 
@@ -274,6 +274,37 @@ mod tests {
             // Every agent got some component's control (no component wins nowhere).
             assert!(scan.iter().all(|c| c.len() == nu));
         }
+    }
+
+    #[test]
+    fn one_to_one_gives_each_track_to_one_agent_and_leaves_far_agents_alone() {
+        // Tracks A (0, 0) wide and B (0.3, 0) tight; agents at 0.05, 0.2 and 30: the agent at 0.2
+        // is B's (the nearest pairing) though A is more responsible for it.
+        let mut mix = Mixture::new(2).unwrap();
+        mix.push(1.0, &[0.0, 0.0], &[0.04, 0.0, 0.0, 0.04]).unwrap();
+        mix.push(0.9, &[0.3, 0.0], &[0.0004, 0.0, 0.0, 0.0004])
+            .unwrap();
+        let agents: Vec<Agent> = [0.05, 0.2, 30.0]
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| Agent {
+                id: i as u64,
+                x: vec![x, 0.0],
+            })
+            .collect();
+        let u = [1.0, 2.0];
+        let resp =
+            assign_controls_by(ControlRule::Responsibility, &agents, &mix, &u, 1, &[0, 1]).unwrap();
+        let one = assign_controls_by(ControlRule::OneToOne, &agents, &mix, &u, 1, &[0, 1]).unwrap();
+        assert_eq!(
+            (&resp[0], &resp[1]),
+            (&vec![1.0], &vec![1.0]),
+            "both fly A's command"
+        );
+        assert_eq!(one[0], vec![1.0]);
+        assert_eq!(one[1], vec![2.0]);
+        // Nothing within 6 sigmas of the third agent: it keeps the responsibility rule's choice.
+        assert_eq!(one[2], resp[2]);
     }
 }
 
