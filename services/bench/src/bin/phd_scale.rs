@@ -9,16 +9,10 @@
 use rfs::Mixture;
 use rfs::phd::{GmPhd, PhdParams, ReduceWorkspace, UpdateWorkspace, predict, reduce, update, vo};
 
-/// Thread CPU time, s.
-fn cpu() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid timespec to write to.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
-}
+#[path = "../cpu_time.rs"]
+mod cpu_time;
+use cpu_time::cpu;
+
 /// `Instant` on thread CPU time.
 struct Instant(f64);
 impl Instant {
