@@ -66,3 +66,9 @@ fn cw77_with_the_labeled_filter_pipeline_equals_in_process() {
     // Through the births at tick 10: the tracks they start travel in the snapshot.
     same_run("cw77_imperfect_lmb.toml", &["--set", "steps=12"]);
 }
+
+#[test]
+fn cw77_with_the_safety_filter_pipeline_equals_in_process() {
+    // The filter changes controls from tick 0 (the closest pair is 0.508 m at tick 1).
+    same_run("cw77_safe.toml", &["--set", "steps=5"]);
+}

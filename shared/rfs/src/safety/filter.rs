@@ -8,15 +8,17 @@
 //! `n . (C A(tau_s) (x_i - x_j) + C B(tau_s) (u_i - u_j)) >= d + bend`, linear in the two controls,
 //! exact under the model's zero-order hold. A half-space is convex, so the chords between
 //! sub-steps that satisfy it satisfy it too, and `bend` allows for the curve's departure from its
-//! chords (buffered Voronoi cells, Zhou et al. 2017, over a step of the agents' own dynamics).
+//! chords (buffered Voronoi cells, Zhou et al. 2017, over a step of the agents' own dynamics): at
+//! first twice the pair's own bend under the current controls, raised when a solve bends it more.
 //! Each round adds, per pair, the one sub-step its controls miss by most (for the double
 //! integrator every sub-step's constraint is parallel, so one suffices). The controls closest to
 //! the planned ones (least squares) under these constraints and the per-axis control bound are a
-//! quadratic programme per cluster of coupled agents, solved by over-relaxed Hildreth's dual
-//! coordinate ascent in a fixed order; the clusters are independent and run in parallel. The
-//! result is checked on each pair's curved path (its chords bent by the pair's relative
-//! acceleration), pairs still or newly too close get constraints, and the programme is solved
-//! again (at most [`ROUNDS`] times). Pairs the last solve leaves too close (no feasible control
+//! quadratic programme per cluster of coupled agents ([`super::qp`]: dual coordinate ascent for
+//! small clusters, an interior point method for large ones); the clusters are independent and
+//! run in parallel, and a cluster no new constraint reached keeps its solution from the round
+//! before. The result is checked on each pair's curved path (its chords bent by the pair's
+//! relative acceleration), pairs still or newly too close get constraints, and the programme is
+//! solved again (at most [`ROUNDS`] times). Pairs the last solve leaves too close (no feasible control
 //! within the bound: two agents already too close and too fast) brake: each accelerates away from
 //! its neighbours along the line of sight at the bound, and the report counts it.
 //!
@@ -24,6 +26,7 @@
 //! `min_weight`, and a pair must keep `d + k (s_i + s_j)` apart, `s` the square root of the trace of
 //! a component's position covariance.
 
+use super::qp;
 use super::separation::segment_min;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
@@ -39,15 +42,13 @@ pub const ROUNDS: usize = 16;
 const COAST: usize = 4;
 /// Chords per sub-step of the final check's polyline.
 const CURVE: usize = 8;
-/// Sweeps of the dual coordinate ascent per solve.
-const SWEEPS: usize = 2000;
-/// Over-relaxation of each pair's dual step (projected successive over-relaxation converges for
-/// any factor in (0, 2); 1 is Hildreth's method).
-const OVERRELAX: f64 = 1.5;
-/// The solver asks each pair for this much more than it needs, m ...
+/// The solver asks each pair for this much more than it needs, m (it stops when no row is short
+/// by more than [`qp::TOLERANCE`]).
 const TIGHTEN: f64 = 1e-6;
-/// ... and stops when no constraint is short by more than this, m.
-const TOLERANCE: f64 = 5e-7;
+/// Pairs whose path comes within `d` times this of their requirement are constrained.
+const BUFFER_FACTOR: f64 = 0.5;
+/// A new pair's plane asks its chords for this many times its bend under the current controls.
+const BEND_GROWTH: f64 = 2.0;
 
 /// What one application of the filter did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -243,14 +244,7 @@ impl SafetyFilter {
         report: &mut SafetyReport,
     ) -> Vec<f64> {
         let nu = self.nu;
-        // The path bends away from the straight segment between sub-steps by |p''| h^2 / 8;
-        // |p''| of a pair is the difference of the two controls (the drift terms of
-        // Clohessy-Wiltshire over a sub-step are far smaller and left out). The allowance takes
-        // the largest planned control entry (the bound would make it needlessly large).
-        let top = u0.iter().map(|v| v.abs()).fold(0.0, f64::max);
-        let bend = self.h * self.h / 8.0 * 2.0 * top * (nu as f64).sqrt();
         let need = |e: usize, f: usize| self.min_separation + margin[e] + margin[f];
-        let need_c = |e: usize, f: usize| need(e, f) + bend;
         // What the straight segments between instants must keep under controls `u` for the
         // curve to keep `need`: the pair's own bend, `h^2 / 8 |u_e - u_f|`.
         let bend_of = |u: &[f64], e: usize, f: usize| -> f64 {
@@ -265,7 +259,7 @@ impl SafetyFilter {
                 * (nu as f64).sqrt()
         };
         let m_max = margin.iter().copied().fold(0.0, f64::max);
-        let buffer = 0.5 * self.min_separation;
+        let buffer = BUFFER_FACTOR * self.min_separation;
         // The pairs whose curved path under `u` comes closer than `need + slack`: found by
         // their chords (which the curve can undercut by its bend), checked on the curve.
         let too_close = |path: &[Vec<f64>], u: &[f64], slack: f64| -> Vec<(usize, usize)> {
@@ -285,19 +279,23 @@ impl SafetyFilter {
         let mut planes: BTreeMap<(usize, usize), Plane> = BTreeMap::new();
         let mut cons: Vec<Con> = Vec::new();
         let mut coef: Vec<f64> = Vec::new();
+        let mut solved = BTreeMap::new();
         for round in 0..ROUNDS {
             let path = self.path(x, &u);
-            // The first round constrains every pair that comes near; later rounds those the
-            // change brought too close (or a solve left too close).
-            let slack = if round == 0 { buffer } else { 0.0 };
-            let near = too_close(&path, &u, slack);
+            // Every round constrains each pair that comes near and has no constraint yet (the
+            // first, those of the plan; later ones, those the change brought near), and adds an
+            // instant to a constrained pair that a solve left too close.
+            let near = too_close(&path, &u, buffer);
             let before = cons.len();
             for (e, f) in near {
-                let plane = planes
-                    .entry((e, f))
-                    .or_insert_with(|| self.plane(x, &u, e, f, need_c(e, f)));
-                // The instant the current controls miss by most (in the first round, the
-                // tightest even if met): one constraint per pair and round keeps the programme
+                let new = !planes.contains_key(&(e, f));
+                // The chords between instants must keep the pair's bend more than `need`: at
+                // first twice its bend under the current controls (the solve may change them).
+                let plane = planes.entry((e, f)).or_insert_with(|| {
+                    self.plane(x, &u, e, f, need(e, f) + BEND_GROWTH * bend_of(&u, e, f))
+                });
+                // The instant the current controls miss by most (for a new pair, the tightest
+                // even if met): one constraint per pair and round keeps the programme
                 // small and well conditioned (for the double integrator every instant's
                 // constraint is parallel, so the tightest implies the others).
                 let du: Vec<f64> = (0..nu).map(|a| u[e * nu + a] - u[f * nu + a]).collect();
@@ -315,17 +313,35 @@ impl SafetyFilter {
                         Some(m) if m.1 >= v.1 => Some(m),
                         _ => Some(v),
                     });
+                let mut push = |g: &[f64], h: f64| {
+                    cons.push(Con {
+                        e,
+                        f,
+                        g0: coef.len(),
+                        h,
+                    });
+                    coef.extend_from_slice(g);
+                };
                 match pick {
-                    Some((k, miss)) if round == 0 || miss > TOLERANCE => {
+                    Some((k, miss)) if new || miss > qp::TOLERANCE => {
                         plane.taken[k] = true;
                         let (g, nc) = &plane.rows[k];
-                        cons.push(Con {
-                            e,
-                            f,
-                            g0: coef.len(),
-                            h: plane.target - nc,
-                        });
-                        coef.extend_from_slice(g);
+                        push(g, plane.target - nc);
+                    }
+                    _ if !new => {
+                        // Every instant it needs is met, and its curve still dips below `need`
+                        // between them (the solve grew its bend): raise its plane by the
+                        // shortfall (and half as much again) and constrain its instants anew
+                        // (the old rows are implied by the new).
+                        let short = need(e, f) - self.curve_min(&path, &u, e, f);
+                        if short > 0.0 {
+                            plane.target += 1.5 * short + TIGHTEN;
+                            for (k, (g, nc)) in plane.rows.iter().enumerate() {
+                                if plane.taken[k] {
+                                    push(g, plane.target - nc);
+                                }
+                            }
+                        }
                     }
                     _ => {}
                 }
@@ -333,8 +349,15 @@ impl SafetyFilter {
             if cons.len() == before {
                 break;
             }
+            tracing::trace!(
+                round,
+                pairs = planes.len(),
+                rows = cons.len(),
+                added = cons.len() - before,
+                "safety round"
+            );
             report.rounds = round as u32 + 1;
-            u = self.solve(u0, &cons, &coef, report);
+            u = self.solve(u0, &cons, &coef, &mut solved, report);
         }
         report.pairs = planes.len() as u64;
         // Pairs still too close: brake them.
@@ -508,7 +531,16 @@ impl SafetyFilter {
 
     /// The controls nearest `u0` under `cons` and the bound: per cluster of coupled agents, in
     /// parallel.
-    fn solve(&self, u0: &[f64], cons: &[Con], coef: &[f64], report: &mut SafetyReport) -> Vec<f64> {
+    /// A cluster whose constraints are those of an earlier round's cluster has that cluster's
+    /// solution (`solved`, keyed by the constraints' indices), and is not solved again.
+    fn solve(
+        &self,
+        u0: &[f64],
+        cons: &[Con],
+        coef: &[f64],
+        solved: &mut BTreeMap<Vec<usize>, (Solved, bool)>,
+        report: &mut SafetyReport,
+    ) -> Vec<f64> {
         let nu = self.nu;
         let n = u0.len() / nu;
         let mut parent: Vec<usize> = (0..n).collect();
@@ -529,24 +561,34 @@ impl SafetyFilter {
             by_root.entry(root(&mut parent, c.e)).or_default().push(k);
         }
         let clusters: Vec<Vec<usize>> = by_root.into_values().collect();
-        let solved: Vec<(Solved, bool)> = clusters
+        let new: Vec<(Solved, bool)> = clusters
             .par_iter()
+            .filter(|ks| !solved.contains_key(*ks))
             .map(|ks| self.solve_cluster(u0, cons, coef, ks))
             .collect();
+        let fresh: Vec<&Vec<usize>> = clusters
+            .iter()
+            .filter(|ks| !solved.contains_key(*ks))
+            .collect();
+        for (ks, sol) in fresh.into_iter().zip(new) {
+            solved.insert(ks.clone(), sol);
+        }
         let mut u = u0.to_vec();
         // The iterate of a cluster that did not converge is kept unless it has grown far beyond
         // the planned controls (an infeasible programme's iterate grows without bound): then its
         // agents keep their planned controls. Pairs still too close brake either way.
         let plan_top = u0.iter().map(|v| v.abs()).fold(0.0, f64::max);
         let limit = 10.0 * self.max_control.unwrap_or(0.0).max(plan_top);
-        for (cluster, converged) in solved {
+        for ks in &clusters {
+            let (cluster, converged) = &solved[ks];
+            let converged = *converged;
             report.unconverged += u64::from(!converged);
             let sane = cluster
                 .iter()
                 .all(|(_, ue)| ue.iter().all(|v| v.is_finite() && v.abs() <= limit));
             if converged || sane {
                 for (e, ue) in cluster {
-                    u[e * nu..(e + 1) * nu].copy_from_slice(&ue);
+                    u[e * nu..(e + 1) * nu].copy_from_slice(ue);
                 }
             }
         }
@@ -569,92 +611,20 @@ impl SafetyFilter {
         let g_of = |k: usize| &coef[cons[k].g0..cons[k].g0 + nu];
         let start = |e: usize| u0[e * nu..(e + 1) * nu].to_vec();
         let mut u: Vec<f64> = members.iter().flat_map(|&e| start(e)).collect();
-        let rows: Vec<Row> = ks
+        let rows: Vec<qp::Row> = ks
             .iter()
             .map(|&k| {
                 let c = cons[k];
-                Row::new(local(c.e), local(c.f), g_of(k), c.h)
+                qp::Row::new(local(c.e), local(c.f), g_of(k), c.h)
             })
             .collect();
-        let converged = self.hildreth(&mut u, &rows);
+        let converged = qp::solve(&mut u, &rows, nu, self.max_control);
         let out = members
             .iter()
             .enumerate()
             .map(|(l, &e)| (e, u[l * nu..(l + 1) * nu].to_vec()))
             .collect();
         (out, converged)
-    }
-
-    /// Hildreth's method from `u` (the planned controls): the nearest controls with every row
-    /// met and within the bound, `u = u0 + sum lambda_r g_r (e_e - e_f)`, `lambda >= 0`, one
-    /// coordinate at a time in a fixed order, over-relaxed. Whether every row is met within [`TOLERANCE`].
-    fn hildreth(&self, u: &mut [f64], rows: &[Row]) -> bool {
-        let nu = self.nu;
-        let mut lam = vec![0.0; rows.len()];
-        // Bound multipliers: upper (u <= b) and lower (u >= -b) per entry.
-        let mut up = vec![0.0; u.len()];
-        let mut lo = vec![0.0; u.len()];
-        for _ in 0..SWEEPS {
-            let mut worst = 0.0_f64;
-            for (r, l) in rows.iter().zip(lam.iter_mut()) {
-                let step = (OVERRELAX * (r.h - r.value(u)) / r.gg).max(-*l);
-                if step != 0.0 {
-                    *l += step;
-                    for a in 0..nu {
-                        u[r.e * nu + a] += step * r.g[a];
-                        u[r.f * nu + a] -= step * r.g[a];
-                    }
-                }
-            }
-            if let Some(b) = self.max_control {
-                for k in 0..u.len() {
-                    // u <= b: multiplier pulls down; u >= -b: pushes up.
-                    let s = (u[k] - b).max(-up[k]);
-                    up[k] += s;
-                    u[k] -= s;
-                    let s = (-b - u[k]).max(-lo[k]);
-                    lo[k] += s;
-                    u[k] += s;
-                }
-            }
-            // Every row's shortfall once the sweep is done (a row's own step can pass it, and
-            // later rows' steps move it back).
-            for r in rows {
-                worst = worst.max(r.h - r.value(u));
-            }
-            if let Some(b) = self.max_control {
-                worst = u.iter().fold(worst, |w, v| w.max(v - b).max(-b - v));
-            }
-            if worst <= TOLERANCE {
-                return true;
-            }
-        }
-        false
-    }
-}
-
-/// A row of Hildreth's method: `g . (u_e - u_f) >= h` (cluster-local agents `e`, `f`).
-struct Row<'a> {
-    e: usize,
-    f: usize,
-    g: &'a [f64],
-    h: f64,
-    /// `2 |g|^2`: the row's dual curvature.
-    gg: f64,
-}
-
-impl<'a> Row<'a> {
-    fn new(e: usize, f: usize, g: &'a [f64], h: f64) -> Self {
-        let gg = 2.0 * g.iter().map(|v| v * v).sum::<f64>();
-        Self { e, f, g, h, gg }
-    }
-
-    /// `g . (u_e - u_f)`.
-    fn value(&self, u: &[f64]) -> f64 {
-        let nu = self.g.len();
-        (0..nu)
-            .map(|a| self.g[a] * (u[self.e * nu + a] - u[self.f * nu + a]))
-            .sum()
     }
 }
 

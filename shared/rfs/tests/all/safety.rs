@@ -160,6 +160,42 @@ fn the_filter_keeps_every_pair_apart_on_dense_random_problems() {
 }
 
 #[test]
+fn a_convoy_pushed_from_behind_moves_as_one() {
+    // 150 agents in a line 0.505 m apart at rest; the last is planned to accelerate hard into the
+    // line (3 m closer over the step and its coast than it would be, 600 gaps of 5 mm).
+    // Keeping 0.5 m moves every agent ahead of it: one cluster 75 m long, whose pair rows form a
+    // chain. Dual coordinate ascent passes a push one pair a sweep and does not converge in its
+    // sweeps; the interior point method solves it, and no agent is braked.
+    let model = double_integrator(1.0).unwrap();
+    let (fine, sub) = (
+        double_integrator(1.0 / 64.0).unwrap(),
+        double_integrator(0.125).unwrap(),
+    );
+    let n = 150;
+    let mut mix = Mixture::new(4).unwrap();
+    let cov = [
+        0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01,
+    ];
+    let xs: Vec<Vec<f64>> = (0..n)
+        .map(|i| vec![0.505 * i as f64, 0.0, 0.0, 0.0])
+        .collect();
+    for x in &xs {
+        mix.push(1.0, x, &cov).unwrap();
+    }
+    let mut u = vec![0.0; 2 * n];
+    u[2 * (n - 1)] = -2.0;
+    let planned = u.clone();
+    assert!(brute_min(&fine, 64, &xs, &planned) < 0.5);
+    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, None).unwrap();
+    let rep = f.apply(&mix, &mut u).unwrap();
+    assert_eq!((rep.braked, rep.unconverged), (0, 0), "{rep:?}");
+    let after = brute_min(&fine, 64, &xs, &u);
+    assert!(after >= 0.5, "{after} ({rep:?})");
+    // The push reaches the front of the line: the first agent is moved too.
+    assert!(u[0] < 0.0, "{:?}", &u[..4]);
+}
+
+#[test]
 fn a_pair_too_fast_to_stop_brakes_along_the_line_of_sight() {
     let model = double_integrator(1.0).unwrap();
     let sub = double_integrator(0.125).unwrap();
