@@ -35,6 +35,9 @@ use serde::{Deserialize, Serialize};
 /// Points per sector when a large problem is split (see the module documentation).
 pub const SECTOR: usize = 64;
 
+/// Sweeps at most of the squared cost's uncrossing of neighbouring rows.
+const UNCROSS_SWEEPS: usize = 32;
+
 /// Options of [`kept_pairing`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PairingOptions {
@@ -49,6 +52,9 @@ pub struct PairingOptions {
     pub neighbours: usize,
     /// Repair sweeps at most (each visits every row once).
     pub sweeps: usize,
+    /// Minimise the summed squared distance instead of the summed distance (in the exact
+    /// leftovers and the repair; the sectors split by angle either way).
+    pub squared: bool,
 }
 
 impl Default for PairingOptions {
@@ -58,6 +64,7 @@ impl Default for PairingOptions {
             gate: 0.5,
             neighbours: 8,
             sweeps: 6,
+            squared: false,
         }
     }
 }
@@ -238,7 +245,12 @@ pub fn kept_pairing(
         let a: Vec<&[f64]> = new_rows.iter().map(|&i| r.pt(i)).collect();
         let b: Vec<&[f64]> = free.iter().map(|&j| c.pt(j)).collect();
         let pairs = if new_rows.len().min(free.len()) <= opts.exact_up_to {
-            assign_points(&a, &b, &all, PointCost::Distance)?.a_to_b
+            let cost = if opts.squared {
+                PointCost::SquaredDistance
+            } else {
+                PointCost::Distance
+            };
+            assign_points(&a, &b, &all, cost)?.a_to_b
         } else {
             stats.sectors = true;
             sectors(&a, &b, d)?
@@ -264,7 +276,11 @@ pub fn kept_pairing(
         })
         .collect();
     let t_near = t0.elapsed();
-    let dist = |i: usize, j: usize| d2(r.pt(i), c.pt(j)).sqrt();
+    // The cost of pairing row i with target j.
+    let dist = |i: usize, j: usize| {
+        let q = d2(r.pt(i), c.pt(j));
+        if opts.squared { q } else { q.sqrt() }
+    };
     // Rows to visit: every row in the first sweep, then the rows a change touched.
     let mut visit: Vec<usize> = (0..n).collect();
     let mut mark = vec![false; n];
@@ -339,6 +355,12 @@ pub fn kept_pairing(
         visit.iter().for_each(|&t| mark[t] = false);
     }
 
+    if opts.squared && !new_rows.is_empty() {
+        let mut fresh = vec![false; n];
+        new_rows.iter().for_each(|&i| fresh[i] = true);
+        stats.swaps += uncross_neighbours(&r, &c, &fresh, &mut row_t, &mut owner, opts);
+    }
+
     let t_repair = t0.elapsed();
     // The total and a lower bound on the optimum.
     stats.cost = (0..n).filter_map(|i| row_t[i].map(|j| dist(i, j))).sum();
@@ -349,7 +371,11 @@ pub fn kept_pairing(
         .into_par_iter()
         .map_init(Vec::new, |buf, j| {
             rgrid.knn(&r, c.pt(j), 1, f64::INFINITY, |_| true, buf);
-            buf[0].0.sqrt()
+            if opts.squared {
+                buf[0].0
+            } else {
+                buf[0].0.sqrt()
+            }
         })
         .collect();
     let cols_lb: f64 = cols_nn.iter().sum();
@@ -371,6 +397,68 @@ pub fn kept_pairing(
 }
 
 /// The median distance of a target to its nearest other target (1 for a single target).
+/// Under the squared cost, for the rows paired this tick (`fresh`: the first tick's, births):
+/// sweeps over each such row's nearest *rows* (not targets), swapping the targets of two rows
+/// whenever `(x_i - x_j) . (g_i - g_j) < 0` (which lowers the summed squared distance by twice
+/// that amount), until no such pair has it or the sweeps run out. Every pair of neighbours then
+/// moves, under synchronised motion, no closer than `min(start, goal spacing) / sqrt 2` (CAPT); the
+/// target-side repair misses such pairs, since two rows in transit that are near each other are
+/// rarely near each other's targets. Rows in flight are left as they are: swapping the targets of
+/// two moving agents breaks the synchronisation of their motion. Returns the swaps made.
+fn uncross_neighbours(
+    r: &Coords,
+    c: &Coords,
+    fresh: &[bool],
+    row_t: &mut [Option<usize>],
+    owner: &mut [Option<usize>],
+    opts: &PairingOptions,
+) -> usize {
+    let n = r.n;
+    let grid = Grid::new(r, 2.0);
+    let k = (2 * opts.neighbours.max(1) + 1).min(n);
+    let near: Vec<Vec<u32>> = (0..n)
+        .into_par_iter()
+        .map_init(Vec::new, |buf, i| {
+            if !fresh[i] {
+                return Vec::new();
+            }
+            grid.knn(r, r.pt(i), k, f64::INFINITY, |_| true, buf);
+            buf.iter()
+                .map(|e| e.1)
+                .filter(|&j| j as usize != i)
+                .collect()
+        })
+        .collect();
+    let crossed = |i: usize, j: usize, a: usize, b: usize| -> bool {
+        let (xi, xj, ga, gb) = (r.pt(i), r.pt(j), c.pt(a), c.pt(b));
+        let dot: f64 = (0..r.d).map(|q| (xi[q] - xj[q]) * (ga[q] - gb[q])).sum();
+        dot < -1e-12
+    };
+    let mut swaps = 0;
+    for _ in 0..UNCROSS_SWEEPS {
+        let mut changed = 0;
+        for i in 0..n {
+            for &j in &near[i] {
+                let j = j as usize;
+                if let (Some(a), Some(b)) = (row_t[i], row_t[j])
+                    && crossed(i, j, a, b)
+                {
+                    row_t[i] = Some(b);
+                    row_t[j] = Some(a);
+                    owner[b] = Some(i);
+                    owner[a] = Some(j);
+                    changed += 1;
+                }
+            }
+        }
+        swaps += changed;
+        if changed == 0 {
+            break;
+        }
+    }
+    swaps
+}
+
 fn spacing_of(c: &Coords, grid: &Grid) -> f64 {
     if c.n < 2 {
         return 1.0;

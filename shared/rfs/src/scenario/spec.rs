@@ -139,6 +139,19 @@ pub enum AssignmentKind {
     Kept,
 }
 
+/// `controller.assignment_cost`: what the warm start's pairing minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AssignmentCostKind {
+    /// `"distance"` (the default): the summed distance (paths that do not cross in the plane).
+    Distance,
+    /// `"squared"`: the summed squared distance. Every pair then has `(x_i - x_j) . (g_i - g_j)
+    /// >= 0`, and synchronised motion towards the targets (the tracking plan's, applied as it is
+    /// with `refine = false`) keeps each pair at least `min(start, goal spacing) / sqrt 2` apart:
+    /// concurrent assignment and planning (CAPT, Turpin, Michael and Kumar 2014).
+    Squared,
+}
+
 /// `filter.kind`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -329,6 +342,11 @@ pub struct ControllerSection {
     pub init: Option<InitKind>,
     /// With `init = "assignment"`: how components are paired with target points (default auto).
     pub assignment: Option<AssignmentKind>,
+    /// With `init = "assignment"`: what the pairing minimises (default distance).
+    pub assignment_cost: Option<AssignmentCostKind>,
+    /// With `init = "assignment"`: whether iLQR on the distance cost refines the tracking plan
+    /// (default true); `false` applies the tracking plan as it is.
+    pub refine: Option<bool>,
 }
 
 /// `[plant]`: the true agents beyond the initial ones: noise, births and deaths.

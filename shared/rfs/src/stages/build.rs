@@ -420,6 +420,22 @@ pub fn controller(s: &Scenario) -> Result<ControllerStage> {
             "pairs components with target points for the assignment warm start: it needs controller.init = \"assignment\"",
         ));
     }
+    for (set, key) in [
+        (c.assignment_cost.is_some(), "controller.assignment_cost"),
+        (c.refine.is_some(), "controller.refine"),
+    ] {
+        if set && !assignment_init {
+            return Err(scenario_error(
+                s,
+                key,
+                "belongs to the assignment warm start: it needs controller.init = \"assignment\"",
+            ));
+        }
+    }
+    let mut tracking = crate::control::TrackingOptions::default();
+    if c.assignment_cost == Some(crate::scenario::AssignmentCostKind::Squared) {
+        tracking.metric = crate::control::AssignmentMetric::SquaredDistance;
+    }
     let kept = match c.assignment.unwrap_or(AssignmentKind::Auto) {
         AssignmentKind::Exact => false,
         AssignmentKind::Kept => true,
@@ -428,7 +444,12 @@ pub fn controller(s: &Scenario) -> Result<ControllerStage> {
     Ok(ControllerStage {
         eval,
         assignment_init,
-        kept_pairing: kept.then(crate::metrics::PairingOptions::default),
+        tracking,
+        refine: c.refine.unwrap_or(true),
+        kept_pairing: kept.then(|| crate::metrics::PairingOptions {
+            squared: tracking.metric == crate::control::AssignmentMetric::SquaredDistance,
+            ..Default::default()
+        }),
         pairing: None,
         last_pairing: None,
         model: s.model.clone(),

@@ -110,6 +110,12 @@ pub struct ControllerStage {
     pub(super) policy: Policy,
     /// Initialise solves from the assignment-tracking plan (`init = "assignment"`).
     pub(super) assignment_init: bool,
+    /// The assignment-tracking plan's options (`assignment_cost`).
+    pub(super) tracking: TrackingOptions,
+    /// Refine the tracking plan by the policy's solve (`refine`, default true); `false` applies
+    /// the tracking plan as it is (with `assignment_cost = "squared"`: concurrent assignment and
+    /// planning).
+    pub(super) refine: bool,
     /// Pair components with targets by the kept pairing (`assignment = "kept"`) instead of the
     /// exact assignment of every tick.
     pub(super) kept_pairing: Option<PairingOptions>,
@@ -202,6 +208,9 @@ impl ControllerStage {
         let pos = est.marginal(&self.model.position_indices)?;
         let x0 = est.means();
         let remaining = self.steps.saturating_sub(k).max(1) as usize;
+        if !self.refine {
+            return self.tracking_step(k, est, remaining);
+        }
         let solves = self.policy.ctl_ref().will_solve(k, n, nx, nu);
         // A tick that follows a stored plan needs only the current state: one step of cost.
         let horizon = if solves {
@@ -229,7 +238,9 @@ impl ControllerStage {
         let (distance, costs) = (distance?, costs?);
         let cost_refs: Vec<&dyn PositionCost> =
             costs.iter().map(|c| c as &dyn PositionCost).collect();
-        let problem = ControlProblem::new(&self.model, x0, &self.r, &cost_refs)?;
+        // The problem borrows its model and weights; the warm start below updates the pairing.
+        let (model, r) = (self.model.clone(), self.r.clone());
+        let problem = ControlProblem::new(&model, x0, &r, &cost_refs)?;
         let t_costs = t_start.elapsed();
         let out = if !solves {
             self.policy.ctl().control(k, &problem)?
@@ -239,40 +250,12 @@ impl ControllerStage {
             let mut kept: Option<(Vec<Option<usize>>, usize)> = None;
             if self.assignment_init {
                 // A pairing of components with target points (the exact optimal assignment, or
-                // the kept pairing at scale), then the LQ plan tracking them. A filter's component order is not stable from tick to tick, so
-                // a shifted plan may pair components with the wrong controls: the controller
-                // starts from whichever is cheaper. The assignment is made against the pattern
-                // where it is now (its own frame).
-                let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
-                let now = self.desired.points_at(k as f64 * self.dt);
-                let opts = TrackingOptions::default();
-                let ws = match &self.kept_pairing {
-                    None => assignment_tracking_plan_to(
-                        &self.model,
-                        x0,
-                        est.weights(),
-                        &now,
-                        &targets,
-                        &self.r,
-                        &opts,
-                    )?,
-                    Some(popts) => {
-                        let (given, state, stats) =
-                            self.kept_assignment(k, est, &now, &opts, popts)?;
-                        self.pairing = Some(state);
-                        self.last_pairing = Some(stats);
-                        tracking_plan(
-                            &self.model,
-                            x0,
-                            est.weights(),
-                            PlanAssignment::Given(given),
-                            &targets,
-                            &self.r,
-                            &opts,
-                        )?
-                    }
-                };
-                kept = Some((ws.assignment.clone(), now.len()));
+                // the kept pairing at scale), then the LQ plan tracking them. A filter's
+                // component order is not stable from tick to tick, so a shifted plan may pair
+                // components with the wrong controls: the controller starts from whichever is
+                // cheaper.
+                let ws = self.tracking_plan(k, est, horizon)?;
+                kept = Some((ws.assignment.clone(), self.desired.points_at(0.0).len()));
                 starts.push(ws.plan);
             }
             let t_warm = t_start.elapsed();
@@ -286,22 +269,108 @@ impl ControllerStage {
                 iterations = out.diagnostics.as_ref().map_or(0, |d| d.iterations),
                 "control step"
             );
-            if let (Some((assignment, m)), Some(_)) = (kept, &self.kept_pairing) {
-                // Each paired component's target is held, at the next tick, where this tick's
-                // controls take it.
-                let pidx = &self.model.position_indices;
-                let d = pidx.len();
-                let predicted: Vec<f64> = out
-                    .next_state
-                    .chunks_exact(nx)
-                    .flat_map(|x| pidx.iter().map(move |&p| x[p]))
-                    .collect();
-                let spacing = self.pairing.as_ref().map_or(0.0, |p| p.spacing);
-                self.pairing = Some(PairingState::after(&assignment, &predicted, m, d, spacing));
+            if let Some((assignment, m)) = kept {
+                self.keep_pairing(&assignment, m, &out.next_state);
             }
             out
         };
-        let mut controls = out.controls;
+        self.finish(
+            k,
+            est,
+            out.controls,
+            distance,
+            out.diagnostics.as_ref().map_or(0, |d| d.iterations as u64),
+            out.objective.unwrap_or(f64::NAN),
+        )
+    }
+
+    /// The tick of `refine = false`: the tracking plan's first controls, as they are (no cost is
+    /// built and no solve is made; the policy's plan is not used).
+    fn tracking_step(&mut self, k: u64, est: &Mixture, remaining: usize) -> Result<ControlStep> {
+        let (nx, nu, n) = (self.model.nx(), self.model.nu(), est.len());
+        let t_start = std::time::Instant::now();
+        let horizon = self.policy.horizon(remaining);
+        let distance = self.distance_at(k, est)?;
+        let ws = self.tracking_plan(k, est, horizon)?;
+        tracing::debug!(
+            tick = k,
+            warm_start_ms = t_start.elapsed().as_secs_f64() * 1e3,
+            "tracking step"
+        );
+        let next = &ws.states[n * nx..2 * n * nx];
+        self.keep_pairing(&ws.assignment, self.desired.points_at(0.0).len(), next);
+        let controls = ws.plan[..n * nu].to_vec();
+        self.finish(k, est, controls, distance, 0, f64::NAN)
+    }
+
+    /// The assignment-tracking plan at tick `k` over `horizon` steps: a pairing of components
+    /// with target points (the exact optimal assignment, or the kept pairing at scale), made
+    /// against the pattern where it is now (its own frame), then the LQ plan tracking them.
+    fn tracking_plan(
+        &mut self,
+        k: u64,
+        est: &Mixture,
+        horizon: usize,
+    ) -> Result<crate::control::TrackingPlan> {
+        let x0 = est.means();
+        let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
+        let now = self.desired.points_at(k as f64 * self.dt);
+        let opts = self.tracking;
+        match self.kept_pairing.clone() {
+            None => assignment_tracking_plan_to(
+                &self.model,
+                x0,
+                est.weights(),
+                &now,
+                &targets,
+                &self.r,
+                &opts,
+            ),
+            Some(popts) => {
+                let (given, state, stats) = self.kept_assignment(k, est, &now, &opts, &popts)?;
+                self.pairing = Some(state);
+                self.last_pairing = Some(stats);
+                tracking_plan(
+                    &self.model,
+                    x0,
+                    est.weights(),
+                    PlanAssignment::Given(given),
+                    &targets,
+                    &self.r,
+                    &opts,
+                )
+            }
+        }
+    }
+
+    /// With the kept pairing: each paired component's target is held, at the next tick, where
+    /// this tick's controls take it (`next`: the predicted states, `n * nx`).
+    fn keep_pairing(&mut self, assignment: &[Option<usize>], m: usize, next: &[f64]) {
+        if self.kept_pairing.is_none() {
+            return;
+        }
+        let nx = self.model.nx();
+        let pidx = &self.model.position_indices;
+        let d = pidx.len();
+        let predicted: Vec<f64> = next
+            .chunks_exact(nx)
+            .flat_map(|x| pidx.iter().map(move |&p| x[p]))
+            .collect();
+        let spacing = self.pairing.as_ref().map_or(0.0, |p| p.spacing);
+        self.pairing = Some(PairingState::after(assignment, &predicted, m, d, spacing));
+    }
+
+    /// The tick's step from its planned controls: the safety filter (if any) on them, and the
+    /// effort.
+    fn finish(
+        &mut self,
+        k: u64,
+        est: &Mixture,
+        mut controls: Vec<f64>,
+        distance: f64,
+        iterations: u64,
+        objective: f64,
+    ) -> Result<ControlStep> {
         let mut braked = 0;
         if let Some(f) = &self.safety {
             let t = std::time::Instant::now();
@@ -320,8 +389,8 @@ impl ControllerStage {
         }
         let effort = self.effort(&controls);
         Ok(ControlStep {
-            iterations: out.diagnostics.as_ref().map_or(0, |d| d.iterations as u64),
-            objective: out.objective.unwrap_or(f64::NAN),
+            iterations,
+            objective,
             controls,
             distance,
             effort,

@@ -167,6 +167,74 @@ fn a_large_first_tick_is_split_into_sectors_and_still_valid() {
     assert_eq!(again.1, st);
 }
 
+/// Pairs of rows closer than `radius` whose targets cross them: `(x_i - x_j) . (g_i - g_j) < 0`.
+fn crossed_neighbours(
+    rows: &[f64],
+    targets: &[Vec<f64>],
+    p: &[Option<usize>],
+    radius: f64,
+) -> usize {
+    let n = rows.len() / 2;
+    let mut crossed = 0;
+    for i in 0..n {
+        for j in i + 1..n {
+            let (dx, dy) = (rows[2 * i] - rows[2 * j], rows[2 * i + 1] - rows[2 * j + 1]);
+            if dx.hypot(dy) >= radius {
+                continue;
+            }
+            let (Some(a), Some(b)) = (p[i], p[j]) else {
+                continue;
+            };
+            if dx * (targets[a][0] - targets[b][0]) + dy * (targets[a][1] - targets[b][1]) < -1e-12
+            {
+                crossed += 1;
+            }
+        }
+    }
+    crossed
+}
+
+#[test]
+fn a_squared_first_tick_leaves_no_neighbours_crossed() {
+    // 900 rows on a jittered grid 0.6 m apart, 900 targets on a ring: sectors forced. Under the
+    // squared cost no two neighbouring rows have crossed targets (CAPT's condition, which keeps
+    // them apart under synchronised motion); the summed distance leaves many crossed.
+    let mut seed = 11u64;
+    let mut next = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let rows: Vec<f64> = (0..900)
+        .flat_map(|i| {
+            let (x, y) = ((i % 30) as f64 * 0.6 - 9.0, (i / 30) as f64 * 0.6 - 9.0);
+            [x + 0.1 * next(), y + 0.1 * next()]
+        })
+        .collect();
+    let targets: Vec<Vec<f64>> = (0..900)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / 900.0;
+            let r = 30.0 + (i % 3) as f64;
+            vec![r * a.cos(), r * a.sin()]
+        })
+        .collect();
+    let opts = |squared| PairingOptions {
+        exact_up_to: 10,
+        squared,
+        ..PairingOptions::default()
+    };
+    let state = PairingState::default();
+    let (sq, st, _) = kept_pairing(&rows, 2, &targets, &state, &opts(true)).unwrap();
+    assert!(st.sectors);
+    assert_eq!(sq.iter().flatten().count(), 900);
+    let left = crossed_neighbours(&rows, &targets, &sq, 1.0);
+    assert_eq!(left, 0, "{st:?}");
+    let (plain, _, _) = kept_pairing(&rows, 2, &targets, &state, &opts(false)).unwrap();
+    let crossed = crossed_neighbours(&rows, &targets, &plain, 1.0);
+    assert!(crossed > 50, "{crossed}");
+}
+
 #[test]
 fn bad_input_names_it() {
     let targets = vec![vec![0.0, 0.0]];

@@ -287,3 +287,38 @@ fn bad_safety_settings_in_a_scenario_are_named() {
         assert!(e.contains(key) && e.contains(words), "{sets:?}: {e}");
     }
 }
+
+/// The transit plan's keys belong to the assignment warm start, and say so.
+#[test]
+fn the_transit_plan_needs_the_assignment_warm_start() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/cw1000_safe.toml"
+    ))
+    .unwrap();
+    let build = |text: &str, sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let s = rfs::scenario::Scenario::parse("cw1000_safe.toml", text, &sets, None)?;
+        rfs::stages::build::controller(&s).map(|_| ())
+    };
+    assert!(build(&text, &[]).is_ok());
+    // Each key alone (the file's other one dropped), without the warm start.
+    for (key, other) in [("assignment_cost", "refine"), ("refine", "assignment_cost")] {
+        let alone: String = text
+            .lines()
+            .filter(|l| !l.starts_with(other))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let e = build(&alone, &["controller.init=\"zero\""])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("controller.{key}")) && e.contains("init = \"assignment\""),
+            "{key}: {e}"
+        );
+    }
+    let e = build(&text, &["controller.assignment_cost=\"cubed\""])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("assignment_cost"), "{e}");
+}
