@@ -145,8 +145,8 @@ pub enum AssignmentKind {
 pub enum AssignmentCostKind {
     /// `"distance"` (the default): the summed distance (paths that do not cross in the plane).
     Distance,
-    /// `"squared"`: the summed squared distance. Every pair then has `(x_i - x_j) . (g_i - g_j)
-    /// >= 0`, and synchronised motion towards the targets (the tracking plan's, applied as it is
+    /// `"squared"`: the summed squared distance. Every pair then has
+    /// `(x_i - x_j) . (g_i - g_j) >= 0`, and synchronised motion towards the targets (the tracking plan's, applied as it is
     /// with `refine = false`) keeps each pair at least `min(start, goal spacing) / sqrt 2` apart:
     /// concurrent assignment and planning (CAPT, Turpin, Michael and Kumar 2014).
     Squared,

@@ -316,7 +316,7 @@ impl ControllerStage {
         let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
         let now = self.desired.points_at(k as f64 * self.dt);
         let opts = self.tracking;
-        match self.kept_pairing.clone() {
+        match self.kept_pairing {
             None => assignment_tracking_plan_to(
                 &self.model,
                 x0,
