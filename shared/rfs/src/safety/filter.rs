@@ -280,6 +280,8 @@ impl SafetyFilter {
         let mut cons: Vec<Con> = Vec::new();
         let mut coef: Vec<f64> = Vec::new();
         let mut solved = BTreeMap::new();
+        // The last round's path and near pairs, when it added nothing (its controls are final).
+        let mut settled: Option<(Vec<Vec<f64>>, Vec<(usize, usize)>)> = None;
         for round in 0..ROUNDS {
             let path = self.path(x, &u);
             // Every round constrains each pair that comes near and has no constraint yet (the
@@ -287,7 +289,7 @@ impl SafetyFilter {
             // instant to a constrained pair that a solve left too close.
             let near = too_close(&path, &u, buffer);
             let before = cons.len();
-            for (e, f) in near {
+            for &(e, f) in &near {
                 let new = !planes.contains_key(&(e, f));
                 // The chords between instants must keep the pair's bend more than `need`: at
                 // first twice its bend under the current controls (the solve may change them).
@@ -347,6 +349,7 @@ impl SafetyFilter {
                 }
             }
             if cons.len() == before {
+                settled = Some((path, near));
                 break;
             }
             tracing::trace!(
@@ -360,9 +363,22 @@ impl SafetyFilter {
             u = self.solve(u0, &cons, &coef, &mut solved, report);
         }
         report.pairs = planes.len() as u64;
-        // Pairs still too close: brake them.
-        let path = self.path(x, &u);
-        let close = too_close(&path, &u, 0.0);
+        // Pairs still too close: brake them. (Those of a settled last round are among its near
+        // pairs, found with a slack.)
+        let (path, close) = match settled {
+            Some((path, near)) => {
+                let close: Vec<(usize, usize)> = near
+                    .into_iter()
+                    .filter(|&(e, f)| self.curve_min(&path, &u, e, f) < need(e, f) * (1.0 - 1e-9))
+                    .collect();
+                (path, close)
+            }
+            None => {
+                let path = self.path(x, &u);
+                let close = too_close(&path, &u, 0.0);
+                (path, close)
+            }
+        };
         if !close.is_empty() {
             let d = self.pidx.len();
             let bound = self
