@@ -303,6 +303,8 @@ impl View {
             "components": s.components,
             "ospa": num(s.ospa),
             "cost": num(s.cost),
+            "min_separation": num(s.min_separation),
+            "min_separation_between": num(s.min_separation_between),
             "latency_us": lat,
             "round_trip_us": s.round_trip_ns as f64 / 1e3,
         })

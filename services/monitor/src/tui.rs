@@ -190,9 +190,11 @@ fn draw(f: &mut ratatui::Frame, v: &View, sc: &mut ScatterState, finished: bool)
                 s.true_count, s.extracted_count, s.expected_count, s.components
             )));
             lines.push(Line::from(format!(
-                "OSPA {}   cost {}",
+                "OSPA {}   cost {}   closest pair {} m (during the step {} m)",
                 fmt(s.ospa),
-                fmt(s.cost)
+                fmt(s.cost),
+                fmt(s.min_separation),
+                fmt(s.min_separation_between)
             )));
             lines.push(Line::from(format!(
                 "latency us: plant {:.1}  sensor {:.1}  filter {:.1}  controller {:.1}   round trip {:.1}",

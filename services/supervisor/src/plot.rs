@@ -10,6 +10,8 @@
 //!   to the data.
 //! - `ospa`: OSPA between true and estimated positions over time, with its cut-off c and order p
 //!   (tracking runs only).
+//! - `separation`: the closest pair of true agents at each tick and during each step, against the
+//!   safety radius ([`separation`]).
 //! - `tracks`: runs of the labeled filter only: the estimated tracks in the x-y plane, one colour
 //!   per label, with the final targets ([`tracks`]).
 //! - `density`: large swarms only (more than [`DENSE_AGENTS`] agents): at the last tick, agents
@@ -21,6 +23,7 @@
 //! Clohessy-Wiltshire runs, plain x, y, z otherwise. Legends sit beside or above the plot area, never
 //! on the data.
 
+mod separation;
 mod tracks;
 
 use crate::table::Table;
@@ -73,6 +76,10 @@ mod cols {
     pub const EXTRACTED_COUNT: &str = "extracted_count";
     /// OSPA of the estimates (ticks.csv).
     pub const OSPA: &str = "ospa";
+    /// The closest pair of true agents at the tick (ticks.csv).
+    pub const MIN_SEPARATION: &str = "min_separation";
+    /// The closest approach of two true agents during the step after the tick (ticks.csv).
+    pub const MIN_SEPARATION_BETWEEN: &str = "min_separation_between";
     /// A labeled filter's track label (estimates.csv).
     pub const LABEL_BIRTH: &str = "label_birth";
     /// A labeled filter's track label, its index part (estimates.csv).
@@ -210,6 +217,9 @@ struct RunData {
     filtered: bool,
     /// OSPA cut-off c [m] and order p, when known.
     ospa: Option<(f64, f64)>,
+    /// The safety radius [m] and the enforced minimum separation, if any (summary.json's
+    /// `safety`; 0.5 m and none when it has no such section).
+    safety: (f64, Option<f64>),
 }
 
 fn load(dir: &Path) -> Result<RunData> {
@@ -344,6 +354,10 @@ fn load(dir: &Path) -> Result<RunData> {
         estimates,
         labeled,
         ospa: ospa_settings(dir, &summary),
+        safety: (
+            summary["safety"]["radius"].as_f64().unwrap_or(0.5),
+            summary["safety"]["min_separation_enforced"].as_f64(),
+        ),
         filtered: summary.get("tracking").is_some_and(|t| t.is_object()),
     })
 }
@@ -402,6 +416,10 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>> {
     both!("cardinality", cardinality);
     if has_ospa(&data) {
         both!("ospa", ospa);
+    }
+    if separation::has_separation(&data) {
+        use separation::separation;
+        both!("separation", separation);
     }
     if !data.labeled.is_empty() {
         use tracks::tracks;
@@ -1742,7 +1760,12 @@ mod tests {
         );
         w("scenario.toml", "[filter]\nospa_cutoff = 2.5\n");
         let mut a = format!("{agents_header}\n");
-        let mut tk = "k,t,true_count,expected_count,extracted_count,ospa\n".to_string();
+        let mut tk = if named {
+            "k,t,true_count,expected_count,extracted_count,ospa,min_separation,min_separation_between\n"
+        } else {
+            "k,t,true_count,expected_count,extracted_count,ospa\n"
+        }
+        .to_string();
         let mut tg = if named {
             "k,t,index,x,y,z\n"
         } else {
@@ -1757,7 +1780,14 @@ mod tests {
                 a += &format!("{k},{t},{id},1,{x},{x},0.01,0,0,0,{},0.0002,0\n", 1e-3 * s);
                 tg += &format!("{k},{t},{id},{s},{s},0\n");
             }
-            tk += &format!("{k},{t},2,{},{},0.{k}\n", 2.0 - 0.1 * k as f64, 2 - k % 2);
+            tk += &format!("{k},{t},2,{},{},0.{k}", 2.0 - 0.1 * k as f64, 2 - k % 2);
+            if named {
+                // The two agents 2 (1 + 0.1 k) sqrt 2 apart; a closer approach at tick 1.
+                let sep = 2.0 * (1.0 + 0.1 * k as f64) * 2f64.sqrt();
+                let between = if k == 1 { 0.3 } else { sep };
+                tk += &format!(",{sep},{between}");
+            }
+            tk += "\n";
         }
         w(AGENTS, &a);
         w(TICKS, &tk);
@@ -1781,6 +1811,10 @@ mod tests {
         // A run directory written before the columns were named still plots.
         let old = fake_run("old", "k,t,id,alive,x0,x1,x2,x3,x4,x5,u0,u1,u2", false);
         plot_run(&old).unwrap();
+        assert!(
+            !old.join("figures").join("separation.svg").exists(),
+            "no separation columns, no figure"
+        );
         std::fs::remove_dir_all(&old).unwrap();
         let dir = fake_run("ok", "k,t,id,alive,x,y,z,vx,vy,vz,ax,ay,az", true);
         let files = plot_run(&dir).unwrap();
@@ -1790,6 +1824,7 @@ mod tests {
             "controls",
             "cardinality",
             "ospa",
+            "separation",
         ] {
             for ext in ["png", "svg"] {
                 let p = dir.join("figures").join(format!("{name}.{ext}"));
@@ -1806,6 +1841,17 @@ mod tests {
         assert!(ctl.contains("radial a_x [mm/s²]"), "controls unit");
         // OSPA c from scenario.toml, p from the default.
         assert!(svg("ospa.svg").contains("c = 2.5 m, p = 1"));
+        // The closest pair against the default radius (no safety section in summary.json).
+        let sep = texts(&svg("separation.svg"));
+        assert!(
+            sep.iter().any(|t| t == "radius 0.5 m (0 ticks below)"),
+            "{sep:?}"
+        );
+        assert!(
+            sep.iter().any(|t| t == "fake: closest pair of agents"),
+            "{sep:?}"
+        );
+
         let numbers: Vec<String> = texts(&svg("cardinality.svg"))
             .into_iter()
             .filter(|t| t.parse::<f64>().is_ok())

@@ -207,6 +207,8 @@ fn record_tick(
         cost: record.cost,
         stage_latency_ns: d.dones.map(|r| r.latency_ns),
         round_trip_ns: d.round_trip.as_nanos() as u64,
+        min_separation: record.min_separation,
+        min_separation_between: record.min_separation_between,
     };
     target_recs.clear();
     for t in &record.targets {

@@ -327,10 +327,10 @@ impl DoneReport {
     }
 }
 
-/// The supervisor's per-tick summary for monitors. 96 bytes.
+/// The supervisor's per-tick summary for monitors. 112 bytes.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("rfs_swarm::wire::TickSummary::v1")]
+#[type_name("rfs_swarm::wire::TickSummary::v2")]
 pub struct TickSummary {
     /// [`SCHEMA_VERSION`].
     pub schema: u32,
@@ -354,6 +354,11 @@ pub struct TickSummary {
     pub stage_latency_ns: [u64; StageId::COUNT],
     /// Supervisor round trip step(k) -> all done(k), nanoseconds.
     pub round_trip_ns: u64,
+    /// The closest pair of true agents at the tick, m (NaN with fewer than two).
+    pub min_separation: f64,
+    /// The closest approach of two true agents during the step after the tick, m (NaN with
+    /// fewer than two, and at the last tick).
+    pub min_separation_between: f64,
 }
 
 /// Bytes of [`RunInfo::name`] and [`RunInfo::scenario`].
@@ -502,7 +507,7 @@ mod tests {
         assert_eq!(offset_of!(DoneReport, seq), 56);
         assert_eq!(offset_of!(DoneReport, values), 72);
         assert_eq!(size_of::<RunInfo>(), 312);
-        assert_eq!(size_of::<TickSummary>(), 96);
+        assert_eq!(size_of::<TickSummary>(), 112);
         for a in [
             align_of::<Header>(),
             align_of::<Component>(),

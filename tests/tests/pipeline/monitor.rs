@@ -62,6 +62,22 @@ fn late_monitor_gets_the_current_tick_and_several_can_watch() {
     );
     let o = run.wait();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The monitor's closest pair is the run's, at the same tick.
+    let ticks = std::fs::read_to_string(out.join("ticks.csv")).unwrap();
+    let header: Vec<&str> = ticks.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "min_separation").unwrap();
+    let row: Vec<&str> = ticks
+        .lines()
+        .nth(k as usize + 1)
+        .unwrap()
+        .split(',')
+        .collect();
+    let want: f64 = row[col].parse().unwrap();
+    let got = snap["min_separation"].as_f64().expect("a closest pair");
+    assert!(
+        want > 0.0 && (got - want).abs() <= 1e-9 * want,
+        "{got} against {want}"
+    );
     for m in [a, b] {
         let o = m.wait_with_output().unwrap();
         let ticks: Vec<u64> = String::from_utf8_lossy(&o.stdout)

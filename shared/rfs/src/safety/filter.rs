@@ -91,6 +91,9 @@ pub struct SafetyFilter {
 /// A cluster's agents and their controls.
 type Solved = Vec<(usize, Vec<f64>)>;
 
+/// Every agent's positions at the instants of the step and the coast (see `SafetyFilter::path`).
+type Path = Vec<Vec<f64>>;
+
 /// A pair's plane `n . p >= target`: at each instant `g . (u_e - u_f) >= target - nc`, and which
 /// instants are in the programme.
 #[derive(Debug, Clone)]
@@ -281,7 +284,7 @@ impl SafetyFilter {
         let mut coef: Vec<f64> = Vec::new();
         let mut solved = BTreeMap::new();
         // The last round's path and near pairs, when it added nothing (its controls are final).
-        let mut settled: Option<(Vec<Vec<f64>>, Vec<(usize, usize)>)> = None;
+        let mut settled: Option<(Path, Vec<(usize, usize)>)> = None;
         for round in 0..ROUNDS {
             let path = self.path(x, &u);
             // Every round constrains each pair that comes near and has no constraint yet (the
