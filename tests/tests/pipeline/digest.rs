@@ -71,4 +71,6 @@ fn cw77_with_the_labeled_filter_pipeline_equals_in_process() {
 fn cw77_with_the_safety_filter_pipeline_equals_in_process() {
     // The filter changes controls from tick 0 (the closest pair is 0.508 m at tick 1).
     same_run("cw77_safe.toml", &["--set", "steps=5"]);
+    // On estimates: the labeled filter's tracks, with the births at tick 10.
+    same_run("cw77_imperfect_safe.toml", &["--set", "steps=12"]);
 }
