@@ -40,13 +40,15 @@ pub const ROUNDS: usize = 16;
 /// end of the step for one more step, which bounds how fast it may close (without it, a pair
 /// could end a step just apart and closing too fast for any bounded control to stop it).
 const COAST: usize = 4;
+/// Pieces at most of one segment in the search for near pairs (see `near_pairs`).
+const MAX_PIECES: usize = 16;
 /// Chords per sub-step of the final check's polyline.
 const CURVE: usize = 8;
 /// The solver asks each pair for this much more than it needs, m (it stops when no row is short
 /// by more than [`qp::TOLERANCE`]).
 const TIGHTEN: f64 = 1e-6;
 /// Pairs whose path comes within `d` times this of their requirement are constrained.
-const BUFFER_FACTOR: f64 = 0.5;
+const BUFFER_FACTOR: f64 = 0.2;
 /// A new pair's plane asks its chords for this many times its bend under the current controls.
 const BEND_GROWTH: f64 = 2.0;
 
@@ -256,19 +258,23 @@ impl SafetyFilter {
                 .sum();
             self.h * self.h / 8.0 * r2.sqrt()
         };
-        let bend_max = |u: &[f64]| {
-            2.0 * self.h * self.h / 8.0
-                * u.iter().map(|v| v.abs()).fold(0.0, f64::max)
-                * (nu as f64).sqrt()
+        // Each agent's share of any pair's requirement beyond `d`: its margin and its part of
+        // the bend (`|u_e - u_f| <= |u_e| + |u_f|`).
+        let own = |u: &[f64]| -> Vec<f64> {
+            (0..margin.len())
+                .map(|e| {
+                    let r2: f64 = u[e * nu..(e + 1) * nu].iter().map(|v| v * v).sum();
+                    margin[e] + self.h * self.h / 8.0 * r2.sqrt()
+                })
+                .collect()
         };
-        let m_max = margin.iter().copied().fold(0.0, f64::max);
         let buffer = BUFFER_FACTOR * self.min_separation;
         // The pairs whose curved path under `u` comes closer than `need + slack`: found by
         // their chords (which the curve can undercut by its bend), checked on the curve.
         let too_close = |path: &[Vec<f64>], u: &[f64], slack: f64| -> Vec<(usize, usize)> {
             let req = |e: usize, f: usize| need(e, f) + bend_of(u, e, f);
-            let extra = m_max + bend_max(u);
-            near_pairs(path, self.pidx.len(), margin, extra, slack, &req)
+            let base = self.min_separation + slack;
+            near_pairs(path, self.pidx.len(), &own(u), base, slack, &req)
                 .into_iter()
                 .filter(|&(e, f)| {
                     // Within rounding of the requirement is kept.
@@ -286,6 +292,7 @@ impl SafetyFilter {
         // The last round's path and near pairs, when it added nothing (its controls are final).
         let mut settled: Option<(Path, Vec<(usize, usize)>)> = None;
         for round in 0..ROUNDS {
+            let t_round = std::time::Instant::now();
             let path = self.path(x, &u);
             // Every round constrains each pair that comes near and has no constraint yet (the
             // first, those of the plan; later ones, those the change brought near), and adds an
@@ -355,15 +362,18 @@ impl SafetyFilter {
                 settled = Some((path, near));
                 break;
             }
+            let t_found = t_round.elapsed();
+            report.rounds = round as u32 + 1;
+            u = self.solve(u0, &cons, &coef, &mut solved, report);
             tracing::trace!(
                 round,
                 pairs = planes.len(),
                 rows = cons.len(),
                 added = cons.len() - before,
+                find_ms = t_found.as_secs_f64() * 1e3,
+                solve_ms = (t_round.elapsed() - t_found).as_secs_f64() * 1e3,
                 "safety round"
             );
-            report.rounds = round as u32 + 1;
-            u = self.solve(u0, &cons, &coef, &mut solved, report);
         }
         report.pairs = planes.len() as u64;
         // Pairs still too close: brake them. (Those of a settled last round are among its near
@@ -647,40 +657,67 @@ impl SafetyFilter {
     }
 }
 
-/// The pairs whose straight-between-instants distance comes below `need(e, f) + slack`, sorted
-/// (`extra`: at least the most that `need(i, j)` exceeds `need(i, i) - margin[i]`, for any `j`).
+/// The pairs whose straight-between-instants distance comes below `need(e, f) + slack`, sorted.
+/// `own[i]` is agent `i`'s share of any pair's requirement beyond `base` (`need(i, j) + slack <=
+/// base + own[i] + own[j]`).
+///
+/// Each segment is cut into `P` pieces (about one per `base` of the agents' mean travel over it)
+/// and searched through one neighbour grid at each piece's midpoint: over a piece the agents move
+/// at most `len_i / 2P` and `len_j / 2P` from their midpoints, so a pair comes near in it only if
+/// its midpoint distance is below `base + k_i + k_j`, `k = len / 2P + own`; it is found from the
+/// agent with the larger `k` (the lower index on ties), within `base + 2 k`, and tested over the
+/// whole segment. (A deployment's first steps move agents metres a segment, nearly together: one
+/// grid per segment searched its neighbours out to twice that, 300 ms a round at 10,000 agents.)
 fn near_pairs(
     path: &[Vec<f64>],
     d: usize,
-    margin: &[f64],
-    extra: f64,
+    own: &[f64],
+    base: f64,
     slack: f64,
     need: &(dyn Fn(usize, usize) -> f64 + Sync),
 ) -> Vec<(usize, usize)> {
     use crate::metrics::grid::{Coords, Grid};
-    let n = margin.len();
-    let mut out: Vec<(usize, usize)> = (0..path.len() - 1)
+    let n = own.len();
+    // (segment, piece, pieces) for every piece of every segment.
+    let lens: Vec<Vec<f64>> = (0..path.len() - 1)
         .into_par_iter()
-        .flat_map_iter(|s| {
+        .map(|s| {
             let (a, b) = (&path[s], &path[s + 1]);
-            let len: Vec<f64> = (0..n)
+            (0..n)
                 .map(|i| {
                     (0..d)
                         .map(|k| (b[i * d + k] - a[i * d + k]).powi(2))
                         .sum::<f64>()
                         .sqrt()
                 })
-                .collect();
-            let coords = Coords { n, d, x: a.clone() };
+                .collect()
+        })
+        .collect();
+    let pieces: Vec<(usize, usize, usize)> = lens
+        .iter()
+        .enumerate()
+        .flat_map(|(s, len)| {
+            let mean = len.iter().sum::<f64>() / n.max(1) as f64;
+            let p = ((mean / base).ceil() as usize).clamp(1, MAX_PIECES);
+            (0..p).map(move |q| (s, q, p))
+        })
+        .collect();
+    let mut out: Vec<(usize, usize)> = pieces
+        .into_par_iter()
+        .flat_map_iter(|(s, q, p)| {
+            let (a, b) = (&path[s], &path[s + 1]);
+            let len = &lens[s];
+            let t = (q as f64 + 0.5) / p as f64;
+            let mid: Vec<f64> = a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect();
+            let key: Vec<f64> = (0..n).map(|i| len[i] / (2 * p) as f64 + own[i]).collect();
+            let coords = Coords { n, d, x: mid };
             let g = Grid::new(&coords, 2.0);
             let mut found = Vec::new();
             for i in 0..n {
-                // A pair is found from the agent that moves farther (the lower index on ties):
-                // the pair can come near only if its start distance is below `reach`.
-                let reach = need(i, i) - margin[i] + extra + slack + 2.0 * len[i];
+                let reach = base + 2.0 * key[i];
                 g.near(coords.pt(i), reach, &mut |j| {
                     let j = j as usize;
-                    if j == i || len[j] > len[i] || (len[j] == len[i] && j < i) {
+                    if j == i || key[j] > key[i] || (key[j] == key[i] && j < i) {
                         return;
                     }
                     let (i, j) = (i.min(j), i.max(j));
