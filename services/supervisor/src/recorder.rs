@@ -195,7 +195,7 @@ fn record_tick(
         tracking,
         (control_ms, filter_ms),
     )?;
-    let summary = TickSummary {
+    let mut summary = TickSummary {
         schema: SCHEMA_VERSION,
         true_count: record.agents.len() as u32,
         run_id: run.0,
@@ -207,8 +207,9 @@ fn record_tick(
         cost: record.cost,
         stage_latency_ns: d.dones.map(|r| r.latency_ns),
         round_trip_ns: d.round_trip.as_nanos() as u64,
-        min_separation: record.min_separation,
-        min_separation_between: record.min_separation_between,
+        // Measured when the tick is recorded, below.
+        min_separation: f64::NAN,
+        min_separation_between: f64::NAN,
     };
     target_recs.clear();
     for t in &record.targets {
@@ -219,10 +220,11 @@ fn record_tick(
     }
     feed.targets
         .publish_slice(Header::new(run.0, k, npos, target_recs.len()), target_recs)?;
+    (summary.min_separation, summary.min_separation_between) = rec
+        .record(record)
+        .map_err(|e| anyhow!("recording tick {k}: {e:#}"))?;
     feed.summary.send(&summary)?;
     feed.update()?;
-    rec.record(record)
-        .map_err(|e| anyhow!("recording tick {k}: {e:#}"))?;
     let ms = |ns: u64| ns as f64 * 1e-6;
     let t = &mut timing.stages;
     t.plant.add(ms(d.dones[StageId::Plant as usize].latency_ns));

@@ -76,8 +76,9 @@ impl RunRecorder {
         })
     }
 
-    /// Records one tick.
-    pub fn record(&mut self, mut r: TickRecord) -> Result<()> {
+    /// Records one tick; returns the closest pair of true agents at the tick and during the step
+    /// after it (NaN with fewer than two), which the record did not hold before.
+    pub fn record(&mut self, mut r: TickRecord) -> Result<(f64, f64)> {
         self.digest.update(&r);
         let xs: Vec<&[f64]> = r.agents.iter().map(|a| a.x.as_slice()).collect();
         let us: Vec<&[f64]> = r.agents.iter().map(|a| a.u.as_slice()).collect();
@@ -103,7 +104,7 @@ impl RunRecorder {
         }
         self.ticks = self.ticks.max(r.k);
         self.last = Some(r);
-        Ok(())
+        Ok((sep.at_tick, sep.between))
     }
 
     /// Writes summary.json and publishes the run directory.
