@@ -36,10 +36,12 @@ use std::collections::BTreeMap;
 
 /// Rounds of solve-and-check before the filter brakes the pairs still too close.
 pub const ROUNDS: usize = 16;
-/// Samples of the coast after the step: a pair must stay apart if both stopped thrusting at the
-/// end of the step for one more step, which bounds how fast it may close (without it, a pair
+/// Samples per step of the coast after the step: a pair must stay apart if both stopped thrusting
+/// at the end of the step for `coast_steps` more steps, which bounds how fast it may close (without it, a pair
 /// could end a step just apart and closing too fast for any bounded control to stop it).
 const COAST: usize = 4;
+/// Steps of coast at most (`safety.coast_steps`).
+pub const MAX_COAST_STEPS: usize = 16;
 /// Pieces at most of one segment in the search for near pairs (see `near_pairs`).
 const MAX_PIECES: usize = 16;
 /// Chords per sub-step of the final check's polyline.
@@ -51,6 +53,47 @@ const TIGHTEN: f64 = 1e-6;
 const BUFFER_FACTOR: f64 = 0.2;
 /// A new pair's plane asks its chords for this many times its bend under the current controls.
 const BEND_GROWTH: f64 = 2.0;
+
+/// The largest tilt of a closing pair's plane, rad (see [`tilted`]).
+const MAX_TILT: f64 = 0.35;
+
+/// The normal `n` of a closing pair's plane turned in the first two position axes by up to
+/// [`MAX_TILT`], so that the two pass each other instead of stopping face to face (the deadlock
+/// of a symmetric head-on approach, where the least change has no sideways part). The turn grows
+/// with how head-on the planned relative motion (`r0` now, `r_end` at the end of the step) is,
+/// goes the way the pair already passes (else each keeps to its right, the other on its left)
+/// and is halved until the pair is on its side of the plane now (`n . r0 >= need`). Any unit
+/// normal keeps the pair `need` apart, so the guarantee is the same.
+fn tilted(n: &[f64], r0: &[f64], r_end: &[f64], need: f64) -> Vec<f64> {
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
+    let step: Vec<f64> = r_end.iter().zip(r0).map(|(a, b)| a - b).collect();
+    let (len0, len_step) = (dot(r0, r0).sqrt(), dot(&step, &step).sqrt());
+    if n.len() < 2 || len_step < 1e-12 || len0 < 1e-12 {
+        return n.to_vec();
+    }
+    let closing = -dot(&step, r0) / (len0 * len_step);
+    if closing <= 0.0 {
+        return n.to_vec();
+    }
+    let cross = r0[0] * step[1] - r0[1] * step[0];
+    let side = if cross < -1e-3 * len0 * len_step {
+        -1.0
+    } else {
+        1.0
+    };
+    let mut a = side * MAX_TILT * closing;
+    for _ in 0..4 {
+        let (sin, cos) = a.sin_cos();
+        let mut t = n.to_vec();
+        t[0] = n[0] * cos - n[1] * sin;
+        t[1] = n[0] * sin + n[1] * cos;
+        if dot(&t, r0) >= need {
+            return t;
+        }
+        a *= 0.5;
+    }
+    n.to_vec()
+}
 
 /// What one application of the filter did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -81,7 +124,8 @@ pub struct SafetyFilter {
     pub min_weight: f64,
     /// `(C A(tau_s), C B(tau_s))` (row-major, position rows) at `tau_s = s dt / S`, `s = 1..=S`.
     subs: Vec<(Vec<f64>, Vec<f64>)>,
-    /// The same after the step and a coast (zero control) of `m dt / COAST`, `m = 1..=COAST`.
+    /// The same after the step and a coast (zero control) of `m dt / COAST`, `m = 1..=COAST K`
+    /// (`K` the coast's steps).
     coast: Vec<(Vec<f64>, Vec<f64>)>,
     pidx: Vec<usize>,
     nx: usize,
@@ -116,7 +160,7 @@ struct Con {
 
 impl SafetyFilter {
     /// The filter for steps of `model`, checked at `count` sub-steps (`sub` is the model over
-    /// `dt / count`).
+    /// `dt / count`) and over a coast of `coast_steps` steps after the step.
     pub fn new(
         model: &LinearModel,
         sub: &LinearModel,
@@ -124,6 +168,7 @@ impl SafetyFilter {
         min_separation: f64,
         sigma_margin: f64,
         max_control: Option<f64>,
+        coast_steps: usize,
     ) -> Result<Self> {
         if !(min_separation.is_finite() && min_separation > 0.0) {
             return Err(RfsError::invalid(
@@ -137,6 +182,12 @@ impl SafetyFilter {
             return Err(RfsError::invalid(
                 "safety.max_control",
                 format!("{b} is not a positive bound"),
+            ));
+        }
+        if !(1..=MAX_COAST_STEPS).contains(&coast_steps) {
+            return Err(RfsError::invalid(
+                "safety.coast_steps",
+                format!("{coast_steps} is not between 1 and {MAX_COAST_STEPS}"),
             ));
         }
         if count == 0 || sub.nx() != model.nx() || sub.nu() != model.nu() {
@@ -155,16 +206,18 @@ impl SafetyFilter {
                 .collect()
         };
         let mut subs = Vec::with_capacity(count);
-        let mut free = Vec::with_capacity(count);
-        let mut f = nalgebra::DMatrix::<f64>::identity(nx, nx);
         for _ in 0..count {
             b = &sub.a * &b + &sub.b;
             a = &sub.a * &a;
-            f = &sub.a * &f;
             subs.push((rows(&a), rows(&b)));
+        }
+        // Coasting `coast_steps` more steps: the free response A(sigma) after the step.
+        let mut free = Vec::with_capacity(count * coast_steps);
+        let mut f = nalgebra::DMatrix::<f64>::identity(nx, nx);
+        for _ in 0..count * coast_steps {
+            f = &sub.a * &f;
             free.push(f.clone());
         }
-        // Coasting one more step: the free response A(sigma) after the step.
         let per = count.div_ceil(COAST).max(1);
         let coast = free
             .iter()
@@ -472,9 +525,11 @@ impl SafetyFilter {
         let h2 = self.h * self.h;
         let residual = a_len * h2 / (8.0 * (CURVE * CURVE) as f64);
         let rel = |p: &[f64]| -> Vec<f64> { (0..d).map(|k| p[e * d + k] - p[f * d + k]).collect() };
+        let rels: Vec<Vec<f64>> = path.iter().map(|p| rel(p)).collect();
+        let drift = self.drift(&rels, &a);
         let mut best = f64::INFINITY;
         for s in 0..path.len() - 1 {
-            let (r0, r1) = (rel(&path[s]), rel(&path[s + 1]));
+            let (r0, r1) = (&rels[s], &rels[s + 1]);
             let bent = if s < self.subs.len() { 0.5 * h2 } else { 0.0 };
             let at = |k: usize| -> Vec<f64> {
                 let t = k as f64 / CURVE as f64;
@@ -487,11 +542,50 @@ impl SafetyFilter {
             for k in 1..=CURVE {
                 let next = at(k);
                 let (m, _) = segment_min(&prev, &zero, &next, &zero);
-                best = best.min(m - if bent > 0.0 { residual } else { 0.0 });
+                best = best.min(m - if bent > 0.0 { residual } else { 0.0 } - drift[s]);
                 prev = next;
             }
         }
         best
+    }
+
+    /// What the relative curve `rels` (at the instants of the step and the coast) can depart
+    /// from its model in [`Self::curve_min`] on each interval: the chords bent by the relative
+    /// control `a` in the step, straight in the coast. The model is exact for the double
+    /// integrator; Clohessy-Wiltshire adds the free motion's acceleration (Coriolis, tidal), which
+    /// shows in the second differences of the instants beyond `a`: the departure is at most an
+    /// eighth of the excess times the interval squared, the larger of the interval's two ends
+    /// (it varies over an orbit, not a sub-step) and half as much again.
+    fn drift(&self, rels: &[Vec<f64>], a: &[f64]) -> Vec<f64> {
+        let (steps, h2) = (self.subs.len(), self.h * self.h);
+        // The excess at each interior instant of uniform spacing (the step's sub-steps, then the
+        // coast's samples; not the instant between the two).
+        let excess: Vec<f64> = (0..rels.len())
+            .map(|k| {
+                if k == 0 || k == steps || k + 1 >= rels.len() {
+                    return 0.0;
+                }
+                let ctrl = if k < steps { h2 } else { 0.0 };
+                let sq: f64 = (0..a.len())
+                    .map(|c| {
+                        (rels[k + 1][c] - 2.0 * rels[k][c] + rels[k - 1][c] - ctrl * a[c]).powi(2)
+                    })
+                    .sum();
+                sq.sqrt() / 8.0
+            })
+            .collect();
+        (0..rels.len() - 1)
+            .map(|s| {
+                // The interval's ends, or their neighbour where an end has no second difference.
+                let lo = if s == 0 || s == steps { s + 1 } else { s };
+                let hi = if s + 1 == steps || s + 2 >= rels.len() {
+                    s
+                } else {
+                    s + 1
+                };
+                1.5 * excess[lo.min(rels.len() - 1)].max(excess[hi])
+            })
+            .collect()
     }
 
     /// The unit line of sight from `f` to `e` at the start of the step (at the end when they
@@ -535,6 +629,7 @@ impl SafetyFilter {
         } else {
             self.line_of_sight(&path, 0, 1)
         };
+        let n = tilted(&n, &r0, &rel_at(&path[self.subs.len()]), need);
         let rel: Vec<f64> = (0..nx).map(|c| x[e][c] - x[f][c]).collect();
         let rows: Vec<(Vec<f64>, f64)> = self
             .subs

@@ -6,5 +6,5 @@ pub mod filter;
 pub(crate) mod qp;
 pub mod separation;
 
-pub use filter::{SafetyFilter, SafetyReport};
+pub use filter::{MAX_COAST_STEPS, SafetyFilter, SafetyReport};
 pub use separation::{Closest, SubSteps, closest_during, closest_pair, pairs_within};

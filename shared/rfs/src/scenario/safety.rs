@@ -42,10 +42,22 @@ pub(super) fn check_section(spec: &ScenarioSpec, targets: &[Vec<f64>]) -> Result
             format!("{n} is outside 1..={MAX_SUBSTEPS}"),
         );
     }
+    if let Some(n) = s.coast_steps
+        && !(1..=crate::safety::MAX_COAST_STEPS).contains(&n)
+    {
+        return bad(
+            "safety.coast_steps",
+            format!(
+                "{n} is not between 1 and {}",
+                crate::safety::MAX_COAST_STEPS
+            ),
+        );
+    }
     let enforced = s.min_separation.is_some();
     for (key, set) in [
         ("safety.max_control", s.max_control.is_some()),
         ("safety.substeps", s.substeps.is_some()),
+        ("safety.coast_steps", s.coast_steps.is_some()),
         ("safety.sigma_margin", s.sigma_margin.is_some()),
     ] {
         if set && !enforced {

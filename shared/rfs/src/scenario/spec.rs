@@ -137,6 +137,9 @@ pub enum AssignmentKind {
     /// `"kept"`: the pairing kept from tick to tick and repaired locally
     /// ([`crate::metrics::kept_pairing`]): bounded time at any scale, not always optimal.
     Kept,
+    /// `"index"`: agent `i` goes to target point `i` (labeled agents with given goals, e.g. two
+    /// groups exchanging sides); needs perfect information.
+    Index,
 }
 
 /// `controller.assignment_cost`: what the warm start's pairing minimises.
@@ -497,6 +500,10 @@ pub struct SafetySection {
     pub max_control: Option<f64>,
     /// Sub-steps per step at which the filter holds pairs apart (default 8, at most 64).
     pub substeps: Option<usize>,
+    /// Steps of coast after each step that every pair must also survive apart (default 1, at
+    /// most 16): longer for fast swarms with a tight `max_control`, whose pairs must start
+    /// braking earlier.
+    pub coast_steps: Option<usize>,
     /// Under imperfect information, a pair of estimates keeps `min_separation + k (s_i + s_j)`
     /// apart, `s` the root of the trace of an estimate's position covariance (default k = 2).
     pub sigma_margin: Option<f64>,

@@ -436,8 +436,21 @@ pub fn controller(s: &Scenario) -> Result<ControllerStage> {
     if c.assignment_cost == Some(crate::scenario::AssignmentCostKind::Squared) {
         tracking.metric = crate::control::AssignmentMetric::SquaredDistance;
     }
+    let index_pairing = c.assignment == Some(AssignmentKind::Index);
+    if index_pairing
+        && !matches!(
+            s.spec.filter.as_ref().map(|f| f.kind),
+            None | Some(FilterKind::Perfect)
+        )
+    {
+        return Err(scenario_error(
+            s,
+            "controller.assignment",
+            "\"index\" pairs agent i with target point i: it needs perfect information (no [filter] kind), whose estimate lists the agents in order",
+        ));
+    }
     let kept = match c.assignment.unwrap_or(AssignmentKind::Auto) {
-        AssignmentKind::Exact => false,
+        AssignmentKind::Exact | AssignmentKind::Index => false,
         AssignmentKind::Kept => true,
         AssignmentKind::Auto => desired.points.len() > super::controller::KEPT_ABOVE,
     };
@@ -446,6 +459,7 @@ pub fn controller(s: &Scenario) -> Result<ControllerStage> {
         assignment_init,
         tracking,
         refine: c.refine.unwrap_or(true),
+        index_pairing,
         kept_pairing: kept.then(|| crate::metrics::PairingOptions {
             squared: tracking.metric == crate::control::AssignmentMetric::SquaredDistance,
             ..Default::default()
@@ -479,13 +493,14 @@ pub fn safety_filter(s: &Scenario) -> Result<Option<crate::safety::SafetyFilter>
         .spec
         .filter
         .as_ref()
-        .is_some_and(|f| f.kind == FilterKind::Phd);
+        .is_some_and(|f| f.kind != FilterKind::Perfect);
     let k = if filtered {
         sec.sigma_margin.unwrap_or(2.0)
     } else {
         0.0
     };
-    crate::safety::SafetyFilter::new(&s.model, &sub, count, d, k, sec.max_control)
+    let coast = sec.coast_steps.unwrap_or(1);
+    crate::safety::SafetyFilter::new(&s.model, &sub, count, d, k, sec.max_control, coast)
         .map(Some)
         .map_err(|e| scenario_error(s, "safety", e))
 }

@@ -116,6 +116,8 @@ pub struct ControllerStage {
     /// the tracking plan as it is (with `assignment_cost = "squared"`: concurrent assignment and
     /// planning).
     pub(super) refine: bool,
+    /// Pair component `i` with target point `i` (`assignment = "index"`).
+    pub(super) index_pairing: bool,
     /// Pair components with targets by the kept pairing (`assignment = "kept"`) instead of the
     /// exact assignment of every tick.
     pub(super) kept_pairing: Option<PairingOptions>,
@@ -316,6 +318,20 @@ impl ControllerStage {
         let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
         let now = self.desired.points_at(k as f64 * self.dt);
         let opts = self.tracking;
+        if self.index_pairing {
+            let given = (0..est.len())
+                .map(|i| (i < now.len() && est.weights()[i] >= opts.min_weight).then_some(i))
+                .collect();
+            return tracking_plan(
+                &self.model,
+                x0,
+                est.weights(),
+                PlanAssignment::Given(given),
+                &targets,
+                &self.r,
+                &opts,
+            );
+        }
         match self.kept_pairing {
             None => assignment_tracking_plan_to(
                 &self.model,

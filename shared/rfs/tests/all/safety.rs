@@ -126,7 +126,7 @@ fn the_filter_keeps_every_pair_apart_on_dense_random_problems() {
             let (mix, xs, mut u) = problem(&mut r, &model, n, side, d * 1.05, vmax, umax);
             let planned = u.clone();
             let before = brute_min(&fine, 64, &xs, &planned);
-            let f = SafetyFilter::new(&model, &sub, 8, d, 0.0, Some(4.0 * umax)).unwrap();
+            let f = SafetyFilter::new(&model, &sub, 8, d, 0.0, Some(4.0 * umax), 1).unwrap();
             let rep = f.apply(&mix, &mut u).unwrap();
             let after = brute_min(&fine, 64, &xs, &u);
             assert!(u.iter().all(|v| v.abs() <= 4.0 * umax), "bound");
@@ -186,13 +186,75 @@ fn a_convoy_pushed_from_behind_moves_as_one() {
     u[2 * (n - 1)] = -2.0;
     let planned = u.clone();
     assert!(brute_min(&fine, 64, &xs, &planned) < 0.5);
-    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, None).unwrap();
+    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, None, 1).unwrap();
     let rep = f.apply(&mix, &mut u).unwrap();
     assert_eq!((rep.braked, rep.unconverged), (0, 0), "{rep:?}");
     let after = brute_min(&fine, 64, &xs, &u);
     assert!(after >= 0.5, "{after} ({rep:?})");
     // The push reaches the front of the line: the first agent is moved too.
     assert!(u[0] < 0.0, "{:?}", &u[..4]);
+}
+
+#[test]
+fn a_symmetric_head_on_pair_passes_instead_of_stopping() {
+    // Two agents on the x axis driven at each other's place. The least change of a plane along
+    // the line of sight has no sideways part: they would stop face to face. The plane turned off
+    // it makes each keep to its right, so they pass, 0.5 m apart throughout.
+    let model = double_integrator(1.0).unwrap();
+    let (fine, sub) = (
+        double_integrator(1.0 / 64.0).unwrap(),
+        double_integrator(0.125).unwrap(),
+    );
+    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, Some(2.0), 1).unwrap();
+    let goals = [[3.0, 0.0], [-3.0, 0.0]];
+    let mut xs = vec![vec![-3.0, 0.0, 0.0, 0.0], vec![3.0, 0.0, 0.0, 0.0]];
+    let cov = [
+        0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01,
+    ];
+    let mut closest = f64::INFINITY;
+    // The most each agent strays from the axis, signed.
+    let mut sideways = [0.0f64; 2];
+    for _ in 0..40 {
+        let mut mix = Mixture::new(4).unwrap();
+        let mut u = Vec::new();
+        for (x, g) in xs.iter().zip(&goals) {
+            mix.push(1.0, x, &cov).unwrap();
+            // A plain PD law to the goal, straight through the other agent.
+            u.extend((0..2).map(|a| 0.5 * (g[a] - x[a]) - 1.2 * x[2 + a]));
+        }
+        let rep = f.apply(&mix, &mut u).unwrap();
+        assert_eq!(rep.braked, 0, "{rep:?}");
+        closest = closest.min(brute_min(&fine, 64, &xs, &u));
+        for (e, x) in xs.iter_mut().enumerate() {
+            *x = model.step(x, &u[2 * e..2 * e + 2]);
+            if x[1].abs() > sideways[e].abs() {
+                sideways[e] = x[1];
+            }
+        }
+    }
+    assert!(closest >= 0.5, "closest pair {closest} m");
+    // Agent 0 moves +x and veers to -y, agent 1 moves -x and veers to +y.
+    assert!(sideways[0] < -0.2 && sideways[1] > 0.2, "{sideways:?}");
+    for (x, g) in xs.iter().zip(&goals) {
+        let miss = ((x[0] - g[0]).powi(2) + (x[1] - g[1]).powi(2)).sqrt();
+        assert!(miss < 0.05, "agent at {x:?}, goal {g:?}");
+    }
+}
+
+#[test]
+fn the_head_on_swap_holds_the_separation_and_completes() {
+    // config/swap_safe.toml: two groups of 100 exchange sides, every row meeting a row of the
+    // other group on the same line (about 8 s in release).
+    let s = crate::support::load("swap_safe.toml", &[]).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = rfs::run::run_in_process(&s, &dir.path().join("run"), &mut |_, _| {}).unwrap();
+    let safety = &out.summary["safety"];
+    let min = safety["min_separation"].as_f64().unwrap();
+    let between = safety["min_separation_between"].as_f64().unwrap();
+    assert!(min >= 0.5 && between >= 0.5, "{safety}");
+    assert_eq!(safety["pairs_below"].as_u64(), Some(0), "{safety}");
+    assert_eq!(safety["braked"].as_u64(), Some(0), "{safety}");
+    assert_eq!(out.summary["final"]["targets_covered"].as_u64(), Some(200));
 }
 
 #[test]
@@ -208,7 +270,7 @@ fn a_pair_too_fast_to_stop_brakes_along_the_line_of_sight() {
     mix.push(1.0, &[0.0, 0.0, 1.0, 0.0], &cov).unwrap();
     mix.push(1.0, &[0.6, 0.0, -1.0, 0.0], &cov).unwrap();
     let mut u = vec![0.0; 4];
-    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, Some(0.1)).unwrap();
+    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, Some(0.1), 1).unwrap();
     let rep = f.apply(&mix, &mut u).unwrap();
     assert_eq!(rep.braked, 2, "{rep:?}");
     // Each accelerates away from the other at the bound.
@@ -226,7 +288,7 @@ fn a_light_component_is_not_an_agent() {
     mix.push(1.0, &[0.0, 0.0, 0.0, 0.0], &cov).unwrap();
     mix.push(0.2, &[0.1, 0.0, 0.0, 0.0], &cov).unwrap();
     let mut u = vec![0.0; 4];
-    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, None).unwrap();
+    let f = SafetyFilter::new(&model, &sub, 8, 0.5, 0.0, None, 1).unwrap();
     let rep = f.apply(&mix, &mut u).unwrap();
     assert_eq!((rep.pairs, rep.adjusted), (0, 0));
 }
@@ -240,7 +302,7 @@ fn bad_settings_are_named() {
         (f64::NAN, None, "safety.min_separation"),
         (0.5, Some(-1.0), "safety.max_control"),
     ] {
-        let e = SafetyFilter::new(&model, &sub, 8, d, 0.0, b)
+        let e = SafetyFilter::new(&model, &sub, 8, d, 0.0, b, 1)
             .unwrap_err()
             .to_string();
         assert!(e.contains(key), "{e}");
@@ -277,6 +339,11 @@ fn bad_safety_settings_in_a_scenario_are_named() {
             "positive",
         ),
         (&["safety.substeps=0"], "safety.substeps", "1..=64"),
+        (
+            &["safety.coast_steps=0"],
+            "safety.coast_steps",
+            "between 1 and 16",
+        ),
         (
             &["initial.random.min_spacing=2.0"],
             "initial.random.min_spacing",
@@ -321,4 +388,19 @@ fn the_transit_plan_needs_the_assignment_warm_start() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("assignment_cost"), "{e}");
+}
+
+/// Agent `i` to desired point `i` needs the agents in order: perfect information.
+#[test]
+fn the_index_pairing_needs_perfect_information() {
+    let build = |name: &str| {
+        let s = crate::support::load(name, &["controller.assignment=\"index\""])?;
+        rfs::stages::build::controller(&s).map(|_| ())
+    };
+    assert!(build("cw1000_safe.toml").is_ok());
+    let e = build("cw77_imperfect_safe.toml").unwrap_err().to_string();
+    assert!(
+        e.contains("controller.assignment") && e.contains("perfect information"),
+        "{e}"
+    );
 }
