@@ -21,7 +21,10 @@ impl Sup<'_, '_> {
             .map_err(|e| Fault::Fatal(anyhow!("heartbeat listener: {e:?}")))
     }
 
-    /// Looks for dead stages (any) and stalled ones (among `missing`, the stages a wait is on).
+    /// Looks for dead stages (any) and, while a wait is on (`missing`: the stages it waits on),
+    /// stalled ones: any stage, not only those waited on, since a stage can wait on another's
+    /// output (a plant waiting on the controls of a remote controller whose link has stalled
+    /// reports nothing, while the stalled one is not what the tick waits on).
     pub(super) fn health(&mut self, missing: &[StageId], starting: bool) -> Result<(), Fault> {
         self.last_check = Instant::now();
         // Late-joining monitors get the run info.
@@ -45,11 +48,16 @@ impl Sup<'_, '_> {
         }
         self.drain_heartbeats()?;
         let now = Instant::now();
-        for st in missing.iter().filter(|_| !starting) {
-            let quiet = now.duration_since(self.last_heartbeat[*st as usize]);
-            if quiet > self.opts.stall_timeout && !faults.iter().any(|f| f.0 == *st) {
+        let watched: &[StageId] = if starting || missing.is_empty() {
+            &[]
+        } else {
+            &StageId::ALL
+        };
+        for &st in watched {
+            let quiet = now.duration_since(self.last_heartbeat[st as usize]);
+            if quiet > self.opts.stall_timeout && !faults.iter().any(|f| f.0 == st) {
                 faults.push((
-                    *st,
+                    st,
                     format!(
                         "stalled: no heartbeat for {:.0} ms",
                         quiet.as_secs_f64() * 1e3
