@@ -26,6 +26,7 @@
 //! `min_weight`, and a pair must keep `d + k (s_i + s_j)` apart, `s` the square root of the trace of
 //! a component's position covariance.
 
+use super::near::near_pairs;
 use super::qp;
 use super::separation::segment_min;
 use crate::dynamics::LinearModel;
@@ -42,8 +43,6 @@ pub const ROUNDS: usize = 16;
 const COAST: usize = 4;
 /// Steps of coast at most (`safety.coast_steps`).
 pub const MAX_COAST_STEPS: usize = 16;
-/// Pieces at most of one segment in the search for near pairs (see `near_pairs`).
-const MAX_PIECES: usize = 16;
 /// Chords per sub-step of the final check's polyline.
 const CURVE: usize = 8;
 /// The solver asks each pair for this much more than it needs, m (it stops when no row is short
@@ -750,87 +749,4 @@ impl SafetyFilter {
             .collect();
         (out, converged)
     }
-}
-
-/// The pairs whose straight-between-instants distance comes below `need(e, f) + slack`, sorted.
-/// `own[i]` is agent `i`'s share of any pair's requirement beyond `base` (`need(i, j) + slack <=
-/// base + own[i] + own[j]`).
-///
-/// Each segment is cut into `P` pieces (about one per `base` of the agents' mean travel over it)
-/// and searched through one neighbour grid at each piece's midpoint: over a piece the agents move
-/// at most `len_i / 2P` and `len_j / 2P` from their midpoints, so a pair comes near in it only if
-/// its midpoint distance is below `base + k_i + k_j`, `k = len / 2P + own`; it is found from the
-/// agent with the larger `k` (the lower index on ties), within `base + 2 k`, and tested over the
-/// whole segment. (A deployment's first steps move agents metres a segment, nearly together: one
-/// grid per segment searched its neighbours out to twice that, 300 ms a round at 10,000 agents.)
-fn near_pairs(
-    path: &[Vec<f64>],
-    d: usize,
-    own: &[f64],
-    base: f64,
-    slack: f64,
-    need: &(dyn Fn(usize, usize) -> f64 + Sync),
-) -> Vec<(usize, usize)> {
-    use crate::metrics::grid::{Coords, Grid};
-    let n = own.len();
-    // (segment, piece, pieces) for every piece of every segment.
-    let lens: Vec<Vec<f64>> = (0..path.len() - 1)
-        .into_par_iter()
-        .map(|s| {
-            let (a, b) = (&path[s], &path[s + 1]);
-            (0..n)
-                .map(|i| {
-                    (0..d)
-                        .map(|k| (b[i * d + k] - a[i * d + k]).powi(2))
-                        .sum::<f64>()
-                        .sqrt()
-                })
-                .collect()
-        })
-        .collect();
-    let pieces: Vec<(usize, usize, usize)> = lens
-        .iter()
-        .enumerate()
-        .flat_map(|(s, len)| {
-            let mean = len.iter().sum::<f64>() / n.max(1) as f64;
-            let p = ((mean / base).ceil() as usize).clamp(1, MAX_PIECES);
-            (0..p).map(move |q| (s, q, p))
-        })
-        .collect();
-    let mut out: Vec<(usize, usize)> = pieces
-        .into_par_iter()
-        .flat_map_iter(|(s, q, p)| {
-            let (a, b) = (&path[s], &path[s + 1]);
-            let len = &lens[s];
-            let t = (q as f64 + 0.5) / p as f64;
-            let mid: Vec<f64> = a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect();
-            let key: Vec<f64> = (0..n).map(|i| len[i] / (2 * p) as f64 + own[i]).collect();
-            let coords = Coords { n, d, x: mid };
-            let g = Grid::new(&coords, 2.0);
-            let mut found = Vec::new();
-            for i in 0..n {
-                let reach = base + 2.0 * key[i];
-                g.near(coords.pt(i), reach, &mut |j| {
-                    let j = j as usize;
-                    if j == i || key[j] > key[i] || (key[j] == key[i] && j < i) {
-                        return;
-                    }
-                    let (i, j) = (i.min(j), i.max(j));
-                    let (m, _) = segment_min(
-                        &a[i * d..(i + 1) * d],
-                        &a[j * d..(j + 1) * d],
-                        &b[i * d..(i + 1) * d],
-                        &b[j * d..(j + 1) * d],
-                    );
-                    if m < need(i, j) + slack {
-                        found.push((i, j));
-                    }
-                });
-            }
-            found
-        })
-        .collect();
-    out.sort_unstable();
-    out.dedup();
-    out
 }

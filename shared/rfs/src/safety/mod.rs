@@ -3,6 +3,7 @@
 //! controls that keeps every pair at least `d` apart over the step).
 
 pub mod filter;
+mod near;
 pub(crate) mod qp;
 pub mod separation;
 
