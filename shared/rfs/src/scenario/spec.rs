@@ -501,8 +501,8 @@ pub struct SafetySection {
     /// Sub-steps per step at which the filter holds pairs apart (default 8, at most 64).
     pub substeps: Option<usize>,
     /// Steps of coast after each step that every pair must also survive apart (default 1, at
-    /// most 16): longer for fast swarms with a tight `max_control`, whose pairs must start
-    /// braking earlier.
+    /// most 16): a longer coast sees closing pairs earlier and asks every pair for a lower
+    /// closing speed.
     pub coast_steps: Option<usize>,
     /// Under imperfect information, a pair of estimates keeps `min_separation + k (s_i + s_j)`
     /// apart, `s` the root of the trace of an estimate's position covariance (default k = 2).
