@@ -198,8 +198,9 @@ fn by_relative_motion(
     Some(out)
 }
 
-/// [`near_pairs`] by pieces of segments: each segment is cut into `P` pieces (about one per `base` of the agents' mean travel over it)
-/// and searched through one neighbour grid at each piece's midpoint: over a piece the agents move
+/// [`near_pairs`] by pieces of segments: each segment is cut into `P` pieces (about one per
+/// `base` of the agents' mean travel over it) and searched through one neighbour grid at each
+/// piece's midpoint: over a piece the agents move
 /// at most `len_i / 2P` and `len_j / 2P` from their midpoints, so a pair comes near in it only if
 /// its midpoint distance is below `base + k_i + k_j`, `k = len / 2P + own`; it is found from the
 /// agent with the larger `k` (the lower index on ties), within `base + 2 k`, and tested over the

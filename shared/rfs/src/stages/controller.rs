@@ -306,8 +306,9 @@ impl ControllerStage {
     }
 
     /// The assignment-tracking plan at tick `k` over `horizon` steps: a pairing of components
-    /// with target points (the exact optimal assignment, or the kept pairing at scale), made
-    /// against the pattern where it is now (its own frame), then the LQ plan tracking them.
+    /// with target points (the exact optimal assignment, the kept pairing at scale, or agent `i`
+    /// to point `i`), made against the pattern where it is now (its own frame), then the LQ plan
+    /// tracking them.
     fn tracking_plan(
         &mut self,
         k: u64,
@@ -318,22 +319,17 @@ impl ControllerStage {
         let targets = targets_over_horizon(&self.desired, k, self.dt, horizon);
         let now = self.desired.points_at(k as f64 * self.dt);
         let opts = self.tracking;
-        if self.index_pairing {
-            let given = (0..est.len())
+        let given = if self.index_pairing {
+            (0..est.len())
                 .map(|i| (i < now.len() && est.weights()[i] >= opts.min_weight).then_some(i))
-                .collect();
-            return tracking_plan(
-                &self.model,
-                x0,
-                est.weights(),
-                PlanAssignment::Given(given),
-                &targets,
-                &self.r,
-                &opts,
-            );
-        }
-        match self.kept_pairing {
-            None => assignment_tracking_plan_to(
+                .collect()
+        } else if let Some(popts) = self.kept_pairing {
+            let (given, state, stats) = self.kept_assignment(k, est, &now, &opts, &popts)?;
+            self.pairing = Some(state);
+            self.last_pairing = Some(stats);
+            given
+        } else {
+            return assignment_tracking_plan_to(
                 &self.model,
                 x0,
                 est.weights(),
@@ -341,22 +337,17 @@ impl ControllerStage {
                 &targets,
                 &self.r,
                 &opts,
-            ),
-            Some(popts) => {
-                let (given, state, stats) = self.kept_assignment(k, est, &now, &opts, &popts)?;
-                self.pairing = Some(state);
-                self.last_pairing = Some(stats);
-                tracking_plan(
-                    &self.model,
-                    x0,
-                    est.weights(),
-                    PlanAssignment::Given(given),
-                    &targets,
-                    &self.r,
-                    &opts,
-                )
-            }
-        }
+            );
+        };
+        tracking_plan(
+            &self.model,
+            x0,
+            est.weights(),
+            PlanAssignment::Given(given),
+            &targets,
+            &self.r,
+            &opts,
+        )
     }
 
     /// With the kept pairing: each paired component's target is held, at the next tick, where
