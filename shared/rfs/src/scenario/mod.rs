@@ -399,7 +399,7 @@ impl Scenario {
             crate::gaussian::cholesky("control weight R", &r, nu)
                 .map_err(|e| wrap("controller.r", e))?;
         }
-        safety::check_section(&spec, &targets).map_err(keyed)?;
+        safety::check_section(&spec, &targets, &initial, &model.position_indices).map_err(keyed)?;
         let name = spec
             .name
             .clone()

@@ -13,7 +13,13 @@ fn bad<T>(key: &str, problem: String) -> Result<T, KeyProblem> {
 }
 
 /// Checks `[safety]` against the model and the desired points `targets` (at t = 0).
-pub(super) fn check_section(spec: &ScenarioSpec, targets: &[Vec<f64>]) -> Result<(), KeyProblem> {
+/// `initial` (its agents: weight at least 0.5) must start at least `min_separation` apart.
+pub(super) fn check_section(
+    spec: &ScenarioSpec,
+    targets: &[Vec<f64>],
+    initial: &crate::mixture::Mixture,
+    position_indices: &[usize],
+) -> Result<(), KeyProblem> {
     let Some(s) = &spec.safety else {
         return Ok(());
     };
@@ -92,6 +98,26 @@ pub(super) fn check_section(spec: &ScenarioSpec, targets: &[Vec<f64>]) -> Result
                 "safety.min_separation",
                 format!(
                     "{} m is more than the pattern's spacing: desired points {} and {} are {} m apart, so no formation keeps it",
+                    num(d),
+                    c.i,
+                    c.j,
+                    num(c.distance)
+                ),
+            );
+        }
+        // The filter keeps pairs apart from a safe start; it cannot part agents that start
+        // closer than `d` (they brake and the plan pulls them back).
+        let pos: Vec<f64> = (0..initial.len())
+            .filter(|&i| initial.weights()[i] >= 0.5)
+            .flat_map(|i| position_indices.iter().map(move |&p| initial.mean(i)[p]))
+            .collect();
+        if let Some(c) = crate::safety::closest_pair(&pos, position_indices.len())
+            && d > c.distance
+        {
+            return bad(
+                "safety.min_separation",
+                format!(
+                    "{} m, but initial agents {} and {} start {} m apart: deploy them at least that far apart (initial.random.min_spacing)",
                     num(d),
                     c.i,
                     c.j,

@@ -345,6 +345,11 @@ fn bad_safety_settings_in_a_scenario_are_named() {
             "between 1 and 16",
         ),
         (
+            &["initial.random.min_spacing=0.3"],
+            "safety.min_separation",
+            "start",
+        ),
+        (
             &["initial.random.min_spacing=2.0"],
             "initial.random.min_spacing",
             "do not fit",
