@@ -399,6 +399,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 wait: remote_wait.unwrap_or(60),
             });
             let s = Scenario::load(&scenario, &set)?;
+            s.require_swarm()?;
             // Before anything starts: `out` may be replaced, and its filesystem has room.
             rfs::run::writer::check_run_output(&s, &out)?;
             if in_process {
@@ -484,6 +485,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 set.push(format!("seed={seed}"));
             }
             let s = Scenario::load(&scenario, &set)?;
+            s.require_swarm()?;
             capacity::check_scans(&s)?;
             // SIGINT/SIGTERM end the simulation at the next step; nothing is left behind.
             wire::signals::install();

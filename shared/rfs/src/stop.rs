@@ -29,6 +29,12 @@ pub fn requested() -> bool {
     now
 }
 
+/// Forgets a stop that was handled, for a host that goes on after it (the Python package, after
+/// a Ctrl-C ended one call): later calls run again until the check says stop.
+pub fn reset() {
+    STOPPED.store(false, Ordering::Relaxed);
+}
+
 /// `Err(RfsError::Stopped)` naming `what` when a stop was requested.
 pub fn check(what: &str) -> Result<()> {
     if requested() {

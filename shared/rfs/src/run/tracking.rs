@@ -102,6 +102,19 @@ fn steps_between(t0: f64, t1: f64, dt: f64) -> std::result::Result<u64, String> 
     Ok(whole as u64)
 }
 
+/// The whole steps of `dt` from a scan at `t0` (step `k0`) to one at `t1`, at most
+/// [`MAX_GAP_STEPS`], or why not.
+pub fn gap_steps(t0: f64, t1: f64, k0: u64, dt: f64) -> std::result::Result<u64, String> {
+    let m = steps_between(t0, t1, dt)?;
+    if m > MAX_GAP_STEPS {
+        return Err(format!(
+            "t = {} is {m} steps of dt = {dt} s after the previous scan (k {k0}, t = {t0}): gaps of more than {MAX_GAP_STEPS} steps are refused (over one the prediction says nothing of the swarm)",
+            crate::scenario::num(t1),
+        ));
+    }
+    Ok(m)
+}
+
 /// Checks that the truth frames match the scans one for one (same `k`), naming files and lines.
 fn check_truth(scans: &Recorded<Scan>, truth: &Recorded<TruthFrame>, dt: f64) -> Result<()> {
     let at = |loc: String, problem: String| RfsError::Io {
@@ -179,19 +192,8 @@ pub fn track_recorded(
     if let Some(t) = truth {
         check_truth(scans, t, s.spec.dt)?;
     }
-    let params = crate::stages::build::phd_params(s)?;
-    let labeled = s.spec.filter.as_ref().map(|f| f.kind) == Some(FilterKind::Lmb);
-    let mut filter = if labeled {
-        Tracker::Lmb(Box::new(Lmb::with_prior(
-            crate::stages::build::lmb_params(s)?,
-            &s.initial,
-        )?))
-    } else {
-        Tracker::Phd(Box::new(GmPhd::with_prior(
-            params.clone(),
-            s.initial.clone(),
-        )?))
-    };
+    let mut filter = Tracker::new(s)?;
+    let labeled = filter.is_labeled();
     // Elapsed whole steps before each scan (the first scan is one step after the prior).
     let mut gaps = vec![1];
     for (i, w) in scans.records.windows(2).enumerate() {
@@ -200,19 +202,8 @@ pub fn track_recorded(
             problem,
         };
         // `t` decides the steps that elapsed (`k` only labels the scan).
-        let m = steps_between(w[0].t, w[1].t, s.spec.dt).map_err(at)?;
-        if m > MAX_GAP_STEPS {
-            return Err(at(format!(
-                "t = {} is {m} steps of dt = {} s after the previous scan (k {}, t = {}): gaps of more than {MAX_GAP_STEPS} steps are refused (over one the prediction says nothing of the swarm)",
-                crate::scenario::num(w[1].t),
-                s.spec.dt,
-                w[0].k,
-                w[0].t
-            )));
-        }
-        gaps.push(m);
+        gaps.push(gap_steps(w[0].t, w[1].t, w[0].k, s.spec.dt).map_err(at)?);
     }
-    let mut over_gap: BTreeMap<u64, (crate::dynamics::LinearModel, PhdParams)> = BTreeMap::new();
     let mut switches = LabelSwitches::default();
     let (mut true_tracks, mut est_tracks) = (Tracks::new(), Tracks::new());
     let mut card_var = Vec::new();
@@ -229,22 +220,7 @@ pub fn track_recorded(
             path: scans.location(i),
             problem: format!("scan k = {}: {e}", scan.k),
         };
-        let m = gaps[i];
-        let gap = if m == 1 {
-            None
-        } else {
-            Some(match over_gap.entry(m) {
-                std::collections::btree_map::Entry::Occupied(e) => &*e.into_mut(),
-                std::collections::btree_map::Entry::Vacant(e) => {
-                    let (model, q) = s.model_over_steps(m, &params.q).map_err(fail)?;
-                    let mut gp = params.clone();
-                    gp.q = q;
-                    gp.p_s = params.p_s.powf(m as f64);
-                    &*e.insert((model, gp))
-                }
-            })
-        };
-        let frame = filter.step(s, gap, scan).map_err(fail)?;
+        let frame = filter.step(gaps[i], scan).map_err(fail)?;
         step_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         w.write_estimate(&frame)?;
         if let Some(t) = truth {
@@ -327,28 +303,97 @@ pub fn track_recorded(
     Ok(summary)
 }
 
-/// The filter `track` runs: the GM-PHD or the labeled filter.
-enum Tracker {
+/// A scenario's filter stepping over scans one at a time: the GM-PHD, or the labeled filter under
+/// `[filter] kind = "lmb"`, from the scenario's `[initial]` (often empty) as its prior. A scan may
+/// come any whole number of steps after the previous one: the prediction then uses the model over
+/// those steps, the process noise accumulated over them and `p_S^m` (the birth intensity enters
+/// once). [`track`] runs one over recorded scans; the Python package steps one.
+pub struct Tracker {
+    filter: Filter,
+    model: crate::dynamics::LinearModel,
+    params: PhdParams,
+    scenario: Scenario,
+    /// The model and the GM-PHD parameters over each gap of more than one step seen so far.
+    over_gap: BTreeMap<u64, (crate::dynamics::LinearModel, PhdParams)>,
+}
+
+/// The filter a [`Tracker`] steps.
+enum Filter {
     Phd(Box<GmPhd>),
     Lmb(Box<Lmb>),
 }
 
 impl Tracker {
-    /// One scan after one step, or after `gap` (the model and the GM-PHD parameters over several
-    /// steps): a filter with the gap's parameters continues from this one's state, which then
-    /// continues from its.
-    fn step(
-        &mut self,
-        s: &Scenario,
-        gap: Option<&(crate::dynamics::LinearModel, PhdParams)>,
-        scan: &Scan,
-    ) -> Result<EstimateFrame> {
-        match (self, gap) {
-            (Tracker::Phd(f), None) => {
-                let rep = f.step(&s.model, None, &scan.z)?;
+    /// The filter of scenario `s` (its `[filter]`, `[sensor]` and `[model]`).
+    pub fn new(s: &Scenario) -> Result<Self> {
+        let params = crate::stages::build::phd_params(s)?;
+        let labeled = s.spec.filter.as_ref().map(|f| f.kind) == Some(FilterKind::Lmb);
+        let filter = if labeled {
+            Filter::Lmb(Box::new(Lmb::with_prior(
+                crate::stages::build::lmb_params(s)?,
+                &s.initial,
+            )?))
+        } else {
+            Filter::Phd(Box::new(GmPhd::with_prior(
+                params.clone(),
+                s.initial.clone(),
+            )?))
+        };
+        Ok(Self {
+            filter,
+            model: s.model.clone(),
+            params,
+            scenario: s.clone(),
+            over_gap: BTreeMap::new(),
+        })
+    }
+
+    /// Whether this is the labeled filter (its estimates carry track labels).
+    pub fn is_labeled(&self) -> bool {
+        matches!(self.filter, Filter::Lmb(_))
+    }
+
+    /// The model of one step.
+    pub fn model(&self) -> &crate::dynamics::LinearModel {
+        &self.model
+    }
+
+    /// The measurement dimension.
+    pub fn nz(&self) -> usize {
+        self.params.nz()
+    }
+
+    /// One scan, `steps` (at least 1) steps of `dt` after the previous one (or the prior). On
+    /// error the filter is unchanged.
+    pub fn step(&mut self, steps: u64, scan: &Scan) -> Result<EstimateFrame> {
+        if steps == 0 || steps > MAX_GAP_STEPS {
+            return Err(RfsError::invalid(
+                "steps since the previous scan",
+                format!("{steps}: must be 1 to {MAX_GAP_STEPS}"),
+            ));
+        }
+        let gap = if steps == 1 {
+            None
+        } else {
+            Some(match self.over_gap.entry(steps) {
+                std::collections::btree_map::Entry::Occupied(e) => &*e.into_mut(),
+                std::collections::btree_map::Entry::Vacant(e) => {
+                    let (model, q) = self.scenario.model_over_steps(steps, &self.params.q)?;
+                    let mut gp = self.params.clone();
+                    gp.q = q;
+                    gp.p_s = self.params.p_s.powf(steps as f64);
+                    &*e.insert((model, gp))
+                }
+            })
+        };
+        match (&mut self.filter, gap) {
+            (Filter::Phd(f), None) => {
+                let rep = f.step(&self.model, None, &scan.z)?;
                 EstimateFrame::from_step(scan.k, scan.t, &rep, f)
             }
-            (Tracker::Phd(f), Some((model, gp))) => {
+            // A filter with the gap's parameters continues from this one's state, which then
+            // continues from its.
+            (Filter::Phd(f), Some((model, gp))) => {
                 let mut g = GmPhd::with_prior(gp.clone(), f.posterior().clone())?;
                 let rep = g.step(model, None, &scan.z)?;
                 let frame = EstimateFrame::from_step(scan.k, scan.t, &rep, &g)?;
@@ -359,11 +404,11 @@ impl Tracker {
                 })?;
                 Ok(frame)
             }
-            (Tracker::Lmb(f), None) => {
-                let rep = f.step(&s.model, None, &scan.z)?;
+            (Filter::Lmb(f), None) => {
+                let rep = f.step(&self.model, None, &scan.z)?;
                 Ok(EstimateFrame::from_lmb(scan.k, scan.t, &rep, f))
             }
-            (Tracker::Lmb(f), Some((model, gp))) => {
+            (Filter::Lmb(f), Some((model, gp))) => {
                 let mut lp = f.params().clone();
                 lp.phd = gp.clone();
                 let mut g = Lmb::with_prior(lp, &crate::mixture::Mixture::new(gp.nx())?)?;
@@ -376,10 +421,20 @@ impl Tracker {
         }
     }
 
-    fn expected_cardinality(&self) -> f64 {
-        match self {
-            Tracker::Phd(f) => f.expected_cardinality(),
-            Tracker::Lmb(f) => f.expected_cardinality(),
+    /// The expected number of targets.
+    pub fn expected_cardinality(&self) -> f64 {
+        match &self.filter {
+            Filter::Phd(f) => f.expected_cardinality(),
+            Filter::Lmb(f) => f.expected_cardinality(),
+        }
+    }
+
+    /// The posterior intensity: the GM-PHD's mixture, or the labeled filter's tracks as one
+    /// (each track's components weighted by its existence).
+    pub fn intensity(&self) -> std::borrow::Cow<'_, crate::mixture::Mixture> {
+        match &self.filter {
+            Filter::Phd(f) => std::borrow::Cow::Borrowed(f.posterior()),
+            Filter::Lmb(f) => std::borrow::Cow::Owned(f.state().intensity()),
         }
     }
 }

@@ -73,9 +73,25 @@ impl Scenario {
             key: key.to_string(),
             problem,
         };
-        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
             err(&location(text, e.span()), e.message().to_string())
         })?;
+        Self::from_table(file, table, overrides, default_name)
+    }
+
+    /// A scenario from its parsed table (a TOML file's, or one built by a program, e.g. from a
+    /// Python dict): overrides, then the checks of [`Scenario::parse`], with the same errors.
+    pub fn from_table(
+        file: &str,
+        mut table: toml::Table,
+        overrides: &[String],
+        default_name: Option<String>,
+    ) -> Result<Self> {
+        let err = |key: &str, problem: String| RfsError::Scenario {
+            file: file.to_string(),
+            key: key.to_string(),
+            problem,
+        };
         let mut steps_overridden = false;
         for o in overrides {
             let (key, value) = overrides::parse_assignment(o).map_err(|p| err("--set", p))?;
@@ -156,7 +172,8 @@ impl Scenario {
                     .map_err(keyed)?;
             }
         }
-        if spec.steps == 0 {
+        // A scenario with a swarm to run needs its steps; one for tracking alone does not.
+        if spec.steps == 0 && !spec.is_track_only() {
             return Err(err("steps", "must be at least 1".into()));
         }
         let model = match &spec.model {
@@ -264,14 +281,6 @@ impl Scenario {
                     .push(1.0, &x, &default_cov)
                     .map_err(|e| wrap("initial.random", e))?;
             }
-        }
-        let has_births = spec.plant.as_ref().is_some_and(|p| !p.births.is_empty());
-        if initial.is_empty() && !has_births {
-            return Err(err(
-                "initial",
-                "no agents: list initial.components, give initial.random or schedule plant.births"
-                    .into(),
-            ));
         }
         check_position_block(&initial, &model).map_err(|e| wrap("initial.cov", e))?;
         if let Some(p) = &spec.plant {
@@ -415,6 +424,35 @@ impl Scenario {
             desired_cov,
             r,
         })
+    }
+
+    /// Whether the scenario has a swarm to simulate (`run`, `scans`): initial agents or scheduled
+    /// births, and steps. A scenario of `[model]`, `[sensor]` and `[filter]` alone can be tracked
+    /// (`supervisor track`, the Python filters) but not run.
+    pub fn require_swarm(&self) -> Result<()> {
+        let err = |key: &str, problem: &str| RfsError::Scenario {
+            file: self.file.clone(),
+            key: key.to_string(),
+            problem: problem.to_string(),
+        };
+        let has_births = self
+            .spec
+            .plant
+            .as_ref()
+            .is_some_and(|p| !p.births.is_empty());
+        if self.initial.is_empty() && !has_births {
+            return Err(err(
+                "initial",
+                "no agents: list initial.components, give initial.random or schedule plant.births (a scenario without agents can only be tracked: supervisor track)",
+            ));
+        }
+        if self.spec.steps == 0 {
+            return Err(err(
+                "steps",
+                "missing: simulating the swarm needs the number of steps (at least 1)",
+            ));
+        }
+        Ok(())
     }
 
     /// The desired mixture (targets, covariance, weight, rotation), if the scenario has one.

@@ -461,7 +461,8 @@ pub struct ScenarioSpec {
     pub seed: u64,
     /// Time step, s.
     pub dt: f64,
-    /// Number of control ticks.
+    /// Number of control ticks (0, or left out, only in a scenario for tracking alone).
+    #[serde(default)]
     pub steps: usize,
     /// Agent dynamics.
     pub model: ModelSpec,
@@ -483,6 +484,14 @@ pub struct ScenarioSpec {
     /// Minimum separation: measured always, enforced with `min_separation`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub safety: Option<SafetySection>,
+}
+
+impl ScenarioSpec {
+    /// Nothing to drive: no `[plant]`, `[controller]` or `[desired]`, so `steps` may be left out
+    /// (`supervisor track` and the Python filters need `[model]`, `[sensor]` and `[filter]`).
+    pub fn is_track_only(&self) -> bool {
+        self.plant.is_none() && self.controller.is_none() && self.desired.is_none()
+    }
 }
 
 /// `[safety]`: the minimum separation between agents, measured every tick (`ticks.csv`,

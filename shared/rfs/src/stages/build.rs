@@ -55,6 +55,7 @@ fn lower_cholesky(what: &str, m: &[f64], d: usize) -> Result<Vec<f64>> {
 
 /// The plant: the initial agents, `[plant]` process noise, scheduled births and deaths.
 pub fn plant(s: &Scenario) -> Result<Plant> {
+    s.require_swarm()?;
     let nx = s.model.nx();
     let bad = |key: &str, e: RfsError| scenario_error(s, key, e);
     let plant_spec = s.spec.plant.clone().unwrap_or_default();

@@ -79,7 +79,6 @@ impl Capacity {
     }
 
     fn with_controller(s: &Scenario, controller: Option<&ControllerStage>) -> Result<Self> {
-        let plant = super::build::plant(s)?;
         let sensor = super::build::sensor(s)?;
         let estimator = super::build::estimator(s)?;
         let births: usize = s
@@ -87,7 +86,8 @@ impl Capacity {
             .plant
             .as_ref()
             .map_or(0, |p| p.births.iter().map(|b| b.count).sum());
-        let agents = plant.agents().len() + births;
+        // One agent per initial component (the plant's), none in a scenario for tracking alone.
+        let agents = s.initial.len() + births;
         let measurements = sensor.as_ref().map_or(0, |c| max_scan(c, agents));
         // The GM-PHD's bound on its expected cardinality: what the measurements and births can
         // sustain against missed detections.

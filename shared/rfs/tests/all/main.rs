@@ -22,3 +22,4 @@ mod scenario_checks;
 mod star_pattern;
 mod tracking_input;
 mod tracking_models;
+mod tracking_stepper;
