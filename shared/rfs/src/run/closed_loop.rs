@@ -41,6 +41,41 @@ pub struct RunRecorder {
     tracking_n: u64,
     separation: SeparationMeter,
     separation_log: SeparationLog,
+    /// With `[desired] keyframes`: each formation's first and last tick, and its coverage.
+    keyframes: Vec<KeyframeCoverage>,
+    dt: f64,
+}
+
+/// The share of a formation's target points covered at which it counts as formed.
+pub const FORMED_FRACTION: f64 = 0.98;
+
+/// One keyframe's coverage (target points with an agent within 0.25 m) over its ticks.
+#[derive(Debug, Clone, Default)]
+struct KeyframeCoverage {
+    first: u64,
+    last: u64,
+    targets: usize,
+    /// The most covered at any of its ticks, and the first tick with that many.
+    best: usize,
+    best_k: u64,
+    /// The first tick with at least [`FORMED_FRACTION`] of the points covered.
+    formed_k: Option<u64>,
+    at_end: usize,
+}
+
+impl KeyframeCoverage {
+    fn json(&self, dt: f64) -> Value {
+        json!({
+            "k": self.first,
+            "until": self.last,
+            "targets": self.targets,
+            "targets_covered": self.best,
+            "targets_covered_first_at_k": self.best_k,
+            "targets_covered_at_end": self.at_end,
+            "formed_at_k": self.formed_k,
+            "time_to_form_s": self.formed_k.map(|k| (k - self.first) as f64 * dt),
+        })
+    }
 }
 
 impl RunRecorder {
@@ -73,6 +108,22 @@ impl RunRecorder {
             tracking_n: 0,
             separation: SeparationMeter::of(s)?,
             separation_log: SeparationLog::default(),
+            keyframes: s
+                .keyframes
+                .iter()
+                .enumerate()
+                .map(|(i, (k, points))| KeyframeCoverage {
+                    first: *k,
+                    last: s
+                        .keyframes
+                        .get(i + 1)
+                        .map_or(s.spec.steps as u64, |(k1, _)| k1 - 1),
+                    targets: points.len(),
+                    best_k: *k,
+                    ..KeyframeCoverage::default()
+                })
+                .collect(),
+            dt: s.spec.dt,
         })
     }
 
@@ -102,9 +153,37 @@ impl RunRecorder {
             }
             self.tracking_n += 1;
         }
+        if let Some(i) = self
+            .keyframes
+            .iter()
+            .position(|f| f.first <= r.k && r.k <= f.last)
+        {
+            let covered = self.covered(&r)?;
+            let f = &mut self.keyframes[i];
+            if covered > f.best {
+                (f.best, f.best_k) = (covered, r.k);
+            }
+            if f.formed_k.is_none() && covered as f64 >= FORMED_FRACTION * f.targets as f64 {
+                f.formed_k = Some(r.k);
+            }
+            if r.k == f.last {
+                f.at_end = covered;
+            }
+        }
         self.ticks = self.ticks.max(r.k);
         self.last = Some(r);
         Ok((sep.at_tick, sep.between))
+    }
+
+    /// The target points of tick `r` with an agent within 0.25 m.
+    fn covered(&self, r: &TickRecord) -> Result<usize> {
+        let positions: Vec<Vec<f64>> = r
+            .agents
+            .iter()
+            .map(|a| self.position_indices.iter().map(|&i| a.x[i]).collect())
+            .collect();
+        let all: Vec<usize> = (0..self.position_indices.len()).collect();
+        crate::metrics::count_within(&r.targets, &positions, &all, 0.25)
     }
 
     /// Writes summary.json and publishes the run directory.
@@ -195,6 +274,10 @@ impl RunRecorder {
             },
             "digest": digest,
         });
+        if !self.keyframes.is_empty() {
+            let dt = self.dt;
+            summary["keyframes"] = self.keyframes.iter().map(|f| f.json(dt)).collect();
+        }
         if let Some(o) = self.tracking {
             let n = self.tracking_n;
             let sums = self.tracking_sums;

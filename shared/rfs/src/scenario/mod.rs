@@ -5,6 +5,7 @@
 //! SPD covariances, ranges) and builds the algorithm inputs. Every error names the file and the key.
 
 mod checks;
+pub mod formation;
 mod model;
 pub mod overrides;
 pub mod patterns;
@@ -46,6 +47,9 @@ pub struct Scenario {
     pub desired_cov: Vec<f64>,
     /// Control weight R (row-major nu x nu).
     pub r: Vec<f64>,
+    /// `[desired] keyframes`: each formation's first tick and its points (the first is
+    /// `targets`, at tick 0); empty without keyframes.
+    pub keyframes: formation::Keyframes,
 }
 
 impl Scenario {
@@ -154,8 +158,10 @@ impl Scenario {
         }
         if let Some(d) = &spec.desired {
             checks::check_pattern_scale(d.pattern_scale).map_err(keyed)?;
-            for (i, p) in d.points.iter().enumerate() {
-                checks::check_magnitude(&format!("desired.points[{i}]"), p).map_err(keyed)?;
+            if let PointsSpec::List(points) = &d.points {
+                for (i, p) in points.iter().enumerate() {
+                    checks::check_magnitude(&format!("desired.points[{i}]"), p).map_err(keyed)?;
+                }
             }
         }
         for (i, c) in spec.initial.components.iter().enumerate() {
@@ -288,87 +294,33 @@ impl Scenario {
                 .map_err(|(key, problem)| err(&key, problem))?;
         }
 
-        // Desired mixture.
+        // Desired mixture: one formation, or keyframes.
         let mut targets: Vec<Vec<f64>> = Vec::new();
+        let mut keyframes: formation::Keyframes = Vec::new();
         let mut desired_cov = Vec::new();
         if let Some(desired) = &spec.desired {
-            for (i, p) in desired.points.iter().enumerate() {
-                if p.len() != np {
-                    return Err(err(
-                        &format!("desired.points[{i}]"),
-                        format!(
-                            "has {} coordinates, the model has {np} position axes",
-                            p.len()
-                        ),
-                    ));
-                }
-                crate::error::ensure_finite("point", p)
-                    .map_err(|e| wrap(&format!("desired.points[{i}]"), e))?;
-                targets.push(p.clone());
-            }
-            if desired.pattern_count.is_some() && desired.pattern != Some(PatternKind::Star) {
-                return Err(err(
-                    "desired.pattern_count",
-                    "only the \"star\" pattern takes a point count".into(),
-                ));
-            }
-            if let Some(pat) = desired.pattern {
-                if np < 2 {
-                    return Err(err(
-                        "desired.pattern",
-                        format!(
-                            "{} is planar: it needs 2 or 3 position axes, the model has {np}",
-                            pat.name()
-                        ),
-                    ));
-                }
-                match pat {
-                    PatternKind::Star => {
-                        let n = match desired.pattern_count {
-                            Some(n) if n > 0 => n,
-                            Some(_) => {
-                                return Err(err(
-                                    "desired.pattern_count",
-                                    "must be at least 1".into(),
-                                ));
-                            }
-                            None => {
-                                return Err(err(
-                                    "desired.pattern_count",
-                                    "pattern \"star\" needs pattern_count (the number of points)"
-                                        .into(),
-                                ));
-                            }
-                        };
-                        let agents = initial.len()
-                            + spec
-                                .plant
-                                .as_ref()
-                                .map_or(0, |p| p.births.iter().map(|b| b.count).sum());
-                        if n > agents {
-                            return Err(err(
-                                "desired.pattern_count",
-                                format!(
-                                    "{n} target points but the swarm has at most {agents} agents to cover them"
-                                ),
-                            ));
-                        }
-                        for [x, y] in patterns::star(n, desired.pattern_scale) {
-                            let mut p = vec![0.0; np];
-                            p[0] = x;
-                            p[1] = y;
-                            targets.push(p);
-                        }
-                    }
-                    PatternKind::Star77 => {
-                        for [x, y] in patterns::star77(desired.pattern_scale) {
-                            let mut p = vec![0.0; np];
-                            p[0] = x;
-                            p[1] = y;
-                            targets.push(p);
-                        }
-                    }
-                }
+            let agents = initial.len()
+                + spec
+                    .plant
+                    .as_ref()
+                    .map_or(0, |p| p.births.iter().map(|b| b.count).sum());
+            if desired.keyframes.is_empty() {
+                targets = formation::points(
+                    file,
+                    "desired",
+                    &desired.points,
+                    desired.pattern,
+                    desired.pattern_count,
+                    desired.pattern_scale,
+                    np,
+                )
+                .map_err(keyed)?;
+                formation::check_size(desired.pattern, desired.pattern_count, agents, "desired")
+                    .map_err(keyed)?;
+            } else {
+                keyframes =
+                    formation::keyframes(file, &spec, desired, np, agents).map_err(keyed)?;
+                targets = keyframes[0].1.clone();
             }
             if targets.is_empty() {
                 return Err(err(
@@ -409,6 +361,8 @@ impl Scenario {
                 .map_err(|e| wrap("controller.r", e))?;
         }
         safety::check_section(&spec, &targets, &initial, &model.position_indices).map_err(keyed)?;
+        let mut spec = spec;
+        formation::pin_paths(&mut spec, file);
         let name = spec
             .name
             .clone()
@@ -423,6 +377,7 @@ impl Scenario {
             targets,
             desired_cov,
             r,
+            keyframes,
         })
     }
 
@@ -463,6 +418,12 @@ impl Scenario {
             cov: self.desired_cov.clone(),
             weight: d.weight,
             rate: d.rotation_rate,
+            keyframes: self
+                .keyframes
+                .iter()
+                .map(|(k, p)| (*k as f64 * self.spec.dt, p.clone()))
+                .collect(),
+            blend: d.blend == Blend::Linear,
         })
     }
 

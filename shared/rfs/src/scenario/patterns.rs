@@ -115,6 +115,58 @@ fn winding_number(x: f64, y: f64, vx: &[f64], vy: &[f64]) -> i32 {
     w
 }
 
+/// The spacing of the built-in patterns at `scale` (star77's grid: 1.25 at scale 10).
+pub fn spacing(scale: f64) -> f64 {
+    1.25 * scale / 10.0
+}
+
+/// `n` points on a square lattice of [`spacing`]`(scale)` centred on the origin (z = 0): rows of
+/// `ceil(sqrt(n))` points, the last row centred.
+pub fn grid(n: usize, scale: f64) -> Vec<[f64; 3]> {
+    if n == 0 {
+        return Vec::new();
+    }
+    let s = spacing(scale);
+    let cols = (n as f64).sqrt().ceil() as usize;
+    let rows = n.div_ceil(cols);
+    (0..n)
+        .map(|i| {
+            let (r, c) = (i / cols, i % cols);
+            let in_row = if r + 1 == rows { n - r * cols } else { cols };
+            let x = (c as f64 - (in_row as f64 - 1.0) / 2.0) * s;
+            let y = (r as f64 - (rows as f64 - 1.0) / 2.0) * s;
+            [x, y, 0.0]
+        })
+        .collect()
+}
+
+/// `n` points evenly on a circle in the z = 0 plane, [`spacing`]`(scale)` apart along it (radius
+/// `n s / 2 pi`), the first on the x axis.
+pub fn ring(n: usize, scale: f64) -> Vec<[f64; 3]> {
+    let radius = n as f64 * spacing(scale) / std::f64::consts::TAU;
+    (0..n)
+        .map(|i| {
+            let (s, c) = (std::f64::consts::TAU * i as f64 / n as f64).sin_cos();
+            [radius * c, radius * s, 0.0]
+        })
+        .collect()
+}
+
+/// `n` points evenly over a sphere (the Fibonacci lattice), each with the area of a square of
+/// [`spacing`]`(scale)` (radius `s sqrt(n / 4 pi)`).
+pub fn shell(n: usize, scale: f64) -> Vec<[f64; 3]> {
+    let radius = spacing(scale) * (n as f64 / (4.0 * std::f64::consts::PI)).sqrt();
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let rho = (1.0 - z * z).max(0.0).sqrt();
+            let (s, c) = (golden * i as f64).sin_cos();
+            [radius * rho * c, radius * rho * s, radius * z]
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

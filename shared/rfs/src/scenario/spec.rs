@@ -51,6 +51,12 @@ pub enum PatternKind {
     Star77,
     /// `"star"`: the same fill at star77's spacing with `pattern_count` points.
     Star,
+    /// `"grid"`: `pattern_count` points on a square lattice at star77's spacing (z = 0).
+    Grid,
+    /// `"ring"`: `pattern_count` points on a circle, star77's spacing apart (z = 0).
+    Ring,
+    /// `"shell"`: `pattern_count` points evenly over a sphere (3 position axes).
+    Shell,
 }
 
 impl PatternKind {
@@ -59,6 +65,9 @@ impl PatternKind {
         match self {
             PatternKind::Star77 => "star77",
             PatternKind::Star => "star",
+            PatternKind::Grid => "grid",
+            PatternKind::Ring => "ring",
+            PatternKind::Shell => "shell",
         }
     }
 }
@@ -260,9 +269,10 @@ pub struct DesiredSpec {
     /// Weight of every desired component.
     #[serde(default = "one")]
     pub weight: f64,
-    /// Listed target points (position dimension each).
+    /// Listed target points (position dimension each), or the path of a points file (CSV with a
+    /// header `x, y[, z]`, or JSON lines; relative to the scenario file).
     #[serde(default)]
-    pub points: Vec<Vec<f64>>,
+    pub points: PointsSpec,
     /// A named pattern appended to the points.
     pub pattern: Option<PatternKind>,
     /// Scale of the pattern (star77: 10 is the authors' size, about 20 m across).
@@ -273,6 +283,73 @@ pub struct DesiredSpec {
     /// Counter-clockwise rotation rate about the z axis (rad/s): p(t) = Rot_z(rate t) p(0).
     #[serde(default)]
     pub rotation_rate: f64,
+    /// A sequence of formations, each from its tick `k` on (the first at 0), instead of `points`
+    /// and `pattern`; every formation has the same number of points.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub keyframes: Vec<KeyframeSpec>,
+    /// Between keyframes: `"switch"` (each formation holds until the next, the default) or
+    /// `"linear"` (each point moves at constant speed from one formation to the next).
+    #[serde(default, skip_serializing_if = "Blend::is_switch")]
+    pub blend: Blend,
+}
+
+/// `desired.points`: listed points, or the path of a points file.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(
+    untagged,
+    expecting = "a list of points (each a list of coordinates) or the path of a points file (CSV or JSON lines)"
+)]
+pub enum PointsSpec {
+    /// Points as written.
+    List(Vec<Vec<f64>>),
+    /// A CSV (header `x, y[, z]`) or JSON-lines file of positions.
+    File(String),
+}
+
+impl Default for PointsSpec {
+    fn default() -> Self {
+        PointsSpec::List(Vec::new())
+    }
+}
+
+impl PointsSpec {
+    /// No points listed and no file named.
+    pub fn is_empty_list(&self) -> bool {
+        matches!(self, PointsSpec::List(v) if v.is_empty())
+    }
+}
+
+/// One entry of `desired.keyframes`: a formation from tick `k` on.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct KeyframeSpec {
+    /// The first tick of this formation.
+    pub k: u64,
+    /// Its points, listed or from a file (scaled like `desired.points`).
+    #[serde(default)]
+    pub points: PointsSpec,
+    /// A named pattern appended to the points.
+    pub pattern: Option<PatternKind>,
+    /// Points of the pattern (`star`, `grid`, `ring`, `shell`).
+    pub pattern_count: Option<usize>,
+}
+
+/// `desired.blend`: how the formation changes between keyframes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Blend {
+    /// Each formation holds until the next keyframe.
+    #[default]
+    Switch,
+    /// Each point moves linearly from one keyframe's position to the next's.
+    Linear,
+}
+
+impl Blend {
+    /// The default.
+    pub fn is_switch(&self) -> bool {
+        *self == Blend::Switch
+    }
 }
 
 /// `[distance]`: the distance between the swarm and the desired mixture.

@@ -10,6 +10,7 @@ mod capacity;
 mod control_cases;
 mod control_warm_start;
 mod distance_properties;
+mod formations;
 mod metrics_ospa;
 mod normalise_log;
 mod phd_grid;
