@@ -200,10 +200,15 @@ pub fn points(
             Some(PatternKind::Star | PatternKind::Grid | PatternKind::Ring | PatternKind::Shell)
         )
     {
+        let what = match pattern {
+            Some(p) => format!("\"{}\" has a fixed number of points", p.name()),
+            None => "there is no pattern".to_string(),
+        };
         return Err(bad(
             "pattern_count",
-            "only the \"star\", \"grid\", \"ring\" and \"shell\" patterns take a point count"
-                .into(),
+            format!(
+                "{what}: only the \"star\", \"grid\", \"ring\" and \"shell\" patterns take a point count"
+            ),
         ));
     }
     let Some(pat) = pattern else {

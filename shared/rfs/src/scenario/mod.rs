@@ -597,7 +597,7 @@ r = 8e-7
             (
                 "desired.pattern=circle",
                 "desired.pattern",
-                "`star77` or `star`",
+                "`star77`, `star`, `grid`, `ring`, `shell`",
             ),
             ("filter.kind=ekf", "filter.kind", "`perfect`, `phd`, `lmb`"),
         ] {

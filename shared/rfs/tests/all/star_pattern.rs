@@ -19,7 +19,7 @@ fn bad_pattern_counts_name_the_key() {
         (vec!["desired.pattern_count=1001"], "at most 1000 agents"),
         (
             vec!["desired.pattern=\"star77\"", "desired.pattern_count=77"],
-            "only the \"star\" pattern",
+            "\"star77\" has a fixed number of points",
         ),
     ] {
         let e = load(&set).expect_err("refused");
