@@ -129,6 +129,41 @@ fn point_sets(x: &Bound<'_, PyAny>, y: &Bound<'_, PyAny>) -> PyResult<PointSets>
     Ok((rows("x", x, d)?, rows("y", y, d)?, d))
 }
 
+/// A part of a metric's result: a distance or a count.
+enum Part {
+    Distance(f64),
+    Count(usize),
+}
+
+/// A multi-target metric of two point sets: its distance (the first part), or with `parts` the
+/// dict of the `(name, part)` pairs that `parts_of` gives of its result.
+fn point_metric<'py, R: Send>(
+    py: Python<'py>,
+    (x, y): (&Bound<'py, PyAny>, &Bound<'py, PyAny>),
+    parts: bool,
+    metric: impl FnOnce(&[Vec<f64>], &[Vec<f64>], &[usize]) -> rfs::Result<R> + Send,
+    parts_of: impl FnOnce(&R) -> Vec<(&'static str, Part)>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (x, y, d) = point_sets(x, y)?;
+    let idx: Vec<usize> = (0..d).collect();
+    let r = py.detach(|| metric(&x, &y, &idx)).map_err(to_py)?;
+    let parts_list = parts_of(&r);
+    let value = |p: &Part| -> PyResult<Bound<'py, PyAny>> {
+        Ok(match *p {
+            Part::Distance(v) => v.into_pyobject(py)?.into_any(),
+            Part::Count(n) => n.into_pyobject(py)?.into_any(),
+        })
+    };
+    if !parts {
+        return value(&parts_list[0].1);
+    }
+    let out = PyDict::new(py);
+    for (name, p) in &parts_list {
+        out.set_item(*name, value(p)?)?;
+    }
+    Ok(out.into_any())
+}
+
 /// OSPA distance of order `p` with cut-off `c` between the point sets `x` `(n, d)` and `y`
 /// `(m, d)`. With `parts`, a dict of the distance and its localisation and cardinality parts.
 #[pyfunction]
@@ -141,19 +176,15 @@ pub fn ospa<'py>(
     p: f64,
     parts: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (x, y, d) = point_sets(x, y)?;
-    let idx: Vec<usize> = (0..d).collect();
-    let o = py
-        .detach(|| rfs::metrics::ospa(&x, &y, &idx, c, p))
-        .map_err(to_py)?;
-    if !parts {
-        return Ok(o.distance.into_pyobject(py)?.into_any());
-    }
-    let out = PyDict::new(py);
-    out.set_item("distance", o.distance)?;
-    out.set_item("localisation", o.localisation)?;
-    out.set_item("cardinality", o.cardinality)?;
-    Ok(out.into_any())
+    let metric =
+        |x: &[Vec<f64>], y: &[Vec<f64>], idx: &[usize]| rfs::metrics::ospa(x, y, idx, c, p);
+    point_metric(py, (x, y), parts, metric, |o| {
+        vec![
+            ("distance", Part::Distance(o.distance)),
+            ("localisation", Part::Distance(o.localisation)),
+            ("cardinality", Part::Distance(o.cardinality)),
+        ]
+    })
 }
 
 /// GOSPA (alpha = 2) of order `p` with cut-off `c` between the truth `x` and the estimates `y`.
@@ -168,20 +199,16 @@ pub fn gospa<'py>(
     p: f64,
     parts: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (x, y, d) = point_sets(x, y)?;
-    let idx: Vec<usize> = (0..d).collect();
-    let o = py
-        .detach(|| rfs::metrics::gospa(&x, &y, &idx, c, p))
-        .map_err(to_py)?;
-    if !parts {
-        return Ok(o.distance.into_pyobject(py)?.into_any());
-    }
-    let out = PyDict::new(py);
-    out.set_item("distance", o.distance)?;
-    out.set_item("localisation", o.localisation)?;
-    out.set_item("missed", o.missed)?;
-    out.set_item("false_targets", o.false_targets)?;
-    Ok(out.into_any())
+    let metric =
+        |x: &[Vec<f64>], y: &[Vec<f64>], idx: &[usize]| rfs::metrics::gospa(x, y, idx, c, p);
+    point_metric(py, (x, y), parts, metric, |o| {
+        vec![
+            ("distance", Part::Distance(o.distance)),
+            ("localisation", Part::Distance(o.localisation)),
+            ("missed", Part::Count(o.missed)),
+            ("false_targets", Part::Count(o.false_targets)),
+        ]
+    })
 }
 
 /// Set by a Ctrl-C that arrived during [`run`]: rfs's solvers and the loop ask it.

@@ -59,7 +59,8 @@ def test_the_labeled_filter_gives_the_tracks_of_supervisor_track(inplane_scans, 
     scans = read_jsonl(inplane_scans / "scans.jsonl")[:40]
     short = tmp_path / "short.jsonl"
     short.write_text("".join(json.dumps(s) + "\n" for s in scans))
-    filt = rfs.Lmb.from_scenario(SCENARIO, ["filter.kind=lmb"])
+    filt = rfs.Lmb.from_scenario(SCENARIO)  # the scenario's filter.kind is "phd"
+    assert filt._native.labeled
     frames = step_all(filt, scans, 10.0)
     ref = track_cli(short, tmp_path, "filter.kind=lmb")
     assert_same_as_cli(frames, ref)

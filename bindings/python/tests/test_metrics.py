@@ -22,6 +22,7 @@ def test_gospa_counts_missed_and_false_targets():
     est = np.array([[0.0, 1.0], [0.0, -50.0], [7.0, 7.0]])
     g = rfs.gospa(truth, est, c=10.0, p=1.0, parts=True)
     assert g["missed"] == 1 and g["false_targets"] == 2
+    assert isinstance(g["missed"], int)
     assert g["localisation"] == pytest.approx(1.0)
     assert g["distance"] == pytest.approx(1.0 + 10.0 / 2 * 3)
 

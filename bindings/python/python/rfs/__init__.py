@@ -124,9 +124,11 @@ class _Tracker:
     @classmethod
     def from_scenario(cls, scenario: Scenario, overrides: Iterable[str] = ()) -> "_Tracker":
         """The filter of a scenario file or dict (its ``[model]``, ``[sensor]``, ``[filter]``;
-        ``[initial]`` is the prior)."""
+        ``[initial]`` is the prior), of this class's kind (``GmPhd``: the GM-PHD, ``Lmb``: the
+        labeled filter) whatever the scenario's ``filter.kind``."""
         self = cls.__new__(cls)
-        self._native = _native.Filter(_scenario_arg(scenario), list(overrides))
+        overrides = [f"filter.kind={cls._kind}", *overrides]
+        self._native = _native.Filter(_scenario_arg(scenario), overrides)
         return self
 
     def step(self, z: Any, dt: Optional[float] = None) -> np.ndarray:
