@@ -123,10 +123,14 @@ impl Scenario {
             // `--set steps=N` shortens a run: what the file schedules after tick N does not happen
             // in it, and is dropped here (and from the scenario.toml of the run) instead of being an
             // error. In the file itself, an event after the last step is an error (see from_spec).
+            let last = spec.steps as u64;
             if let Some(p) = spec.plant.as_mut() {
-                let last = spec.steps as u64;
                 p.births.retain(|b| b.k <= last);
                 p.deaths.retain(|d| d.k <= last);
+            }
+            // Likewise the formations that would start after it.
+            if let Some(d) = spec.desired.as_mut() {
+                d.keyframes.retain(|kf| kf.k <= last);
             }
         }
         Self::from_spec(file, spec, default_name)

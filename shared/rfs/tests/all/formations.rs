@@ -306,4 +306,8 @@ fn a_keyframed_run_forms_each_formation_and_reports_its_coverage() {
     }
     // The final targets are the second formation's.
     assert_eq!(outcome.summary["final"]["targets"][0][0], 3.0);
+    // `--set steps=N` drops the formations that would start after tick N, as it drops births.
+    let short = Scenario::load(&dir.path().join("scenario.toml"), &["steps=100".into()]).unwrap();
+    assert_eq!(short.keyframes.len(), 1);
+    assert_eq!(short.spec.desired.as_ref().unwrap().keyframes.len(), 1);
 }
