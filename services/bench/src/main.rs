@@ -78,7 +78,7 @@ fn in_process(s: &Scenario, out: &Path) -> (Vec<f64>, String) {
     for k in 0..=steps {
         let t = Instant::now();
         let tick = st.tick(k).expect("tick");
-        rec.record(record_of(s, tick, tracking).expect("record"))
+        rec.record(record_of(s, &tick, tracking).expect("record"))
             .expect("write");
         times.push(t.elapsed().as_secs_f64() * 1e6);
     }

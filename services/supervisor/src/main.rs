@@ -7,6 +7,9 @@ mod pipeline;
 mod pipeline_dirs;
 mod plot;
 mod recorder;
+mod rerun_log;
+mod run_columns;
+mod scene;
 mod soak;
 mod table;
 
@@ -28,6 +31,8 @@ struct Cli {
     cmd: Cmd,
 }
 
+// Parsed once per process: the size of `Run`'s options costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Cmd {
     /// Run a scenario and write its run directory.
@@ -100,6 +105,8 @@ enum Cmd {
         /// `bridge serve` (at the start and after each restart) before the stage counts as failed.
         #[arg(long, value_name = "SECS", value_parser = clap::value_parser!(u64).range(1..=3600))]
         remote_wait: Option<u64>,
+        #[command(flatten)]
+        rerun: rerun_log::RerunArgs,
     },
     /// Simulate recorded data from a scenario: DIR/scans.jsonl and DIR/truth.jsonl.
     Scans {
@@ -139,6 +146,14 @@ enum Cmd {
     Plot {
         /// Run directory.
         dir: PathBuf,
+    },
+    /// Export a run directory: `--rerun FILE.rrd` writes a Rerun recording of its ticks
+    /// (`--rerun-connect` streams them to a viewer).
+    Export {
+        /// Run directory.
+        dir: PathBuf,
+        #[command(flatten)]
+        rerun: rerun_log::RerunArgs,
     },
     /// Remove the leftovers of crashed pipeline runs (shared memory, iceoryx2 files, stage
     /// scenario directories of runs whose processes are all gone); `run` does it as it starts.
@@ -340,6 +355,7 @@ fn real_main(cli: Cli) -> Result<()> {
             zenoh_config,
             remote,
             remote_wait,
+            rerun,
         } => {
             let relayed = !zenoh.is_empty() || !zenoh_connect.is_empty() || zenoh_config.is_some();
             if remote.is_some() && !relayed {
@@ -420,6 +436,8 @@ fn real_main(cli: Cli) -> Result<()> {
                     " as a pipeline"
                 }
             );
+            // Opened before the run, so a bad path or an absent viewer fails it at once.
+            let observer = rerun_log::observer(&rerun, &s)?;
             let mut progress = Progress::new(quiet, s.spec.steps as u64);
             let outcome = if in_process {
                 // SIGINT/SIGTERM end the loop at the next tick; the partial directory is removed.
@@ -432,6 +450,7 @@ fn real_main(cli: Cli) -> Result<()> {
                     format.tables(),
                     &mut |k, n| progress.tick(k, n),
                     &stop,
+                    observer,
                 )
                 .inspect_err(|_| progress.done())?
             } else {
@@ -458,7 +477,7 @@ fn real_main(cli: Cli) -> Result<()> {
                     tables: format.tables(),
                     remote,
                 };
-                pipeline::run_pipeline(&s, &out, &opts, &mut |k, n| progress.tick(k, n))
+                pipeline::run_pipeline(&s, &out, &opts, &mut |k, n| progress.tick(k, n), observer)
                     .inspect_err(|_| progress.done())?
             };
             progress.done();
@@ -551,6 +570,7 @@ fn real_main(cli: Cli) -> Result<()> {
         }
         Cmd::Soak(args) => soak::run(args),
         Cmd::Stage { .. } => anyhow::bail!("`supervisor stage` runs before logging starts (main)"),
+        Cmd::Export { dir, rerun } => rerun_log::export(&dir, &rerun),
         Cmd::Plot { dir } => {
             // A soak directory (soak.csv) gets the soak's figures, a run directory the run's.
             let files = if dir.join("soak.csv").is_file() {

@@ -220,8 +220,9 @@ fn record_tick(
     }
     feed.targets
         .publish_slice(Header::new(run.0, k, npos, target_recs.len()), target_recs)?;
+    // The pipeline's supervisor does not read the scans: the observer gets none.
     (summary.min_separation, summary.min_separation_between) = rec
-        .record(record)
+        .record_seen(record, &d.est.mixture, None)
         .map_err(|e| anyhow!("recording tick {k}: {e:#}"))?;
     feed.summary.send(&summary)?;
     feed.update()?;

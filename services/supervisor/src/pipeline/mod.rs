@@ -61,9 +61,9 @@ use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::prelude::Node;
 use rfs::Mixture;
 use rfs::lmb::Label;
-use rfs::run::RunOutcome;
 use rfs::run::closed_loop::{OspaSettings, RunRecorder};
 use rfs::run::summary::LogHistogram;
+use rfs::run::{RunOutcome, TickObserver};
 use rfs::scenario::Scenario;
 use rfs::stages::build::estimator as build_estimator;
 use rfs::stages::estimator::Labeled;
@@ -231,6 +231,7 @@ pub fn run_pipeline(
     out: &Path,
     opts: &Options,
     on_tick: &mut dyn FnMut(u64, u64),
+    observer: Option<Box<dyn TickObserver>>,
 ) -> Result<RunOutcome> {
     let wall = Instant::now();
     // Before anything starts: every buffer the scenario needs fits.
@@ -406,7 +407,15 @@ pub fn run_pipeline(
     for st in StageId::ALL {
         sup.procs.spawn(st)?;
     }
-    let result = drive(&mut sup, out, tracking, &desired, placement.others, on_tick);
+    let result = drive(
+        &mut sup,
+        out,
+        tracking,
+        &desired,
+        placement.others,
+        on_tick,
+        observer,
+    );
     // Stop every stage (also after an error or a signal), then let the guards remove the run.
     for _ in 0..2 {
         let mut cmd = StepCommand::new(run.0, steps, StepKind::Shutdown);
@@ -494,6 +503,7 @@ fn drive(
     desired: &rfs::desired::Desired,
     recorder_cpus: Vec<usize>,
     on_tick: &mut dyn FnMut(u64, u64),
+    observer: Option<Box<dyn TickObserver>>,
 ) -> Result<(RunRecorder, LoopTimes, recorder::Timing)> {
     let s = sup.s;
     // Stages must be connected before the recorder creates its temporary directory, so a failed
@@ -513,7 +523,10 @@ fn drive(
         tracking,
         desired,
     };
-    let rec = RunRecorder::new_as(s, out, tracking, sup.opts.tables.clone())?;
+    let mut rec = RunRecorder::new_as(s, out, tracking, sup.opts.tables.clone())?;
+    if let Some(o) = observer {
+        rec.observe(o);
+    }
     let cfg = sup.cfg.clone();
     let (tx, rx) = recorder::channel();
     std::thread::scope(|scope| {

@@ -9,6 +9,7 @@ use super::separation::{SeparationLog, SeparationMeter};
 use super::summary::{LogHistogram, StageTimes, nearest_target_error, settling_time};
 use super::writer::{Columns, Csv, RunWriter, TableFormat};
 use crate::error::{Result, RfsError};
+use crate::mixture::Mixture;
 use crate::scenario::Scenario;
 use crate::stages::tick::TickOutputs;
 use crate::stages::{Agent, ControlStep, Estimate, assign_controls_by};
@@ -44,6 +45,21 @@ pub struct RunRecorder {
     /// With `[desired] keyframes`: each formation's first and last tick, and its coverage.
     keyframes: Vec<KeyframeCoverage>,
     dt: f64,
+    observer: Option<Box<dyn TickObserver>>,
+}
+
+/// Sees every tick as it is recorded, with what the record leaves out (the Rerun export): the
+/// posterior the estimates came from and, where the run has it, the scan.
+pub trait TickObserver: Send {
+    /// Tick `r` (its separation measured), its posterior and its scan.
+    fn observe(
+        &mut self,
+        r: &TickRecord,
+        posterior: &Mixture,
+        scan: Option<&[Vec<f64>]>,
+    ) -> Result<()>;
+    /// The run ended; called before its directory is published.
+    fn finish(&mut self) -> Result<()>;
 }
 
 /// The share of a formation's target points covered at which it counts as formed.
@@ -124,7 +140,29 @@ impl RunRecorder {
                 })
                 .collect(),
             dt: s.spec.dt,
+            observer: None,
         })
+    }
+
+    /// Shows every tick recorded from now on to `o`.
+    pub fn observe(&mut self, o: Box<dyn TickObserver>) {
+        self.observer = Some(o);
+    }
+
+    /// [`RunRecorder::record`] that shows the tick, its posterior and its scan to the observer.
+    pub fn record_seen(
+        &mut self,
+        r: TickRecord,
+        posterior: &Mixture,
+        scan: Option<&[Vec<f64>]>,
+    ) -> Result<(f64, f64)> {
+        let k = r.k;
+        let sep = self.record(r)?;
+        if let (Some(o), Some(r)) = (self.observer.as_mut(), self.last.as_ref()) {
+            debug_assert_eq!(r.k, k);
+            o.observe(r, posterior, scan)?;
+        }
+        Ok(sep)
     }
 
     /// Records one tick; returns the closest pair of true agents at the tick and during the step
@@ -194,6 +232,9 @@ impl RunRecorder {
         wall_s: f64,
         extra: Value,
     ) -> Result<RunOutcome> {
+        if let Some(o) = self.observer.as_mut() {
+            o.finish()?;
+        }
         let histories = self.writer.agent_histories(&self.position_indices)?;
         let columns = columns_of(s);
         let last = self
@@ -368,7 +409,7 @@ pub fn make_record(
 /// The record of one [`crate::stages::Stages::tick`].
 pub fn record_of(
     s: &Scenario,
-    out: TickOutputs,
+    out: &TickOutputs,
     tracking: Option<OspaSettings>,
 ) -> Result<TickRecord> {
     tick_record(
@@ -378,7 +419,7 @@ pub fn record_of(
         &out.estimate,
         &out.control,
         &out.agent_controls,
-        out.targets,
+        out.targets.clone(),
         tracking,
         (out.control_ms, out.filter_ms),
     )
@@ -463,17 +504,18 @@ pub fn run_in_process_until(
     on_tick: &mut dyn FnMut(u64, u64),
     stop: &dyn Fn() -> Option<String>,
 ) -> Result<RunOutcome> {
-    run_in_process_as(s, out, Arc::new(Csv), on_tick, stop)
+    run_in_process_as(s, out, Arc::new(Csv), on_tick, stop, None)
 }
 
 /// [`run_in_process_until`] whose tables are written in `format` (the digest and summary.json
-/// are the same in every format).
+/// are the same in every format), and every tick shown to `observer` (the Rerun export).
 pub fn run_in_process_as(
     s: &Scenario,
     out: &Path,
     format: Arc<dyn TableFormat>,
     on_tick: &mut dyn FnMut(u64, u64),
     stop: &dyn Fn() -> Option<String>,
+    observer: Option<Box<dyn TickObserver>>,
 ) -> Result<RunOutcome> {
     let stopped = |reason: String| RfsError::Invalid {
         what: reason,
@@ -486,6 +528,9 @@ pub fn run_in_process_as(
     let mut st = crate::stages::build::stages(s)?;
     let tracking = (!st.estimator.is_perfect()).then(|| OspaSettings::of(s));
     let mut rec = RunRecorder::new_as(s, out, tracking, format)?;
+    if let Some(o) = observer {
+        rec.observe(o);
+    }
     let steps = s.spec.steps as u64;
     let mut times = StageTimes::default();
     for k in 0..=steps {
@@ -511,7 +556,8 @@ pub fn run_in_process_as(
             times.controller.add(out.control_ms);
         }
         let t = Instant::now();
-        rec.record(record_of(s, out, tracking)?)?;
+        let scan = st.sensor.is_some().then_some(out.scan.as_slice());
+        rec.record_seen(record_of(s, &out, tracking)?, &out.estimate.mixture, scan)?;
         times.record.add(t.elapsed().as_secs_f64() * 1e3);
         on_tick(k, steps);
     }

@@ -7,6 +7,8 @@ pub mod summary;
 pub mod tracking;
 pub mod writer;
 
-pub use closed_loop::{RunOutcome, run_in_process, run_in_process_as, run_in_process_until};
+pub use closed_loop::{
+    RunOutcome, TickObserver, run_in_process, run_in_process_as, run_in_process_until,
+};
 pub use record::{AgentRecord, RunDigest, TickRecord};
 pub use writer::RunWriter;
