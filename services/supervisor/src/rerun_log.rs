@@ -132,23 +132,37 @@ mod sdk {
         }
     }
 
+    /// The 3-D view (two thirds of the width) beside the three time series, the time line on
+    /// the `tick` timeline following the latest tick; the side panels folded away (the time
+    /// panel to its one-line bar).
     fn blueprint() -> bp::Blueprint {
-        bp::Blueprint::new(bp::Horizontal::new([
-            bp::Spatial3DView::new("Swarm").with_origin("/world").into(),
-            bp::Vertical::new([
-                bp::TimeSeriesView::new("Distance to the formation")
-                    .with_origin("/metrics/cost")
-                    .into(),
-                bp::TimeSeriesView::new("Agents: true, expected, extracted")
-                    .with_origin("/metrics/count")
-                    .into(),
-                bp::TimeSeriesView::new("OSPA, closest pair (m)")
-                    .with_origin("/metrics/error")
-                    .into(),
+        use rerun::blueprint::components::{PanelState, PlayState};
+        bp::Blueprint::new(
+            bp::Horizontal::new([
+                bp::Spatial3DView::new("Swarm").with_origin("/world").into(),
+                bp::Vertical::new([
+                    bp::TimeSeriesView::new("Distance to the formation")
+                        .with_origin("/metrics/cost")
+                        .into(),
+                    bp::TimeSeriesView::new("Agents: true, expected, extracted")
+                        .with_origin("/metrics/count")
+                        .into(),
+                    bp::TimeSeriesView::new("OSPA, closest pair (m)")
+                        .with_origin("/metrics/error")
+                        .into(),
+                ])
+                .into(),
             ])
-            .into(),
-        ]))
-        .with_time_panel(bp::TimePanel::new().with_timeline("tick"))
+            .with_column_shares([2.0, 1.0]),
+        )
+        .with_blueprint_panel(bp::BlueprintPanel::new().with_state(PanelState::Collapsed))
+        .with_selection_panel(bp::SelectionPanel::new().with_state(PanelState::Collapsed))
+        .with_time_panel(
+            bp::TimePanel::new()
+                .with_state(PanelState::Collapsed)
+                .with_timeline("tick")
+                .with_play_state(PlayState::Following),
+        )
     }
 
     impl Recording {
@@ -226,10 +240,17 @@ mod sdk {
 
         /// Flushes what is buffered (the file is complete, the viewer has it) and gives the
         /// file its name.
+        /// A viewer that cannot be reached is a warning: the run directory is the run's result.
         pub fn finish(&mut self) -> Result<()> {
-            self.stream
+            let flushed = self
+                .stream
                 .flush_blocking()
-                .with_context(|| format!("{}: flushing the recording", self.what))?;
+                .with_context(|| format!("{}: flushing the recording", self.what));
+            if let (Err(e), None) = (&flushed, &self.file) {
+                tracing::warn!("--rerun-connect: the viewer did not get the run: {e:#}");
+                return Ok(());
+            }
+            flushed?;
             if let Some((partial, path)) = self.file.take() {
                 std::fs::rename(&partial, &path).with_context(|| {
                     format!(

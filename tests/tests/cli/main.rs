@@ -14,10 +14,13 @@
 //! - plot_figures: `supervisor plot`'s figures;
 //! - run_flags: flags that do nothing in a mode are errors, flag and `--set` values in words,
 //!   size checks of `scans` and of clutter;
+//! - rerun_export: `--rerun` and `export` (the SDK itself is behind the supervisor's `rerun`
+//!   feature; without it the options say how to build it);
 //! - scenario_errors, tracking_errors: errors name the file and the key;
 //! - soak: `supervisor soak`;
 //! - stop_signals: SIGTERM within a second inside a long tick (in process, pipeline), `scans`
-//!   and `track`.
+//!   and `track`;
+//! - track_only: a scenario of a model, a sensor and a filter alone.
 
 mod bad_inputs;
 mod input_files;
@@ -26,8 +29,10 @@ mod monitor;
 mod output_dirs;
 mod parquet;
 mod plot_figures;
+mod rerun_export;
 mod run_flags;
 mod scenario_errors;
 mod soak;
 mod stop_signals;
+mod track_only;
 mod tracking_errors;
