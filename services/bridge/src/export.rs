@@ -113,7 +113,7 @@ pub fn run(a: ExportArgs) -> Result<u8> {
         .map_err(|e| anyhow::Error::new(net::BadConfig(format!("{e:#}"))))?;
     let toml = std::fs::read_to_string(&a.scenario)
         .with_context(|| format!("reading {}", a.scenario.display()))?;
-    let perfect = rfs::stages::build::estimator(&s)?.is_perfect();
+    let perfect = s.is_perfect_information();
     let check = Check {
         run,
         max_tick: Some(s.spec.steps as u64 + 1),

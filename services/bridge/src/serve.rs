@@ -236,7 +236,7 @@ pub fn run(a: ServeArgs) -> Result<u8> {
             &[],
             Some(o.name.clone()),
         )?;
-        perfect = rfs::stages::build::estimator(&s)?.is_perfect();
+        perfect = s.is_perfect_information();
         max_tick = Some(s.spec.steps as u64 + 1);
         let dir = std::env::temp_dir().join(format!(
             "rfs-run-{}_{}",

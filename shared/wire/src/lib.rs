@@ -52,6 +52,7 @@ pub mod cleanup;
 pub mod convert;
 pub mod endpoint;
 pub mod error;
+pub mod heartbeat;
 pub mod logs;
 pub mod payload;
 pub mod ports;

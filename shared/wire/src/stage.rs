@@ -12,12 +12,13 @@
 //! - `Shutdown`: exit 0. SIGINT/SIGTERM: exit 0 as well.
 //! - No command for [`IDLE_CHECK`] and no supervisor node alive: exit with an error.
 //!
-//! A heartbeat thread with a node of its own notifies the run's heartbeat service every
-//! [`HEARTBEAT_PERIOD`], so the supervisor tells a stopped process from a long tick. It beats only
-//! while the main thread is alive too: when the main thread has been computing a tick (inside
-//! [`StageLogic::process`] or [`StageLogic::restore`]) without using any CPU time for [`HUNG_AFTER`]
-//! (blocked: a deadlock, a wait that never ends), the beats stop and the supervisor treats the
-//! stage as stalled. A main thread that spins forever uses CPU and looks like a long tick.
+//! A heartbeat thread with a node of its own ([`crate::heartbeat`]) notifies the run's heartbeat
+//! service every [`HEARTBEAT_PERIOD`](crate::heartbeat::HEARTBEAT_PERIOD), so the supervisor
+//! tells a stopped process from a long tick. It beats only while the main thread is alive too:
+//! when the main thread has been computing a tick (inside [`StageLogic::process`] or
+//! [`StageLogic::restore`]) without using any CPU time for
+//! [`HUNG_AFTER`](crate::heartbeat::HUNG_AFTER) (blocked: a deadlock, a wait that never ends),
+//! the beats stop and the supervisor treats the stage as stalled. A main thread that spins forever uses CPU and looks like a long tick.
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -29,10 +30,12 @@ use iceoryx2::prelude::*;
 
 use crate::convert::check_step;
 use crate::error::{Result, WireError};
+use crate::heartbeat::{MainThread, spawn_heartbeat};
 use crate::payload::{DoneReport, DoneStatus, Header, StageId, StepKind};
+use crate::service::retry_open;
 use crate::service::{
     BlobChannel, DoneChannel, OpenMode, ReaderKind, RunId, Sender, StepChannel, Svc, open_done,
-    open_heartbeat, open_restore, open_snapshot, open_step,
+    open_restore, open_snapshot, open_step,
 };
 use crate::sync::{Waiter, Wake};
 
@@ -70,17 +73,11 @@ pub type StageResult<T> = std::result::Result<T, StageError>;
 /// dead predecessor's ports until its resources are cleaned up).
 pub const HELLO: u64 = u64::MAX;
 
-/// Period of a stage's heartbeat.
-pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(100);
-/// A main thread inside a tick that has used no CPU time for this long is hung: no more beats.
-pub const HUNG_AFTER: Duration = Duration::from_millis(150);
 /// Test hook: the tick at which the main thread hangs inside `poll` (set by the supervisor's
 /// hidden `--hang-at` on a stage's first start only).
 pub const HANG_AT_ENV: &str = "RFS_FAULT_HANG_AT";
 /// How long a stage waits without any event before it checks that its supervisor still lives.
 pub const IDLE_CHECK: Duration = Duration::from_millis(500);
-/// How long a stage retries opening the run's services (the supervisor creates them).
-pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 /// Node name of the supervisor (what stages look for in the node list).
 pub const SUPERVISOR_NODE: &str = "supervisor";
 /// Node name of a bridge that relays a run to and from another host: where the supervisor is
@@ -159,40 +156,6 @@ impl Drop for StageCtx {
     }
 }
 
-/// Retries `f` while the service does not exist yet (the supervisor may start after a stage
-/// started by hand).
-pub fn retry_open<T>(what: &str, mut f: impl FnMut() -> Result<T>) -> Result<T> {
-    let start = Instant::now();
-    let mut said = false;
-    loop {
-        if let Some(s) = crate::signals::stop_signal() {
-            return Err(WireError::Interrupted {
-                what: format!("{what}: {} while waiting for the supervisor", s.name()),
-            });
-        }
-        match f() {
-            Ok(v) => return Ok(v),
-            Err(WireError::Missing { service }) if start.elapsed() < CONNECT_TIMEOUT => {
-                if !said {
-                    said = true;
-                    tracing::warn!(
-                        "{what}: waiting up to {} s for service {service}: is the supervisor of this run running?",
-                        CONNECT_TIMEOUT.as_secs()
-                    );
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            Err(WireError::Missing { service }) => {
-                return Err(WireError::Timeout {
-                    what: format!("{what}: service {service} (is the supervisor running?)"),
-                    waited: start.elapsed(),
-                });
-            }
-            Err(e) => return Err(e),
-        }
-    }
-}
-
 impl StageCtx {
     /// Connects `stage` to `run`: creates the node, opens (never creates) the control topics,
     /// starts the heartbeat.
@@ -226,126 +189,6 @@ impl StageCtx {
             busy,
             hb_thread,
         })
-    }
-}
-
-/// What the heartbeat thread knows of the main thread: whether it computes, and its CPU clock.
-struct MainThread {
-    busy: Arc<AtomicBool>,
-    clock: Option<libc::clockid_t>,
-}
-
-impl MainThread {
-    /// The calling thread.
-    fn current(busy: Arc<AtomicBool>) -> Self {
-        let mut clock: libc::clockid_t = 0;
-        // SAFETY: pthread_self is always valid for the calling thread; the call writes `clock`.
-        let ok = unsafe { libc::pthread_getcpuclockid(libc::pthread_self(), &mut clock) } == 0;
-        Self {
-            busy,
-            clock: ok.then_some(clock),
-        }
-    }
-
-    /// CPU time the thread has used (None: unknown; then it is never judged hung).
-    fn cpu_time(&self) -> Option<Duration> {
-        let clock = self.clock?;
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `clock` came from pthread_getcpuclockid for a thread that outlives this one
-        // (the main thread joins the heartbeat before it ends); the call writes `ts`.
-        (unsafe { libc::clock_gettime(clock, &mut ts) } == 0)
-            .then(|| Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32))
-    }
-}
-
-/// Tells a hung main thread from a working one, one heartbeat period at a time.
-#[derive(Default)]
-struct HangWatch {
-    /// Since when the main thread has been busy without using CPU, and its CPU time then.
-    idle_busy: Option<(Instant, Duration)>,
-}
-
-impl HangWatch {
-    /// True when the main thread is busy and has used no CPU time for [`HUNG_AFTER`].
-    fn hung(&mut self, main: &MainThread) -> bool {
-        let (true, Some(cpu)) = (main.busy.load(Ordering::Relaxed), main.cpu_time()) else {
-            self.idle_busy = None;
-            return false;
-        };
-        match self.idle_busy {
-            Some((since, at)) if at == cpu => since.elapsed() >= HUNG_AFTER,
-            _ => {
-                self.idle_busy = Some((Instant::now(), cpu));
-                false
-            }
-        }
-    }
-}
-
-fn spawn_heartbeat(
-    run: RunId,
-    stage: StageId,
-    cfg: Config,
-    stop: Arc<AtomicBool>,
-    main: MainThread,
-) -> Result<std::thread::JoinHandle<()>> {
-    let (tx, rx) = std::sync::mpsc::channel::<Result<()>>();
-    let handle = std::thread::Builder::new()
-        .name("heartbeat".into())
-        .spawn(move || {
-            let setup = (|| -> Result<_> {
-                let name = format!("{}-heartbeat", stage.name());
-                let node_name = NodeName::new(&name).map_err(|e| WireError::Name {
-                    name: name.clone(),
-                    problem: format!("{e:?}"),
-                })?;
-                let node = NodeBuilder::new()
-                    .name(&node_name)
-                    .config(&cfg)
-                    .signal_handling_mode(SignalHandlingMode::Disabled)
-                    .create::<Svc>()
-                    .map_err(|e| WireError::Node {
-                        node: name,
-                        problem: format!("{e:?}"),
-                    })?;
-                let hb = retry_open("heartbeat", || {
-                    open_heartbeat(&node, run, OpenMode::OpenOnly)
-                })?;
-                let n = hb.notifier(stage)?;
-                Ok((node, hb, n))
-            })();
-            let (_node, _hb, notifier) = match setup {
-                Ok(v) => {
-                    let _ = tx.send(Ok(()));
-                    v
-                }
-                Err(e) => {
-                    let _ = tx.send(Err(e));
-                    return;
-                }
-            };
-            let mut watch = HangWatch::default();
-            while !stop.load(Ordering::Relaxed) {
-                if !watch.hung(&main) {
-                    let _ = notifier.notify();
-                }
-                std::thread::sleep(HEARTBEAT_PERIOD);
-            }
-        })
-        .map_err(|e| WireError::Node {
-            node: "heartbeat".into(),
-            problem: e.to_string(),
-        })?;
-    match rx.recv() {
-        Ok(Ok(())) => Ok(handle),
-        Ok(Err(e)) => Err(e),
-        Err(_) => Err(WireError::Node {
-            node: "heartbeat".into(),
-            problem: "thread ended during set-up".into(),
-        }),
     }
 }
 
@@ -773,16 +616,13 @@ fn stage_main_dyn<'a>(
     init_stage_logs();
     // A failure that a restart would repeat (the scenario, a buffer too small) exits with
     // EXIT_DETERMINISTIC, so the supervisor stops the run instead of retrying it.
-    let result = (|| -> std::result::Result<(), (bool, String)> {
-        let run = RunId::parse(&args.run).map_err(|e| (true, e.to_string()))?;
-        let s = rfs::scenario::Scenario::load(&args.scenario, &[])
-            .map_err(|e| (true, e.to_string()))?;
-        let capacity = rfs::stages::Capacity::of(&s).map_err(|e| (true, e.to_string()))?;
+    let result = (|| -> std::result::Result<(), StageFailure> {
+        let run = RunId::parse(&args.run).map_err(StageFailure::repeats)?;
+        let s =
+            rfs::scenario::Scenario::load(&args.scenario, &[]).map_err(StageFailure::repeats)?;
+        let capacity = rfs::stages::Capacity::of(&s).map_err(StageFailure::repeats)?;
         // The logic first: a scenario it rejects fails the same way on every restart.
-        let mut logic = build(&s).map_err(|e| (true, e.to_string()))?;
-        let perfect = rfs::stages::build::estimator(&s)
-            .map_err(|e| (true, e.to_string()))?
-            .is_perfect();
+        let mut logic = build(&s).map_err(StageFailure::repeats)?;
         let sizing = crate::ports::Sizing {
             initial_agents: s.initial.len(),
             capacity,
@@ -790,14 +630,12 @@ fn stage_main_dyn<'a>(
             nz: s.model.position_indices.len(),
             nu: s.model.nu(),
         };
-        let ctx = StageCtx::connect(run, stage, sizing).map_err(|e| (false, e.to_string()))?;
-        let io = Ports::open(&ctx.node, run, stage, perfect, sizing)
-            .map_err(|e| (false, e.to_string()))?;
-        run_stage(&ctx, &io, &mut *logic).map_err(|e| {
-            (
-                matches!(e, WireError::CountOverCapacity { .. }),
-                e.to_string(),
-            )
+        let ctx = StageCtx::connect(run, stage, sizing).map_err(StageFailure::transient)?;
+        let io = Ports::open(&ctx.node, run, stage, s.is_perfect_information(), sizing)
+            .map_err(StageFailure::transient)?;
+        run_stage(&ctx, &io, &mut *logic).map_err(|e| StageFailure {
+            deterministic: matches!(e, WireError::CountOverCapacity { .. }),
+            message: e.to_string(),
         })
     })();
     // A stage that outlives every other process of its run (started by hand with no supervisor,
@@ -810,11 +648,11 @@ fn stage_main_dyn<'a>(
     }
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
-        Err((deterministic, e)) => {
+        Err(f) => {
             // Not eprintln!: stderr is the supervisor's pipe, which may be gone.
             use std::io::Write;
-            let _ = writeln!(std::io::stderr(), "{}: error: {e}", stage.name());
-            if deterministic {
+            let _ = writeln!(std::io::stderr(), "{}: error: {}", stage.name(), f.message);
+            if f.deterministic {
                 std::process::ExitCode::from(EXIT_DETERMINISTIC)
             } else {
                 std::process::ExitCode::FAILURE
@@ -823,61 +661,29 @@ fn stage_main_dyn<'a>(
     }
 }
 
-/// Exit status of a stage whose failure a restart would repeat (bad scenario, over capacity).
-pub const EXIT_DETERMINISTIC: u8 = 3;
+/// Why a stage process ended, and whether a restart would end the same way.
+struct StageFailure {
+    /// The same inputs fail the same way (the scenario, a buffer too small): the supervisor stops
+    /// the run instead of restarting the stage.
+    deterministic: bool,
+    message: String,
+}
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Runs `work` on a thread marked busy and asks a watch about it after `wait`.
-    fn judged_hung(work: fn(Arc<AtomicBool>), wait: Duration) -> bool {
-        let busy = Arc::new(AtomicBool::new(true));
-        let stop = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = std::sync::mpsc::channel();
-        let (b, s) = (busy.clone(), stop.clone());
-        let t = std::thread::spawn(move || {
-            tx.send(MainThread::current(b.clone())).unwrap();
-            while !s.load(Ordering::Relaxed) {
-                work(b.clone());
-            }
-        });
-        let main = rx.recv().unwrap();
-        let mut watch = HangWatch::default();
-        let start = Instant::now();
-        let mut hung = false;
-        while start.elapsed() < wait {
-            hung = watch.hung(&main);
-            std::thread::sleep(HEARTBEAT_PERIOD / 4);
+impl StageFailure {
+    fn repeats(e: impl std::fmt::Display) -> Self {
+        Self {
+            deterministic: true,
+            message: e.to_string(),
         }
-        stop.store(true, Ordering::Relaxed);
-        t.join().unwrap();
-        hung
     }
 
-    #[test]
-    fn a_busy_thread_that_uses_no_cpu_is_hung() {
-        let blocked = |_| std::thread::sleep(HUNG_AFTER * 3);
-        assert!(judged_hung(blocked, HUNG_AFTER * 2));
-    }
-
-    #[test]
-    fn a_computing_thread_is_not_hung() {
-        let spin = |_| {
-            let t = Instant::now();
-            while t.elapsed() < Duration::from_millis(5) {
-                std::hint::black_box(t.elapsed());
-            }
-        };
-        assert!(!judged_hung(spin, HUNG_AFTER * 2));
-    }
-
-    #[test]
-    fn a_waiting_thread_is_not_hung() {
-        let waiting = |b: Arc<AtomicBool>| {
-            b.store(false, Ordering::Relaxed);
-            std::thread::sleep(Duration::from_millis(20));
-        };
-        assert!(!judged_hung(waiting, HUNG_AFTER * 2));
+    fn transient(e: impl std::fmt::Display) -> Self {
+        Self {
+            deterministic: false,
+            message: e.to_string(),
+        }
     }
 }
+
+/// Exit status of a stage whose failure a restart would repeat (bad scenario, over capacity).
+pub const EXIT_DETERMINISTIC: u8 = 3;

@@ -65,7 +65,6 @@ use rfs::run::closed_loop::{OspaSettings, RunRecorder};
 use rfs::run::summary::LogHistogram;
 use rfs::run::{RunOutcome, TickObserver};
 use rfs::scenario::Scenario;
-use rfs::stages::build::estimator as build_estimator;
 use rfs::stages::estimator::Labeled;
 use rfs::stages::{Agent, ControlStep, Estimate};
 use serde_json::json;
@@ -293,7 +292,7 @@ pub fn run_pipeline(
     )
     .with_context(|| format!("writing {}", scenario_file.display()))?;
 
-    let perfect = build_estimator(s)?.is_perfect();
+    let perfect = s.is_perfect_information();
     let tracking = (!perfect).then(|| OspaSettings::of(s));
     let desired = s
         .desired()

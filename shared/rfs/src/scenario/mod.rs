@@ -385,6 +385,15 @@ impl Scenario {
         })
     }
 
+    /// Perfect information (no `[filter]`, or `kind = "perfect"`: the truth is the estimate) or a
+    /// filter's estimate, as the estimator [`crate::stages::build::estimator`] builds would be.
+    pub fn is_perfect_information(&self) -> bool {
+        matches!(
+            self.spec.filter.as_ref().map(|f| f.kind),
+            None | Some(crate::scenario::FilterKind::Perfect)
+        )
+    }
+
     /// Whether the scenario has a swarm to simulate (`run`, `scans`): initial agents or scheduled
     /// births, and steps. A scenario of `[model]`, `[sensor]` and `[filter]` alone can be tracked
     /// (`supervisor track`, the Python filters) but not run.

@@ -330,3 +330,32 @@ fn more_deaths_than_agents_alive_is_an_error() {
         "4 agents cannot die at tick 0: 0 are alive then",
     );
 }
+
+/// `Scenario::is_perfect_information` (what the pipeline, the stages and the bridge ask) says what
+/// the estimator built for the scenario is, for every shipped scenario and each filter kind.
+#[test]
+fn the_information_mode_is_the_estimator_s() {
+    let dir = config("x").parent().unwrap().to_path_buf();
+    let mut seen = [0usize; 2];
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        if !name.ends_with(".toml") {
+            continue;
+        }
+        for set in [&[][..], &["filter.kind=perfect"], &["filter.kind=lmb"]] {
+            let Ok(s) = try_load(&name, set) else {
+                continue; // e.g. no [filter] to set the kind of
+            };
+            let Ok(est) = rfs::stages::build::estimator(&s) else {
+                continue; // a tracking-only scenario has no initial swarm for the estimator
+            };
+            assert_eq!(
+                s.is_perfect_information(),
+                est.is_perfect(),
+                "{name} {set:?}"
+            );
+            seen[usize::from(est.is_perfect())] += 1;
+        }
+    }
+    assert!(seen[0] > 5 && seen[1] > 5, "{seen:?}");
+}

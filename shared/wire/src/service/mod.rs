@@ -71,12 +71,14 @@ use crate::payload::{
 mod channel;
 mod endpoints;
 mod events;
+mod retry;
 mod run;
 mod topic;
 
 pub use channel::*;
 pub use endpoints::*;
 pub use events::*;
+pub use retry::{CONNECT_TIMEOUT, retry_open};
 pub use run::*;
 pub use topic::*;
 
