@@ -237,7 +237,7 @@ pub fn run<'py>(
     let s = scenario(scenario_or_path, &overrides)?;
     s.require_swarm().map_err(to_py)?;
     s.require_control().map_err(to_py)?;
-    rfs::run::writer::check_run_output(&s, &out).map_err(to_py)?;
+    rfs::run::output_dir::check_run_output(&s, &out).map_err(to_py)?;
     rfs::stop::set_check(interrupted);
     INTERRUPTED.store(false, Ordering::Relaxed);
     rfs::stop::reset();

@@ -108,7 +108,7 @@ impl Parts {
             .iter()
             .max_by(|a, b| a.2.total_cmp(&b.2))
             .expect("at least one part");
-        let human = rfs::run::writer::human_bytes;
+        let human = rfs::run::output_dir::human_bytes;
         bail!(
             "{}: {key}: {what} needs about {} of memory (most of it {part}); this machine has {} available: make it smaller",
             s.file,

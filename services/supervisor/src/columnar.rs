@@ -1,4 +1,4 @@
-//! `--format parquet`: the run directory's tables ([`rfs::run::writer::run_tables`]) as Apache
+//! `--format parquet`: the run directory's tables ([`rfs::run::tables::run_tables`]) as Apache
 //! Parquet files, `ticks.parquet`, `agents.parquet`, ... with the same columns and values as the
 //! CSV files, for pandas (pyarrow) and polars.
 //!
@@ -18,7 +18,7 @@ use ::parquet::file::serialized_reader::SerializedFileReader;
 use ::parquet::file::writer::SerializedFileWriter;
 use ::parquet::schema::types::Type;
 use rfs::error::{Result, RfsError};
-use rfs::run::writer::{Cell, ColumnKind, Csv, TableFormat, TableSink, TableSpec};
+use rfs::run::tables::{Cell, ColumnKind, Csv, TableFormat, TableSink, TableSpec};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -378,7 +378,7 @@ fn read_column(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rfs::run::writer::{AGENTS, Columns, run_tables};
+    use rfs::run::tables::{AGENTS, Columns, run_tables};
 
     /// A fresh scratch directory for test `tag` (removed on drop).
     struct Scratch(PathBuf);

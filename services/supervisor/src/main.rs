@@ -417,7 +417,7 @@ fn real_main(cli: Cli) -> Result<()> {
             let s = Scenario::load(&scenario, &set)?;
             s.require_swarm()?;
             // Before anything starts: `out` may be replaced, and its filesystem has room.
-            rfs::run::writer::check_run_output(&s, &out)?;
+            rfs::run::output_dir::check_run_output(&s, &out)?;
             if in_process {
                 // And the run fits in memory (the pipeline checks its buffers as it starts).
                 capacity::check_in_process(&s)?;

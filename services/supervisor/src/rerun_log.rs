@@ -408,7 +408,7 @@ mod tests {
         rfs::run::run_in_process_as(
             &s,
             &tmp.0.join("run"),
-            std::sync::Arc::new(rfs::run::writer::Csv),
+            std::sync::Arc::new(rfs::run::tables::Csv),
             &mut |_, _| {},
             &|| None,
             Some(Box::new(tee)),

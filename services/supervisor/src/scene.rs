@@ -415,7 +415,7 @@ pub(crate) mod tests {
         rfs::run::run_in_process_as(
             &s,
             &dir.join("run"),
-            std::sync::Arc::new(rfs::run::writer::Csv),
+            std::sync::Arc::new(rfs::run::tables::Csv),
             &mut |_, _| {},
             &|| None,
             Some(Box::new(o)),

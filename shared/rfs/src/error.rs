@@ -44,6 +44,14 @@ pub enum RfsError {
 }
 
 impl RfsError {
+    /// Shorthand for [`RfsError::Io`]: `e` reading or writing `path`.
+    pub fn io(path: &std::path::Path, e: impl std::fmt::Display) -> Self {
+        RfsError::Io {
+            path: path.display().to_string(),
+            problem: e.to_string(),
+        }
+    }
+
     /// Shorthand for [`RfsError::Invalid`].
     pub fn invalid(what: impl Into<String>, problem: impl Into<String>) -> Self {
         RfsError::Invalid {

@@ -256,9 +256,9 @@ fn nan_on_the_wire_is_rejected_naming_the_topic_and_the_run_directory_stays() {
     // Play a foreign process: learn the current tick from the summaries, then publish a scan with
     // NaN for a tick ahead, while the stages idle in the supervisor's pause.
     let cfg = id.config().unwrap();
-    let node = stage::retry_open("test", || create_node(&cfg, "intruder")).unwrap();
+    let node = wire::service::retry_open("test", || create_node(&cfg, "intruder")).unwrap();
     let summary =
-        stage::retry_open("test", || open_summary(&node, id, OpenMode::OpenOnly)).unwrap();
+        wire::service::retry_open("test", || open_summary(&node, id, OpenMode::OpenOnly)).unwrap();
     let r = summary.reader(ReaderKind::Monitor).unwrap();
     let scan = open_scan(&node, id, OpenMode::OpenOnly).unwrap();
     let tx = scan.sender(4).unwrap();

@@ -98,7 +98,7 @@ pub struct Options {
     /// Ticks the stages may run ahead of the supervisor (None: 1, lock-step).
     pub window: Option<u64>,
     /// The file format of the run directory's tables (`--format`).
-    pub tables: std::sync::Arc<dyn rfs::run::writer::TableFormat>,
+    pub tables: std::sync::Arc<dyn rfs::run::tables::TableFormat>,
     /// Relay the run over Zenoh, with a stage on another host or not (`--zenoh`, `--remote`).
     pub remote: Option<remote::Remote>,
 }

@@ -123,7 +123,7 @@ pub fn run(a: SoakArgs) -> Result<()> {
     let laps_dir = a.out.join("laps");
     std::fs::create_dir_all(&laps_dir)
         .with_context(|| format!("creating {}", laps_dir.display()))?;
-    rfs::run::writer::check_run_output(&s, &laps_dir.join("current"))?;
+    rfs::run::output_dir::check_run_output(&s, &laps_dir.join("current"))?;
     wire::signals::install();
     // This very executable, even if its file is replaced during the soak (a rebuild): every lap
     // runs the binary the soak started with.

@@ -535,8 +535,8 @@ pub fn check_regular_file(path: &Path, max_bytes: u64) -> Result<()> {
     if meta.len() > max_bytes {
         return Err(err(format!(
             "is {}, over the limit of {} for this input",
-            crate::run::writer::human_bytes(meta.len() as f64),
-            crate::run::writer::human_bytes(max_bytes as f64)
+            crate::run::output_dir::human_bytes(meta.len() as f64),
+            crate::run::output_dir::human_bytes(max_bytes as f64)
         )));
     }
     Ok(())

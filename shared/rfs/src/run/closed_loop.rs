@@ -7,7 +7,8 @@
 use super::record::{AgentRecord, RunDigest, TickRecord};
 use super::separation::{SeparationLog, SeparationMeter};
 use super::summary::{LogHistogram, StageTimes, nearest_target_error, settling_time};
-use super::writer::{Columns, Csv, RunWriter, TableFormat};
+use super::tables::{Columns, Csv, TableFormat};
+use super::writer::RunWriter;
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
 use crate::scenario::Scenario;

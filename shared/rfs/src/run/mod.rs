@@ -1,9 +1,11 @@
 //! Running a scenario: per-tick records, the digest, the run directory, end-of-run figures.
 
 pub mod closed_loop;
+pub mod output_dir;
 pub mod record;
 pub mod separation;
 pub mod summary;
+pub mod tables;
 pub mod tracking;
 pub mod writer;
 

@@ -11,8 +11,8 @@
 //! number of steps (within [`STEP_TOLERANCE`] of one). The first scan is one step after the prior.
 
 use super::closed_loop::OspaSettings;
+use super::output_dir::{AtomicDir, OutputKind};
 use super::summary::median_p99;
-use super::writer::{AtomicDir, OutputKind};
 use crate::error::{Result, RfsError};
 use crate::lmb::Lmb;
 use crate::metrics::tracks::{LabelSwitches, Tracks, ospa2};

@@ -249,8 +249,8 @@ impl Scenario {
                     format!(
                         "{} agents need about {} of memory for their components alone; this machine has {} available",
                         r.count,
-                        crate::run::writer::human_bytes(need),
-                        crate::run::writer::human_bytes(free as f64)
+                        crate::run::output_dir::human_bytes(need),
+                        crate::run::output_dir::human_bytes(free as f64)
                     ),
                 ));
             }
