@@ -3,11 +3,10 @@
 //! run's safety radius (`summary.json`'s `safety.radius`: the enforced minimum separation if the
 //! run had one, else 0.5 m).
 
-use super::{
-    Axis, DashedLineSeries, DrawingArea, DrawingBackend, FONT, LEGEND_ROW_H, LineSeries, Mark,
-    Result, RunData, Shift, TICKS, chart, cols, column, entry, legend_row, plot_err, polylines,
-    time_axis,
-};
+use super::axes::{Axis, chart, time_axis};
+use super::legend::{Mark, entry, legend_row};
+use super::series::polylines;
+use super::{FONT, LEGEND_ROW_H, Result, RunData, Shift, TICKS, cols, column, plot_err};
 use plotters::prelude::*;
 
 /// Whether the run's ticks.csv has the separation columns.

@@ -2,10 +2,10 @@
 //! colour per label, over the final targets. A label that persists is one line however close its
 //! neighbours fly; a switch shows as a line that ends where another begins.
 
-use super::{
-    DrawingArea, DrawingBackend, FONT, LineSeries, Mark, Result, RunData, Shift, color, entry,
-    equal_chart, fit, legend_column, plot_err, split_legend_right,
-};
+use super::axes::{equal_chart, fit};
+use super::legend::{Mark, entry, legend_column, split_legend_right};
+use super::series::color;
+use super::{FONT, Result, RunData, Shift, plot_err};
 use plotters::prelude::*;
 
 /// Tracks named one by one in the legend.

@@ -14,9 +14,7 @@ pub(super) const COLORS: [RGBColor; 6] = [
     RGBColor(127, 127, 127),
 ];
 
-pub(super) fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow::anyhow!("drawing failed: {e:?}")
-}
+pub(super) use crate::plot::plot_err;
 
 /// The soak's data for its figures.
 pub(super) struct SoakData {
@@ -77,24 +75,9 @@ pub fn plot_soak(dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut files = Vec::new();
     macro_rules! both {
-        ($fig:expr, $draw:ident) => {{
-            let p = out.join(format!("{}.png", $fig));
-            {
-                let root = BitMapBackend::new(&p, (W, H)).into_drawing_area();
-                root.fill(&WHITE).map_err(plot_err)?;
-                $draw(&d, &root).with_context(|| format!("drawing {}", p.display()))?;
-                root.present().map_err(plot_err)?;
-            }
-            files.push(p);
-            let p = out.join(format!("{}.svg", $fig));
-            {
-                let root = SVGBackend::new(&p, (W, H)).into_drawing_area();
-                root.fill(&WHITE).map_err(plot_err)?;
-                $draw(&d, &root).with_context(|| format!("drawing {}", p.display()))?;
-                root.present().map_err(plot_err)?;
-            }
-            files.push(p);
-        }};
+        ($fig:expr, $draw:ident) => {
+            crate::plot::png_and_svg!(files, out, (W, H), $fig, $draw, &d)
+        };
     }
     both!("rss", rss_figure);
     both!("rate", rate_figure);
