@@ -2,6 +2,7 @@
 //! Hessians against central finite differences, fast paths against the general code.
 
 use super::*;
+use crate::cost::PositionCost;
 use crate::gaussian::{cholesky, ln_normal, ln_sum_exp};
 
 /// SplitMix64: deterministic test randomness.
