@@ -264,7 +264,7 @@ pub fn run(a: ServeArgs) -> Result<u8> {
         clear_leftovers(&cfg, st);
     }
 
-    let node = create_node(&cfg, wire::stage::BRIDGE_NODE)?;
+    let node = create_node(&cfg, wire::BRIDGE_NODE)?;
     // Every service of the run exists here as long as this bridge lives.
     let _channels = match stage {
         Some(st) => Some((
@@ -540,7 +540,7 @@ fn outbound(
     ready: mpsc::Sender<Result<()>>,
 ) -> Result<()> {
     let setup = (|| -> Result<_> {
-        let node = create_node(cfg, wire::stage::BRIDGE_NODE)?;
+        let node = create_node(cfg, wire::BRIDGE_NODE)?;
         let mut outs = Vec::new();
         let mut events = Vec::new();
         for t in stage_outputs(st) {

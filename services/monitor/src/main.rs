@@ -176,7 +176,7 @@ fn discover() -> Vec<Found> {
             let name = if alive {
                 id.config()
                     .ok()
-                    .and_then(|c| create_node(&c, wire::stage::MONITOR_NODE).ok())
+                    .and_then(|c| create_node(&c, wire::MONITOR_NODE).ok())
                     .and_then(|n| read_info(&n, id, Duration::from_millis(500)))
                     .map(|i| RunInfo::read_text(&i.name))
             } else {
@@ -507,7 +507,7 @@ fn run_monitor(mode: &Mode, want: Option<&str>, wait: Duration) -> Result<()> {
     wire::iceoryx_logs_to_tracing();
     let run = select(want)?;
     let cfg = run.config()?;
-    let node = create_node(&cfg, wire::stage::MONITOR_NODE)?;
+    let node = create_node(&cfg, wire::MONITOR_NODE)?;
     let ports =
         Ports::open(&node, run).map_err(|e| anyhow::anyhow!("run {}: {e}", run.env_value()))?;
     let attached = Attached { ports, node };

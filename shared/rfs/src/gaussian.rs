@@ -5,8 +5,7 @@ use nalgebra::{Cholesky, Dyn};
 
 pub use crate::linalg::checked::{check_symmetric, cholesky, ln_det, mahalanobis2};
 
-/// ln(2 pi).
-pub const LN_2PI: f64 = 1.837_877_066_409_345_3;
+pub use crate::linalg::LN_2PI;
 
 /// ln N(x; m, P) with P given by its Cholesky factor.
 pub fn ln_normal(x: &[f64], m: &[f64], chol: &Cholesky<f64, Dyn>) -> f64 {

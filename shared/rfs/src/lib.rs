@@ -23,6 +23,7 @@ pub mod error;
 pub mod gaussian;
 mod linalg;
 pub mod lmb;
+pub mod measurement;
 pub mod metrics;
 pub mod mixture;
 pub mod phd;

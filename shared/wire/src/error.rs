@@ -224,3 +224,30 @@ impl WireError {
 
 /// Result alias of the crate.
 pub type Result<T> = std::result::Result<T, WireError>;
+
+/// Why a stage's tick, restore or set-up failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// The wire: a port, a transfer, an input that failed validation (names the topic).
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    /// The algorithm or the scenario.
+    #[error(transparent)]
+    Rfs(#[from] rfs::RfsError),
+    /// The stage was asked for a port its topology does not give it.
+    #[error("the {stage} stage has no {dir} `{topic}` in this run's topology")]
+    NoPort {
+        /// The stage.
+        stage: &'static str,
+        /// The topic.
+        topic: &'static str,
+        /// "input" or "output".
+        dir: &'static str,
+    },
+    /// Inputs that do not fit together or a state that does not fit the command.
+    #[error("{0}")]
+    Mismatch(String),
+}
+
+/// Results of stage logic.
+pub type StageResult<T> = std::result::Result<T, StageError>;

@@ -10,13 +10,13 @@ use iceoryx2::prelude::Node;
 
 use crate::Reader;
 use crate::error::Result;
+use crate::error::{StageError, StageResult};
 use crate::payload::{AgentState, Component, Control, Header, Measurement, Record, StageId};
 use crate::service::retry_open;
 use crate::service::{
     Channel, OpenMode, ReaderKind, RunId, Sender, Svc, Topic, open_controls, open_estimates,
     open_mixture, open_scan, open_truth,
 };
-use crate::stage::{StageError, StageResult};
 use crate::topology;
 
 /// One input: its subscriber and, when the topic wakes the stage, the listener.

@@ -30,6 +30,7 @@ use iceoryx2::prelude::*;
 
 use crate::convert::check_step;
 use crate::error::{Result, WireError};
+pub use crate::error::{StageError, StageResult};
 use crate::heartbeat::{MainThread, spawn_heartbeat};
 use crate::payload::{DoneReport, DoneStatus, Header, StageId, StepKind};
 use crate::service::retry_open;
@@ -41,33 +42,6 @@ use crate::sync::{Waiter, Wake};
 
 pub use crate::ports::{Inputs, Outputs, Ports};
 
-/// Why a stage's tick, restore or set-up failed.
-#[derive(Debug, thiserror::Error)]
-pub enum StageError {
-    /// The wire: a port, a transfer, an input that failed validation (names the topic).
-    #[error(transparent)]
-    Wire(#[from] WireError),
-    /// The algorithm or the scenario.
-    #[error(transparent)]
-    Rfs(#[from] rfs::RfsError),
-    /// The stage was asked for a port its topology does not give it.
-    #[error("the {stage} stage has no {dir} `{topic}` in this run's topology")]
-    NoPort {
-        /// The stage.
-        stage: &'static str,
-        /// The topic.
-        topic: &'static str,
-        /// "input" or "output".
-        dir: &'static str,
-    },
-    /// Inputs that do not fit together or a state that does not fit the command.
-    #[error("{0}")]
-    Mismatch(String),
-}
-
-/// Results of stage logic.
-pub type StageResult<T> = std::result::Result<T, StageError>;
-
 /// Tick and sequence number of the "hello" done report a stage sends once all its ports exist
 /// (the supervisor waits for it after a start or restart: port counts alone may still include a
 /// dead predecessor's ports until its resources are cleaned up).
@@ -78,13 +52,6 @@ pub const HELLO: u64 = u64::MAX;
 pub const HANG_AT_ENV: &str = "RFS_FAULT_HANG_AT";
 /// How long a stage waits without any event before it checks that its supervisor still lives.
 pub const IDLE_CHECK: Duration = Duration::from_millis(500);
-/// Node name of the supervisor (what stages look for in the node list).
-pub const SUPERVISOR_NODE: &str = "supervisor";
-/// Node name of a bridge that relays a run to and from another host: where the supervisor is
-/// elsewhere, stages and monitors take it for their run's supervisor.
-pub const BRIDGE_NODE: &str = "bridge";
-/// The node name of every monitor (read-only).
-pub const MONITOR_NODE: &str = "monitor";
 
 /// What a stage produced for one tick.
 #[derive(Debug, Clone, Default)]

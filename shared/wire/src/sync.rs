@@ -629,13 +629,13 @@ pub fn remove_run(cfg: &Config) -> Result<Removal> {
     })
 }
 
-/// True when a node named [`crate::stage::SUPERVISOR_NODE`] is alive in the run, or
-/// [`crate::stage::BRIDGE_NODE`]: on a host that runs part of a run for a supervisor elsewhere,
+/// True when a node named [`crate::service::SUPERVISOR_NODE`] is alive in the run, or
+/// [`crate::service::BRIDGE_NODE`]: on a host that runs part of a run for a supervisor elsewhere,
 /// the bridge stands in for it (an error when the run's node list cannot be read: the caller
 /// decides what that means).
 pub fn supervisor_alive(cfg: &Config) -> Result<bool> {
     Ok(list_nodes(cfg)?.iter().any(|n| {
-        (n.name == crate::stage::SUPERVISOR_NODE || n.name == crate::stage::BRIDGE_NODE)
+        (n.name == crate::service::SUPERVISOR_NODE || n.name == crate::service::BRIDGE_NODE)
             && n.health == NodeHealth::Alive
     }))
 }
@@ -689,7 +689,7 @@ impl Drop for RunGuard {
                             .filter(|n| n.health == NodeHealth::Alive)
                             .collect();
                         !alive.is_empty()
-                            && alive.iter().all(|n| n.name == crate::stage::MONITOR_NODE)
+                            && alive.iter().all(|n| n.name == crate::service::MONITOR_NODE)
                     });
                     if only_monitors {
                         tracing::debug!(

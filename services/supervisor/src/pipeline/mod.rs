@@ -299,7 +299,7 @@ pub fn run_pipeline(
         .ok_or_else(|| anyhow!("{}: the scenario has no [desired] section", s.file))?;
     let steps = s.spec.steps as u64;
 
-    let node = create_node(&cfg, wire::stage::SUPERVISOR_NODE)?;
+    let node = create_node(&cfg, wire::SUPERVISOR_NODE)?;
     let ch = RunChannels::open(&node, run, OpenMode::OpenOrCreate)?;
     let bells: Vec<Doorbell> = StageId::ALL
         .into_iter()

@@ -20,6 +20,7 @@
 
 use super::problem::{
     ControlProblem, Diagnostics, Dims, Evaluator, FeedbackGains, Solution, StopReason, check_plan,
+    steps_per_task,
 };
 use super::riccati::{self, BlockOut, Scratch, StepModel};
 use crate::error::{Result, RfsError};
@@ -169,16 +170,6 @@ pub struct Ilqr {
     pub options: IlqrOptions,
     work: Work,
 }
-
-/// Steps per rayon task when the steps' costs are evaluated in parallel: at least
-/// [`PAR_MIN_WORK`] component evaluations per task, so small problems stay on the calling thread
-/// (the result is the same either way).
-pub(crate) fn steps_per_task(n: usize) -> usize {
-    PAR_MIN_WORK.div_ceil(n.max(1))
-}
-
-/// Fewest component-cost evaluations worth a rayon task.
-pub(crate) const PAR_MIN_WORK: usize = 256;
 
 /// The per-component model of one backward step, from the evaluator's copies and `B^T B`, `B^T A`.
 fn step_model<'a>(ev: &'a Evaluator, btb: &'a [f64], bta: &'a [f64]) -> StepModel<'a> {

@@ -1,13 +1,22 @@
 //! The control problem over a horizon, its validation, rollouts, the total cost and its exact adjoint
 //! gradient, and the result types shared by the solvers.
 
-use super::ilqr::steps_per_task;
 use crate::cost::PositionCost;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError, ensure_finite};
 use crate::linalg::slice::{cholesky_in_place, norm_inf};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// Steps per rayon task when the steps' costs are evaluated in parallel: at least
+/// [`PAR_MIN_WORK`] component evaluations per task, so small problems stay on the calling thread
+/// (the result is the same either way).
+pub(crate) fn steps_per_task(n: usize) -> usize {
+    PAR_MIN_WORK.div_ceil(n.max(1))
+}
+
+/// Fewest component-cost evaluations worth a rayon task.
+pub(crate) const PAR_MIN_WORK: usize = 256;
 
 /// One finite-horizon problem: `n` components sharing the model `x' = A x + B u`, starting from the
 /// stacked state `x0` (`n * nx`), with control weight `R` and one position cost per step.

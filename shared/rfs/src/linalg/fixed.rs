@@ -11,7 +11,7 @@
 //! paths, so both stay.
 #![allow(clippy::needless_range_loop)]
 
-use crate::gaussian::LN_2PI;
+use super::LN_2PI;
 
 /// A row-major `R x C` matrix on the stack (`m[r][c]`); `Mat<D>` is square.
 pub(crate) type Mat<const R: usize, const C: usize = R> = [[f64; C]; R];

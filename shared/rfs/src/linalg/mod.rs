@@ -23,6 +23,20 @@ pub(crate) mod checked;
 pub(crate) mod fixed;
 pub(crate) mod slice;
 
+/// ln(2 pi) (public as [`crate::gaussian::LN_2PI`]).
+pub const LN_2PI: f64 = 1.837_877_066_409_345_3;
+
+/// Row-major copy of a matrix (the layout of [`crate::Mixture`] covariances).
+pub(crate) fn row_major(m: &nalgebra::DMatrix<f64>) -> Vec<f64> {
+    let mut v = Vec::with_capacity(m.len());
+    for r in 0..m.nrows() {
+        for c in 0..m.ncols() {
+            v.push(m[(r, c)]);
+        }
+    }
+    v
+}
+
 /// `ln det (L L^T) = 2 sum_i ln L_ii` from the diagonal of a Cholesky factor `L`, summed in order.
 #[inline]
 pub(crate) fn ln_det_from_diagonal(diag: impl IntoIterator<Item = f64>) -> f64 {

@@ -15,7 +15,7 @@ fn walk(r_noise: f64, p_d: f64, clutter: f64) -> (LinearModel, LmbParams) {
     };
     let phd = PhdParams {
         p_s: 1.0,
-        sensor: crate::stages::sensor::SensorModel {
+        sensor: crate::measurement::SensorModel {
             measured: vec![0, 1],
             p_detect: p_d,
             noise: DMatrix::identity(2, 2) * r_noise,

@@ -2,12 +2,11 @@
 
 use crate::error::{Result, RfsError, ensure_finite};
 use crate::gaussian::check_symmetric;
+use crate::linalg::row_major;
+pub use crate::measurement::MAX_MEAS_DIM;
+use crate::measurement::SensorModel;
 use crate::mixture::{MAX_DIM, Mixture};
-use crate::stages::sensor::SensorModel;
 use nalgebra::{DMatrix, SymmetricEigen};
-
-/// Largest measurement dimension the filter's fixed-size kernels support.
-pub const MAX_MEAS_DIM: usize = 3;
 
 /// One Gaussian spawning component `beta(x | zeta) = w N(x; F zeta + d, Q)` (Vo & Ma 2006, eq. 25).
 #[derive(Debug, Clone, PartialEq)]
@@ -204,16 +203,6 @@ fn non_negative(what: &str, v: f64) -> Result<()> {
     }
 }
 
-fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
-    let mut v = Vec::with_capacity(m.len());
-    for r in 0..m.nrows() {
-        for c in 0..m.ncols() {
-            v.push(m[(r, c)]);
-        }
-    }
-    v
-}
-
 fn psd(what: &str, m: &DMatrix<f64>, n: usize) -> Result<()> {
     if m.shape() != (n, n) {
         return Err(RfsError::dimension(what, n * n, m.len()));
@@ -233,9 +222,4 @@ fn psd(what: &str, m: &DMatrix<f64>, n: usize) -> Result<()> {
         ));
     }
     Ok(())
-}
-
-/// Row-major copy of a matrix (the layout of [`Mixture`] covariances).
-pub(crate) fn to_row_major(m: &DMatrix<f64>) -> Vec<f64> {
-    row_major(m)
 }

@@ -2,10 +2,11 @@
 //! survivors `p_S w, A m + B u, A P A^T + Q`, then spawned components, then the birth intensity.
 #![allow(clippy::needless_range_loop)]
 
-use super::params::{PhdParams, to_row_major};
+use super::params::PhdParams;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::linalg::fixed::{Mat, load, mat_vec, mul, mul_bt, store, symmetrise, vload};
+use crate::linalg::row_major as to_row_major;
 use crate::linalg::with_dim;
 use crate::mixture::Mixture;
 

@@ -3,10 +3,11 @@
 //! "before" of the benchmark and the oracle of the tests, not for production use.
 #![allow(clippy::needless_range_loop)]
 
-use super::params::{PhdParams, to_row_major};
+use super::params::PhdParams;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError};
 use crate::gaussian::{cholesky, ln_normal};
+use crate::linalg::row_major as to_row_major;
 use crate::mixture::Mixture;
 use nalgebra::{DMatrix, DVector};
 

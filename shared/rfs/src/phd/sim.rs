@@ -19,12 +19,14 @@
 //!   agent, so that its stream does not depend on the detections).
 
 use super::io::{Scan, TruthFrame};
-use super::params::to_row_major;
 use crate::dynamics::LinearModel;
 use crate::error::{Result, RfsError, ensure_finite};
+use crate::linalg::row_major as to_row_major;
+use crate::measurement::SensorModel;
 use crate::rng::{Stream, TickRng};
+// Up a floor, on purpose: simulated truth moves exactly as the plant moves its agents (the same
+// zero-order hold and process noise), so `supervisor scans` and `run` simulate the same targets.
 use crate::stages::plant::{MoveScratch, NoiseFactor, move_agent};
-use crate::stages::sensor::SensorModel;
 use nalgebra::{DMatrix, SymmetricEigen};
 
 /// One target of the truth model: present for `birth <= k < death`.

@@ -15,13 +15,14 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::cells::{self, Cells};
-use super::params::{PhdParams, to_row_major};
+use super::params::PhdParams;
 use crate::error::{Result, RfsError};
 use crate::gaussian::LN_2PI;
 use crate::linalg::fixed::{
     Mat, backward_t, cholesky, forward, inv_diagonal, ln_det, load, mahalanobis2, mat_vec, mul,
     mul_bt, store, symmetrise, vload,
 };
+use crate::linalg::row_major as to_row_major;
 use crate::linalg::with_dim;
 use crate::mixture::Mixture;
 

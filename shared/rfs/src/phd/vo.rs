@@ -11,8 +11,8 @@ use super::params::{ComponentCap, PhdParams};
 use super::sim::{SimParams, TargetSpec};
 use crate::dynamics::LinearModel;
 use crate::error::Result;
+use crate::measurement::SensorModel;
 use crate::mixture::Mixture;
-use crate::stages::sensor::SensorModel;
 use nalgebra::DMatrix;
 
 /// Half-width of the surveillance region, m.

@@ -82,7 +82,7 @@ pub(super) fn linear_model(
             "is empty: list the indices of the state entries the sensor measures".into(),
         );
     }
-    let max_np = crate::phd::params::MAX_MEAS_DIM;
+    let max_np = crate::measurement::MAX_MEAS_DIM;
     if positions.len() > max_np {
         return bad(
             "model.positions",

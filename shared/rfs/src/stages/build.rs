@@ -5,7 +5,7 @@
 use super::controller::{ControllerStage, Policy};
 use super::estimator::Estimator;
 use super::plant::{Birth, Death, Plant, PlantConfig};
-use super::sensor::{SensorConfig, SensorModel};
+use super::sensor::SensorConfig;
 use super::tick::Stages;
 use crate::control::{
     HessianMode, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions, WarmStart,
@@ -13,6 +13,7 @@ use crate::control::{
 use crate::distance::{DistanceSpec, EvalOptions};
 use crate::error::{Result, RfsError};
 use crate::lmb::{Lmb, LmbParams};
+use crate::measurement::SensorModel;
 use crate::mixture::Mixture;
 use crate::phd::{ComponentCap, GmPhd, PhdParams};
 use crate::scenario::{

@@ -20,7 +20,7 @@ pub use capacity::Capacity;
 pub use controller::{ControlStep, ControllerStage};
 pub use estimator::{Estimate, Estimator};
 pub use plant::{Agent, Plant};
-pub use sensor::{SensorConfig, SensorModel};
+pub use sensor::SensorConfig;
 pub use tick::{Stages, TickOutputs};
 
 /// Controls for the true agents from the controls of the estimated components.

@@ -117,6 +117,14 @@ pub fn domain() -> Result<Option<String>> {
     }
 }
 
+/// Node name of the supervisor (what stages look for in the node list).
+pub const SUPERVISOR_NODE: &str = "supervisor";
+/// Node name of a bridge that relays a run to and from another host: where the supervisor is
+/// elsewhere, stages and monitors take it for their run's supervisor.
+pub const BRIDGE_NODE: &str = "bridge";
+/// The node name of every monitor (read-only).
+pub const MONITOR_NODE: &str = "monitor";
+
 /// Creates this process's node for the run, named `name` (e.g. "supervisor", "filter"; the
 /// name is what [`crate::list_nodes`] reports). SIGINT/SIGTERM are caught and surface as
 /// [`crate::Wake::Interrupted`]/[`crate::Wake::Terminated`] from waits.

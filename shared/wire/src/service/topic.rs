@@ -101,6 +101,8 @@ impl Topic {
             _ => MAX_WINDOW + 4,
         };
         Qos {
+            // Up a floor, on purpose: the port counts are the topology table's (who writes and
+            // reads each topic), so that no process can ask for a QoS the table does not give.
             max_publishers: crate::topology::max_writers(self),
             max_subscribers: crate::topology::max_readers(self),
             max_nodes: subs,
