@@ -30,7 +30,9 @@ pub trait PositionCost: Send + Sync {
     }
 }
 
-/// A separable quadratic `sum_i 0.5 (p_i - c_i)^T W (p_i - c_i)`: for solver tests with known optima.
+/// A separable quadratic `sum_i 0.5 (p_i - c_i)^T W (p_i - c_i)`: for solver tests with known optima
+/// (a test fixture, behind the `testing` feature like [`crate::control::AttractRepelCost`]).
+#[cfg(any(test, feature = "testing"))]
 #[derive(Debug, Clone)]
 pub struct QuadraticCost {
     /// Position dimension.
@@ -41,6 +43,7 @@ pub struct QuadraticCost {
     pub w: Vec<f64>,
 }
 
+#[cfg(any(test, feature = "testing"))]
 impl PositionCost for QuadraticCost {
     fn dim(&self) -> usize {
         self.dim

@@ -185,6 +185,11 @@ type TickOutputs = (
     Option<(Vec<[u64; 2]>, Vec<f64>)>,
 );
 
+/// The supervisor's side of a running pipeline: its ports and channels (borrowed for the run, `'a`;
+/// the done waiter's attachment, `'w`), the stage processes, and where the lock-step stands (the
+/// granted ticks in flight, the committed snapshots for restores). Its methods are in `stepping.rs`
+/// (granting and collecting ticks), `recovery.rs` (restarts and restores), `barrier.rs` (the
+/// start-up barrier) and `faults.rs` (the fault injectors).
 struct Sup<'a, 'w> {
     /// Every stage's doorbell (factories, for the barrier) and the notifiers ringing them.
     bells: &'a [Doorbell],
