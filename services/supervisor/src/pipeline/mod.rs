@@ -238,6 +238,10 @@ pub fn run_pipeline(
     observer: Option<Box<dyn TickObserver>>,
 ) -> Result<RunOutcome> {
     let wall = Instant::now();
+    // SIGINT/SIGTERM from here on stop the run at the next check and its guards remove what it
+    // made; without the handlers yet, a signal in the start-up would kill the process and leave
+    // the stage scenario directory behind (a soak's SIGTERM as a lap starts).
+    wire::signals::install();
     // Before anything starts: every buffer the scenario needs fits.
     let capacity = crate::capacity::check(s)?;
     // Leftovers of runs that crashed (every process killed) go first.
