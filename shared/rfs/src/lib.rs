@@ -21,7 +21,8 @@ pub mod distance;
 pub mod dynamics;
 pub mod error;
 pub mod gaussian;
-mod linalg;
+#[doc(hidden)] // not API: public for the unit tests in tests/all/unit
+pub mod linalg;
 pub mod lmb;
 pub mod measurement;
 pub mod metrics;
@@ -33,8 +34,6 @@ pub mod safety;
 pub mod scenario;
 pub mod stages;
 pub mod stop;
-#[cfg(test)]
-mod test_rng;
 
 pub use error::{Result, RfsError};
 pub use mixture::Mixture;

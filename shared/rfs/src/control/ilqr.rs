@@ -126,36 +126,37 @@ impl IlqrOptions {
 
 /// Buffers of the solver, sized on first use and reused.
 #[derive(Debug, Clone, Default)]
-struct Work {
-    ev: Evaluator,
+#[doc(hidden)] // not API: public for the unit tests
+pub struct Work {
+    pub ev: Evaluator,
     /// Nominal and trial plans and states.
-    u: Vec<f64>,
-    x: Vec<f64>,
-    u_new: Vec<f64>,
-    x_new: Vec<f64>,
-    step_cost: Vec<f64>,
+    pub u: Vec<f64>,
+    pub x: Vec<f64>,
+    pub u_new: Vec<f64>,
+    pub x_new: Vec<f64>,
+    pub step_cost: Vec<f64>,
     /// Position gradients (T * n * d) and Hessians (T * groups * (g d)^2) of D_k at x_{k+1}.
-    grads: Vec<f64>,
-    hess: Vec<f64>,
+    pub grads: Vec<f64>,
+    pub hess: Vec<f64>,
     /// Value function (n nx and groups * (g nx)^2).
-    vx: Vec<f64>,
-    vxx: Vec<f64>,
+    pub vx: Vec<f64>,
+    pub vxx: Vec<f64>,
     /// Per-group scratch of the grouped (dense) backward pass.
-    scratch: Scratch,
+    pub scratch: Scratch,
     /// Per-component outputs of the parallel blocks backward pass.
-    blocks: BlockOut,
+    pub blocks: BlockOut,
     /// Positions of every step (`t * n * d`), gathered for the parallel cost evaluations.
-    pos_all: Vec<f64>,
+    pub pos_all: Vec<f64>,
     /// B^T B and B^T A of one component.
-    btb: Vec<f64>,
-    bta: Vec<f64>,
+    pub btb: Vec<f64>,
+    pub bta: Vec<f64>,
     /// Feedforward (T * n nu) and gains.
-    kff: Vec<f64>,
-    gains: Option<FeedbackGains>,
-    grad: Vec<f64>,
-    lam: Vec<f64>,
-    lam2: Vec<f64>,
-    dx: Vec<f64>,
+    pub kff: Vec<f64>,
+    pub gains: Option<FeedbackGains>,
+    pub grad: Vec<f64>,
+    pub lam: Vec<f64>,
+    pub lam2: Vec<f64>,
+    pub dx: Vec<f64>,
 }
 
 /// The iLQR solver with its reusable workspace.
@@ -168,7 +169,8 @@ struct Work {
 pub struct Ilqr {
     /// Options.
     pub options: IlqrOptions,
-    work: Work,
+    #[doc(hidden)] // not API: the workspace, public for the unit tests
+    pub work: Work,
 }
 
 /// The per-component model of one backward step, from the evaluator's copies and `B^T B`, `B^T A`.
@@ -418,7 +420,7 @@ impl Ilqr {
 }
 
 impl Work {
-    fn size(&mut self, dims: Dims, group: usize) {
+    pub fn size(&mut self, dims: Dims, group: usize) {
         let Dims { n, nx, nu, d, t } = dims;
         let (gn, gp) = (group * nx, group * d);
         let groups = n / group;
@@ -463,7 +465,7 @@ impl Work {
     /// Rolls out `u^ = u + alpha k + K (x^ - x)` (with `feedback`; else the nominal plan `u`) into
     /// `u_new`, `x_new`; returns the total cost (infinite when not finite). The rollout is
     /// sequential; the steps' costs are then evaluated in parallel and summed in step order.
-    fn forward(&mut self, p: &ControlProblem, alpha: f64, feedback: bool) -> f64 {
+    pub fn forward(&mut self, p: &ControlProblem, alpha: f64, feedback: bool) -> f64 {
         let dims = self.ev.dims.expect("prepared");
         let Dims { n, nx, nu, d, t } = dims;
         let (s, m) = (n * nx, n * nu);
@@ -507,7 +509,7 @@ impl Work {
     }
 
     /// Gradients and Hessians of every `D_k` at the nominal `x_{k+1}`, the steps in parallel.
-    fn derivatives(&mut self, p: &ControlProblem, group: usize) {
+    pub fn derivatives(&mut self, p: &ControlProblem, group: usize) {
         let Dims { n, nx, d, t, .. } = self.ev.dims.expect("prepared");
         let s = n * nx;
         let hs = (n / group) * (group * d) * (group * d);
@@ -542,7 +544,7 @@ impl Work {
 
     /// The exact open-loop gradient of J at the nominal plan (adjoint, from the stored position
     /// gradients) into `grad`; returns its infinity norm.
-    fn gradient(&mut self) -> f64 {
+    pub fn gradient(&mut self) -> f64 {
         let Dims { n, nx, nu, d, t } = self.ev.dims.expect("prepared");
         let m = n * nu;
         let ev = &self.ev;
@@ -580,7 +582,7 @@ impl Work {
     }
 
     /// Adds `l_x`, `l_xx` of `D_k` (at `x_{k+1}`) to the value function.
-    fn add_cost_terms(&mut self, dims: Dims, group: usize, k: usize) {
+    pub fn add_cost_terms(&mut self, dims: Dims, group: usize, k: usize) {
         let Dims { n, nx, d, .. } = dims;
         let (gn, gp) = (group * nx, group * d);
         let pidx = &self.ev.pidx;
@@ -612,7 +614,7 @@ impl Work {
     /// Returns `(dV_1, dV_2) = (sum k^T Q_u, sum 0.5 k^T Q_uu k)`, summed from step `T - 1` down
     /// and over the groups in order. With one component per group the components' recursions run
     /// in parallel ([`riccati::backward_blocks`]) with the same result.
-    fn backward(&mut self, dims: Dims, group: usize, mu: f64) -> Option<(f64, f64)> {
+    pub fn backward(&mut self, dims: Dims, group: usize, mu: f64) -> Option<(f64, f64)> {
         if group != 1 {
             return self.backward_grouped(dims, group, mu);
         }
@@ -655,7 +657,7 @@ impl Work {
     }
 
     /// [`Work::backward`] group by group on the calling thread (any `group`, also 1).
-    fn backward_grouped(&mut self, dims: Dims, group: usize, mu: f64) -> Option<(f64, f64)> {
+    pub fn backward_grouped(&mut self, dims: Dims, group: usize, mu: f64) -> Option<(f64, f64)> {
         let Dims { n, nx, nu, t, .. } = dims;
         let (gn, gmu) = (group * nx, group * nu);
         let groups = n / group;
@@ -711,6 +713,3 @@ impl Work {
         }
     }
 }
-
-#[cfg(test)]
-mod tests;

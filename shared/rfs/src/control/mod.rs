@@ -42,7 +42,8 @@ pub mod ilqr;
 pub mod lbfgs;
 pub mod problem;
 pub mod qn_mpc;
-mod riccati;
+#[doc(hidden)] // not API: public for the unit tests in tests/all/unit
+pub mod riccati;
 #[cfg(any(test, feature = "testing"))]
 pub mod testcost;
 pub mod tick;
@@ -63,6 +64,3 @@ pub use warm_start::{
     Unassigned, assign_components, assignment_tracking_plan, assignment_tracking_plan_to,
     targets_over_horizon, tracking_plan,
 };
-
-#[cfg(test)]
-mod tests;

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 /// Steps per rayon task when the steps' costs are evaluated in parallel: at least
 /// [`PAR_MIN_WORK`] component evaluations per task, so small problems stay on the calling thread
 /// (the result is the same either way).
-pub(crate) fn steps_per_task(n: usize) -> usize {
+#[doc(hidden)] // not API: public for the unit tests
+pub fn steps_per_task(n: usize) -> usize {
     PAR_MIN_WORK.div_ceil(n.max(1))
 }
 
@@ -618,7 +619,8 @@ pub fn rollout(problem: &ControlProblem, plan: &[f64]) -> Result<Vec<f64>> {
     Ok(ev.xs.clone())
 }
 
-pub(crate) fn check_plan(dims: &Dims, plan: &[f64]) -> Result<()> {
+#[doc(hidden)] // not API: public for the unit tests
+pub fn check_plan(dims: &Dims, plan: &[f64]) -> Result<()> {
     if plan.len() != dims.plan_len() {
         return Err(RfsError::dimension(
             "control plan",

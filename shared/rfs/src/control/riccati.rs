@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// The model and weights one step reads: `A` (`nx x nx`), `B` (`nx x nu`), `R + R^T`, `B^T B`,
 /// `B^T A`, all row-major, for one component.
 #[derive(Clone, Copy)]
-pub(super) struct StepModel<'a> {
+pub struct StepModel<'a> {
     pub a: &'a [f64],
     pub b: &'a [f64],
     pub r2: &'a [f64],
@@ -28,7 +28,7 @@ pub(super) struct StepModel<'a> {
 
 /// Scratch of one group step (`group` components: `gn = group nx`, `gm = group nu`).
 #[derive(Debug, Clone, Default)]
-pub(super) struct Scratch {
+pub struct Scratch {
     qx: Vec<f64>,
     qu: Vec<f64>,
     quu: Vec<f64>,
@@ -71,7 +71,7 @@ impl Scratch {
 /// expected reduction `(k^T Q_u, 0.5 k^T Q_uu k)`, or `None` when `Q~_uu` is not positive definite.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(super) fn step_group(
+pub fn step_group(
     md: StepModel,
     group: usize,
     mu: f64,
@@ -405,7 +405,7 @@ fn step_fixed<const NX: usize, const NU: usize>(
 
 /// Per-component outputs of [`backward_blocks`], component-major (`t` steps each).
 #[derive(Debug, Clone, Default)]
-pub(super) struct BlockOut {
+pub struct BlockOut {
     /// Gains, `n * t * nu * nx`.
     pub k: Vec<f64>,
     /// Feedforward, `n * t * nu`.
@@ -423,7 +423,7 @@ const BLOCKS_PER_TASK: usize = 16;
 /// (`t * n * d`) and Hessian blocks `hess` (`t * n * d * d`) of every step's cost, the plan `u`
 /// (`t * n * nu`). Fills `out` (component-major) and returns whether every component factored.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn backward_blocks(
+pub fn backward_blocks(
     md: StepModel,
     pidx: &[usize],
     n: usize,
@@ -605,14 +605,14 @@ fn blocks_fixed<const NX: usize, const NU: usize>(
 /// Coupled groups at least this large (`group * nx` states) take [`step_dense`]: blocked
 /// matrix products instead of the scalar loops of [`step_group`], which stay for the paper's
 /// small Cases (their results unchanged bit for bit).
-pub(super) const DENSE_GEMM_MIN: usize = 64;
+pub const DENSE_GEMM_MIN: usize = 64;
 
 /// [`step_group`] for one large coupled group (the dense Hessian), with the same inputs, outputs
 /// and equations, on nalgebra matrices: the products with the block-diagonal `A` and `B` go block
 /// by block, the `gm x gm x gn` and `gn x gm x gn` products through nalgebra's blocked GEMM.
 /// Rounding differs from [`step_group`] (another summation order), not the algorithm.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn step_dense(
+pub fn step_dense(
     md: StepModel,
     group: usize,
     mu: f64,
@@ -725,6 +725,3 @@ pub(super) fn step_dense(
     vxx.copy_from_slice(sym.as_slice());
     Some(dv)
 }
-
-#[cfg(test)]
-mod tests;

@@ -82,7 +82,8 @@ pub trait TickController {
 
 /// The stored plan shifted to start at `tick`, zero-padded to `dims.t` steps; `None` when there is
 /// no plan for the same component count and sizes, or `tick` precedes it.
-pub(crate) fn shifted_plan(state: &ControllerState, tick: u64, dims: &Dims) -> Option<Vec<f64>> {
+#[doc(hidden)] // not API: public for the unit tests
+pub fn shifted_plan(state: &ControllerState, tick: u64, dims: &Dims) -> Option<Vec<f64>> {
     let (start, sol) = state.plan.as_ref()?;
     let old = sol.dims;
     if (old.n, old.nx, old.nu) != (dims.n, dims.nx, dims.nu) || tick < *start {

@@ -8,16 +8,16 @@
 
 /// Points bucketed by cell (counting sort); rebuilt in place without reallocating once warm.
 #[derive(Debug, Clone, Default)]
-pub(crate) struct Grid {
+pub struct Grid {
     k: usize,
     lo: [f64; 3],
-    h: f64,
+    pub h: f64,
     h_inv: f64,
     /// The radius the grid was built for (slightly padded, so that rounding never drops a cell).
     r: f64,
     /// Cells half a radius wide, visited by the ball's chords; else one radius wide, visited as
     /// the 3^k block around the query's cell.
-    fine: bool,
+    pub fine: bool,
     nc: [usize; 3],
     /// `start[c]..start[c+1]` indexes `items` for cell `c`.
     start: Vec<u32>,
@@ -33,7 +33,8 @@ const MAX_CELLS_PER_POINT: usize = 4;
 /// The same bound for half-radius cells.
 const MAX_FINE_CELLS_PER_POINT: usize = 16;
 /// Cells per radius along each axis of a fine grid.
-const CELLS_PER_RADIUS: f64 = 2.0;
+#[doc(hidden)] // not API: public for the unit tests
+pub const CELLS_PER_RADIUS: f64 = 2.0;
 /// Points per radius-wide cell from which the grid is fine: below it the chords' bookkeeping costs
 /// more than the candidates it saves (measured: a formed 10,000-agent star has about 5, its
 /// deployment box about 140).
@@ -289,68 +290,4 @@ fn extent(points: &[f64], d: usize, a: usize) -> (f64, f64) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
             (l.min(p[a]), h.max(p[a]))
         })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Every point within the radius of a query is visited, from many queries inside and
-    /// outside the points' bounding box.
-    fn check_finds_every_point(
-        pts: &[f64],
-        r: f64,
-        fine: bool,
-        rng: &mut crate::distance::tests::Rng,
-    ) {
-        let d = 3;
-        let mut g = Grid::default();
-        assert!(g.rebuild(pts, d, r));
-        assert_eq!(g.fine, fine, "fine grid");
-        let per_radius = if fine { CELLS_PER_RADIUS } else { 1.0 };
-        assert!(
-            (g.h * per_radius / r - 1.0).abs() < 1e-12,
-            "cells wider than the radius / {per_radius}"
-        );
-        let mut queries: Vec<[f64; 3]> = (0..200)
-            .map(|_| [0; 3].map(|_| rng.uniform(-21.0, 21.0)))
-            .collect();
-        queries.extend([[22.0, 0.0, 0.0], [-60.0, 0.0, 0.0], [19.9, -19.9, 19.9]]);
-        // Queries on the points themselves and exactly one radius from one along an axis.
-        for p in pts.chunks_exact(d).take(50) {
-            queries.push([p[0], p[1], p[2]]);
-            queries.push([p[0] + r, p[1], p[2]]);
-            queries.push([p[0], p[1] - r, p[2]]);
-        }
-        let mut found = 0;
-        for q in queries {
-            let mut seen = vec![false; pts.len() / d];
-            g.for_each_near(&q, |j| seen[j] = true);
-            for (j, p) in pts.chunks_exact(d).enumerate() {
-                let d2: f64 = p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum();
-                if d2 <= r * r {
-                    assert!(seen[j], "missed point {j} at distance {}", d2.sqrt());
-                    found += 1;
-                }
-            }
-        }
-        assert!(found > 100, "{found}");
-    }
-
-    #[test]
-    fn finds_every_point_within_the_radius() {
-        let mut rng = crate::distance::tests::Rng::new(99);
-        // Sparse in 3-D (under one point per radius-wide cell): cells one radius wide.
-        let pts: Vec<f64> = (0..3 * 2000).map(|_| rng.uniform(-20.0, 20.0)).collect();
-        check_finds_every_point(&pts, 3.0, false, &mut rng);
-        assert!(Grid::visit_fraction(&pts, 3, 3.0) < 0.2);
-        // Dense and planar (a swarm in its box, z = 0): half-radius cells visited by chords.
-        let pts: Vec<f64> = (0..3000)
-            .flat_map(|_| [rng.uniform(-20.0, 20.0), rng.uniform(-20.0, 20.0), 0.0])
-            .collect();
-        check_finds_every_point(&pts, 3.0, true, &mut rng);
-        // Dense in 3-D.
-        let pts: Vec<f64> = (0..3 * 20_000).map(|_| rng.uniform(-8.0, 8.0)).collect();
-        check_finds_every_point(&pts, 2.0, true, &mut rng);
-    }
 }

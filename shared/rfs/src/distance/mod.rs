@@ -56,11 +56,10 @@
 
 mod cost;
 mod eval;
-mod grid;
+#[doc(hidden)] // not API: public for the unit tests in tests/all/unit
+pub mod grid;
 mod pairs;
 mod spec;
-#[cfg(test)]
-mod tests;
 
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;

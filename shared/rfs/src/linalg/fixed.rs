@@ -14,11 +14,11 @@
 use super::LN_2PI;
 
 /// A row-major `R x C` matrix on the stack (`m[r][c]`); `Mat<D>` is square.
-pub(crate) type Mat<const R: usize, const C: usize = R> = [[f64; C]; R];
+pub type Mat<const R: usize, const C: usize = R> = [[f64; C]; R];
 
 /// Loads a row-major `R x C` matrix from a slice of length `R * C`.
 #[inline(always)]
-pub(crate) fn load<const R: usize, const C: usize>(s: &[f64]) -> Mat<R, C> {
+pub fn load<const R: usize, const C: usize>(s: &[f64]) -> Mat<R, C> {
     let mut m = [[0.0; C]; R];
     for r in 0..R {
         m[r].copy_from_slice(&s[r * C..(r + 1) * C]);
@@ -28,7 +28,7 @@ pub(crate) fn load<const R: usize, const C: usize>(s: &[f64]) -> Mat<R, C> {
 
 /// Stores a row-major `R x C` matrix into a slice of length `R * C`.
 #[inline(always)]
-pub(crate) fn store<const R: usize, const C: usize>(m: &Mat<R, C>, out: &mut [f64]) {
+pub fn store<const R: usize, const C: usize>(m: &Mat<R, C>, out: &mut [f64]) {
     for r in 0..R {
         out[r * C..(r + 1) * C].copy_from_slice(&m[r]);
     }
@@ -36,7 +36,7 @@ pub(crate) fn store<const R: usize, const C: usize>(m: &Mat<R, C>, out: &mut [f6
 
 /// Loads a vector of length `N`.
 #[inline(always)]
-pub(crate) fn vload<const N: usize>(s: &[f64]) -> [f64; N] {
+pub fn vload<const N: usize>(s: &[f64]) -> [f64; N] {
     let mut v = [0.0; N];
     v.copy_from_slice(&s[..N]);
     v
@@ -44,7 +44,7 @@ pub(crate) fn vload<const N: usize>(s: &[f64]) -> [f64; N] {
 
 /// `A B`.
 #[inline(always)]
-pub(crate) fn mul<const R: usize, const K: usize, const C: usize>(
+pub fn mul<const R: usize, const K: usize, const C: usize>(
     a: &Mat<R, K>,
     b: &Mat<K, C>,
 ) -> Mat<R, C> {
@@ -62,7 +62,7 @@ pub(crate) fn mul<const R: usize, const K: usize, const C: usize>(
 
 /// `A^T B`, each entry summed over the shared row index in order.
 #[inline(always)]
-pub(crate) fn mul_at<const K: usize, const R: usize, const C: usize>(
+pub fn mul_at<const K: usize, const R: usize, const C: usize>(
     a: &Mat<K, R>,
     b: &Mat<K, C>,
 ) -> Mat<R, C> {
@@ -81,7 +81,7 @@ pub(crate) fn mul_at<const K: usize, const R: usize, const C: usize>(
 
 /// `A B^T`.
 #[inline(always)]
-pub(crate) fn mul_bt<const R: usize, const K: usize, const C: usize>(
+pub fn mul_bt<const R: usize, const K: usize, const C: usize>(
     a: &Mat<R, K>,
     b: &Mat<C, K>,
 ) -> Mat<R, C> {
@@ -100,7 +100,7 @@ pub(crate) fn mul_bt<const R: usize, const K: usize, const C: usize>(
 
 /// `A x`.
 #[inline(always)]
-pub(crate) fn mat_vec<const R: usize, const C: usize>(a: &Mat<R, C>, x: &[f64; C]) -> [f64; R] {
+pub fn mat_vec<const R: usize, const C: usize>(a: &Mat<R, C>, x: &[f64; C]) -> [f64; R] {
     let mut o = [0.0; R];
     for r in 0..R {
         let mut s = 0.0;
@@ -114,7 +114,7 @@ pub(crate) fn mat_vec<const R: usize, const C: usize>(a: &Mat<R, C>, x: &[f64; C
 
 /// `(A + A^T) / 2`: keeps round-off from breaking the symmetry of a covariance.
 #[inline(always)]
-pub(crate) fn symmetrise<const N: usize>(a: &mut Mat<N>) {
+pub fn symmetrise<const N: usize>(a: &mut Mat<N>) {
     for r in 0..N {
         for c in 0..r {
             let v = 0.5 * (a[r][c] + a[c][r]);
@@ -126,7 +126,7 @@ pub(crate) fn symmetrise<const N: usize>(a: &mut Mat<N>) {
 
 /// `sum_i y_i^2`, in order.
 #[inline(always)]
-pub(crate) fn norm2<const N: usize>(y: &[f64; N]) -> f64 {
+pub fn norm2<const N: usize>(y: &[f64; N]) -> f64 {
     let mut s = 0.0;
     for v in y {
         s += v * v;
@@ -138,7 +138,7 @@ pub(crate) fn norm2<const N: usize>(y: &[f64; N]) -> f64 {
 /// above the diagonal), or `None` as soon as a pivot `j` (the value whose square root becomes
 /// `L_jj`) fails `pivot_ok(j, pivot)`.
 #[inline(always)]
-pub(crate) fn cholesky_by<const N: usize>(
+pub fn cholesky_by<const N: usize>(
     a: &Mat<N>,
     pivot_ok: impl Fn(usize, f64) -> bool,
 ) -> Option<Mat<N>> {
@@ -167,13 +167,13 @@ pub(crate) fn cholesky_by<const N: usize>(
 /// [`cholesky_by`] accepting only finite positive pivots: `None` when `A` is not (numerically)
 /// positive definite or not finite.
 #[inline(always)]
-pub(crate) fn cholesky<const N: usize>(a: &Mat<N>) -> Option<Mat<N>> {
+pub fn cholesky<const N: usize>(a: &Mat<N>) -> Option<Mat<N>> {
     cholesky_by(a, |_, d| d > 0.0 && d.is_finite())
 }
 
 /// Reciprocals of the diagonal of `L`.
 #[inline(always)]
-pub(crate) fn inv_diagonal<const N: usize>(l: &Mat<N>) -> [f64; N] {
+pub fn inv_diagonal<const N: usize>(l: &Mat<N>) -> [f64; N] {
     let mut d = [0.0; N];
     for i in 0..N {
         d[i] = 1.0 / l[i][i];
@@ -183,7 +183,7 @@ pub(crate) fn inv_diagonal<const N: usize>(l: &Mat<N>) -> [f64; N] {
 
 /// Solves `L y = b` by forward substitution, given the reciprocals of the diagonal of `L`.
 #[inline(always)]
-pub(crate) fn forward<const N: usize>(l: &Mat<N>, inv_diag: &[f64; N], b: &[f64; N]) -> [f64; N] {
+pub fn forward<const N: usize>(l: &Mat<N>, inv_diag: &[f64; N], b: &[f64; N]) -> [f64; N] {
     let mut y = [0.0; N];
     for i in 0..N {
         let mut s = b[i];
@@ -197,11 +197,7 @@ pub(crate) fn forward<const N: usize>(l: &Mat<N>, inv_diag: &[f64; N], b: &[f64;
 
 /// Solves `L^T x = y` by back substitution, given the reciprocals of the diagonal of `L`.
 #[inline(always)]
-pub(crate) fn backward_t<const N: usize>(
-    l: &Mat<N>,
-    inv_diag: &[f64; N],
-    y: &[f64; N],
-) -> [f64; N] {
+pub fn backward_t<const N: usize>(l: &Mat<N>, inv_diag: &[f64; N], y: &[f64; N]) -> [f64; N] {
     let mut x = [0.0; N];
     for i in (0..N).rev() {
         let mut s = y[i];
@@ -215,26 +211,26 @@ pub(crate) fn backward_t<const N: usize>(
 
 /// `x^T A^-1 x` through the Cholesky factor of `A` and the reciprocals of its diagonal.
 #[inline(always)]
-pub(crate) fn mahalanobis2<const N: usize>(l: &Mat<N>, inv_diag: &[f64; N], x: &[f64; N]) -> f64 {
+pub fn mahalanobis2<const N: usize>(l: &Mat<N>, inv_diag: &[f64; N], x: &[f64; N]) -> f64 {
     norm2(&forward(l, inv_diag, x))
 }
 
 /// `ln det (L L^T)` of a bare factor: the sum of the logarithms of its diagonal
 /// ([`super::ln_det_from_diagonal`]).
 #[inline(always)]
-pub(crate) fn ln_det<const N: usize>(l: &Mat<N>) -> f64 {
+pub fn ln_det<const N: usize>(l: &Mat<N>) -> f64 {
     super::ln_det_from_diagonal((0..N).map(|a| l[a][a]))
 }
 
 /// Number of stored entries of a packed lower triangle.
-pub(crate) const fn packed_len(d: usize) -> usize {
+pub const fn packed_len(d: usize) -> usize {
     d * (d + 1) / 2
 }
 
 /// Lower-triangular Cholesky factor `L` of an SPD matrix `S = L L^T` (entries above the diagonal are
 /// 0); its solves divide by the diagonal.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct Tri<const D: usize> {
+pub struct Tri<const D: usize> {
     pub l: Mat<D>,
 }
 
@@ -331,7 +327,7 @@ impl<const D: usize> Tri<D> {
     }
 
     /// `S^-1 b` by two triangular solves.
-    #[cfg(test)]
+    #[cfg(feature = "testing")]
     pub fn solve(&self, b: &[f64; D]) -> [f64; D] {
         self.solve_lt(&self.solve_l(b))
     }
@@ -381,76 +377,5 @@ impl<const D: usize> Tri<D> {
             }
         }
         s
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn factor_solves_and_precision() {
-        let a: Mat<3> = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
-        let t = Tri::new(&a).unwrap();
-        let p = t.product();
-        for r in 0..3 {
-            for c in 0..3 {
-                assert!((p[r][c] - a[r][c]).abs() < 1e-14);
-            }
-        }
-        let b = [1.0, -2.0, 0.5];
-        let x = t.solve(&b);
-        for r in 0..3 {
-            let ax: f64 = (0..3).map(|c| a[r][c] * x[c]).sum();
-            assert!((ax - b[r]).abs() < 1e-13);
-        }
-        let prec = t.precision();
-        for r in 0..3 {
-            for c in 0..3 {
-                let v: f64 = (0..3).map(|k| a[r][k] * prec[k][c]).sum();
-                assert!((v - if r == c { 1.0 } else { 0.0 }).abs() < 1e-13);
-            }
-        }
-        let det = 4.0 * (3.0 * 2.0 - 0.04) - 1.0 * (2.0 - 0.1) + 0.5 * (0.2 - 1.5);
-        assert!((t.ln_det() - f64::ln(det)).abs() < 1e-13);
-        assert!((ln_det(&t.l) - f64::ln(det)).abs() < 1e-13);
-        let mut packed = [0.0; 6];
-        t.pack(&mut packed);
-        assert_eq!(Tri::<3>::unpack(&packed), t);
-        assert!(t.lambda_max_bound() >= 4.0);
-        // One recurrence: the same factor through either interface.
-        assert_eq!(cholesky(&a), Some(t.l));
-    }
-
-    #[test]
-    fn rejects_indefinite_and_nan() {
-        assert!(Tri::<2>::new(&[[1.0, 2.0], [2.0, 1.0]]).is_none());
-        assert!(Tri::<2>::new(&[[f64::NAN, 0.0], [0.0, 1.0]]).is_none());
-        assert!(cholesky(&[[1.0, 2.0], [2.0, 1.0]]).is_none());
-        assert!(cholesky(&[[f64::NAN]]).is_none());
-        // The pivot rules differ on an infinite pivot only.
-        assert!(cholesky(&[[f64::INFINITY]]).is_none());
-        assert!(Tri::<1>::new(&[[f64::INFINITY]]).is_some());
-    }
-
-    #[test]
-    fn cholesky_and_solves_agree_with_the_matrix() {
-        let a: Mat<3, 3> = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
-        let l = cholesky(&a).unwrap();
-        let llt = mul_bt(&l, &l);
-        for r in 0..3 {
-            for c in 0..3 {
-                assert!((llt[r][c] - a[r][c]).abs() < 1e-14);
-            }
-        }
-        let inv = inv_diagonal(&l);
-        let b = [1.0, -2.0, 0.5];
-        let x = backward_t(&l, &inv, &forward(&l, &inv, &b));
-        let ax = mat_vec(&a, &x);
-        for i in 0..3 {
-            assert!((ax[i] - b[i]).abs() < 1e-13);
-        }
-        let q: f64 = (0..3).map(|i| b[i] * x[i]).sum();
-        assert!((mahalanobis2(&l, &inv, &b) - q).abs() < 1e-13);
     }
 }

@@ -19,15 +19,15 @@
 //! pivots they accept (the in-place [`slice::cholesky_in_place`] also rejects pivots that are small
 //! relative to the diagonal).
 
-pub(crate) mod checked;
-pub(crate) mod fixed;
-pub(crate) mod slice;
+pub mod checked;
+pub mod fixed;
+pub mod slice;
 
 /// ln(2 pi) (public as [`crate::gaussian::LN_2PI`]).
 pub const LN_2PI: f64 = 1.837_877_066_409_345_3;
 
 /// Row-major copy of a matrix (the layout of [`crate::Mixture`] covariances).
-pub(crate) fn row_major(m: &nalgebra::DMatrix<f64>) -> Vec<f64> {
+pub fn row_major(m: &nalgebra::DMatrix<f64>) -> Vec<f64> {
     let mut v = Vec::with_capacity(m.len());
     for r in 0..m.nrows() {
         for c in 0..m.ncols() {
@@ -39,7 +39,7 @@ pub(crate) fn row_major(m: &nalgebra::DMatrix<f64>) -> Vec<f64> {
 
 /// `ln det (L L^T) = 2 sum_i ln L_ii` from the diagonal of a Cholesky factor `L`, summed in order.
 #[inline]
-pub(crate) fn ln_det_from_diagonal(diag: impl IntoIterator<Item = f64>) -> f64 {
+pub fn ln_det_from_diagonal(diag: impl IntoIterator<Item = f64>) -> f64 {
     2.0 * diag.into_iter().map(f64::ln).sum::<f64>()
 }
 
@@ -49,6 +49,8 @@ pub(crate) fn ln_det_from_diagonal(diag: impl IntoIterator<Item = f64>) -> f64 {
 /// - `with_dim!(d, fallback, D => body)`: `d` in `1..=6`.
 /// - `with_dim!(d, [1, 2, 3], fallback, D => body)`: `d` in the listed values.
 /// - `with_dim!((nx, nu), [(6, 3), (4, 2)], fallback, (NX, NU) => body)`: the listed pairs.
+#[doc(hidden)] // not API: exported for the unit tests (`rfs::with_dim!`)
+#[macro_export]
 macro_rules! with_dim {
     (($a:expr, $b:expr), [$(($va:literal, $vb:literal)),+ $(,)?], $fallback:expr, ($A:ident, $B:ident) => $body:expr) => {
         match ($a, $b) {
@@ -74,49 +76,8 @@ macro_rules! with_dim {
         }
     };
     ($d:expr, $fallback:expr, $D:ident => $body:expr) => {
-        $crate::linalg::with_dim!($d, [1, 2, 3, 4, 5, 6], $fallback, $D => $body)
+        $crate::with_dim!($d, [1, 2, 3, 4, 5, 6], $fallback, $D => $body)
     };
 }
 
-pub(crate) use with_dim;
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn pick(d: usize) -> Option<usize> {
-        with_dim!(d, None, D => Some(D))
-    }
-
-    fn pick_pair(a: usize, b: usize) -> Option<(usize, usize)> {
-        with_dim!((a, b), [(6, 3), (4, 2)], None, (A, B) => Some((A, B)))
-    }
-
-    #[test]
-    fn dispatch_binds_the_dimension() {
-        assert_eq!(
-            (0..8).map(pick).collect::<Vec<_>>(),
-            [
-                None,
-                Some(1),
-                Some(2),
-                Some(3),
-                Some(4),
-                Some(5),
-                Some(6),
-                None
-            ]
-        );
-        assert_eq!(with_dim!(2usize, [2, 3], 0, D => D * 10), 20);
-        assert_eq!(with_dim!(1usize, [2, 3], 0, D => D * 10), 0);
-        assert_eq!(pick_pair(6, 3), Some((6, 3)));
-        assert_eq!(pick_pair(4, 2), Some((4, 2)));
-        assert_eq!(pick_pair(3, 6), None);
-    }
-
-    #[test]
-    fn ln_det_sums_logs() {
-        let v = ln_det_from_diagonal([2.0, 3.0]);
-        assert_eq!(v, 2.0 * (2f64.ln() + 3f64.ln()));
-    }
-}
+pub use crate::with_dim;

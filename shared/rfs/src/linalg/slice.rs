@@ -9,7 +9,7 @@
 /// are rejected rather than producing huge gains. The recurrence is that of
 /// [`super::fixed::cholesky_by`].
 #[inline]
-pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+pub fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
     debug_assert!(a.len() >= n * n);
     let tol = n.max(1) as f64 * f64::EPSILON;
     for j in 0..n {
@@ -40,7 +40,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 /// Solves `L L^T X = B` in place for `B` row-major `n x m` (`m` right-hand sides as columns), with `l`
 /// the factor from [`cholesky_in_place`]. Divides by the diagonal; zero entries of `L` are skipped.
 #[inline]
-pub(crate) fn cholesky_solve_in_place(l: &[f64], n: usize, b: &mut [f64], m: usize) {
+pub fn cholesky_solve_in_place(l: &[f64], n: usize, b: &mut [f64], m: usize) {
     debug_assert!(b.len() >= n * m);
     // Forward: L Y = B.
     for i in 0..n {
@@ -76,71 +76,20 @@ pub(crate) fn cholesky_solve_in_place(l: &[f64], n: usize, b: &mut [f64], m: usi
 
 /// Dot product.
 #[inline]
-pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// Infinity norm.
 #[inline]
-pub(crate) fn norm_inf(a: &[f64]) -> f64 {
+pub fn norm_inf(a: &[f64]) -> f64 {
     a.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
 }
 
 /// Gershgorin bound on the largest eigenvalue of a symmetric row-major `d x d` matrix: the largest
 /// absolute row sum.
-pub(crate) fn gershgorin_bound(a: &[f64], d: usize) -> f64 {
+pub fn gershgorin_bound(a: &[f64], d: usize) -> f64 {
     (0..d)
         .map(|r| a[r * d..(r + 1) * d].iter().map(|v| v.abs()).sum::<f64>())
         .fold(0.0, f64::max)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn cholesky_solves_spd_system() {
-        // A = M M^T + I, 4 x 4.
-        let m = [
-            1.0, 2.0, 0.5, -1.0, 0.0, 1.0, 3.0, 2.0, -2.0, 0.5, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0,
-        ];
-        let n = 4;
-        let mut a = vec![0.0; 16];
-        for i in 0..n {
-            for j in 0..n {
-                let mut s = if i == j { 1.0 } else { 0.0 };
-                for k in 0..n {
-                    s += m[i * n + k] * m[j * n + k];
-                }
-                a[i * n + j] = s;
-            }
-        }
-        let x = [1.0, -2.0, 3.0, 0.5, 2.0, 1.0, -1.0, 4.0];
-        let mut b = vec![0.0; 8];
-        for i in 0..n {
-            for c in 0..2 {
-                b[i * 2 + c] = (0..n).map(|k| a[i * n + k] * x[k * 2 + c]).sum();
-            }
-        }
-        let mut l = a.clone();
-        assert!(cholesky_in_place(&mut l, n));
-        cholesky_solve_in_place(&l, n, &mut b, 2);
-        for (got, want) in b.iter().zip(x) {
-            assert!((got - want).abs() < 1e-12, "{got} vs {want}");
-        }
-        // The same recurrence as the fixed-size factor.
-        let fixed = super::super::fixed::cholesky::<4>(&super::super::fixed::load(&a)).unwrap();
-        assert_eq!(fixed.as_flattened(), &l[..]);
-        assert!(gershgorin_bound(&a, n) >= a[0]);
-    }
-
-    #[test]
-    fn cholesky_rejects_indefinite_and_singular() {
-        let mut a = vec![1.0, 2.0, 2.0, 1.0];
-        assert!(!cholesky_in_place(&mut a, 2));
-        let mut s = vec![1.0, 1.0, 1.0, 1.0];
-        assert!(!cholesky_in_place(&mut s, 2));
-        let mut nan = vec![f64::NAN, 0.0, 0.0, 1.0];
-        assert!(!cholesky_in_place(&mut nan, 2));
-    }
 }

@@ -559,6 +559,3 @@ fn log_sum_exp(xs: impl Iterator<Item = f64> + Clone) -> f64 {
     }
     max + xs.map(|x| (x - max).exp()).sum::<f64>().ln()
 }
-
-#[cfg(test)]
-mod tests;

@@ -13,7 +13,7 @@ const MAXG: usize = 3;
 type Key = [i64; MAXG];
 
 /// Points as a row-major array of their selected coordinates (`d` each, in index order).
-pub(crate) struct Coords {
+pub struct Coords {
     pub n: usize,
     pub d: usize,
     pub x: Vec<f64>,
@@ -43,13 +43,13 @@ impl Coords {
 
 /// Squared Euclidean distance summed in coordinate order: bit for bit the sum the dense code forms.
 #[inline]
-pub(super) fn d2(a: &[f64], b: &[f64]) -> f64 {
+pub fn d2(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>()
 }
 
 /// A small multiplicative hasher for cell keys (deterministic; no per-process random state).
 #[derive(Default)]
-pub(super) struct CellHasher(u64);
+pub struct CellHasher(u64);
 
 impl CellHasher {
     #[inline]
@@ -85,7 +85,7 @@ impl Hasher for CellHasher {
 }
 
 /// The grid: occupied cells, each with its points in ascending index order.
-pub(crate) struct Grid {
+pub struct Grid {
     gd: usize,
     dims: [usize; MAXG],
     origin: [f64; MAXG],
@@ -429,7 +429,7 @@ impl Grid {
 
 /// What [`Grid::search`] reports.
 #[derive(Clone, Copy)]
-pub(crate) enum Event {
+pub enum Event {
     /// An occupied cell and a lower bound on the distance of its points.
     Cell(u32, f64),
     /// A ring is done; every point not visited yet is at least this far.

@@ -43,7 +43,8 @@
 
 mod dense;
 mod geometric;
-pub(crate) mod grid;
+#[doc(hidden)] // not API: public for the unit tests in tests/all/unit
+pub mod grid;
 mod pairing;
 mod sparse;
 pub mod tracks;
@@ -278,21 +279,4 @@ pub fn count_within<T: AsRef<[f64]>, A: AsRef<[f64]>>(
             grid.any_within(&q, radius, |j| d2(&q, pts.pt(j as usize)).sqrt() <= radius)
         })
         .count())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn assignment_picks_the_anti_diagonal() {
-        let c = [10.0, 1.0, 1.0, 10.0];
-        let a = assign(&c, 2, 2).unwrap();
-        assert_eq!(a.row_to_col, vec![Some(1), Some(0)]);
-        assert_eq!(a.cost, 2.0);
-        let tall = [5.0, 1.0, 3.0];
-        let a = assign(&tall, 3, 1).unwrap();
-        assert_eq!(a.row_to_col, vec![None, Some(0), None]);
-        assert!(assign(&[f64::NAN], 1, 1).is_err());
-    }
 }

@@ -4,7 +4,7 @@
 
 /// A JSON value.
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) enum Json {
+pub enum Json {
     Null,
     Bool(bool),
     Num(f64),
@@ -17,14 +17,14 @@ type R<T> = std::result::Result<T, String>;
 
 impl Json {
     /// The value of `key` in an object (first occurrence).
-    pub(crate) fn get(&self, key: &str) -> Option<&Json> {
+    pub fn get(&self, key: &str) -> Option<&Json> {
         match self {
             Json::Obj(kv) => kv.iter().find(|(k, _)| k == key).map(|(_, v)| v),
             _ => None,
         }
     }
     /// The value of a required `key`.
-    pub(crate) fn field(&self, key: &str) -> R<&Json> {
+    pub fn field(&self, key: &str) -> R<&Json> {
         if !matches!(self, Json::Obj(_)) {
             return Err("not a JSON object".into());
         }
@@ -32,7 +32,7 @@ impl Json {
             .ok_or_else(|| format!("missing field \"{key}\""))
     }
     /// Checks that this is an object whose keys are all in `allowed`, each at most once.
-    pub(crate) fn check_keys(&self, allowed: &[&str]) -> R<()> {
+    pub fn check_keys(&self, allowed: &[&str]) -> R<()> {
         let Json::Obj(kv) = self else {
             return Err("not a JSON object".into());
         };
@@ -53,14 +53,14 @@ impl Json {
         }
         Ok(())
     }
-    pub(crate) fn as_f64(&self, what: &str) -> R<f64> {
+    pub fn as_f64(&self, what: &str) -> R<f64> {
         match self {
             Json::Num(v) => Ok(*v),
             _ => Err(format!("{what}: not a number")),
         }
     }
     /// A non-negative integer (exactly representable).
-    pub(crate) fn as_index(&self, what: &str) -> R<u64> {
+    pub fn as_index(&self, what: &str) -> R<u64> {
         let v = self.as_f64(what)?;
         if v >= 0.0 && v.fract() == 0.0 && v <= 9_007_199_254_740_992.0 {
             Ok(v as u64)
@@ -68,14 +68,14 @@ impl Json {
             Err(format!("{what}: {v} is not a non-negative integer"))
         }
     }
-    pub(crate) fn as_array(&self, what: &str) -> R<&[Json]> {
+    pub fn as_array(&self, what: &str) -> R<&[Json]> {
         match self {
             Json::Arr(a) => Ok(a),
             _ => Err(format!("{what}: not an array")),
         }
     }
     /// An array of arrays of numbers.
-    pub(crate) fn as_vectors(&self, what: &str) -> R<Vec<Vec<f64>>> {
+    pub fn as_vectors(&self, what: &str) -> R<Vec<Vec<f64>>> {
         self.as_array(what)?
             .iter()
             .enumerate()
@@ -88,7 +88,7 @@ impl Json {
             .collect()
     }
     /// An array of matrices, each an array of rows of numbers.
-    pub(crate) fn as_matrices(&self, what: &str) -> R<Vec<Vec<Vec<f64>>>> {
+    pub fn as_matrices(&self, what: &str) -> R<Vec<Vec<Vec<f64>>>> {
         self.as_array(what)?
             .iter()
             .enumerate()
@@ -103,7 +103,7 @@ struct Parser<'a> {
 }
 
 /// Parses one complete JSON value (surrounding whitespace allowed, nothing else).
-pub(crate) fn parse_line(line: &str) -> R<Json> {
+pub fn parse_line(line: &str) -> R<Json> {
     let mut p = Parser {
         s: line.as_bytes(),
         i: 0,
@@ -292,53 +292,5 @@ impl Parser<'_> {
                 }
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn parses_values_and_rejects_garbage() {
-        let v = parse_line(r#" {"k": 3, "z": [[1.5, -2e3], []], "s": "a\"b\u0041", "n": null} "#)
-            .unwrap();
-        assert_eq!(v.field("k").unwrap().as_index("k").unwrap(), 3);
-        assert_eq!(
-            v.field("z").unwrap().as_vectors("z").unwrap(),
-            vec![vec![1.5, -2000.0], vec![]]
-        );
-        assert_eq!(v.get("s"), Some(&Json::Str("a\"bA".into())));
-        for bad in [
-            "{\"a\": NaN}",
-            "{\"a\": 1",
-            "[1,]",
-            "{\"a\": 1e999}",
-            "{} x",
-            "{\"a\": -}",
-            "01x",
-        ] {
-            assert!(parse_line(bad).is_err(), "{bad}");
-        }
-        assert!(v.check_keys(&["k", "z", "s", "n"]).is_ok());
-        let e = v.check_keys(&["k", "z", "s"]).unwrap_err();
-        assert!(e.contains("unknown key \"n\""), "{e}");
-        let d = parse_line(r#"{"k": 1, "k": 2}"#).unwrap();
-        assert!(
-            d.check_keys(&["k"])
-                .unwrap_err()
-                .contains("duplicate key \"k\"")
-        );
-        assert_eq!(
-            parse_line("[[[1, 2], [3, 4]]]")
-                .unwrap()
-                .as_matrices("P")
-                .unwrap(),
-            vec![vec![vec![1.0, 2.0], vec![3.0, 4.0]]]
-        );
-        // Correctly rounded: the shortest representation reads back exactly.
-        let x = 0.1f64 + 0.2;
-        let s = format!("[{}]", serde_json::to_string(&x).unwrap());
-        assert_eq!(parse_line(&s).unwrap(), Json::Arr(vec![Json::Num(x)]));
     }
 }

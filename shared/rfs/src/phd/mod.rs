@@ -19,9 +19,11 @@
 //! assert!(report.expected_cardinality > 0.0);
 //! ```
 
-mod cells;
+#[doc(hidden)] // not API: public for the unit tests in tests/all/unit
+pub mod cells;
 pub mod io;
-mod json;
+#[doc(hidden)] // not API: public for the unit tests in tests/all/unit
+pub mod json;
 pub mod params;
 pub mod predict;
 pub mod reduce;

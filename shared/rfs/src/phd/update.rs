@@ -143,7 +143,8 @@ pub fn update<Z: AsRef<[f64]>>(
 /// labeled multi-Bernoulli filter): per component of `predicted` the predicted measurement, gain and
 /// posterior covariance, and every (measurement, component) pair inside the gate with the log of
 /// `p_D w q(z)`, grouped by measurement (read them with [`UpdateWorkspace::pairs_of`]).
-pub(crate) fn gate<Z: AsRef<[f64]>>(
+#[doc(hidden)] // not API: public for the unit tests
+pub fn gate<Z: AsRef<[f64]>>(
     params: &PhdParams,
     predicted: &Mixture,
     scan: &[Z],

@@ -24,7 +24,8 @@ use std::path::{Component, Path, PathBuf};
 /// The manifest every output directory carries.
 pub const MANIFEST: &str = ".rfs-output.json";
 /// The program named in manifests.
-const PROGRAM: &str = "rfs-swarm";
+#[doc(hidden)] // not API: public for the unit tests
+pub const PROGRAM: &str = "rfs-swarm";
 /// How many offending names an error lists.
 const NAMES_SHOWN: usize = 6;
 
@@ -52,12 +53,13 @@ impl OutputKind {
 
 /// The content of [`MANIFEST`].
 #[derive(Debug, Serialize, Deserialize)]
-struct Manifest {
-    program: String,
-    version: String,
-    kind: String,
+#[doc(hidden)] // not API: public for the unit tests
+pub struct Manifest {
+    pub program: String,
+    pub version: String,
+    pub kind: String,
     /// Every file of the directory as written, sorted (the manifest itself excluded).
-    files: Vec<String>,
+    pub files: Vec<String>,
 }
 
 /// Is `name` a plain file name (one normal path component)?
@@ -606,6 +608,3 @@ pub fn check_run_output(s: &Scenario, out: &Path) -> Result<()> {
     }
     Ok(())
 }
-
-#[cfg(test)]
-mod tests;

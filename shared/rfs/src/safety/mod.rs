@@ -3,7 +3,8 @@
 //! controls that keeps every pair at least `d` apart over the step).
 
 pub mod filter;
-mod near;
+#[doc(hidden)] // not API: public for the unit tests in tests/all/unit
+pub mod near;
 pub(crate) mod qp;
 pub mod separation;
 

@@ -15,14 +15,14 @@ const MAX_MU: f64 = 0.5;
 const MAX_MEAN_KEY: f64 = 1.0;
 
 /// A pair's requirement: `need(i, j)`.
-pub(super) type Need<'a> = &'a (dyn Fn(usize, usize) -> f64 + Sync);
+pub type Need<'a> = &'a (dyn Fn(usize, usize) -> f64 + Sync);
 
 /// The pairs whose straight-between-instants distance comes below `need(e, f) + slack`, sorted.
 /// `path[s]` holds every agent's `d` positions at instant `s`; `own[i]` is agent `i`'s share of
 /// any pair's requirement beyond `base` (`need(i, j) + slack <= base + own[i] + own[j]`). By the
 /// agents' motion relative to the swarm's own (one neighbour grid) when the swarm moves nearly as
 /// one, else by pieces of segments (a grid per piece): the same pairs either way.
-pub(super) fn near_pairs(
+pub fn near_pairs(
     path: &[Vec<f64>],
     d: usize,
     own: &[f64],
@@ -79,7 +79,8 @@ fn comes_near(path: &[Vec<f64>], d: usize, i: usize, j: usize, limit: f64) -> bo
 /// tested on every segment. A formed rotating formation (`M_s` a small rotation, `e = 0`) or a
 /// synchronised transit (`e` small) searches about what one piece of one segment did. `None`
 /// when the fit is poor (`mu` or the mean `k` too large).
-fn by_relative_motion(
+#[doc(hidden)] // not API: public for the unit tests
+pub fn by_relative_motion(
     path: &[Vec<f64>],
     d: usize,
     own: &[f64],
@@ -206,7 +207,8 @@ fn by_relative_motion(
 /// agent with the larger `k` (the lower index on ties), within `base + 2 k`, and tested over the
 /// whole segment. (A deployment's first steps move agents metres a segment, nearly together: one
 /// grid per segment searched its neighbours out to twice that, 300 ms a round at 10,000 agents.)
-fn by_pieces(
+#[doc(hidden)] // not API: public for the unit tests
+pub fn by_pieces(
     path: &[Vec<f64>],
     d: usize,
     own: &[f64],
@@ -275,74 +277,4 @@ fn by_pieces(
     out.sort_unstable();
     out.dedup();
     out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// `n` agents in a `side` box (a few placed close), moved over 12 instants by a rotation
-    /// through `angle` about the origin, a drift and a per-agent wobble of up to `wobble`.
-    fn path(n: usize, side: f64, angle: f64, wobble: f64, seed: u64) -> Vec<Vec<f64>> {
-        let mut s = seed;
-        let mut next = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let p0: Vec<[f64; 3]> = (0..n)
-            .map(|_| [side * (next() - 0.5), side * (next() - 0.5), 0.0])
-            .collect();
-        let w: Vec<[f64; 2]> = (0..n)
-            .map(|_| [wobble * (next() - 0.5), wobble * (next() - 0.5)])
-            .collect();
-        (0..=12)
-            .map(|s| {
-                let t = s as f64 / 12.0;
-                let (sin, cos) = (angle * t).sin_cos();
-                p0.iter()
-                    .zip(&w)
-                    .flat_map(|(p, w)| {
-                        [
-                            cos * p[0] - sin * p[1] + 0.3 * t + w[0] * t * t,
-                            sin * p[0] + cos * p[1] - 0.1 * t + w[1] * t,
-                            0.0,
-                        ]
-                    })
-                    .collect()
-            })
-            .collect()
-    }
-
-    #[test]
-    fn the_relative_motion_search_finds_the_pairs_the_pieces_find() {
-        let need = |i: usize, j: usize| 0.5 + 0.01 * ((i + j) % 3) as f64;
-        let mut used = 0;
-        for (seed, (n, side, angle, wobble)) in [
-            (400, 12.0, 0.05, 0.0),
-            (400, 12.0, 0.1, 0.3),
-            (800, 14.0, 0.02, 0.8),
-            (300, 8.0, 0.3, 2.0),
-            (300, 8.0, 0.0, 6.0),
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            let path = path(n, side, angle, wobble, seed as u64 + 1);
-            let own: Vec<f64> = (0..n).map(|i| 0.01 + 0.02 * (i % 5) as f64).collect();
-            let slack = 0.1;
-            let base = 0.5 + slack;
-            let want = by_pieces(&path, 3, &own, base, slack, &need);
-            assert!(!want.is_empty(), "case {seed}: no near pairs to find");
-            if let Some(got) = by_relative_motion(&path, 3, &own, base, slack, &need) {
-                used += 1;
-                assert_eq!(got, want, "case {seed}");
-            }
-            assert_eq!(near_pairs(&path, 3, &own, base, slack, &need), want);
-        }
-        // The rotating and the lightly wobbling cases take the relative search; the wild one
-        // falls back to the pieces.
-        assert!((2..5).contains(&used), "{used}");
-    }
 }

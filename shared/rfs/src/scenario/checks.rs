@@ -5,7 +5,7 @@ use super::{ControllerKind, ControllerSection, FilterSection, ScenarioSpec};
 use crate::dynamics::LinearModel;
 
 /// A key and the problem with its value.
-pub(super) type KeyProblem = (String, String);
+pub type KeyProblem = (String, String);
 
 /// The largest magnitude of a position or mean the scenario may give: squares and sums of
 /// squares of it stay far from overflowing (1e15 m is over 6000 astronomical units).
@@ -31,7 +31,7 @@ fn bad<T>(key: &str, problem: String) -> Result<T, KeyProblem> {
 }
 
 /// `name`: printable and usable as a file name (it names run directories and plots).
-pub(super) fn check_name(name: &str) -> Result<(), KeyProblem> {
+pub fn check_name(name: &str) -> Result<(), KeyProblem> {
     if name.trim().is_empty() {
         return bad(
             "name",
@@ -54,7 +54,7 @@ pub(super) fn check_name(name: &str) -> Result<(), KeyProblem> {
 }
 
 /// `dt` and the built model: every entry of F and B finite (a huge `dt` overflows them).
-pub(super) fn check_model_entries(spec: &ScenarioSpec, m: &LinearModel) -> Result<(), KeyProblem> {
+pub fn check_model_entries(spec: &ScenarioSpec, m: &LinearModel) -> Result<(), KeyProblem> {
     let finite = |x: &nalgebra::DMatrix<f64>| x.iter().all(|v| v.is_finite());
     if !(finite(&m.a) && finite(&m.b)) {
         return bad(
@@ -89,7 +89,7 @@ pub(super) fn check_model_entries(spec: &ScenarioSpec, m: &LinearModel) -> Resul
 }
 
 /// Every value of `v` at most [`MAX_MAGNITUDE`] in magnitude.
-pub(super) fn check_magnitude(key: &str, v: &[f64]) -> Result<(), KeyProblem> {
+pub fn check_magnitude(key: &str, v: &[f64]) -> Result<(), KeyProblem> {
     match v.iter().find(|x| !(x.abs() <= MAX_MAGNITUDE)) {
         Some(x) => bad(
             key,
@@ -104,7 +104,7 @@ pub(super) fn check_magnitude(key: &str, v: &[f64]) -> Result<(), KeyProblem> {
 }
 
 /// `desired.pattern_scale`: a positive finite size.
-pub(super) fn check_pattern_scale(v: f64) -> Result<(), KeyProblem> {
+pub fn check_pattern_scale(v: f64) -> Result<(), KeyProblem> {
     if !(v.is_finite() && v > 0.0 && v <= MAX_MAGNITUDE) {
         return bad(
             "desired.pattern_scale",
@@ -118,7 +118,7 @@ pub(super) fn check_pattern_scale(v: f64) -> Result<(), KeyProblem> {
 }
 
 /// `[filter]`'s numbers, each in its range.
-pub(super) fn check_filter(f: &FilterSection) -> Result<(), KeyProblem> {
+pub fn check_filter(f: &FilterSection) -> Result<(), KeyProblem> {
     let key = |k: &str| format!("filter.{k}");
     let check = |k: &str, v: Option<f64>, ok: fn(f64) -> bool, want: &str| match v {
         Some(v) if !ok(v) => bad(&key(k), format!("{} {want}", num(v))),
@@ -203,7 +203,7 @@ pub(super) fn check_filter(f: &FilterSection) -> Result<(), KeyProblem> {
 
 /// `[controller]`'s numbers, each in its range (the options of the other controller are
 /// refused where the controller is built, `stages::build`).
-pub(super) fn check_controller(c: &ControllerSection) -> Result<(), KeyProblem> {
+pub fn check_controller(c: &ControllerSection) -> Result<(), KeyProblem> {
     let key = |k: &str| format!("controller.{k}");
     let check = |k: &str, v: Option<f64>, ok: fn(f64) -> bool, want: &str| match v {
         Some(v) if !ok(v) => bad(&key(k), format!("{} {want}", num(v))),
@@ -262,7 +262,7 @@ pub(super) fn check_controller(c: &ControllerSection) -> Result<(), KeyProblem> 
 
 /// The key inside `[model]` of a serde error that named only `model` (its `kind` tag hides the
 /// path): the model table read again as the variant's own fields.
-pub(super) fn model_key_error(model: &toml::Value) -> Option<KeyProblem> {
+pub fn model_key_error(model: &toml::Value) -> Option<KeyProblem> {
     #[derive(serde::Deserialize)]
     #[serde(deny_unknown_fields)]
     #[allow(dead_code)]
@@ -302,93 +302,5 @@ pub(super) fn model_key_error(model: &toml::Value) -> Option<KeyProblem> {
             .err()
             .map(path_of),
         _ => None,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn numbers_print_at_a_sensible_precision() {
-        assert_eq!(num(1e300), "1e300");
-        assert_eq!(num(-1e200), "-1e200");
-        assert_eq!(num(0.008), "0.008");
-        assert_eq!(num(5.0), "5");
-        assert_eq!(num(1e-7), "1e-7");
-        assert_eq!(num(f64::NAN), "NaN");
-    }
-
-    #[test]
-    fn names_are_non_empty_printable_and_without_slashes() {
-        assert!(check_name("cw77_imperfect").is_ok());
-        assert!(check_name("my run 2").is_ok());
-        for (bad, says) in [
-            ("", "is empty"),
-            ("  ", "is empty"),
-            ("a/b", "'/'"),
-            ("a\0b", "U+0000"),
-            ("a\nb", "U+000A"),
-        ] {
-            let (key, p) = check_name(bad).unwrap_err();
-            assert_eq!(key, "name");
-            assert!(p.contains(says), "{bad:?}: {p}");
-        }
-    }
-
-    #[test]
-    fn each_controller_value_is_reported_at_its_own_key() {
-        let base: ControllerSection = toml::from_str("kind = \"ilqr\"\nr = 1.0").unwrap();
-        for (set, key) in [
-            ("tol_rel = -1.0", "controller.tol_rel"),
-            ("tol_grad = nan", "controller.tol_grad"),
-            ("mu0 = nan", "controller.mu0"),
-            ("c1 = 5.0", "controller.c1"),
-            ("delta0 = 0.5", "controller.delta0"),
-            ("mu_min = 0.0", "controller.mu_min"),
-            ("memory = 0", "controller.memory"),
-            ("max_iter = 0", "controller.max_iter"),
-        ] {
-            let c: ControllerSection =
-                toml::from_str(&format!("kind = \"ilqr\"\nr = 1.0\n{set}")).unwrap();
-            assert_eq!(check_controller(&c).unwrap_err().0, key, "{set}");
-        }
-        assert!(check_controller(&base).is_ok());
-    }
-
-    #[test]
-    fn filter_values_out_of_range_name_their_key() {
-        for (set, key) in [
-            ("prune_threshold = 5.0", "filter.prune_threshold"),
-            ("prune_threshold = 1.0", "filter.prune_threshold"),
-            ("ospa_order = 0.0", "filter.ospa_order"),
-            ("ospa_cutoff = 0.0", "filter.ospa_cutoff"),
-            ("p_survive = 1.5", "filter.p_survive"),
-            ("gate = -1.0", "filter.gate"),
-            ("max_components = 0", "filter.max_components"),
-            ("existence_prune = 1.0", "filter.existence_prune"),
-            ("track_components = 0", "filter.track_components"),
-            ("gibbs_sweeps = 0", "filter.gibbs_sweeps"),
-        ] {
-            let f: FilterSection = toml::from_str(&format!("kind = \"phd\"\n{set}")).unwrap();
-            assert_eq!(check_filter(&f).unwrap_err().0, key, "{set}");
-        }
-        let ok: FilterSection = toml::from_str("kind = \"phd\"\nprune_threshold = 1e-5").unwrap();
-        assert!(check_filter(&ok).is_ok());
-        let f: FilterSection = toml::from_str("kind = \"phd\"\nhypotheses = 50").unwrap();
-        let (key, p) = check_filter(&f).unwrap_err();
-        assert_eq!(key, "filter.hypotheses");
-        assert!(p.contains("kind = \"lmb\""), "{p}");
-        let f: FilterSection = toml::from_str("kind = \"lmb\"\nhypotheses = 50").unwrap();
-        assert!(check_filter(&f).is_ok());
-    }
-
-    #[test]
-    fn a_bad_value_inside_model_names_the_key_inside_model() {
-        let m: toml::Value =
-            toml::from_str("kind = \"linear\"\ntransition = [[1.0]]\npositions = [0, -1]").unwrap();
-        let (key, p) = model_key_error(&m).unwrap();
-        assert_eq!(key, "model.positions[1]");
-        assert!(p.contains("-1"), "{p}");
     }
 }

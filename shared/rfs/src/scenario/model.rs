@@ -5,7 +5,7 @@ use crate::dynamics::{self, LinearModel};
 use crate::error::{Result, RfsError};
 
 /// The discrete model of a `[model] kind = "linear"` section, or the key and the problem.
-pub(super) fn linear_model(
+pub fn linear_model(
     transition: &[Vec<f64>],
     control: Option<&[Vec<f64>]>,
     positions: &[usize],

@@ -5,7 +5,7 @@ use super::PlantSection;
 /// Checks the scheduled births and deaths against the run and each other, as the plant will carry
 /// them out (tick by tick: that tick's deaths in file order, then its births in file order; ids
 /// 0..n for the initial agents, then counting on at each birth). Returns the key and the problem.
-pub(super) fn check_schedule(
+pub fn check_schedule(
     p: &PlantSection,
     steps: u64,
     n_initial: u64,

@@ -3,6 +3,7 @@
 //! so a test is named by its file: `cargo test -p rfs --test all phd_vo::` runs one of them.
 
 mod support;
+mod unit;
 
 mod assignment_pairing;
 mod assignment_scale;

@@ -1,16 +1,18 @@
 //! iLQR's unit tests: the per-block backward pass equals the sequential one bit for bit, and the expected reduction is exact on a linear-quadratic problem.
 
-use super::*;
-use crate::cost::{PositionCost, QuadraticCost};
-use crate::dynamics::double_integrator;
+use rfs::control::problem::ControlProblem;
+
+use rfs::control::ilqr::*;
+use rfs::cost::{PositionCost, QuadraticCost};
+use rfs::dynamics::double_integrator;
 
 /// The parallel per-component backward pass gives the sequential group-by-group pass's
 /// gains, feedforward and expected reduction bit for bit (on an indefinite cost, at a mu where
 /// it factors and at one where it does not).
 #[test]
 fn blocks_backward_matches_the_sequential_pass_bit_for_bit() {
-    use crate::control::testcost::AttractRepelCost;
-    let model = crate::dynamics::clohessy_wiltshire(0.00110678, 30.0).unwrap();
+    use rfs::control::testcost::AttractRepelCost;
+    let model = rfs::dynamics::clohessy_wiltshire(0.00110678, 30.0).unwrap();
     let (n, t) = (40, 6);
     let owned: Vec<AttractRepelCost> = (0..t)
         .map(|k| AttractRepelCost {

@@ -1,8 +1,12 @@
 //! The output directories' rules: what an output replaces, refuses and leaves; the lock; the size check.
 
-use super::*;
-use crate::run::writer::RunWriter;
-use crate::run::writer::tests::{cols, err_of};
+use rfs::scenario::Scenario;
+use std::fs::{self};
+use std::path::Path;
+
+use crate::unit::run::writer::{cols, err_of};
+use rfs::run::output_dir::*;
+use rfs::run::writer::RunWriter;
 
 /// Every path under `dir` with its type and contents, sorted: equal before and after means
 /// byte for byte untouched.
@@ -287,7 +291,7 @@ fn the_size_estimate_is_close_from_above_and_reads_well() {
     let s = Scenario::load(&cfg, &[]).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    crate::run::run_in_process(&s, &out, &mut |_, _| {}).unwrap();
+    rfs::run::run_in_process(&s, &out, &mut |_, _| {}).unwrap();
     let written: u64 = fs::read_dir(&out)
         .unwrap()
         .flatten()

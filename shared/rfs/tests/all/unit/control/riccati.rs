@@ -1,13 +1,13 @@
 //! The Riccati step's unit test: the blocked dense step equals the scalar step to rounding.
 
-use super::*;
+use rfs::control::riccati::*;
 
 /// The blocked dense step computes what the scalar step computes (to rounding), on a random
 /// coupled group of 12 Clohessy-Wiltshire components (72 states), at several `mu`, including
 /// the verdict on positive definiteness.
 #[test]
 fn dense_step_matches_the_scalar_step() {
-    let model = crate::dynamics::clohessy_wiltshire(0.00110678, 30.0).unwrap();
+    let model = rfs::dynamics::clohessy_wiltshire(0.00110678, 30.0).unwrap();
     let (nx, nu, group) = (6, 3, 12);
     let (gn, gm) = (group * nx, group * nu);
     let a: Vec<f64> = (0..nx * nx).map(|i| model.a[(i / nx, i % nx)]).collect();

@@ -1,9 +1,9 @@
 //! Unit tests of the controllers on small problems with known answers.
 
-use super::*;
-use crate::cost::{PositionCost, QuadraticCost};
-use crate::dynamics::{LinearModel, clohessy_wiltshire, double_integrator};
 use nalgebra::{DMatrix, DVector};
+use rfs::control::*;
+use rfs::cost::{PositionCost, QuadraticCost};
+use rfs::dynamics::{LinearModel, clohessy_wiltshire, double_integrator};
 
 fn di() -> LinearModel {
     double_integrator(0.1).unwrap()
@@ -858,3 +858,7 @@ fn a_spent_budget_without_gains_refresh_changes_only_the_gains() {
         assert!(lean.diagnostics.grad_norm.is_finite());
     }
 }
+
+mod ilqr;
+mod lbfgs;
+mod riccati;

@@ -1,9 +1,12 @@
 //! Unit tests: values against a naive reference (nalgebra Cholesky, log-sum-exp), gradients and
 //! Hessians against central finite differences, fast paths against the general code.
 
-use super::*;
-use crate::cost::PositionCost;
-use crate::gaussian::{cholesky, ln_normal, ln_sum_exp};
+use rfs::error::RfsError;
+use rfs::mixture::Mixture;
+
+use rfs::cost::PositionCost;
+use rfs::distance::*;
+use rfs::gaussian::{cholesky, ln_normal, ln_sum_exp};
 
 /// SplitMix64: deterministic test randomness.
 pub(super) struct Rng(u64);
@@ -623,3 +626,5 @@ fn one_dimensional_and_five_dimensional() {
         }
     }
 }
+
+mod grid;

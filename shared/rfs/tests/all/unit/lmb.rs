@@ -1,7 +1,10 @@
-use super::*;
-use crate::gaussian::LN_2PI;
-use crate::phd::vo;
 use nalgebra::DMatrix;
+use rfs::dynamics::LinearModel;
+use rfs::gaussian::LN_2PI;
+use rfs::lmb::*;
+use rfs::mixture::Mixture;
+use rfs::phd::vo;
+use rfs::phd::{ComponentCap, PhdParams};
 
 /// A 2-D random walk observed directly: state `[x, y]`, `A = I`, no control, `H = I`, `R = r I`.
 fn walk(r_noise: f64, p_d: f64, clutter: f64) -> (LinearModel, LmbParams) {
@@ -15,7 +18,7 @@ fn walk(r_noise: f64, p_d: f64, clutter: f64) -> (LinearModel, LmbParams) {
     };
     let phd = PhdParams {
         p_s: 1.0,
-        sensor: crate::measurement::SensorModel {
+        sensor: rfs::measurement::SensorModel {
             measured: vec![0, 1],
             p_detect: p_d,
             noise: DMatrix::identity(2, 2) * r_noise,
@@ -223,9 +226,9 @@ fn vo_lmb() -> LmbParams {
 #[test]
 fn on_vos_scenario_the_count_beats_the_phds_and_labels_hold() {
     let model = vo::cv_model(1.0).unwrap();
-    let sim = crate::phd::sim::simulate(&vo::sim_params(11, 0.0).unwrap()).unwrap();
+    let sim = rfs::phd::sim::simulate(&vo::sim_params(11, 0.0).unwrap()).unwrap();
     let mut lmb = Lmb::with_prior(vo_lmb(), &Mixture::new(4).unwrap()).unwrap();
-    let mut phd = crate::phd::GmPhd::new(vo::phd_params()).unwrap();
+    let mut phd = rfs::phd::GmPhd::new(vo::phd_params()).unwrap();
     let (mut e_lmb, mut e_phd) = (0.0, 0.0);
     // Truth id -> the label last seen nearest to it (within 20 m), to count switches.
     let mut last: std::collections::BTreeMap<u64, Label> = Default::default();
@@ -270,7 +273,7 @@ fn on_vos_scenario_the_count_beats_the_phds_and_labels_hold() {
 #[test]
 fn same_scans_same_bits_and_snapshots_restore() {
     let model = vo::cv_model(1.0).unwrap();
-    let sim = crate::phd::sim::simulate(&vo::sim_params(5, 0.0).unwrap()).unwrap();
+    let sim = rfs::phd::sim::simulate(&vo::sim_params(5, 0.0).unwrap()).unwrap();
     let mut a = Lmb::with_prior(vo_lmb(), &Mixture::new(4).unwrap()).unwrap();
     let mut b = a.clone();
     let mut snap = None;
@@ -382,3 +385,6 @@ fn a_group_far_over_the_budget_is_sampled_and_stays_a_distribution() {
         st.existence
     );
 }
+
+mod assoc;
+mod cardinality;

@@ -1,0 +1,4 @@
+mod output_dir;
+mod record;
+mod summary;
+mod writer;

@@ -1,0 +1,2 @@
+mod near;
+mod separation;
