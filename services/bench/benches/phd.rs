@@ -26,18 +26,8 @@ struct Case {
 }
 
 fn case(n: usize, clutter: f64) -> Case {
-    let vo::ScaleScene {
-        params,
-        prior,
-        scans,
-        ..
-    } = vo::scale_scene(n, clutter).unwrap();
+    let (params, filter, scan) = vo::warmed_scale_filter(n, clutter).unwrap();
     let model = vo::cv_model(1.0).unwrap();
-    let mut filter = GmPhd::with_prior(params.clone(), prior).unwrap();
-    for scan in &scans[1..6] {
-        filter.step(&model, None, scan).unwrap();
-    }
-    let scan = scans[6].clone();
     let mut probe = filter.clone();
     let rep = probe.step(&model, None, &scan).unwrap();
     eprintln!(

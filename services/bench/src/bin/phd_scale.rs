@@ -25,18 +25,7 @@ impl Instant {
 }
 
 fn case(n: usize, clutter: f64) -> (PhdParams, GmPhd, Vec<Vec<f64>>) {
-    let vo::ScaleScene {
-        params,
-        prior,
-        scans,
-        ..
-    } = vo::scale_scene(n, clutter).unwrap();
-    let model = vo::cv_model(1.0).unwrap();
-    let mut filter = GmPhd::with_prior(params.clone(), prior).unwrap();
-    for scan in &scans[1..6] {
-        filter.step(&model, None, scan).unwrap();
-    }
-    (params, filter, scans[6].clone())
+    vo::warmed_scale_filter(n, clutter).unwrap()
 }
 
 fn hash(m: &Mixture, h: &mut u64) {

@@ -19,8 +19,8 @@
 //! that drives the step) stay exact.
 
 use super::problem::{
-    ControlProblem, Diagnostics, Dims, Evaluator, FeedbackGains, Solution, StopReason, check_plan,
-    steps_per_task,
+    ControlProblem, Diagnostics, Dims, Evaluator, FeedbackGains, Solution, StopReason,
+    adjoint_step, check_plan, steps_per_task,
 };
 use super::riccati::{self, BlockOut, Scratch, StepModel};
 use crate::error::{Result, RfsError};
@@ -556,25 +556,13 @@ impl Work {
                 }
             }
             for i in 0..n {
-                let li = &self.lam[i * nx..(i + 1) * nx];
-                let ui = &self.u[k * m + i * nu..k * m + (i + 1) * nu];
-                for c in 0..nu {
-                    let mut g = 0.0;
-                    for e in 0..nu {
-                        g += ev.r2[c * nu + e] * ui[e];
-                    }
-                    for (r, l) in li.iter().enumerate() {
-                        g += ev.b[r * nu + c] * l;
-                    }
-                    self.grad[k * m + i * nu + c] = g;
-                }
-                for c in 0..nx {
-                    self.lam2[i * nx + c] = li
-                        .iter()
-                        .enumerate()
-                        .map(|(r, l)| ev.a[r * nx + c] * l)
-                        .sum();
-                }
+                adjoint_step(
+                    (&ev.r2, &ev.a, &ev.b),
+                    &self.u[k * m + i * nu..k * m + (i + 1) * nu],
+                    &self.lam[i * nx..(i + 1) * nx],
+                    &mut self.grad[k * m + i * nu..k * m + (i + 1) * nu],
+                    &mut self.lam2[i * nx..(i + 1) * nx],
+                );
             }
             std::mem::swap(&mut self.lam, &mut self.lam2);
         }

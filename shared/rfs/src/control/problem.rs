@@ -64,6 +64,16 @@ pub struct Dims {
 }
 
 impl Dims {
+    /// The controls of step `k` in a plan of these sizes, `n * nu`.
+    pub fn step_controls<'a>(&self, plan: &'a [f64], k: usize) -> &'a [f64] {
+        let m = self.n * self.nu;
+        &plan[k * m..(k + 1) * m]
+    }
+    /// The states of step `k` (`0..=T`) in predicted states of these sizes, `n * nx`.
+    pub fn step_state<'a>(&self, states: &'a [f64], k: usize) -> &'a [f64] {
+        let s = self.n * self.nx;
+        &states[k * s..(k + 1) * s]
+    }
     /// Length of a plan, `t * n * nu`.
     pub fn plan_len(&self) -> usize {
         self.t * self.n * self.nu
@@ -341,17 +351,15 @@ impl Solution {
 
     /// The controls of the first step, `n * nu`.
     pub fn first_controls(&self) -> &[f64] {
-        &self.plan[..self.dims.n * self.dims.nu]
+        self.controls(0)
     }
     /// Controls of step `k`.
     pub fn controls(&self, k: usize) -> &[f64] {
-        let m = self.dims.n * self.dims.nu;
-        &self.plan[k * m..(k + 1) * m]
+        self.dims.step_controls(&self.plan, k)
     }
     /// Predicted state at step `k` (`0..=T`).
     pub fn state(&self, k: usize) -> &[f64] {
-        let s = self.dims.n * self.dims.nx;
-        &self.states[k * s..(k + 1) * s]
+        self.dims.step_state(&self.states, k)
     }
 }
 
@@ -558,25 +566,13 @@ impl Evaluator {
             let uk = &u[k * m..(k + 1) * m];
             // g_k and lambda_k = A^T lambda_{k+1}.
             for i in 0..n {
-                let li = &self.lam[i * nx..(i + 1) * nx];
-                let ui = &uk[i * nu..(i + 1) * nu];
-                for c in 0..nu {
-                    let mut gc = 0.0;
-                    for e in 0..nu {
-                        gc += self.r2[c * nu + e] * ui[e];
-                    }
-                    for (r, lr) in li.iter().enumerate() {
-                        gc += self.b[r * nu + c] * lr;
-                    }
-                    grad[k * m + i * nu + c] = gc;
-                }
-                for c in 0..nx {
-                    let mut v = 0.0;
-                    for (r, lr) in li.iter().enumerate() {
-                        v += self.a[r * nx + c] * lr;
-                    }
-                    self.lam2[i * nx + c] = v;
-                }
+                adjoint_step(
+                    (&self.r2, &self.a, &self.b),
+                    &uk[i * nu..(i + 1) * nu],
+                    &self.lam[i * nx..(i + 1) * nx],
+                    &mut grad[k * m + i * nu..k * m + (i + 1) * nu],
+                    &mut self.lam2[i * nx..(i + 1) * nx],
+                );
             }
             std::mem::swap(&mut self.lam, &mut self.lam2);
         }
@@ -584,6 +580,37 @@ impl Evaluator {
         self.step_cost = step_cost;
         self.gpos_all = gpos;
         total
+    }
+}
+
+/// One component's step of the adjoint (backward) pass of the gradient: its gradient in its
+/// controls `u`, `g = R2 u + B^T lambda` (`R2 = R + R^T`), and `A^T lambda`, the costate one step
+/// earlier (before the cost's own term is added), each summed in a fixed order. `(r2, a, b)` are
+/// the component's row-major `nu x nu`, `nx x nx` and `nx x nu` matrices.
+pub(crate) fn adjoint_step(
+    (r2, a, b): (&[f64], &[f64], &[f64]),
+    u: &[f64],
+    lambda: &[f64],
+    g: &mut [f64],
+    at_lambda: &mut [f64],
+) {
+    let (nu, nx) = (u.len(), lambda.len());
+    for (c, gc) in g.iter_mut().enumerate() {
+        let mut t = 0.0;
+        for e in 0..nu {
+            t += r2[c * nu + e] * u[e];
+        }
+        for (r, lr) in lambda.iter().enumerate() {
+            t += b[r * nu + c] * lr;
+        }
+        *gc = t;
+    }
+    for (c, v) in at_lambda.iter_mut().enumerate() {
+        let mut t = 0.0;
+        for (r, lr) in lambda.iter().enumerate() {
+            t += a[r * nx + c] * lr;
+        }
+        *v = t;
     }
 }
 

@@ -65,6 +65,35 @@ impl Scratch {
     }
 }
 
+/// `t + sum_q mat[q][c] v_q`: column `c` of the row-major `mat` (`m` columns) against `v`, added
+/// to `t` in order of `q` (the run digests depend on the order). `B^T v`, `A^T v` and the rows of
+/// `B^T W`, `A^T Y` of the backward step are all this.
+#[inline(always)]
+fn add_column_dot(
+    mut t: f64,
+    mat: &[f64],
+    m: usize,
+    c: usize,
+    v: impl Iterator<Item = f64>,
+) -> f64 {
+    for (q, vq) in v.enumerate() {
+        t += mat[q * m + c] * vq;
+    }
+    t
+}
+
+/// Column `col` of the `nx` rows from `row0` of the row-major `m` with rows of length `w`.
+#[inline(always)]
+fn column(
+    m: &[f64],
+    row0: usize,
+    nx: usize,
+    w: usize,
+    col: usize,
+) -> impl Iterator<Item = f64> + '_ {
+    (0..nx).map(move |q| m[(row0 + q) * w + col])
+}
+
 /// One backward step for a group of `group` consecutive components with regularisation `mu`:
 /// from `V_x'`, `V_xx'` (`vx`, `vxx`, overwritten with `V_x`, `V_xx`) and the group's controls `uk`,
 /// writes the gains `kblk` (`gm x gn`) and feedforward `kf` (`gm`). Returns the step's terms of the
@@ -98,18 +127,10 @@ pub fn step_group(
         for jj in 0..group {
             let vb = &vr[jj * nx..(jj + 1) * nx];
             for c in 0..nu {
-                let mut t = 0.0;
-                for (q, vq) in vb.iter().enumerate() {
-                    t += vq * b[q * nu + c];
-                }
-                s.w[r * gmu + jj * nu + c] = t;
+                s.w[r * gmu + jj * nu + c] = add_column_dot(0.0, b, nu, c, vb.iter().copied());
             }
             for c in 0..nx {
-                let mut t = 0.0;
-                for (q, vq) in vb.iter().enumerate() {
-                    t += vq * a[q * nx + c];
-                }
-                s.y[r * gn + jj * nx + c] = t;
+                s.y[r * gn + jj * nx + c] = add_column_dot(0.0, a, nx, c, vb.iter().copied());
             }
         }
     }
@@ -120,34 +141,20 @@ pub fn step_group(
             for e in 0..nu {
                 t += r2[c * nu + e] * uk[ii * nu + e];
             }
-            for (q, vq) in vi.iter().enumerate() {
-                t += b[q * nu + c] * vq;
-            }
-            s.qu[ii * nu + c] = t;
+            s.qu[ii * nu + c] = add_column_dot(t, b, nu, c, vi.iter().copied());
         }
         for c in 0..nx {
-            let mut t = 0.0;
-            for (q, vq) in vi.iter().enumerate() {
-                t += a[q * nx + c] * vq;
-            }
-            s.qx[ii * nx + c] = t;
+            s.qx[ii * nx + c] = add_column_dot(0.0, a, nx, c, vi.iter().copied());
         }
         // Rows of Q_uu, Q_ux (B^T times rows of W, Y) and Q_xx (A^T times rows of Y).
+        let rows = |m, w, col| column(m, ii * nx, nx, w, col);
         for c in 0..nu {
             let row = ii * nu + c;
             for col in 0..gmu {
-                let mut t = 0.0;
-                for q in 0..nx {
-                    t += b[q * nu + c] * s.w[(ii * nx + q) * gmu + col];
-                }
-                s.quu[row * gmu + col] = t;
+                s.quu[row * gmu + col] = add_column_dot(0.0, b, nu, c, rows(&s.w, gmu, col));
             }
             for col in 0..gn {
-                let mut t = 0.0;
-                for q in 0..nx {
-                    t += b[q * nu + c] * s.y[(ii * nx + q) * gn + col];
-                }
-                s.qux[row * gn + col] = t;
+                s.qux[row * gn + col] = add_column_dot(0.0, b, nu, c, rows(&s.y, gn, col));
             }
             for e in 0..nu {
                 s.quu[row * gmu + ii * nu + e] += r2[c * nu + e];
@@ -156,11 +163,7 @@ pub fn step_group(
         for c in 0..nx {
             let row = ii * nx + c;
             for col in 0..gn {
-                let mut t = 0.0;
-                for q in 0..nx {
-                    t += a[q * nx + c] * s.y[(ii * nx + q) * gn + col];
-                }
-                s.qxx[row * gn + col] = t;
+                s.qxx[row * gn + col] = add_column_dot(0.0, a, nx, c, rows(&s.y, gn, col));
             }
         }
     }

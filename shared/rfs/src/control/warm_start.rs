@@ -167,13 +167,11 @@ pub struct TrackingPlan {
 impl TrackingPlan {
     /// Controls of step `k`, `n * nu`.
     pub fn controls(&self, k: usize) -> &[f64] {
-        let m = self.dims.n * self.dims.nu;
-        &self.plan[k * m..(k + 1) * m]
+        self.dims.step_controls(&self.plan, k)
     }
     /// Predicted state at step `k` (`0..=T`), `n * nx`.
     pub fn state(&self, k: usize) -> &[f64] {
-        let s = self.dims.n * self.dims.nx;
-        &self.states[k * s..(k + 1) * s]
+        self.dims.step_state(&self.states, k)
     }
 }
 

@@ -84,6 +84,20 @@ pub fn predict(
     )
 }
 
+/// A Gaussian's covariance carried through a linear map: `F P F^T + Q`, symmetrised (the
+/// survival and the spawn predictions).
+#[inline]
+fn propagate<const NX: usize>(f: &Mat<NX, NX>, p: &Mat<NX, NX>, q: &Mat<NX, NX>) -> Mat<NX, NX> {
+    let mut out = mul_bt(&mul(f, p), f);
+    for r in 0..NX {
+        for c in 0..NX {
+            out[r][c] += q[r][c];
+        }
+    }
+    symmetrise(&mut out);
+    out
+}
+
 fn predict_fixed<const NX: usize>(
     params: &PhdParams,
     model: &LinearModel,
@@ -123,14 +137,7 @@ fn predict_fixed<const NX: usize>(
                 mp[r] += s;
             }
         }
-        let mut pp = mul_bt(&mul(&a, &p), &a);
-        for r in 0..NX {
-            for c in 0..NX {
-                pp[r][c] += q[r][c];
-            }
-        }
-        symmetrise(&mut pp);
-        store(&pp, &mut pbuf[..NX * NX]);
+        store(&propagate(&a, &p, &q), &mut pbuf[..NX * NX]);
         out.push_unchecked(p_s * posterior.weight(i), &mp, &pbuf[..NX * NX]);
     }
     if !spawns.is_empty() {
@@ -142,14 +149,7 @@ fn predict_fixed<const NX: usize>(
                 for r in 0..NX {
                     ms[r] += d[r];
                 }
-                let mut ps = mul_bt(&mul(f, &p), f);
-                for r in 0..NX {
-                    for c in 0..NX {
-                        ps[r][c] += qb[r][c];
-                    }
-                }
-                symmetrise(&mut ps);
-                store(&ps, &mut pbuf[..NX * NX]);
+                store(&propagate(f, &p, qb), &mut pbuf[..NX * NX]);
                 out.push_unchecked(w * posterior.weight(i), &ms, &pbuf[..NX * NX]);
             }
         }

@@ -150,6 +150,28 @@ pub struct ScaleScene {
     pub truth: Vec<Vec<Vec<f64>>>,
 }
 
+/// The GM-PHD filter of the [`ScaleScene`] of `n` targets and `clutter` false alarms, run from
+/// its prior over scans 1 to 5, and scan 6, the next to process: the steady state whose step
+/// the scale benchmarks time. Also the scene's parameters.
+#[cfg(any(test, feature = "testing"))]
+pub fn warmed_scale_filter(
+    n: usize,
+    clutter: f64,
+) -> Result<(PhdParams, super::GmPhd, Vec<Vec<f64>>)> {
+    let ScaleScene {
+        params,
+        prior,
+        scans,
+        ..
+    } = scale_scene(n, clutter)?;
+    let model = cv_model(1.0)?;
+    let mut filter = super::GmPhd::with_prior(params.clone(), prior)?;
+    for scan in &scans[1..6] {
+        filter.step(&model, None, scan)?;
+    }
+    Ok((params, filter, scans[6].clone()))
+}
+
 /// The [`ScaleScene`] of `n` targets and `clutter` false alarms per scan (deterministic).
 #[cfg(any(test, feature = "testing"))]
 pub fn scale_scene(n: usize, clutter: f64) -> Result<ScaleScene> {
