@@ -70,6 +70,40 @@ impl RfsError {
     }
 }
 
+/// A problem with one value, line or argument, in words, for its caller to place: the caller
+/// wraps it in an [`RfsError`] (or a scenario key's error) that names the file and line, the key
+/// or the argument. What the parsers of single items (a JSON line, a points file's line, a matrix
+/// spec, a scan's time) return.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("{0}")]
+pub struct Problem(pub String);
+
+impl From<String> for Problem {
+    fn from(s: String) -> Self {
+        Problem(s)
+    }
+}
+
+impl From<&str> for Problem {
+    fn from(s: &str) -> Self {
+        Problem(s.to_string())
+    }
+}
+
+impl From<Problem> for String {
+    fn from(p: Problem) -> Self {
+        p.0
+    }
+}
+
+/// `Problem(format!(...))`.
+macro_rules! problem {
+    ($($arg:tt)*) => {
+        $crate::error::Problem(format!($($arg)*))
+    };
+}
+pub(crate) use problem;
+
 /// Result alias of the crate.
 pub type Result<T> = std::result::Result<T, RfsError>;
 

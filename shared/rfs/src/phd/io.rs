@@ -11,7 +11,7 @@
 //! written file reads back bit for bit.
 
 use super::json::{Json, parse_line};
-use crate::error::{Result, RfsError};
+use crate::error::{Problem, Result, RfsError, problem};
 use serde::Serialize;
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Write};
@@ -232,17 +232,17 @@ fn check_vectors(
     what: &str,
     v: &[Vec<f64>],
     dim: &mut Option<usize>,
-) -> std::result::Result<(), String> {
+) -> std::result::Result<(), Problem> {
     for (i, x) in v.iter().enumerate() {
         let d = *dim.get_or_insert(x.len());
         if x.len() != d || d == 0 {
-            return Err(format!(
+            return Err(problem!(
                 "{what} {i}: dimension mismatch (expected {d}, got {})",
                 x.len()
             ));
         }
         if x.iter().any(|a| !a.is_finite()) {
-            return Err(format!("{what} {i}: value is not finite"));
+            return Err(problem!("{what} {i}: value is not finite"));
         }
     }
     Ok(())
@@ -251,15 +251,15 @@ fn check_vectors(
 trait Record: Sized {
     /// The keys a line may hold.
     const KEYS: &'static [&'static str];
-    fn from_json(j: &Json) -> std::result::Result<Self, String>;
+    fn from_json(j: &Json) -> std::result::Result<Self, Problem>;
     fn k(&self) -> u64;
     fn t(&self) -> f64;
-    fn check(&self, dim: &mut Option<usize>) -> std::result::Result<(), String>;
+    fn check(&self, dim: &mut Option<usize>) -> std::result::Result<(), Problem>;
 }
 
 impl Record for Scan {
     const KEYS: &'static [&'static str] = &["k", "t", "z"];
-    fn from_json(j: &Json) -> std::result::Result<Self, String> {
+    fn from_json(j: &Json) -> std::result::Result<Self, Problem> {
         j.check_keys(Self::KEYS)?;
         Ok(Self {
             k: j.field("k")?.as_index("k")?,
@@ -273,14 +273,14 @@ impl Record for Scan {
     fn t(&self) -> f64 {
         self.t
     }
-    fn check(&self, dim: &mut Option<usize>) -> std::result::Result<(), String> {
+    fn check(&self, dim: &mut Option<usize>) -> std::result::Result<(), Problem> {
         check_vectors("measurement", &self.z, dim)
     }
 }
 
 impl Record for TruthFrame {
     const KEYS: &'static [&'static str] = &["k", "t", "x", "id"];
-    fn from_json(j: &Json) -> std::result::Result<Self, String> {
+    fn from_json(j: &Json) -> std::result::Result<Self, Problem> {
         j.check_keys(Self::KEYS)?;
         let id = match j.get("id") {
             None | Some(Json::Null) => None,
@@ -288,7 +288,7 @@ impl Record for TruthFrame {
                 v.as_array("id")?
                     .iter()
                     .map(|x| x.as_index("id"))
-                    .collect::<std::result::Result<Vec<u64>, String>>()?,
+                    .collect::<std::result::Result<Vec<u64>, Problem>>()?,
             ),
         };
         Ok(Self {
@@ -304,11 +304,11 @@ impl Record for TruthFrame {
     fn t(&self) -> f64 {
         self.t
     }
-    fn check(&self, dim: &mut Option<usize>) -> std::result::Result<(), String> {
+    fn check(&self, dim: &mut Option<usize>) -> std::result::Result<(), Problem> {
         if let Some(id) = &self.id
             && id.len() != self.x.len()
         {
-            return Err(format!(
+            return Err(problem!(
                 "id: {} identities for {} states",
                 id.len(),
                 self.x.len()
@@ -317,7 +317,7 @@ impl Record for TruthFrame {
         if let Some(id) = &self.id {
             let mut seen = std::collections::BTreeSet::new();
             if let Some(d) = id.iter().find(|i| !seen.insert(**i)) {
-                return Err(format!(
+                return Err(problem!(
                     "id: {d} is listed twice: every agent of a frame has its own id"
                 ));
             }
@@ -341,7 +341,7 @@ impl Record for EstimateFrame {
         "cardinality_dist",
         "sampled_groups",
     ];
-    fn from_json(j: &Json) -> std::result::Result<Self, String> {
+    fn from_json(j: &Json) -> std::result::Result<Self, Problem> {
         j.check_keys(Self::KEYS)?;
         Ok(Self {
             k: j.field("k")?.as_index("k")?,
@@ -364,10 +364,10 @@ impl Record for EstimateFrame {
                             let a = l.as_array("label")?;
                             match a {
                                 [b, i] => Ok([b.as_index("label")?, i.as_index("label")?]),
-                                _ => Err("label: not a [birth step, index] pair".to_string()),
+                                _ => Err("label: not a [birth step, index] pair".into()),
                             }
                         })
-                        .collect::<std::result::Result<_, _>>()?,
+                        .collect::<std::result::Result<_, Problem>>()?,
                 ),
             },
             r: match j.get("r") {
@@ -406,47 +406,47 @@ impl Record for EstimateFrame {
     fn t(&self) -> f64 {
         self.t
     }
-    fn check(&self, dim: &mut Option<usize>) -> std::result::Result<(), String> {
+    fn check(&self, dim: &mut Option<usize>) -> std::result::Result<(), Problem> {
         if !(self.cardinality.is_finite() && self.cardinality >= 0.0) {
             return Err("cardinality: not a finite non-negative number".into());
         }
         check_vectors("estimate", &self.x, dim)?;
         let n = self.x.len();
         if self.w.len() != n || self.p.len() != n {
-            return Err(format!(
+            return Err(problem!(
                 "w, P: {} weights and {} covariances for {n} estimates",
                 self.w.len(),
                 self.p.len()
             ));
         }
         if let Some(i) = self.w.iter().position(|w| !(w.is_finite() && *w > 0.0)) {
-            return Err(format!("w {i}: not a finite positive weight"));
+            return Err(problem!("w {i}: not a finite positive weight"));
         }
         if let Some(l) = &self.label
             && l.len() != n
         {
-            return Err(format!("label: {} labels for {n} estimates", l.len()));
+            return Err(problem!("label: {} labels for {n} estimates", l.len()));
         }
         if let Some(r) = &self.r {
             if r.len() != n {
-                return Err(format!("r: {} existences for {n} estimates", r.len()));
+                return Err(problem!("r: {} existences for {n} estimates", r.len()));
             }
             if let Some(i) = r.iter().position(|v| !(0.0..=1.0).contains(v)) {
-                return Err(format!("r {i}: not a probability"));
+                return Err(problem!("r {i}: not a probability"));
             }
         }
         if let Some(d) = &self.cardinality_dist
             && let Some(i) = d.p.iter().position(|v| !(0.0..=1.0).contains(v))
         {
-            return Err(format!("cardinality_dist.p {i}: not a probability"));
+            return Err(problem!("cardinality_dist.p {i}: not a probability"));
         }
         if let Some(d) = *dim {
             for (i, p) in self.p.iter().enumerate() {
                 if p.len() != d || p.iter().any(|r| r.len() != d) {
-                    return Err(format!("P {i}: not a {d} x {d} matrix"));
+                    return Err(problem!("P {i}: not a {d} x {d} matrix"));
                 }
                 if p.iter().flatten().any(|v| !v.is_finite()) {
-                    return Err(format!("P {i}: value is not finite"));
+                    return Err(problem!("P {i}: value is not finite"));
                 }
             }
         }

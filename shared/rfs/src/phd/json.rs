@@ -13,7 +13,9 @@ pub enum Json {
     Obj(Vec<(String, Json)>),
 }
 
-type R<T> = std::result::Result<T, String>;
+use crate::error::{Problem, problem};
+
+type R<T> = std::result::Result<T, Problem>;
 
 impl Json {
     /// The value of `key` in an object (first occurrence).
@@ -29,7 +31,7 @@ impl Json {
             return Err("not a JSON object".into());
         }
         self.get(key)
-            .ok_or_else(|| format!("missing field \"{key}\""))
+            .ok_or_else(|| problem!("missing field \"{key}\""))
     }
     /// Checks that this is an object whose keys are all in `allowed`, each at most once.
     pub fn check_keys(&self, allowed: &[&str]) -> R<()> {
@@ -38,7 +40,7 @@ impl Json {
         };
         for (i, (k, _)) in kv.iter().enumerate() {
             if !allowed.contains(&k.as_str()) {
-                return Err(format!(
+                return Err(problem!(
                     "unknown key \"{k}\" (expected {})",
                     allowed
                         .iter()
@@ -48,7 +50,7 @@ impl Json {
                 ));
             }
             if kv[..i].iter().any(|(k0, _)| k0 == k) {
-                return Err(format!("duplicate key \"{k}\""));
+                return Err(problem!("duplicate key \"{k}\""));
             }
         }
         Ok(())
@@ -56,7 +58,7 @@ impl Json {
     pub fn as_f64(&self, what: &str) -> R<f64> {
         match self {
             Json::Num(v) => Ok(*v),
-            _ => Err(format!("{what}: not a number")),
+            _ => Err(problem!("{what}: not a number")),
         }
     }
     /// A non-negative integer (exactly representable).
@@ -65,13 +67,13 @@ impl Json {
         if v >= 0.0 && v.fract() == 0.0 && v <= 9_007_199_254_740_992.0 {
             Ok(v as u64)
         } else {
-            Err(format!("{what}: {v} is not a non-negative integer"))
+            Err(problem!("{what}: {v} is not a non-negative integer"))
         }
     }
     pub fn as_array(&self, what: &str) -> R<&[Json]> {
         match self {
             Json::Arr(a) => Ok(a),
-            _ => Err(format!("{what}: not an array")),
+            _ => Err(problem!("{what}: not an array")),
         }
     }
     /// An array of arrays of numbers.
@@ -111,7 +113,7 @@ pub fn parse_line(line: &str) -> R<Json> {
     let v = p.value(0)?;
     p.ws();
     if p.i != p.s.len() {
-        return Err(format!("trailing characters at column {}", p.i + 1));
+        return Err(problem!("trailing characters at column {}", p.i + 1));
     }
     Ok(v)
 }
@@ -124,12 +126,12 @@ impl Parser<'_> {
     }
     fn err<T>(&self, what: &str) -> R<T> {
         match self.s.get(self.i) {
-            Some(&c) => Err(format!(
+            Some(&c) => Err(problem!(
                 "{what}: unexpected '{}' at column {}",
                 c as char,
                 self.i + 1
             )),
-            None => Err(format!("{what}: unexpected end of line")),
+            None => Err(problem!("{what}: unexpected end of line")),
         }
     }
     fn eat(&mut self, c: u8) -> bool {
@@ -239,7 +241,7 @@ impl Parser<'_> {
         let text = std::str::from_utf8(&self.s[start..self.i]).map_err(|e| e.to_string())?;
         let v: f64 = text.parse().map_err(|_| format!("bad number {text}"))?;
         if !v.is_finite() {
-            return Err(format!("number {text} is out of range (not finite)"));
+            return Err(problem!("number {text} is out of range (not finite)"));
         }
         Ok(Json::Num(v))
     }
@@ -277,7 +279,7 @@ impl Parser<'_> {
                             self.i += 4;
                             out.push(char::from_u32(hex).unwrap_or('\u{fffd}'));
                         }
-                        _ => return Err(format!("bad escape at column {}", self.i)),
+                        _ => return Err(problem!("bad escape at column {}", self.i)),
                     }
                 }
                 _ => {

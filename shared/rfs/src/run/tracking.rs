@@ -13,7 +13,7 @@
 use super::closed_loop::OspaSettings;
 use super::output_dir::{AtomicDir, OutputKind};
 use super::summary::median_p99;
-use crate::error::{Result, RfsError};
+use crate::error::{Problem, Result, RfsError, problem};
 use crate::lmb::Lmb;
 use crate::metrics::tracks::{LabelSwitches, Tracks, ospa2};
 use crate::phd::io::{EstimateFrame, JsonlWriter, Recorded, Scan, TruthFrame};
@@ -90,11 +90,11 @@ pub fn track(
 }
 
 /// The number of steps of `dt` from `t0` to `t1`, or why it is not a whole positive number.
-fn steps_between(t0: f64, t1: f64, dt: f64) -> std::result::Result<u64, String> {
+fn steps_between(t0: f64, t1: f64, dt: f64) -> std::result::Result<u64, Problem> {
     let m = (t1 - t0) / dt;
     let whole = m.round();
     if !(whole >= 1.0 && (m - whole).abs() <= STEP_TOLERANCE && whole < 9.0e15) {
-        return Err(format!(
+        return Err(problem!(
             "t = {t1} is {m} steps of dt = {dt} s after the previous scan (t = {t0}): the filter \
              predicts whole steps, so scans must be a whole number (at least 1) of steps apart"
         ));
@@ -104,10 +104,10 @@ fn steps_between(t0: f64, t1: f64, dt: f64) -> std::result::Result<u64, String> 
 
 /// The whole steps of `dt` from a scan at `t0` (step `k0`) to one at `t1`, at most
 /// [`MAX_GAP_STEPS`], or why not.
-pub fn gap_steps(t0: f64, t1: f64, k0: u64, dt: f64) -> std::result::Result<u64, String> {
+pub fn gap_steps(t0: f64, t1: f64, k0: u64, dt: f64) -> std::result::Result<u64, Problem> {
     let m = steps_between(t0, t1, dt)?;
     if m > MAX_GAP_STEPS {
-        return Err(format!(
+        return Err(problem!(
             "t = {} is {m} steps of dt = {dt} s after the previous scan (k {k0}, t = {t0}): gaps of more than {MAX_GAP_STEPS} steps are refused (over one the prediction says nothing of the swarm)",
             crate::scenario::num(t1),
         ));
@@ -197,9 +197,9 @@ pub fn track_recorded(
     // Elapsed whole steps before each scan (the first scan is one step after the prior).
     let mut gaps = vec![1];
     for (i, w) in scans.records.windows(2).enumerate() {
-        let at = |problem: String| RfsError::Io {
+        let at = |problem: Problem| RfsError::Io {
             path: scans.location(i + 1),
-            problem,
+            problem: problem.into(),
         };
         // `t` decides the steps that elapsed (`k` only labels the scan).
         gaps.push(gap_steps(w[0].t, w[1].t, w[0].k, s.spec.dt).map_err(at)?);

@@ -9,6 +9,7 @@
 use super::checks::{KeyProblem, check_magnitude};
 use super::patterns;
 use super::spec::{DesiredSpec, PatternKind, PointsSpec, ScenarioSpec};
+use crate::error::{Problem, problem};
 use std::path::{Path, PathBuf};
 
 /// Each formation's first tick and its points, in tick order.
@@ -31,7 +32,7 @@ pub fn resolve(scenario_file: &str, name: &str) -> PathBuf {
 }
 
 /// The points of a points file, each with `np` coordinates, or `file:line: problem`.
-pub fn read_points(path: &Path, np: usize) -> std::result::Result<Vec<Vec<f64>>, String> {
+pub fn read_points(path: &Path, np: usize) -> std::result::Result<Vec<Vec<f64>>, Problem> {
     let name = path.display().to_string();
     crate::phd::io::check_regular_file(path, MAX_POINTS_FILE_BYTES).map_err(|e| e.to_string())?;
     let text = std::fs::read_to_string(path).map_err(|e| format!("{name}: {e}"))?;
@@ -45,7 +46,7 @@ pub fn read_points(path: &Path, np: usize) -> std::result::Result<Vec<Vec<f64>>,
         .peek()
         .map(|(_, l)| *l)
         .ok_or_else(|| format!("{name}: no points (the file is empty)"))?;
-    let at = |line: usize, problem: String| format!("{name}:{line}: {problem}");
+    let at = |line: usize, p: String| problem!("{name}:{line}: {p}");
     let mut points = Vec::new();
     if first.starts_with('[') || first.starts_with('{') {
         for (line, l) in lines {
@@ -83,7 +84,7 @@ pub fn read_points(path: &Path, np: usize) -> std::result::Result<Vec<Vec<f64>>,
                     .ok_or_else(|| at(line, format!("{axis} is {x}: not a number")))?;
                 p.push(x);
             }
-            points.push(fit(p, np).map_err(|e| at(line, e))?);
+            points.push(fit(p, np).map_err(|e| at(line, e.0))?);
         }
     } else {
         let (_, header) = lines.next().expect("peeked");
@@ -110,7 +111,7 @@ pub fn read_points(path: &Path, np: usize) -> std::result::Result<Vec<Vec<f64>>,
                     format!("has {} fields, the header {}", fields.len(), cols.len()),
                 ));
             }
-            let num = |c: usize| -> std::result::Result<f64, String> {
+            let num = |c: usize| -> std::result::Result<f64, Problem> {
                 fields[c].parse::<f64>().map_err(|_| {
                     at(
                         line,
@@ -122,19 +123,19 @@ pub fn read_points(path: &Path, np: usize) -> std::result::Result<Vec<Vec<f64>>,
             if let Some(cz) = cz {
                 p.push(num(cz)?);
             }
-            points.push(fit(p, np).map_err(|e| at(line, e))?);
+            points.push(fit(p, np).map_err(|e| at(line, e.0))?);
         }
     }
     if points.is_empty() {
-        return Err(format!("{name}: no points (only a header)"));
+        return Err(problem!("{name}: no points (only a header)"));
     }
     Ok(points)
 }
 
 /// A position read from a file as one of `np` coordinates (a planar point gets z = 0).
-fn fit(mut p: Vec<f64>, np: usize) -> std::result::Result<Vec<f64>, String> {
+fn fit(mut p: Vec<f64>, np: usize) -> std::result::Result<Vec<f64>, Problem> {
     if let Some(i) = p.iter().position(|x| !x.is_finite()) {
-        return Err(format!(
+        return Err(problem!(
             "{} is {}: every coordinate must be finite",
             ["x", "y", "z"][i.min(2)],
             p[i]
@@ -147,7 +148,7 @@ fn fit(mut p: Vec<f64>, np: usize) -> std::result::Result<Vec<f64>, String> {
         p.push(0.0);
         return Ok(p);
     }
-    Err(format!(
+    Err(problem!(
         "has {} coordinates, the model has {np} position axes",
         p.len()
     ))
@@ -184,7 +185,7 @@ pub fn points(
         }
         PointsSpec::File(name) => {
             let path = resolve(scenario_file, name);
-            let mut pts = read_points(&path, np).map_err(|p| bad("points", p))?;
+            let mut pts = read_points(&path, np).map_err(|p| bad("points", p.into()))?;
             let f = scale / 10.0;
             pts.iter_mut().flatten().for_each(|x| *x *= f);
             for (i, p) in pts.iter().enumerate() {

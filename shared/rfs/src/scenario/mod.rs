@@ -206,7 +206,7 @@ impl Scenario {
             .initial
             .cov
             .to_matrix(nx)
-            .map_err(|p| err("initial.cov", p))?;
+            .map_err(|p| err("initial.cov", p.into()))?;
         let mut initial = Mixture::new(nx).map_err(|e| wrap("initial", e))?;
         for (i, c) in spec.initial.components.iter().enumerate() {
             let key = format!("initial.components[{i}]");
@@ -223,7 +223,7 @@ impl Scenario {
             let cov = match &c.cov {
                 Some(cs) => cs
                     .to_matrix(nx)
-                    .map_err(|p| err(&format!("{key}.cov"), p))?,
+                    .map_err(|p| err(&format!("{key}.cov"), p.into()))?,
                 None => default_cov.clone(),
             };
             initial
@@ -338,7 +338,7 @@ impl Scenario {
             desired_cov = desired
                 .cov
                 .to_matrix(np)
-                .map_err(|p| err("desired.cov", p))?;
+                .map_err(|p| err("desired.cov", p.into()))?;
             crate::gaussian::cholesky("desired covariance", &desired_cov, np)
                 .map_err(|e| wrap("desired.cov", e))?;
             if !(desired.weight.is_finite() && desired.weight > 0.0) {
@@ -363,7 +363,9 @@ impl Scenario {
         let nu = model.nu();
         let mut r = Vec::new();
         if let Some(c) = &spec.controller {
-            r = c.r.to_matrix(nu).map_err(|p| err("controller.r", p))?;
+            r =
+                c.r.to_matrix(nu)
+                    .map_err(|p| err("controller.r", p.into()))?;
             crate::gaussian::cholesky("control weight R", &r, nu)
                 .map_err(|e| wrap("controller.r", e))?;
         }

@@ -1,6 +1,7 @@
 //! The scenario file's TOML schema as serde types (documented in `config/README.md`): what the file
 //! says, before [`super::Scenario::from_spec`] checks its meaning.
 
+use crate::error::{Problem, problem};
 use serde::{Deserialize, Serialize};
 
 /// A covariance written as a scalar (times identity), a diagonal, or a full matrix (rows).
@@ -20,19 +21,19 @@ pub enum CovSpec {
 
 impl CovSpec {
     /// The row-major `d x d` matrix, or a message on a size mismatch.
-    pub fn to_matrix(&self, d: usize) -> std::result::Result<Vec<f64>, String> {
+    pub fn to_matrix(&self, d: usize) -> std::result::Result<Vec<f64>, Problem> {
         let mut m = vec![0.0; d * d];
         match self {
             CovSpec::Scalar(s) => (0..d).for_each(|i| m[i * d + i] = *s),
             CovSpec::Diagonal(v) => {
                 if v.len() != d {
-                    return Err(format!("diagonal has {} entries, expected {d}", v.len()));
+                    return Err(problem!("diagonal has {} entries, expected {d}", v.len()));
                 }
                 (0..d).for_each(|i| m[i * d + i] = v[i]);
             }
             CovSpec::Full(rows) => {
                 if rows.len() != d || rows.iter().any(|r| r.len() != d) {
-                    return Err(format!("matrix is not {d} x {d}"));
+                    return Err(problem!("matrix is not {d} x {d}"));
                 }
                 for (i, r) in rows.iter().enumerate() {
                     m[i * d..(i + 1) * d].copy_from_slice(r);

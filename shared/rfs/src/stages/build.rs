@@ -2,11 +2,11 @@
 //! `[sensor]`, `[filter]`, `[distance]` and `[controller]` sections and maps them onto the stages'
 //! configurations. Errors name the file and the key.
 
+use super::chain::Stages;
 use super::controller::{ControllerStage, Policy};
 use super::estimator::Estimator;
 use super::plant::{Birth, Death, Plant, PlantConfig};
 use super::sensor::SensorConfig;
-use super::tick::Stages;
 use crate::control::{
     HessianMode, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions, WarmStart,
 };
@@ -271,14 +271,16 @@ pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
     let q = match &f.process_noise {
         Some(c) => c
             .to_matrix(nx)
-            .map_err(|p| bad("filter.process_noise", p))?,
+            .map_err(|p| bad("filter.process_noise", p.into()))?,
         None => vec![0.0; nx * nx],
     };
     let mut birth = Mixture::new(nx)?;
     for (i, b) in f.births.iter().enumerate() {
         let key = format!("filter.births[{i}]");
         let cov = match &b.cov {
-            Some(c) => c.to_matrix(nx).map_err(|p| bad(&format!("{key}.cov"), p))?,
+            Some(c) => c
+                .to_matrix(nx)
+                .map_err(|p| bad(&format!("{key}.cov"), p.into()))?,
             None => {
                 return Err(bad(
                     &format!("{key}.cov"),

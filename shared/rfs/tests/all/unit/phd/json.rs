@@ -23,11 +23,12 @@ fn parses_values_and_rejects_garbage() {
     }
     assert!(v.check_keys(&["k", "z", "s", "n"]).is_ok());
     let e = v.check_keys(&["k", "z", "s"]).unwrap_err();
-    assert!(e.contains("unknown key \"n\""), "{e}");
+    assert!(e.0.contains("unknown key \"n\""), "{e}");
     let d = parse_line(r#"{"k": 1, "k": 2}"#).unwrap();
     assert!(
         d.check_keys(&["k"])
             .unwrap_err()
+            .0
             .contains("duplicate key \"k\"")
     );
     assert_eq!(
