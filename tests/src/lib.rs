@@ -8,6 +8,9 @@
 //! only, once, in this package's unit test (which cargo runs before the test binaries); the test
 //! binaries find them fresh.
 
+#[cfg(test)]
+mod architecture;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;

@@ -2,12 +2,12 @@
 //! direction (sources drained into publishers, then the wake-ups that came with them).
 
 use std::collections::HashMap;
-use std::time::Duration;
+use std::sync::mpsc;
+use std::thread::JoinHandle;
 
-use anyhow::{Result, anyhow};
-use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::*;
-use wire::{EVENT_SAMPLE, StageId, Svc};
+use anyhow::{Context, Result, anyhow};
+use wire::iox::{Listener, Notifier};
+use wire::{Attached, EVENT_SAMPLE, StageId, Waiter};
 
 use crate::net::{self, Envelope};
 use crate::relay::{Check, Sink, Source, drain_events};
@@ -37,31 +37,57 @@ impl StageName {
     }
 }
 
-/// Blocks until one of `listeners` is notified or `timeout` passes (or a signal arrives).
-pub fn wait_any(ws: &WaitSet<Svc>, timeout: Duration) -> Result<()> {
-    ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
-        .map(|_| ())
-        .map_err(|e| anyhow!("waitset: {e:?}"))
+/// Starts the relay thread `name`, running `body(ready)`, and waits until it says on `ready` that
+/// its set-up is done or failed ([`report_ready`]): the set-up's error, or the thread's own when it
+/// ends before saying either, is this call's.
+pub fn spawn_relay<F>(name: &str, body: F) -> Result<JoinHandle<Result<()>>>
+where
+    F: FnOnce(mpsc::Sender<Result<()>>) -> Result<()> + Send + 'static,
+{
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let h = std::thread::Builder::new()
+        .name(name.into())
+        .spawn(move || body(ready_tx))
+        .context("starting the relay thread")?;
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok(h),
+        Ok(Err(e)) => Err(e),
+        Err(_) => Err(match h.join() {
+            Ok(Err(e)) => e,
+            _ => anyhow!("the relay thread ended during set-up"),
+        }),
+    }
 }
 
-/// A waitset that signal handling leaves to the process (wire's handler).
-pub fn waitset() -> Result<WaitSet<Svc>> {
-    WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Svc>()
-        .map_err(|e| anyhow!("waitset: {e:?}"))
+/// Tells the caller of [`spawn_relay`] how the relay thread's set-up went: its values, or `None`
+/// once its error is passed on (the thread then ends).
+pub fn report_ready<T>(ready: &mpsc::Sender<Result<()>>, setup: Result<T>) -> Option<T> {
+    match setup {
+        Ok(v) => {
+            let _ = ready.send(Ok(()));
+            Some(v)
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            None
+        }
+    }
 }
 
-/// Attaches every event's listener to `ws`; the waitset wakes while the guards live.
+/// Which of `events` arrived since the last call, in order (drains their listeners).
+pub fn fired_events(events: &[OutEvent]) -> Result<Vec<bool>> {
+    events.iter().map(OutEvent::fired).collect()
+}
+
+/// Attaches every event's listener to `waiter`; it wakes on them while the attachments live.
 pub fn attach_all<'w, 'a>(
-    ws: &'w WaitSet<Svc>,
+    waiter: &'w Waiter,
     events: &'a [OutEvent],
-) -> Result<Vec<WaitSetGuard<'w, 'a, Svc>>> {
+) -> Result<Vec<Attached<'w, 'a>>> {
     events
         .iter()
-        .map(|e| ws.attach_notification(&e.listener))
-        .collect::<std::result::Result<_, _>>()
-        .map_err(|e| anyhow!("waitset: {e:?}"))
+        .map(|e| waiter.attach(&e.listener, &e.service).map_err(Into::into))
+        .collect()
 }
 
 /// One relayed source and its publisher.
@@ -79,7 +105,7 @@ pub struct OutEvent {
     /// The iceoryx2 service's name.
     pub service: String,
     /// The listener.
-    pub listener: Listener<Svc>,
+    pub listener: Listener,
     /// Its Zenoh publisher (`<service>/event`).
     pub publisher: zenoh::pubsub::Publisher<'static>,
     /// The event id relayed ([`EVENT_SAMPLE`] or a heartbeat's).
@@ -117,12 +143,7 @@ impl Out {
 
 impl OutEvent {
     /// A relay of `listener`'s event `id` on `service`.
-    pub fn new(
-        s: &zenoh::Session,
-        service: &str,
-        listener: Listener<Svc>,
-        id: usize,
-    ) -> Result<Self> {
+    pub fn new(s: &zenoh::Session, service: &str, listener: Listener, id: usize) -> Result<Self> {
         Ok(Self {
             service: service.to_string(),
             listener,
@@ -149,7 +170,7 @@ pub struct In {
     /// Topic sinks by service name.
     pub sinks: HashMap<String, Box<dyn Sink>>,
     /// Event-only services: name -> (notifier, event id).
-    pub bells: HashMap<String, (iceoryx2::port::notifier::Notifier<Svc>, usize)>,
+    pub bells: HashMap<String, (Notifier, usize)>,
     /// What every payload must satisfy.
     pub check: Check,
 }

@@ -23,7 +23,8 @@ use wire::*;
 use zenoh::Wait;
 
 use crate::common::{
-    Applied, In, Latency, Out, OutEvent, StageName, attach_all, wait_any, waitset,
+    Applied, In, Latency, Out, OutEvent, StageName, attach_all, fired_events, report_ready,
+    spawn_relay,
 };
 use crate::net::{self, Envelope, Incoming, NetArgs, control};
 use crate::relay::{self, Check};
@@ -184,37 +185,23 @@ pub fn run(a: ExportArgs) -> Result<u8> {
 
     // The other direction on a thread of its own (iceoryx2 ports belong to one thread).
     let stop = Arc::new(AtomicBool::new(false));
-    let (ready_tx, ready_rx) = mpsc::channel::<Result<()>>();
     let out_thread = {
         let (session, stop, cfg) = (session.clone(), stop.clone(), cfg.clone());
         let monitor = a.monitor;
-        std::thread::Builder::new()
-            .name("export-out".into())
-            .spawn(move || {
-                outbound(
-                    &session,
-                    &cfg,
-                    run,
-                    stage,
-                    perfect,
-                    monitor,
-                    incarnation,
-                    &stop,
-                    ready_tx,
-                )
-            })
-            .context("starting the relay thread")?
+        spawn_relay("export-out", move |ready| {
+            outbound(
+                &session,
+                &cfg,
+                run,
+                stage,
+                perfect,
+                monitor,
+                incarnation,
+                &stop,
+                ready,
+            )
+        })?
     };
-    match ready_rx.recv() {
-        Ok(Ok(())) => {}
-        Ok(Err(e)) => return Err(e),
-        Err(_) => {
-            return Err(match out_thread.join() {
-                Ok(Err(e)) => e,
-                _ => anyhow!("the relay thread ended during set-up"),
-            });
-        }
-    }
     // Announced last: a remote bridge that sees this token finds every subscription in place.
     let _token = session
         .liveliness()
@@ -273,7 +260,7 @@ pub fn run(a: ExportArgs) -> Result<u8> {
 fn inbound_loop(
     rx: &mpsc::Receiver<Incoming>,
     inbound: &In,
-    cfg: &iceoryx2::config::Config,
+    cfg: &wire::iox::Config,
     run: RunId,
     stage: Option<StageId>,
     incarnation: u64,
@@ -401,7 +388,7 @@ fn inbound_loop(
 #[allow(clippy::too_many_arguments)]
 fn outbound(
     session: &zenoh::Session,
-    cfg: &iceoryx2::config::Config,
+    cfg: &wire::iox::Config,
     run: RunId,
     stage: Option<StageId>,
     perfect: bool,
@@ -466,28 +453,18 @@ fn outbound(
         }
         Ok((node, outs, events, step_index, info_index))
     })();
-    let (_node, outs, events, step_index, info_index) = match setup {
-        Ok(v) => {
-            let _ = ready.send(Ok(()));
-            v
-        }
-        Err(e) => {
-            let _ = ready.send(Err(e));
-            return Ok(());
-        }
+    let Some((_node, outs, events, step_index, info_index)) = report_ready(&ready, setup) else {
+        return Ok(());
     };
-    let ws = waitset()?;
-    let _guards = attach_all(&ws, &events)?;
+    let ws = Waiter::new()?;
+    let _attached = attach_all(&ws, &events)?;
     // The run's info is sent once by the supervisor: it is relayed again every second for
     // remote monitors that join later.
     let mut info: Option<Vec<u8>> = None;
     let mut info_sent = Instant::now();
     while !stop.load(Ordering::Relaxed) && wire::signals::stop_signal().is_none() {
-        wait_any(&ws, Duration::from_millis(50))?;
-        let mut fired = Vec::with_capacity(events.len());
-        for e in &events {
-            fired.push(e.fired()?);
-        }
+        ws.wait_any(Duration::from_millis(50))?;
+        let fired = fired_events(&events)?;
         let mut shutdown = false;
         for (i, o) in outs.iter().enumerate() {
             if Some(i) == step_index {

@@ -8,8 +8,7 @@ use core::fmt::Debug;
 use core::mem::size_of;
 
 use bytemuck::Pod;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::{Node, ZeroCopySend};
+use wire::iox::{Listener, Node, ZeroCopySend};
 use wire::*;
 
 /// What a payload arriving for a run must satisfy besides its own validation.
@@ -273,7 +272,7 @@ pub struct SourcePort {
     /// The reader.
     pub source: Box<dyn Source>,
     /// The wake-up listener.
-    pub listener: Option<Listener<Svc>>,
+    pub listener: Option<Listener>,
 }
 
 fn fixed_source<M: Fixed>(
@@ -301,7 +300,7 @@ fn bulk_source<E: Record>(
 /// Opens `topic` of `run` for reading (`kind`: history or not), with its wake-up listener when
 /// `listen`.
 pub fn source(
-    node: &Node<Svc>,
+    node: &Node,
     run: RunId,
     topic: Topic,
     mode: OpenMode,
@@ -348,7 +347,7 @@ pub fn source(
 }
 
 /// Opens `topic` of `run` for writing (a publisher and its notifier).
-pub fn sink(node: &Node<Svc>, run: RunId, topic: Topic, mode: OpenMode) -> Result<Box<dyn Sink>> {
+pub fn sink(node: &Node, run: RunId, topic: Topic, mode: OpenMode) -> Result<Box<dyn Sink>> {
     fn fixed<M: Fixed + Copy>(ch: Channel<M, ()>) -> Result<Box<dyn Sink>> {
         Ok(Box::new(FixedSink(ch.sender()?)))
     }
@@ -387,7 +386,7 @@ pub fn kind_of(topic: Topic) -> &'static str {
 
 /// Drains a listener: the event ids that arrived (a wake-up is [`EVENT_SAMPLE`], a heartbeat
 /// [`EVENT_HEARTBEAT`] + stage code; the peer-left and peer-dead events are local to a host).
-pub fn drain_events(l: &Listener<Svc>, name: &str) -> Result<Vec<usize>> {
+pub fn drain_events(l: &Listener, name: &str) -> Result<Vec<usize>> {
     let mut ids = Vec::new();
     l.try_wait(|a| ids.push(a.id.as_value()))
         .map_err(|e| WireError::Transfer {

@@ -23,7 +23,8 @@ use wire::*;
 use zenoh::Wait;
 
 use crate::common::{
-    Applied, In, Latency, Out, OutEvent, StageName, attach_all, wait_any, waitset,
+    Applied, In, Latency, Out, OutEvent, StageName, attach_all, fired_events, report_ready,
+    spawn_relay,
 };
 use crate::export::{Lost, MONITOR_TOPICS, stage_inputs, stage_outputs};
 use crate::net::{self, Envelope, Incoming, NetArgs, control};
@@ -161,7 +162,7 @@ impl StageProc {
 
 /// Stops stage processes of the run left on this host by an earlier bridge (one killed with
 /// its stage still running) and removes what dead ones left.
-fn clear_leftovers(cfg: &iceoryx2::config::Config, st: StageId) {
+fn clear_leftovers(cfg: &wire::iox::Config, st: StageId) {
     if let Ok(nodes) = list_nodes(cfg) {
         for n in nodes {
             if n.name == st.name()
@@ -334,17 +335,9 @@ pub fn run(a: ServeArgs) -> Result<u8> {
         Some(st) => {
             let (session, cfg, bound, stop) =
                 (session.clone(), cfg.clone(), bound.clone(), stop.clone());
-            let (ready_tx, ready_rx) = mpsc::channel();
-            let h = std::thread::Builder::new()
-                .name("serve-out".into())
-                .spawn(move || outbound(&session, &cfg, run, st, &bound, &stop, ready_tx))
-                .context("starting the relay thread")?;
-            match ready_rx.recv() {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => return Err(e),
-                Err(_) => bail!("the relay thread ended during set-up"),
-            }
-            Some(h)
+            Some(spawn_relay("serve-out", move |ready| {
+                outbound(&session, &cfg, run, st, &bound, &stop, ready)
+            })?)
         }
         None => None,
     };
@@ -532,7 +525,7 @@ impl Drop for RemoveDir {
 /// then their wake-ups and its heartbeat, for the incarnation it belongs to.
 fn outbound(
     session: &zenoh::Session,
-    cfg: &iceoryx2::config::Config,
+    cfg: &wire::iox::Config,
     run: RunId,
     st: StageId,
     bound: &AtomicU64,
@@ -568,24 +561,14 @@ fn outbound(
         )?;
         Ok((node, hb, outs, events, beat))
     })();
-    let (_node, _hb, outs, events, beat) = match setup {
-        Ok(v) => {
-            let _ = ready.send(Ok(()));
-            v
-        }
-        Err(e) => {
-            let _ = ready.send(Err(e));
-            return Ok(());
-        }
+    let Some((_node, _hb, outs, events, beat)) = report_ready(&ready, setup) else {
+        return Ok(());
     };
-    let ws = waitset()?;
-    let _guards = attach_all(&ws, &events)?;
+    let ws = Waiter::new()?;
+    let _attached = attach_all(&ws, &events)?;
     while !stop.load(Ordering::Relaxed) {
-        wait_any(&ws, Duration::from_millis(20))?;
-        let mut fired = Vec::with_capacity(events.len());
-        for e in &events {
-            fired.push(e.fired()?);
-        }
+        ws.wait_any(Duration::from_millis(20))?;
+        let fired = fired_events(&events)?;
         let beat_fired = beat.fired()?;
         let inc = bound.load(Ordering::Relaxed);
         if inc == 0 {

@@ -27,9 +27,9 @@ fn envelope(incarnation: u64, kind: &str) -> Vec<u8> {
     v
 }
 
-fn type_name<T: iceoryx2::prelude::ZeroCopySend>() -> &'static str {
+fn type_name<T: wire::iox::ZeroCopySend>() -> &'static str {
     // SAFETY: reads the static type name.
-    unsafe { <T as iceoryx2::prelude::ZeroCopySend>::type_name() }
+    unsafe { <T as wire::iox::ZeroCopySend>::type_name() }
 }
 
 /// A one-component mixture of `run` at tick 0 (dimension 4), as bytes on the wire.

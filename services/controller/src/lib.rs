@@ -6,10 +6,10 @@
 
 use rfs::stages::controller::ControllerState;
 use rfs::stages::{ControllerStage, snapshot};
-use wire::StageId;
 use wire::stage::{
     Inputs, Outcome, Outputs, StageArgs, StageError, StageLogic, StageResult, stage_main,
 };
+use wire::{StageId, StageReport};
 
 struct ControllerLogic {
     ctrl: ControllerStage,
@@ -30,13 +30,13 @@ impl StageLogic for ControllerLogic {
             snapshot::encode_controller(&self.ctrl.snapshot())
         });
         Ok(Outcome {
-            values: [
-                step.distance,
-                step.effort,
-                step.objective,
-                step.braked as f64,
-            ],
-            iterations: step.iterations,
+            report: StageReport::Controller {
+                distance: step.distance,
+                effort: step.effort,
+                objective: step.objective,
+                braked: step.braked,
+                iterations: step.iterations,
+            },
             snapshot: snap,
         })
     }

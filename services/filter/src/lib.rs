@@ -6,8 +6,8 @@
 
 use rfs::stages::estimator::EstimatorState;
 use rfs::stages::{Estimator, snapshot};
-use wire::StageId;
 use wire::stage::{Inputs, Outcome, Outputs, StageArgs, StageLogic, StageResult, stage_main};
+use wire::{StageId, StageReport};
 
 struct FilterLogic {
     est: Estimator,
@@ -38,14 +38,11 @@ impl StageLogic for FilterLogic {
         let snap =
             (!self.est.is_perfect()).then(|| snapshot::encode_estimator(&self.est.snapshot()));
         Ok(Outcome {
-            // [expected count, components, the labeled filter's count variance, -]
-            values: [
-                est.expected_count,
-                est.mixture.len() as f64,
-                est.labeled.as_ref().map_or(0.0, |l| l.variance),
-                0.0,
-            ],
-            iterations: 0,
+            report: StageReport::Filter {
+                expected_count: est.expected_count,
+                components: est.mixture.len() as u64,
+                count_variance: est.labeled.as_ref().map_or(0.0, |l| l.variance),
+            },
             snapshot: snap,
         })
     }

@@ -97,13 +97,12 @@ mod tests {
             text.contains("prefix = \"rfs_0123456789abcdef_\""),
             "{text}"
         );
-        let back: iceoryx2::config::Config = toml::from_str(&text).unwrap();
+        let back: wire::iox::Config = toml::from_str(&text).unwrap();
         assert_eq!(back, run.config().unwrap());
     }
 
     #[test]
     fn writes_below_config_and_never_replaces_a_foreign_file() {
-        use iceoryx2::prelude::{FilePath, SemanticString};
         let run = RunId(0x00ff);
         let tmp = std::env::temp_dir().join(format!(
             "rfs-monitor-iox2-test-{}-{:?}",
@@ -113,10 +112,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(&tmp);
         let f = write(run, &tmp).unwrap();
         assert_eq!(f, tmp.join("config/iceoryx2.toml"));
-        let from_file = iceoryx2::config::Config::from_file(
-            &FilePath::new(f.to_string_lossy().as_bytes()).unwrap(),
-        )
-        .unwrap();
+        let from_file = wire::iox::config_from_file(&f).unwrap();
         assert_eq!(
             from_file,
             run.config().unwrap(),

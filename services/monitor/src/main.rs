@@ -148,12 +148,12 @@ struct Found {
 }
 
 /// True when the run's supervisor is alive (a node list that cannot be read: not alive).
-pub(crate) fn supervisor_alive(cfg: &iceoryx2::config::Config) -> bool {
+pub(crate) fn supervisor_alive(cfg: &wire::iox::Config) -> bool {
     wire::supervisor_alive(cfg).unwrap_or(false)
 }
 
 /// The run info of a live run (delivered as history by the supervisor within a tick).
-fn read_info(node: &iceoryx2::prelude::Node<Svc>, run: RunId, wait: Duration) -> Option<RunInfo> {
+fn read_info(node: &wire::iox::Node, run: RunId, wait: Duration) -> Option<RunInfo> {
     let ch = open_info(node, run, OpenMode::OpenOnly).ok()?;
     let r = ch.reader(ReaderKind::Monitor).ok()?;
     let start = Instant::now();
@@ -326,7 +326,7 @@ impl View {
     }
 }
 
-pub(crate) struct Ports {
+pub(crate) struct MonitorPorts {
     summary: Receiver<TickSummary, ()>,
     info: Reader<RunInfo, ()>,
     truth: Reader<[AgentState], Header>,
@@ -344,8 +344,8 @@ fn xy(v: &[f64], idx: &[usize]) -> [f64; 2] {
     [at(0), at(1)]
 }
 
-impl Ports {
-    fn open(node: &iceoryx2::prelude::Node<Svc>, run: RunId) -> Result<Self, WireError> {
+impl MonitorPorts {
+    fn open(node: &wire::iox::Node, run: RunId) -> Result<Self, WireError> {
         let m = ReaderKind::Monitor;
         Ok(Self {
             summary: open_summary(node, run, OpenMode::OpenOnly)?.receiver(m)?,
@@ -415,16 +415,16 @@ pub(crate) enum End {
 
 /// This monitor's hold on a run: its ports, then its node (fields drop in this order).
 pub(crate) struct Attached {
-    pub(crate) ports: Ports,
+    pub(crate) ports: MonitorPorts,
     #[allow(dead_code)] // held, never read: the ports live on it
-    pub(crate) node: iceoryx2::prelude::Node<Svc>,
+    pub(crate) node: wire::iox::Node,
 }
 
 /// `--once`: one JSON snapshot of the current tick.
 fn watch_once(
-    ports: &Ports,
+    ports: &MonitorPorts,
     view: &mut View,
-    cfg: &iceoryx2::config::Config,
+    cfg: &wire::iox::Config,
     wait: Duration,
 ) -> Result<End> {
     let waiter = Waiter::new()?;
@@ -463,7 +463,7 @@ fn watch_once(
 }
 
 /// `--json`: one JSON line per tick until the run ends.
-fn watch_json(ports: &Ports, view: &mut View, cfg: &iceoryx2::config::Config) -> Result<End> {
+fn watch_json(ports: &MonitorPorts, view: &mut View, cfg: &wire::iox::Config) -> Result<End> {
     let waiter = Waiter::new()?;
     let wake = waiter.attach(ports.summary.listener(), ports.summary.name())?;
     let mut out = std::io::stdout().lock();
@@ -508,8 +508,8 @@ fn run_monitor(mode: &Mode, want: Option<&str>, wait: Duration) -> Result<()> {
     let run = select(want)?;
     let cfg = run.config()?;
     let node = create_node(&cfg, wire::MONITOR_NODE)?;
-    let ports =
-        Ports::open(&node, run).map_err(|e| anyhow::anyhow!("run {}: {e}", run.env_value()))?;
+    let ports = MonitorPorts::open(&node, run)
+        .map_err(|e| anyhow::anyhow!("run {}: {e}", run.env_value()))?;
     let attached = Attached { ports, node };
     let mut view = View::new(run, *mode == Mode::Live);
     let result = match mode {

@@ -31,11 +31,7 @@ struct ScatterState {
 /// Runs the live view until the user quits. When the run ends, the monitor lets go of it at
 /// once (drops its ports and node: the supervisor removes the run's shared memory only when no
 /// node of the run is left) and keeps showing the last tick until the user quits.
-pub fn run(
-    attached: Attached,
-    view: &mut View,
-    cfg: &iceoryx2::config::Config,
-) -> anyhow::Result<End> {
+pub fn run(attached: Attached, view: &mut View, cfg: &wire::iox::Config) -> anyhow::Result<End> {
     let mut term = ratatui::try_init().map_err(|e| {
         anyhow::anyhow!(
             "the live view needs a terminal ({e}); use --json (one line per tick) or --once --json"
@@ -50,7 +46,7 @@ fn watch(
     term: &mut ratatui::DefaultTerminal,
     attached: Attached,
     view: &mut View,
-    cfg: &iceoryx2::config::Config,
+    cfg: &wire::iox::Config,
 ) -> anyhow::Result<End> {
     let mut attached = Some(attached);
     let mut sc = ScatterState::default();

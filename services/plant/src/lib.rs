@@ -4,7 +4,7 @@
 //! the first step and on the restore.
 //!
 //! The agents' controls are computed here by the very function the supervisor records them with
-//! (`rfs::stages::assign_controls_by`, which `rfs::run::closed_loop::make_record` applies to the
+//! (`rfs::stages::assign_controls_by`, which `rfs::stages::TickOutputs::collected` applies to the
 //! same truth, estimated mixture and component controls), so the plant never waits for the
 //! supervisor and both sides agree bit for bit, whatever the assignment rule is.
 //!
@@ -12,10 +12,10 @@
 
 use rfs::stages::plant::PlantState;
 use rfs::stages::{Plant, snapshot};
-use wire::StageId;
 use wire::stage::{
     Inputs, Outcome, Outputs, StageArgs, StageError, StageLogic, StageResult, stage_main,
 };
+use wire::{StageId, StageReport};
 
 struct PlantLogic {
     plant: Plant,
@@ -46,11 +46,13 @@ impl StageLogic for PlantLogic {
     }
 
     fn process(&mut self, k: u64, input: &Inputs, out: &mut Outputs) -> StageResult<Outcome> {
-        let n = self.plant.agents().len() as f64;
+        let report = StageReport::Plant {
+            agents: self.plant.agents().len() as u64,
+        };
         if k >= self.steps {
             return Ok(Outcome {
-                values: [n, 0.0, 0.0, 0.0],
-                ..Outcome::default()
+                report,
+                snapshot: None,
             });
         }
         let (Some(mixture), controls) = (input.mixture(), input.controls()) else {
@@ -66,7 +68,7 @@ impl StageLogic for PlantLogic {
                 self.nu
             )));
         }
-        // The very rule the recorded tick applies (`make_record` calls it on the same inputs).
+        // The very rule the recorded tick applies (`TickOutputs::collected` applies it to the same inputs).
         let agent_u = rfs::stages::assign_controls_by(
             self.rule,
             self.plant.agents(),
@@ -80,8 +82,7 @@ impl StageLogic for PlantLogic {
         // runner, if that step is granted already) wakes its reader.
         self.publish_truth(out, false)?;
         Ok(Outcome {
-            values: [n, 0.0, 0.0, 0.0],
-            iterations: 0,
+            report,
             snapshot: Some(snapshot::encode_plant(&self.plant.snapshot())),
         })
     }

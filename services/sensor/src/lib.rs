@@ -5,8 +5,8 @@
 //! `sensor --scenario FILE [--run RUN_ID]`; normally started by `supervisor run`.
 
 use rfs::stages::SensorConfig;
-use wire::StageId;
 use wire::stage::{Inputs, Outcome, Outputs, StageArgs, StageLogic, StageResult, stage_main};
+use wire::{StageId, StageReport};
 
 struct SensorLogic {
     sensor: Option<SensorConfig>,
@@ -20,8 +20,10 @@ impl StageLogic for SensorLogic {
         };
         let n = out.scan(k, &scan)?;
         Ok(Outcome {
-            values: [n as f64, 0.0, 0.0, 0.0],
-            ..Outcome::default()
+            report: StageReport::Sensor {
+                measurements: n as u64,
+            },
+            snapshot: None,
         })
     }
 

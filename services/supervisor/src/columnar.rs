@@ -242,7 +242,7 @@ impl TableFormat for Parquet {
         names: &[&str],
         row: &mut dyn FnMut(&[Cell]) -> Result<()>,
     ) -> Result<()> {
-        read_columns(path, Some(names), row).map(|_| ())
+        read_parquet_rows(path, Some(names), row).map(|_| ())
     }
 }
 
@@ -250,7 +250,7 @@ impl TableFormat for Parquet {
 /// by row group, calling `row(cells)` for every row in order; returns the names read.
 /// Whole-number columns (`INT64`) give [`Cell::Int`], float columns (`DOUBLE`) [`Cell::Float`]
 /// or, for a null, [`Cell::Missing`]; any other column type is an error naming it.
-pub fn read_columns(
+pub fn read_parquet_rows(
     path: &Path,
     names: Option<&[&str]>,
     row: &mut dyn FnMut(&[Cell]) -> Result<()>,
@@ -448,7 +448,7 @@ mod tests {
         assert_eq!(reader.num_row_groups(), 12);
 
         let mut back = Vec::new();
-        let header = read_columns(&path, None, &mut |c| {
+        let header = read_parquet_rows(&path, None, &mut |c| {
             back.push(c.to_vec());
             Ok(())
         })
@@ -481,7 +481,7 @@ mod tests {
             .close()
             .unwrap();
         let mut n = 0;
-        let header = read_columns(&path, None, &mut |_| {
+        let header = read_parquet_rows(&path, None, &mut |_| {
             n += 1;
             Ok(())
         })
@@ -520,11 +520,11 @@ mod tests {
         assert!(e.contains("no column `nope`"), "{e}");
         let junk = dir.0.join("junk.parquet");
         std::fs::write(&junk, "k,t\n1,2\n").unwrap();
-        let e = read_columns(&junk, None, &mut |_| Ok(()))
+        let e = read_parquet_rows(&junk, None, &mut |_| Ok(()))
             .unwrap_err()
             .to_string();
         assert!(e.contains("junk.parquet"), "{e}");
-        let e = read_columns(&dir.0.join("missing.parquet"), None, &mut |_| Ok(()))
+        let e = read_parquet_rows(&dir.0.join("missing.parquet"), None, &mut |_| Ok(()))
             .unwrap_err()
             .to_string();
         assert!(e.contains("missing.parquet"), "{e}");

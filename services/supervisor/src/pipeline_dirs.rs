@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 /// Checks every directory of iceoryx2's configuration: it exists and this user may create
 /// files in it, or it does not exist and its parent allows creating it.
 pub fn check() -> Result<()> {
-    let cfg = iceoryx2::config::Config::default();
+    let cfg = wire::iox::Config::default();
     let root = PathBuf::from(cfg.global.root_path().to_string());
     let dirs = [
         root.clone(),

@@ -1,5 +1,5 @@
 //! The supervisor's recording thread: turns every completed tick into the run directory's records
-//! (the same `make_record` and `RunRecorder` as the in-process loop) and into the monitors' feed
+//! (its `TickOutputs::collected`, then the same `record_of` and `RunRecorder` as the in-process loop) and into the monitors' feed
 //! (`summary`, `targets`; the stepping thread publishes `info` before the stages start).
 //!
 //! It runs beside the lock-step thread so that recording tick k never delays tick k + 1: the
@@ -13,9 +13,10 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
 use std::time::{Duration, Instant};
 
 use anyhow::{Result, anyhow};
-use rfs::run::closed_loop::{OspaSettings, RunRecorder, make_record};
+use rfs::run::closed_loop::{OspaSettings, RunRecorder, record_of};
 use rfs::run::summary::{LogHistogram, StageTimes};
 use rfs::scenario::Scenario;
+use rfs::stages::TickOutputs;
 use rfs::stages::{Agent, ControlStep, Estimate};
 use wire::*;
 
@@ -106,7 +107,7 @@ struct Feed {
 }
 
 impl Feed {
-    fn open(node: &iceoryx2::prelude::Node<Svc>, setup: &Setup<'_>) -> Result<Self> {
+    fn open(node: &wire::iox::Node, setup: &Setup<'_>) -> Result<Self> {
         let run = setup.run;
         let summary = open_summary(node, run, OpenMode::OpenOrCreate)?.sender()?;
         let targets = open_targets(node, run, OpenMode::OpenOrCreate)?
@@ -136,7 +137,7 @@ pub struct Timing {
 /// anywhere).
 pub fn run(
     setup: Setup<'_>,
-    cfg: &iceoryx2::config::Config,
+    cfg: &wire::iox::Config,
     mut rec: RunRecorder,
     cpus: &[usize],
     rx: Receiver<Vec<TickData>>,
@@ -185,23 +186,15 @@ fn record_tick(
         0.0
     };
     let targets = v.desired.points_at(k as f64 * s.spec.dt);
-    let (record, _agent_u) = make_record(
-        s,
-        k,
-        &d.truth,
-        &d.est,
-        &d.ctrl,
-        targets,
-        tracking,
-        (control_ms, filter_ms),
-    )?;
+    let out = TickOutputs::collected(s, k, d.truth, d.est, d.ctrl, targets, filter_ms, control_ms)?;
+    let record = record_of(s, &out, tracking)?;
     let mut summary = TickSummary {
         schema: SCHEMA_VERSION,
         true_count: record.agents.len() as u32,
         run_id: run.0,
         tick: k,
         extracted_count: record.estimates.len() as u32,
-        components: d.est.mixture.len() as u32,
+        components: out.estimate.mixture.len() as u32,
         expected_count: record.expected_count,
         ospa: record.ospa,
         cost: record.cost,
@@ -222,7 +215,7 @@ fn record_tick(
         .publish_slice(Header::new(run.0, k, npos, target_recs.len()), target_recs)?;
     // The pipeline's supervisor does not read the scans: the observer gets none.
     (summary.min_separation, summary.min_separation_between) = rec
-        .record_seen(record, &d.est.mixture, None)
+        .record_seen(record, &out.estimate.mixture, None)
         .map_err(|e| anyhow!("recording tick {k}: {e:#}"))?;
     feed.summary.send(&summary)?;
     feed.update()?;

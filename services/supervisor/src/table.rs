@@ -58,7 +58,7 @@ impl Table {
     /// Reads the Parquet table at `path` (every column; nulls are NaN).
     pub fn read_parquet(path: &Path) -> Result<Self> {
         let mut rows = Vec::new();
-        let header = crate::columnar::read_columns(path, None, &mut |cells| {
+        let header = crate::columnar::read_parquet_rows(path, None, &mut |cells| {
             rows.push(cells.iter().map(|c| c.as_f64()).collect());
             Ok(())
         })?;

@@ -380,7 +380,7 @@ fn run_ids_and_names() {
         // monitors read the rest. Each allows ports of restarted processes on top.
         let readers = match t {
             Topic::Snapshot | Topic::Done | Topic::Scan => 1,
-            Topic::Restore | Topic::Step => STAGES,
+            Topic::Restore | Topic::Step => StageId::COUNT,
             Topic::Mixture | Topic::Controls => 3,
             _ => PROCESSES + MAX_MONITORS,
         };
@@ -388,11 +388,11 @@ fn run_ids_and_names() {
         assert!(q.buffer >= q.history && q.history == 1);
         // A window of ticks waits in the supervisor's buffers.
         let per_tick = match t {
-            Topic::Done | Topic::Snapshot => STAGES,
+            Topic::Done | Topic::Snapshot => StageId::COUNT,
             Topic::Summary | Topic::Restore | Topic::Targets | Topic::Info => 0,
             _ => 1,
         };
         assert!(q.buffer >= per_tick * MAX_WINDOW, "{t:?}");
     }
-    assert!(Topic::Done.qos().max_publishers >= STAGES);
+    assert!(Topic::Done.qos().max_publishers >= StageId::COUNT);
 }

@@ -53,6 +53,7 @@ pub mod convert;
 pub mod endpoint;
 pub mod error;
 pub mod heartbeat;
+pub mod iox;
 pub mod logs;
 pub mod payload;
 pub mod ports;

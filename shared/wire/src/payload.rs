@@ -270,8 +270,9 @@ impl DoneStatus {
 
 /// A stage's report that it finished a command, with its scalar outputs. 88 bytes.
 ///
-/// `values` by stage: filter `[expected_count, 0, 0, 0]`; controller `[distance, effort,
-/// objective, agents the safety filter braked]` with `iterations`; plant and sensor `[count of records published, 0, 0, 0]`.
+/// `values` and `iterations` carry the stage's [`StageReport`] (its [`StageReport::encode`]);
+/// read them with [`DoneReport::report`]. A stage's hello (tick [`crate::stage::HELLO`]) carries
+/// its process id in `values[0]`, for whoever reads the raw samples.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
 #[type_name("rfs_swarm::wire::DoneReport::v3")]
@@ -306,7 +307,105 @@ pub struct DoneReport {
     pub values: [f64; 4],
 }
 
+/// What a stage reports of one tick, by stage: the typed content of a [`DoneReport`]'s `values`
+/// and `iterations`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum StageReport {
+    /// No values (a failed or unanswered command, a restore).
+    #[default]
+    Empty,
+    /// The plant: the true agents it holds.
+    Plant {
+        /// Agents.
+        agents: u64,
+    },
+    /// The sensor: the measurements of its scan.
+    Sensor {
+        /// Measurements published.
+        measurements: u64,
+    },
+    /// The filter.
+    Filter {
+        /// The expected number of agents (the intensity's integral).
+        expected_count: f64,
+        /// Components of the posterior mixture.
+        components: u64,
+        /// The labeled filter's count variance (0 for the GM-PHD and perfect information).
+        count_variance: f64,
+    },
+    /// The controller.
+    Controller {
+        /// Distance between the estimated and the desired mixture.
+        distance: f64,
+        /// Control effort `sum_i u_i^T R u_i`.
+        effort: f64,
+        /// Total cost of the tick's solve (NaN without a solve).
+        objective: f64,
+        /// Components the safety filter braked.
+        braked: u64,
+        /// Solver iterations.
+        iterations: u64,
+    },
+}
+
+impl StageReport {
+    /// The report as a [`DoneReport`]'s `(values, iterations)`.
+    pub fn encode(&self) -> ([f64; 4], u64) {
+        match *self {
+            Self::Empty => ([0.0; 4], 0),
+            Self::Plant { agents } => ([agents as f64, 0.0, 0.0, 0.0], 0),
+            Self::Sensor { measurements } => ([measurements as f64, 0.0, 0.0, 0.0], 0),
+            Self::Filter {
+                expected_count,
+                components,
+                count_variance,
+            } => ([expected_count, components as f64, count_variance, 0.0], 0),
+            Self::Controller {
+                distance,
+                effort,
+                objective,
+                braked,
+                iterations,
+            } => ([distance, effort, objective, braked as f64], iterations),
+        }
+    }
+
+    /// The report of `stage` from a [`DoneReport`]'s `values` and `iterations`.
+    pub fn decode(stage: StageId, values: [f64; 4], iterations: u64) -> Self {
+        let [a, b, c, d] = values;
+        match stage {
+            StageId::Plant => Self::Plant { agents: a as u64 },
+            StageId::Sensor => Self::Sensor {
+                measurements: a as u64,
+            },
+            StageId::Filter => Self::Filter {
+                expected_count: a,
+                components: b as u64,
+                count_variance: c,
+            },
+            StageId::Controller => Self::Controller {
+                distance: a,
+                effort: b,
+                objective: c,
+                braked: d as u64,
+                iterations,
+            },
+        }
+    }
+}
+
 impl DoneReport {
+    /// The stage's report, or `None` for an unknown stage code.
+    pub fn report(&self) -> Option<StageReport> {
+        StageId::from_code(self.stage)
+            .map(|st| StageReport::decode(st, self.values, self.iterations))
+    }
+
+    /// Sets `values` and `iterations` from `report`.
+    pub fn set_report(&mut self, report: &StageReport) {
+        (self.values, self.iterations) = report.encode();
+    }
+
     /// A report of `stage` for `tick`.
     pub fn new(run_id: u64, tick: u64, stage: StageId, status: DoneStatus) -> Self {
         Self {

@@ -32,7 +32,7 @@ use crate::convert::check_step;
 use crate::error::{Result, WireError};
 pub use crate::error::{StageError, StageResult};
 use crate::heartbeat::{MainThread, spawn_heartbeat};
-use crate::payload::{DoneReport, DoneStatus, Header, StageId, StepKind};
+use crate::payload::{DoneReport, DoneStatus, Header, StageId, StageReport, StepKind};
 use crate::service::retry_open;
 use crate::service::{
     BlobChannel, DoneChannel, OpenMode, ReaderKind, RunId, Sender, StepChannel, Svc, open_done,
@@ -56,10 +56,8 @@ pub const IDLE_CHECK: Duration = Duration::from_millis(500);
 /// What a stage produced for one tick.
 #[derive(Debug, Clone, Default)]
 pub struct Outcome {
-    /// Scalar outputs for the done report ([`DoneReport::values`]).
-    pub values: [f64; 4],
-    /// Solver iterations (controller).
-    pub iterations: u64,
+    /// The stage's report for its done report ([`DoneReport::set_report`]).
+    pub report: StageReport,
     /// The state after the tick, encoded, when it changed (published before done).
     pub snapshot: Option<Vec<u8>>,
 }
@@ -212,7 +210,7 @@ pub fn run_stage<L: StageLogic + ?Sized>(
     if cmds.trace {
         eprintln!("{}[{}]: ready", me.name(), std::process::id());
     }
-    let ctl = Control {
+    let ctl = CommandPorts {
         ctx,
         steps: &steps,
         restore: &restore,
@@ -358,14 +356,14 @@ struct Commands {
 }
 
 /// The stage's command and report ports.
-struct Control<'a> {
+struct CommandPorts<'a> {
     ctx: &'a StageCtx,
     steps: &'a crate::Reader<crate::StepCommand, ()>,
     restore: &'a crate::Reader<[u8], Header>,
     done: &'a Sender<DoneReport, ()>,
 }
 
-impl Control<'_> {
+impl CommandPorts<'_> {
     /// Sends the done report answering `step`.
     fn report(
         &self,
@@ -383,8 +381,7 @@ impl Control<'_> {
         r.seq = step.seq;
         r.latency_ns = took.as_nanos() as u64;
         r.finished_ns = crate::payload::monotonic_ns();
-        r.values = out.values;
-        r.iterations = out.iterations;
+        r.set_report(&out.report);
         if status == DoneStatus::Failed {
             r.error_code = 1;
         }

@@ -120,6 +120,17 @@ impl Waiter {
         })
     }
 
+    /// Blocks until any attached listener is notified or `timeout` passes (or a signal arrives),
+    /// draining nothing: the caller then asks its listeners what came.
+    pub fn wait_any(&self, timeout: Duration) -> Result<()> {
+        self.ws
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
+            .map(|_| ())
+            .map_err(|e| WireError::WaitSet {
+                problem: format!("wait: {e:?}"),
+            })
+    }
+
     /// Attaches `listener` (e.g. [`crate::Receiver::listener`]); `what` names it in errors.
     pub fn attach<'w, 'a>(
         &'w self,

@@ -20,7 +20,7 @@
 //! ```
 
 use crate::payload::StageId;
-use crate::service::{MAX_MONITORS, PROCESSES, RESTART_SPARE, STAGES, Topic};
+use crate::service::{MAX_MONITORS, PROCESSES, RESTART_SPARE, Topic};
 use crate::sync::Need;
 
 /// A process taking part in a topic.
@@ -215,7 +215,7 @@ impl Party {
     const fn processes(self) -> usize {
         match self {
             Supervisor | Party::Stage(_) => 1,
-            Stages => STAGES,
+            Stages => StageId::COUNT,
             Monitors => MAX_MONITORS,
         }
     }
@@ -379,24 +379,27 @@ mod tests {
         let n = need(Topic::Done, true);
         assert_eq!(
             (n.publishers, n.notifiers, n.subscribers),
-            (STAGES, STAGES, 1)
+            (StageId::COUNT, StageId::COUNT, 1)
         );
         let n = need(Topic::Truth, true);
         assert_eq!((n.subscribers, n.listeners), (2, 1));
         let n = need(Topic::Snapshot, true);
-        assert_eq!((n.publishers, n.notifiers, n.subscribers), (STAGES, 0, 1));
+        assert_eq!(
+            (n.publishers, n.notifiers, n.subscribers),
+            (StageId::COUNT, 0, 1)
+        );
     }
 
     #[test]
     fn qos_limits() {
         assert_eq!(max_readers(Topic::Snapshot), 1 + RESTART_SPARE);
-        assert_eq!(max_readers(Topic::Restore), STAGES + RESTART_SPARE);
+        assert_eq!(max_readers(Topic::Restore), StageId::COUNT + RESTART_SPARE);
         assert_eq!(max_readers(Topic::Mixture), 3 + RESTART_SPARE);
         assert_eq!(
             max_readers(Topic::Truth),
             PROCESSES + MAX_MONITORS + RESTART_SPARE
         );
-        assert_eq!(max_writers(Topic::Done), STAGES + RESTART_SPARE);
+        assert_eq!(max_writers(Topic::Done), StageId::COUNT + RESTART_SPARE);
         assert_eq!(max_writers(Topic::Truth), 1 + RESTART_SPARE);
     }
 }

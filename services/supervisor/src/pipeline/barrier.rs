@@ -4,7 +4,7 @@
 use super::*;
 
 /// The ports of the supervisor.
-pub(super) struct Ports {
+pub(super) struct SupervisorPorts {
     pub(super) step: Sender<StepCommand, ()>,
     pub(super) done: Receiver<DoneReport, ()>,
     pub(super) truth: Reader<[AgentState], Header>,
@@ -13,7 +13,7 @@ pub(super) struct Ports {
     pub(super) controls: Reader<[Control], Header>,
     pub(super) snapshot: Reader<[u8], Header>,
     pub(super) restore: Sender<[u8], Header>,
-    pub(super) heartbeat: iceoryx2::port::listener::Listener<Svc>,
+    pub(super) heartbeat: wire::iox::Listener,
     /// The run's info for monitors, published before the stages start.
     pub(super) info: Sender<RunInfo, ()>,
 }
@@ -54,7 +54,7 @@ pub(super) fn needs<'a>(
 }
 
 impl Sup<'_, '_> {
-    pub(super) fn barrier(&mut self) -> Result<Duration, Fault> {
+    pub(super) fn barrier(&mut self) -> Result<Duration, ExchangeFailure> {
         let start = Instant::now();
         let limit = if self.opts.attach {
             Duration::from_secs(3600)
@@ -71,10 +71,10 @@ impl Sup<'_, '_> {
                         .filter_map(|st| self.procs.exited(st).map(|why| (st, why)))
                         .collect();
                     if !dead.is_empty() {
-                        return Err(Fault::Stages(dead));
+                        return Err(ExchangeFailure::Stages(dead));
                     }
                     if start.elapsed() > limit {
-                        return Err(Fault::Fatal(anyhow!(
+                        return Err(ExchangeFailure::Fatal(anyhow!(
                             "start-up barrier timed out after {:?}: {missing}",
                             start.elapsed()
                         )));
@@ -88,7 +88,7 @@ impl Sup<'_, '_> {
     }
 
     /// The start-up barrier plus the "hello" of each (re)started stage: all its ports exist.
-    pub(super) fn connect(&mut self, stages: &[StageId]) -> Result<Duration, Fault> {
+    pub(super) fn connect(&mut self, stages: &[StageId]) -> Result<Duration, ExchangeFailure> {
         let start = Instant::now();
         let mut expect = [0u64; StageId::COUNT];
         for st in stages {

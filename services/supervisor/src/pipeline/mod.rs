@@ -27,7 +27,7 @@
 //! its snapshot and sends done(k) before it wakes the next stage, so the plant's done, the last,
 //! finds every other report of the tick in. The supervisor reads truth, mixture, estimates and
 //! controls of tick k, grants the next step and hands tick k to its recording thread
-//! ([`crate::recorder`]), which writes it through the same `make_record` and `RunRecorder` as
+//! ([`crate::recorder`]), which writes it through the same `record_of` and `RunRecorder` as
 //! the in-process loop and feeds the monitors.
 //!
 //! # Window
@@ -58,7 +58,6 @@ use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
-use iceoryx2::prelude::Node;
 use rfs::Mixture;
 use rfs::lmb::Label;
 use rfs::run::closed_loop::{OspaSettings, RunRecorder};
@@ -85,11 +84,11 @@ pub struct Options {
     pub stall_timeout: Duration,
     /// Run id (hexadecimal) instead of a fresh one: tests and tools that open the run's services.
     pub run_id: Option<RunId>,
-    /// Fault injection (tests): SIGKILL `stage` right after sending step `tick`.
+    /// ExchangeFailure injection (tests): SIGKILL `stage` right after sending step `tick`.
     pub kill_at: Vec<(StageId, u64)>,
-    /// Fault injection (tests): SIGSTOP `stage` right after sending step `tick`.
+    /// ExchangeFailure injection (tests): SIGSTOP `stage` right after sending step `tick`.
     pub stall_at: Vec<(StageId, u64)>,
-    /// Fault injection (tests): `stage`'s main thread hangs inside `tick` (its first start only).
+    /// ExchangeFailure injection (tests): `stage`'s main thread hangs inside `tick` (its first start only).
     pub hang_at: Vec<(StageId, u64)>,
     /// Test hook: sleep this long before every tick (so a test can act at a known point).
     pub tick_delay: Duration,
@@ -107,22 +106,22 @@ pub struct Options {
 const HEALTH_PERIOD: Duration = Duration::from_millis(100);
 
 /// Why an exchange with the stages did not complete.
-enum Fault {
+enum ExchangeFailure {
     /// These stages died or stalled: restart them and redo the tick.
     Stages(Vec<(StageId, String)>),
     /// Stop the run.
     Fatal(anyhow::Error),
 }
 
-impl From<WireError> for Fault {
+impl From<WireError> for ExchangeFailure {
     fn from(e: WireError) -> Self {
-        Fault::Fatal(e.into())
+        ExchangeFailure::Fatal(e.into())
     }
 }
 
-impl From<anyhow::Error> for Fault {
+impl From<anyhow::Error> for ExchangeFailure {
     fn from(e: anyhow::Error) -> Self {
-        Fault::Fatal(e)
+        ExchangeFailure::Fatal(e)
     }
 }
 
@@ -147,7 +146,7 @@ impl std::fmt::Display for NotRetried {
 
 impl std::error::Error for NotRetried {}
 
-use barrier::Ports;
+use barrier::SupervisorPorts;
 pub use faults::parse_fault;
 use procs::Procs;
 pub use remote::Remote;
@@ -167,6 +166,39 @@ struct InFlight {
     got: [Option<DoneReport>; StageId::COUNT],
 }
 
+/// The filter's expected count and count variance from its done report of the tick.
+fn filter_report(dones: &[DoneReport]) -> Result<(f64, f64)> {
+    match dones[StageId::Filter as usize].report() {
+        Some(StageReport::Filter {
+            expected_count,
+            count_variance,
+            ..
+        }) => Ok((expected_count, count_variance)),
+        other => bail!("the filter's done report is not a filter's: {other:?}"),
+    }
+}
+
+/// The controller's step of the tick: its `controls` and the values of its done report.
+fn control_step(dones: &[DoneReport], controls: Vec<f64>) -> Result<ControlStep> {
+    match dones[StageId::Controller as usize].report() {
+        Some(StageReport::Controller {
+            distance,
+            effort,
+            objective,
+            braked,
+            iterations,
+        }) => Ok(ControlStep {
+            controls,
+            distance,
+            effort,
+            iterations,
+            objective,
+            braked,
+        }),
+        other => bail!("the controller's done report is not a controller's: {other:?}"),
+    }
+}
+
 /// How many ticks the stages may run ahead of what the supervisor has collected: `requested`
 /// (`--window`), 1 by default. Measured on this project's VMs (BENCHMARKS.md), running ahead
 /// buys no throughput: it takes the supervisor out of the chain but wakes it across CPUs, which
@@ -178,7 +210,7 @@ fn window_for(requested: Option<u64>) -> u64 {
 /// Truth, extracted points and controls of one tick.
 /// What [`Sup::collect`] reads of a tick: the truth, the point estimates, the controls and, from
 /// a labeled filter, the points' labels and existences.
-type TickOutputs = (
+type CollectedTick = (
     Vec<Agent>,
     Vec<Vec<f64>>,
     Vec<f64>,
@@ -193,16 +225,16 @@ type TickOutputs = (
 struct Sup<'a, 'w> {
     /// Every stage's doorbell (factories, for the barrier) and the notifiers ringing them.
     bells: &'a [Doorbell],
-    ringers: &'a [iceoryx2::port::notifier::Notifier<Svc>],
+    ringers: &'a [wire::iox::Notifier],
     /// The done listener attached to the supervisor's waiter.
     done_wait: &'a Attached<'w, 'w>,
     s: &'a Scenario,
     opts: &'a Options,
     run: RunId,
-    cfg: iceoryx2::config::Config,
-    node: &'a Node<Svc>,
+    cfg: wire::iox::Config,
+    node: &'a wire::iox::Node,
     ch: &'a RunChannels,
-    ports: &'a Ports,
+    ports: &'a SupervisorPorts,
     procs: Procs,
     perfect: bool,
     seq: u64,
@@ -314,11 +346,11 @@ pub fn run_pipeline(
         .into_iter()
         .map(|st| open_doorbell(&node, run, st, OpenMode::OpenOrCreate))
         .collect::<std::result::Result<_, _>>()?;
-    let ringers: Vec<iceoryx2::port::notifier::Notifier<Svc>> = bells
+    let ringers: Vec<wire::iox::Notifier> = bells
         .iter()
         .map(Doorbell::notifier)
         .collect::<std::result::Result<_, _>>()?;
-    let ports = Ports {
+    let ports = SupervisorPorts {
         step: ch.step.sender()?,
         done: ch.done.receiver(ReaderKind::Pipeline)?,
         truth: ch.truth.reader(ReaderKind::Pipeline)?,
@@ -518,11 +550,11 @@ fn drive(
     // start leaves nothing behind either.
     let waited = match sup.connect(&StageId::ALL) {
         Ok(d) => d,
-        Err(Fault::Stages(f)) => {
+        Err(ExchangeFailure::Stages(f)) => {
             sup.restart(0, f)?;
             Duration::ZERO
         }
-        Err(Fault::Fatal(e)) => return Err(e),
+        Err(ExchangeFailure::Fatal(e)) => return Err(e),
     };
     tracing::debug!("start-up barrier passed after {waited:?}");
     let setup = recorder::Setup {
@@ -610,15 +642,15 @@ fn lock_step(
             collects.add(now.duration_since(prev).as_secs_f64() * 1e3);
         }
         last_collect = Some(now);
-        let f = &dones[StageId::Filter as usize];
-        let c = &dones[StageId::Controller as usize];
+        let (expected_count, count_variance) = filter_report(&dones)?;
+        let ctrl = control_step(&dones, controls)?;
         let data = recorder::TickData {
             k,
             truth,
             est: Estimate {
                 mixture: mix,
                 points,
-                expected_count: f.values[0],
+                expected_count,
                 labeled: labels.map(|(l, r)| Labeled {
                     labels: l
                         .iter()
@@ -628,17 +660,10 @@ fn lock_step(
                         })
                         .collect(),
                     existence: r,
-                    variance: f.values[2],
+                    variance: count_variance,
                 }),
             },
-            ctrl: ControlStep {
-                controls,
-                distance: c.values[0],
-                effort: c.values[1],
-                iterations: c.iterations,
-                objective: c.values[2],
-                braked: c.values[3] as u64,
-            },
+            ctrl,
             dones,
             round_trip: rt,
             collected: now,

@@ -20,7 +20,7 @@ pub(super) struct Procs {
     pub(super) deterministic: [bool; StageId::COUNT],
     /// The last line each stage wrote to stderr (its error, when it failed).
     pub(super) last_line: [std::sync::Arc<std::sync::Mutex<String>>; StageId::COUNT],
-    /// Fault injection: the tick each stage's first start hangs at.
+    /// ExchangeFailure injection: the tick each stage's first start hangs at.
     pub(super) hang_at: [Option<u64>; StageId::COUNT],
     /// The run is relayed over Zenoh; a remote stage's place is taken by its bridge.
     pub(super) remote: Option<super::remote::Remote>,
@@ -155,7 +155,7 @@ impl Procs {
         }
     }
 
-    pub(super) fn pid(&self, st: StageId, cfg: &iceoryx2::config::Config) -> Option<i32> {
+    pub(super) fn pid(&self, st: StageId, cfg: &wire::iox::Config) -> Option<i32> {
         if let Some(c) = &self.children[st as usize] {
             return Some(c.id() as i32);
         }
@@ -166,7 +166,7 @@ impl Procs {
             .and_then(|n| n.pid)
     }
 
-    pub(super) fn kill(&mut self, st: StageId, cfg: &iceoryx2::config::Config) {
+    pub(super) fn kill(&mut self, st: StageId, cfg: &wire::iox::Config) {
         if let Some(mut c) = self.children[st as usize].take() {
             let _ = c.kill();
             let _ = c.wait();
@@ -178,7 +178,7 @@ impl Procs {
         }
     }
 
-    pub(super) fn signal(&self, st: StageId, sig: i32, cfg: &iceoryx2::config::Config) {
+    pub(super) fn signal(&self, st: StageId, sig: i32, cfg: &wire::iox::Config) {
         if let Some(pid) = self.pid(st, cfg) {
             // SAFETY: plain kill(2) on our own child's process id.
             unsafe {

@@ -4,7 +4,7 @@
 use super::*;
 
 impl Sup<'_, '_> {
-    pub(super) fn drain_heartbeats(&mut self) -> Result<(), Fault> {
+    pub(super) fn drain_heartbeats(&mut self) -> Result<(), ExchangeFailure> {
         let now = Instant::now();
         let hb = &mut self.last_heartbeat;
         self.ports
@@ -18,14 +18,18 @@ impl Sup<'_, '_> {
                 }
             })
             .map(|_| ())
-            .map_err(|e| Fault::Fatal(anyhow!("heartbeat listener: {e:?}")))
+            .map_err(|e| ExchangeFailure::Fatal(anyhow!("heartbeat listener: {e:?}")))
     }
 
     /// Looks for dead stages (any) and, while a wait is on (`missing`: the stages it waits on),
     /// stalled ones: any stage, not only those waited on, since a stage can wait on another's
     /// output (a plant waiting on the controls of a remote controller whose link has stalled
     /// reports nothing, while the stalled one is not what the tick waits on).
-    pub(super) fn health(&mut self, missing: &[StageId], starting: bool) -> Result<(), Fault> {
+    pub(super) fn health(
+        &mut self,
+        missing: &[StageId],
+        starting: bool,
+    ) -> Result<(), ExchangeFailure> {
         self.last_check = Instant::now();
         // Late-joining monitors get the run info.
         let _ = self.ports.info.update_connections();
@@ -68,7 +72,7 @@ impl Sup<'_, '_> {
         if faults.is_empty() {
             Ok(())
         } else {
-            Err(Fault::Stages(faults))
+            Err(ExchangeFailure::Stages(faults))
         }
     }
 
@@ -138,14 +142,14 @@ impl Sup<'_, '_> {
                     );
                     return Ok(());
                 }
-                Err(Fault::Stages(f)) => pending = f,
-                Err(Fault::Fatal(e)) => return Err(e),
+                Err(ExchangeFailure::Stages(f)) => pending = f,
+                Err(ExchangeFailure::Fatal(e)) => return Err(e),
             }
         }
     }
 
     /// Restores every stage to the state before tick `k`.
-    pub(super) fn restore_all(&mut self, k: u64) -> Result<(), Fault> {
+    pub(super) fn restore_all(&mut self, k: u64) -> Result<(), ExchangeFailure> {
         // Forget what the abandoned attempt left.
         while self.ports.done.try_recv()?.is_some() {}
         while self.ports.truth.try_recv_raw()?.is_some() {}

@@ -59,7 +59,7 @@ impl Sup<'_, '_> {
         what: &str,
         k: u64,
         expect: [u64; StageId::COUNT],
-    ) -> Result<[Option<DoneReport>; StageId::COUNT], Fault> {
+    ) -> Result<[Option<DoneReport>; StageId::COUNT], ExchangeFailure> {
         self.await_done_for(what, k, expect, Duration::MAX)
     }
 
@@ -70,7 +70,7 @@ impl Sup<'_, '_> {
         k: u64,
         expect: [u64; StageId::COUNT],
         limit: Duration,
-    ) -> Result<[Option<DoneReport>; StageId::COUNT], Fault> {
+    ) -> Result<[Option<DoneReport>; StageId::COUNT], ExchangeFailure> {
         let mut got: [Option<DoneReport>; StageId::COUNT] = [None; StageId::COUNT];
         let mut wait = self.report_wait();
         let started = wait.started;
@@ -104,7 +104,7 @@ impl Sup<'_, '_> {
             self.wait_for_reports(what, k, &missing, starting, polling, &mut wait)?;
             if started.elapsed() > limit {
                 let names: Vec<&str> = missing.iter().map(|st| st.name()).collect();
-                return Err(Fault::Fatal(anyhow!(
+                return Err(ExchangeFailure::Fatal(anyhow!(
                     "{what}: no answer from {} within {limit:?}",
                     names.join(", ")
                 )));
@@ -124,7 +124,7 @@ impl Sup<'_, '_> {
         starting: bool,
         polling: bool,
         wait: &mut ReportWait,
-    ) -> Result<(), Fault> {
+    ) -> Result<(), ExchangeFailure> {
         let timeout = if polling {
             wait.quick = (wait.quick * 2).min(HEALTH_PERIOD);
             wait.quick
@@ -135,8 +135,12 @@ impl Sup<'_, '_> {
         };
         match self.done_wait.wait(timeout)? {
             Wake::Ready(_) => return Ok(()),
-            Wake::Interrupted => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGINT")))),
-            Wake::Terminated => return Err(Fault::Fatal(anyhow!("{}", stopped_by("SIGTERM")))),
+            Wake::Interrupted => {
+                return Err(ExchangeFailure::Fatal(anyhow!("{}", stopped_by("SIGINT"))));
+            }
+            Wake::Terminated => {
+                return Err(ExchangeFailure::Fatal(anyhow!("{}", stopped_by("SIGTERM"))));
+            }
             Wake::TimedOut if self.last_check.elapsed() < HEALTH_PERIOD => return Ok(()),
             Wake::TimedOut => {}
         }
@@ -236,7 +240,7 @@ impl Sup<'_, '_> {
 
     /// Waits until every stepped stage has answered tick `k`, the oldest tick in flight.
     /// Detects dead and stalled stages.
-    pub(super) fn pump(&mut self, k: u64) -> Result<[DoneReport; StageId::COUNT], Fault> {
+    pub(super) fn pump(&mut self, k: u64) -> Result<[DoneReport; StageId::COUNT], ExchangeFailure> {
         let mut wait = self.report_wait();
         let stepped: Vec<StageId> = self.stepped().collect();
         loop {
@@ -245,7 +249,7 @@ impl Sup<'_, '_> {
                 .in_flight
                 .front()
                 .filter(|f| f.tick == k)
-                .ok_or_else(|| Fault::Fatal(anyhow!("tick {k} was not granted")))?
+                .ok_or_else(|| ExchangeFailure::Fatal(anyhow!("tick {k} was not granted")))?
                 .got;
             let missing: Vec<StageId> = stepped
                 .iter()
@@ -274,15 +278,15 @@ impl Sup<'_, '_> {
         loop {
             match self.pump(k) {
                 Ok(d) => return Ok(d),
-                Err(Fault::Stages(f)) => self.restart(k, f)?,
-                Err(Fault::Fatal(e)) => return Err(e),
+                Err(ExchangeFailure::Stages(f)) => self.restart(k, f)?,
+                Err(ExchangeFailure::Fatal(e)) => return Err(e),
             }
             // Restore everyone to the state before tick k, then redo from there.
             loop {
                 match self.restore_all(k) {
                     Ok(()) => break,
-                    Err(Fault::Stages(f)) => self.restart(k, f)?,
-                    Err(Fault::Fatal(e)) => return Err(e),
+                    Err(ExchangeFailure::Stages(f)) => self.restart(k, f)?,
+                    Err(ExchangeFailure::Fatal(e)) => return Err(e),
                 }
             }
             self.grant_upto(k + self.window - 1)?;
@@ -290,7 +294,7 @@ impl Sup<'_, '_> {
     }
 
     /// Reads the outputs of tick `k` (all done reports are in, so every sample is there).
-    pub(super) fn collect(&mut self, k: u64, mix: &mut Mixture) -> Result<TickOutputs> {
+    pub(super) fn collect(&mut self, k: u64, mix: &mut Mixture) -> Result<CollectedTick> {
         let run = self.run.0;
         let missing = |topic: &str| {
             anyhow!("{topic}: no sample for tick {k} although its writer reported done")

@@ -692,7 +692,7 @@ fn cell(v: Option<u64>) -> String {
 }
 
 /// The columns of a CSV file by name; cells that are not numbers are NaN.
-fn read_columns(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>> {
+fn read_csv_columns(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();

@@ -26,7 +26,7 @@ impl Soak<'_> {
         } else {
             ("soak.csv", "t_s")
         };
-        let cols = read_columns(&self.a.out.join(file))?;
+        let cols = read_csv_columns(&self.a.out.join(file))?;
         let t = cols.get(time).cloned().unwrap_or_default();
         for (name, rel, abs, rising_bad) in SERIES {
             let v = cols.get(name).cloned().unwrap_or_default();

@@ -42,11 +42,11 @@ pub mod ilqr;
 pub mod lbfgs;
 pub mod problem;
 pub mod qn_mpc;
+pub mod receding;
 #[doc(hidden)] // not API: public for the unit tests in tests/all/unit
 pub mod riccati;
 #[cfg(any(test, feature = "testing"))]
 pub mod testcost;
-pub mod tick;
 pub mod warm_start;
 
 pub use ilqr::{HessianMode, Ilqr, IlqrOptions, default_alphas};
@@ -56,9 +56,9 @@ pub use problem::{
     cost_gradient, rollout, total_cost,
 };
 pub use qn_mpc::{QnMpc, QnMpcOptions, WarmStart};
+pub use receding::{ControllerOutput, ControllerState, IlqrController, IlqrMode, TickController};
 #[cfg(any(test, feature = "testing"))]
 pub use testcost::AttractRepelCost;
-pub use tick::{ControllerState, IlqrController, IlqrMode, StepOutput, TickController};
 pub use warm_start::{
     AUTHORS_RHO, AssignmentMetric, PlanAssignment, TrackingOptions, TrackingPlan, TrackingWeight,
     Unassigned, assign_components, assignment_tracking_plan, assignment_tracking_plan_to,

@@ -5,7 +5,7 @@ use super::lbfgs::{LbfgsOptions, LbfgsWorkspace, minimize};
 use super::problem::{
     ControlProblem, Diagnostics, Dims, Evaluator, Solution, check_plan, total_cost,
 };
-use super::tick::{ControllerState, StepOutput, TickController, shifted_over};
+use super::receding::{ControllerOutput, ControllerState, TickController, shifted_over};
 use crate::error::{Result, RfsError};
 use serde::{Deserialize, Serialize};
 
@@ -175,7 +175,7 @@ impl TickController for QnMpc {
         tick: u64,
         problem: &ControlProblem,
         starts: &[&[f64]],
-    ) -> Result<StepOutput> {
+    ) -> Result<ControllerOutput> {
         let p = problem.truncated(self.options.horizon);
         p.validate()?;
         let mut init = None;
@@ -192,7 +192,7 @@ impl TickController for QnMpc {
             }
         }
         let mut sol = self.solve(&p, init)?;
-        let out = StepOutput::from_solution(&sol, true);
+        let out = ControllerOutput::from_solution(&sol, true);
         // A later tick only shifts the plan.
         sol.keep_plan_only();
         // Keep the plan only where a later tick reads it (a shifted warm start): a stateless

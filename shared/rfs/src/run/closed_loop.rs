@@ -12,8 +12,7 @@ use super::writer::RunWriter;
 use crate::error::{Result, RfsError};
 use crate::mixture::Mixture;
 use crate::scenario::Scenario;
-use crate::stages::tick::TickOutputs;
-use crate::stages::{Agent, ControlStep, Estimate, assign_controls_by};
+use crate::stages::chain::TickOutputs;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -379,66 +378,15 @@ impl OspaSettings {
     }
 }
 
-/// Assembles the record of tick `k` from what the stages produced, and the controls each true agent
-/// applies from `k` to `k + 1` (see [`assign_controls_by`]). The pipeline's supervisor calls this and
-/// the in-process loop [`record_of`] (the same record from [`crate::stages::Stages::tick`]'s outputs), so their
-/// records, and hence their digests, are the same.
-#[allow(clippy::too_many_arguments)]
-pub fn make_record(
-    s: &Scenario,
-    k: u64,
-    truth: &[Agent],
-    est: &Estimate,
-    ctrl: &ControlStep,
-    targets: Vec<Vec<f64>>,
-    tracking: Option<OspaSettings>,
-    timing: (f64, f64),
-) -> Result<(TickRecord, Vec<Vec<f64>>)> {
-    let nu = s.model.nu();
-    let agent_u = assign_controls_by(
-        crate::stages::build::control_rule(s),
-        truth,
-        &est.mixture,
-        &ctrl.controls,
-        nu,
-        &s.model.position_indices,
-    )?;
-    let record = tick_record(s, k, truth, est, ctrl, &agent_u, targets, tracking, timing)?;
-    Ok((record, agent_u))
-}
-
-/// The record of one [`crate::stages::Stages::tick`].
+/// The record of one tick from what its stages produced: [`crate::stages::Stages::tick`]'s
+/// outputs in process, [`TickOutputs::collected`] in the pipeline's supervisor. Both loops make
+/// their records here, so their records, and hence their digests, are the same.
 pub fn record_of(
     s: &Scenario,
     out: &TickOutputs,
     tracking: Option<OspaSettings>,
 ) -> Result<TickRecord> {
-    tick_record(
-        s,
-        out.k,
-        &out.truth,
-        &out.estimate,
-        &out.control,
-        &out.agent_controls,
-        out.targets.clone(),
-        tracking,
-        (out.control_ms, out.filter_ms),
-    )
-}
-
-/// The record of tick `k` whose agents apply `agent_u`.
-#[allow(clippy::too_many_arguments)]
-fn tick_record(
-    s: &Scenario,
-    k: u64,
-    truth: &[Agent],
-    est: &Estimate,
-    ctrl: &ControlStep,
-    agent_u: &[Vec<f64>],
-    targets: Vec<Vec<f64>>,
-    tracking: Option<OspaSettings>,
-    timing: (f64, f64),
-) -> Result<TickRecord> {
+    let (k, truth, est, ctrl) = (out.k, &out.truth, &out.estimate, &out.control);
     let pos_idx = &s.model.position_indices;
     let ospa = match tracking {
         Some(o) => {
@@ -455,7 +403,7 @@ fn tick_record(
         control_norm: ctrl.controls.iter().map(|v| v * v).sum::<f64>().sqrt(),
         agents: truth
             .iter()
-            .zip(agent_u)
+            .zip(&out.agent_controls)
             .map(|(a, u)| AgentRecord {
                 id: a.id,
                 x: a.x.clone(),
@@ -475,11 +423,11 @@ fn tick_record(
             .labeled
             .as_ref()
             .map_or(est.expected_count, |l| l.variance),
-        targets,
+        targets: out.targets.clone(),
         ospa,
         iterations: ctrl.iterations,
-        control_ms: timing.0,
-        filter_ms: timing.1,
+        control_ms: out.control_ms,
+        filter_ms: out.filter_ms,
         braked: ctrl.braked,
         min_separation: f64::NAN,
         min_separation_between: f64::NAN,

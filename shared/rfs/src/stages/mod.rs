@@ -9,19 +9,19 @@
 
 pub mod build;
 pub mod capacity;
+pub mod chain;
 pub mod controller;
 pub mod estimator;
 pub mod plant;
 pub mod sensor;
 pub mod snapshot;
-pub mod tick;
 
 pub use capacity::Capacity;
+pub use chain::{Stages, TickOutputs};
 pub use controller::{ControlStep, ControllerStage};
 pub use estimator::{Estimate, Estimator};
 pub use plant::{Agent, Plant};
 pub use sensor::SensorConfig;
-pub use tick::{Stages, TickOutputs};
 
 /// Controls for the true agents from the controls of the estimated components.
 ///

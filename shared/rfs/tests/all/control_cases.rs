@@ -4,8 +4,8 @@
 
 use rfs::Mixture;
 use rfs::control::{
-    ControlProblem, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc, QnMpcOptions, StepOutput,
-    TickController,
+    ControlProblem, ControllerOutput, Ilqr, IlqrController, IlqrMode, IlqrOptions, QnMpc,
+    QnMpcOptions, TickController,
 };
 use rfs::cost::PositionCost;
 use rfs::distance::{DistanceCost, DistanceKind, DistanceSpec};
@@ -200,7 +200,7 @@ fn closed_loop(
     ctl: &mut dyn TickController,
     x0: Vec<f64>,
     cost: &dyn PositionCost,
-) -> (Vec<Vec<f64>>, Vec<StepOutput>) {
+) -> (Vec<Vec<f64>>, Vec<ControllerOutput>) {
     let model = double_integrator(DT).unwrap();
     let r = [8e-7, 0.0, 0.0, 8e-7];
     let costs: Vec<&dyn PositionCost> = vec![cost; STEPS];

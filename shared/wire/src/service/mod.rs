@@ -16,15 +16,15 @@
 //!   coexist with their dead predecessors until those are cleaned up. A topic monitors read
 //!   allows [`PROCESSES`] + [`MAX_MONITORS`] + [`RESTART_SPARE`] = 15 subscribers; the others
 //!   allow no monitor (a snapshot may be megabytes; a stage's input is never held by a viewer).
-//!   `done` and `snapshot` allow [`STAGES`] + [`RESTART_SPARE`] = 6 publishers.
+//!   `done` and `snapshot` allow [`StageId::COUNT`] + [`RESTART_SPARE`] = 6 publishers.
 //! - `max_nodes` = 15 everywhere: one node per process, monitors included.
 //! - `history_size(1)` everywhere: a late-joining monitor (subscriber with history request 1)
 //!   gets the last sample at once. Pipeline subscribers request no history, so a restarted stage
 //!   never sees a stale step or input as new.
 //! - `subscriber_max_buffer_size`: 3 for the lock-step topics (the tick's sample, a duplicate
 //!   of it from an abandoned attempt of a tick redone after a restart, and the next tick's),
-//!   2 x [`STAGES`] = 8 for `done` and `snapshot` (every stage can answer a command and a
-//!   restore before the supervisor drains), 2 x [`STAGES`] for `restore` (one blob per stage,
+//!   2 x [`StageId::COUNT`] = 8 for `done` and `snapshot` (every stage can answer a command and a
+//!   restore before the supervisor drains), 2 x [`StageId::COUNT`] for `restore` (one blob per stage,
 //!   twice when a restore is repeated) and `step` (commands come in bursts after a restart:
 //!   with a too small buffer the oldest command would be dropped),
 //!   4 for `summary` (monitors may lag a few ticks).
@@ -65,7 +65,7 @@ use crate::convert::{Expect, component_of, mixture_header, read_mixture_into, va
 use crate::error::{Result, WireError};
 use crate::payload::{
     AgentState, Component, Control, DoneReport, Header, MAX_RECORDS, Measurement, Record, RunInfo,
-    StepCommand, TickSummary,
+    StageId, StepCommand, TickSummary,
 };
 
 mod channel;
@@ -85,10 +85,8 @@ pub use topic::*;
 /// The iceoryx2 service flavour used by every process: inter-process, single-threaded ports.
 pub type Svc = ipc::Service;
 
-/// Number of pipeline stages (plant, sensor, filter, controller).
-pub const STAGES: usize = 4;
 /// Processes of a run besides monitors: the supervisor and the stages.
-pub const PROCESSES: usize = 1 + STAGES;
+pub const PROCESSES: usize = 1 + StageId::COUNT;
 /// Monitors that may watch a run at the same time.
 pub const MAX_MONITORS: usize = 8;
 /// Extra ports/nodes for restarted processes whose dead predecessor is not cleaned up yet.

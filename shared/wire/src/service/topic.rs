@@ -92,11 +92,11 @@ impl Topic {
         // supervisor's buffers until it collects them; a leftover of an abandoned attempt and
         // the truth announced for the next tick come on top.
         let buffer = match self {
-            Topic::Done | Topic::Snapshot => STAGES * (MAX_WINDOW + 2),
+            Topic::Done | Topic::Snapshot => StageId::COUNT * (MAX_WINDOW + 2),
             Topic::Summary => 4,
-            Topic::Restore => 2 * STAGES,
+            Topic::Restore => 2 * StageId::COUNT,
             // A window of steps, and bursts after a restart (restore, then step).
-            Topic::Step => MAX_WINDOW + 2 * STAGES,
+            Topic::Step => MAX_WINDOW + 2 * StageId::COUNT,
             Topic::Targets | Topic::Info => 3,
             _ => MAX_WINDOW + 4,
         };

@@ -555,7 +555,7 @@ fn run_ticks(
     ticks: std::ops::Range<u64>,
     x: &mut Vec<f64>,
     t_total: usize,
-) -> Vec<StepOutput> {
+) -> Vec<ControllerOutput> {
     let model = di();
     let n = x.len() / 4;
     let owned = repel_problem_costs(n, t_total, 1.0);
@@ -696,16 +696,16 @@ fn receding_warm_start_shifts_the_plan() {
         t: 3,
     };
     assert_eq!(
-        tick::shifted_plan(&state, 4, &dims).unwrap(),
+        receding::shifted_plan(&state, 4, &dims).unwrap(),
         vec![3.0, 4.0, 5.0, 6.0, 0.0, 0.0]
     );
     assert_eq!(
-        tick::shifted_plan(&state, 5, &dims).unwrap(),
+        receding::shifted_plan(&state, 5, &dims).unwrap(),
         vec![5.0, 6.0, 0.0, 0.0, 0.0, 0.0]
     );
-    assert!(tick::shifted_plan(&state, 2, &dims).is_none());
+    assert!(receding::shifted_plan(&state, 2, &dims).is_none());
     let d2 = Dims { n: 2, ..dims };
-    assert!(tick::shifted_plan(&state, 4, &d2).is_none());
+    assert!(receding::shifted_plan(&state, 4, &d2).is_none());
 }
 
 /// The parallel paths (the steps' costs and derivatives over rayon, the per-component backward

@@ -23,7 +23,7 @@ pub struct ControllerState {
 
 /// What a controller returns for one tick.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StepOutput {
+pub struct ControllerOutput {
     /// One control per component for this tick, `n * nu`.
     pub controls: Vec<f64>,
     /// The state these controls lead to, `n * nx` (`A x + B u` per component).
@@ -36,7 +36,7 @@ pub struct StepOutput {
     pub objective: Option<f64>,
 }
 
-impl StepOutput {
+impl ControllerOutput {
     pub(crate) fn from_solution(sol: &Solution, solved: bool) -> Self {
         let s = sol.dims.n * sol.dims.nx;
         Self {
@@ -67,10 +67,10 @@ pub trait TickController {
         tick: u64,
         problem: &ControlProblem,
         starts: &[&[f64]],
-    ) -> Result<StepOutput>;
+    ) -> Result<ControllerOutput>;
     /// The controls for `tick`, given the problem over the remaining horizon from the current
     /// state, from the default start. On error the controller's state is unchanged.
-    fn control(&mut self, tick: u64, problem: &ControlProblem) -> Result<StepOutput> {
+    fn control(&mut self, tick: u64, problem: &ControlProblem) -> Result<ControllerOutput> {
         let init = self.default_init(tick, problem);
         self.control_from(tick, problem, init.as_deref().as_slice())
     }
@@ -201,7 +201,7 @@ impl TickController for IlqrController {
         tick: u64,
         problem: &ControlProblem,
         starts: &[&[f64]],
-    ) -> Result<StepOutput> {
+    ) -> Result<ControllerOutput> {
         let dims = problem.validate()?;
         let p = match self.mode {
             IlqrMode::WholeHorizon => {
@@ -225,7 +225,7 @@ impl TickController for IlqrController {
                             &mut next[i * old.nx..(i + 1) * old.nx],
                         );
                     }
-                    return Ok(StepOutput {
+                    return Ok(ControllerOutput {
                         controls: u,
                         next_state: next,
                         solved: false,
@@ -238,7 +238,7 @@ impl TickController for IlqrController {
             IlqrMode::Receding { horizon } => problem.truncated(horizon),
         };
         let mut sol = self.solver.solve_from_cheapest(&p, starts)?;
-        let out = StepOutput::from_solution(&sol, true);
+        let out = ControllerOutput::from_solution(&sol, true);
         if matches!(self.mode, IlqrMode::Receding { .. }) {
             // Later ticks only shift the plan.
             sol.keep_plan_only();

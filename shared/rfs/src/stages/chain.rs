@@ -7,6 +7,7 @@ use super::estimator::{Estimate, Estimator};
 use super::plant::{Agent, Plant};
 use super::sensor::SensorConfig;
 use crate::error::{Result, RfsError};
+use crate::scenario::Scenario;
 use std::time::Instant;
 
 /// The four stages of a scenario (built by [`super::build::stages`]).
@@ -49,6 +50,46 @@ pub struct TickOutputs {
     pub control_ms: f64,
     /// Wall time of the plant: each agent's share of the controls and the step to `k + 1`, ms.
     pub plant_ms: f64,
+}
+
+impl TickOutputs {
+    /// The outputs of tick `k` as a pipeline's supervisor collects them from the stage
+    /// processes. Each true agent's control is derived here by the rule the plant process applies
+    /// (the one [`Stages::tick`] applies); the scan is not collected (empty), and the sensor's and
+    /// the plant's times are not measured (0).
+    #[allow(clippy::too_many_arguments)]
+    pub fn collected(
+        s: &Scenario,
+        k: u64,
+        truth: Vec<Agent>,
+        estimate: Estimate,
+        control: ControlStep,
+        targets: Vec<Vec<f64>>,
+        filter_ms: f64,
+        control_ms: f64,
+    ) -> Result<Self> {
+        let agent_controls = super::assign_controls_by(
+            super::build::control_rule(s),
+            &truth,
+            &estimate.mixture,
+            &control.controls,
+            s.model.nu(),
+            &s.model.position_indices,
+        )?;
+        Ok(Self {
+            k,
+            truth,
+            scan: Vec::new(),
+            estimate,
+            control,
+            agent_controls,
+            targets,
+            sensor_ms: 0.0,
+            filter_ms,
+            control_ms,
+            plant_ms: 0.0,
+        })
+    }
 }
 
 impl Stages {
