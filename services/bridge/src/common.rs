@@ -7,35 +7,10 @@ use std::thread::JoinHandle;
 
 use anyhow::{Context, Result, anyhow};
 use wire::iox::{Listener, Notifier};
-use wire::{Attached, EVENT_SAMPLE, StageId, Waiter};
+use wire::{Attached, EVENT_SAMPLE, Waiter};
 
 use crate::net::{self, Envelope};
 use crate::relay::{Check, Sink, Source, drain_events};
-
-/// A stage as named on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum StageName {
-    /// The plant.
-    Plant,
-    /// The sensor.
-    Sensor,
-    /// The filter.
-    Filter,
-    /// The controller.
-    Controller,
-}
-
-impl StageName {
-    /// The wire's stage id.
-    pub fn id(self) -> StageId {
-        match self {
-            StageName::Plant => StageId::Plant,
-            StageName::Sensor => StageId::Sensor,
-            StageName::Filter => StageId::Filter,
-            StageName::Controller => StageId::Controller,
-        }
-    }
-}
 
 /// Starts the relay thread `name`, running `body(ready)`, and waits until it says on `ready` that
 /// its set-up is done or failed ([`report_ready`]): the set-up's error, or the thread's own when it

@@ -23,8 +23,7 @@ use wire::*;
 use zenoh::Wait;
 
 use crate::common::{
-    Applied, In, Latency, Out, OutEvent, StageName, attach_all, fired_events, report_ready,
-    spawn_relay,
+    Applied, In, Latency, Out, OutEvent, attach_all, fired_events, report_ready, spawn_relay,
 };
 use crate::net::{self, Envelope, Incoming, NetArgs, control};
 use crate::relay::{self, Check};
@@ -40,7 +39,7 @@ pub struct ExportArgs {
     pub scenario: PathBuf,
     /// Stand in for this stage, which runs on the remote host.
     #[arg(long, value_name = "STAGE")]
-    pub stage: Option<StageName>,
+    pub stage: Option<StageId>,
     /// Relay the monitor topics (summary, info, truth, estimates, targets) out.
     #[arg(long)]
     pub monitor: bool,
@@ -119,7 +118,7 @@ pub fn run(a: ExportArgs) -> Result<u8> {
         run,
         max_tick: Some(s.spec.steps as u64 + 1),
     };
-    let stage = a.stage.map(StageName::id);
+    let stage = a.stage;
     if stage.is_none() && !a.monitor {
         bail!("nothing to relay: give --stage STAGE and/or --monitor");
     }

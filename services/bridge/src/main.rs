@@ -37,7 +37,7 @@ enum Cmd {
     #[command(hide = true)]
     Stage {
         /// The stage to run.
-        stage: common::StageName,
+        stage: wire::StageId,
         #[command(flatten)]
         args: wire::stage::StageArgs,
     },
@@ -49,10 +49,10 @@ fn main() -> std::process::ExitCode {
     let result = match cli.cmd {
         Cmd::Stage { stage, args } => {
             return match stage {
-                common::StageName::Plant => plant::run(args),
-                common::StageName::Sensor => sensor::run(args),
-                common::StageName::Filter => filter::run(args),
-                common::StageName::Controller => controller::run(args),
+                wire::StageId::Plant => plant::run(args),
+                wire::StageId::Sensor => sensor::run(args),
+                wire::StageId::Filter => filter::run(args),
+                wire::StageId::Controller => controller::run(args),
             };
         }
         Cmd::Serve(a) => {

@@ -23,8 +23,7 @@ use wire::*;
 use zenoh::Wait;
 
 use crate::common::{
-    Applied, In, Latency, Out, OutEvent, StageName, attach_all, fired_events, report_ready,
-    spawn_relay,
+    Applied, In, Latency, Out, OutEvent, attach_all, fired_events, report_ready, spawn_relay,
 };
 use crate::export::{Lost, MONITOR_TOPICS, stage_inputs, stage_outputs};
 use crate::net::{self, Envelope, Incoming, NetArgs, control};
@@ -38,7 +37,7 @@ pub struct ServeArgs {
     pub run: Option<String>,
     /// Run this stage here, stepped by the run's supervisor on the other host.
     #[arg(long, value_name = "STAGE")]
-    pub stage: Option<StageName>,
+    pub stage: Option<StageId>,
     /// Relay the monitor topics in, for `monitor` on this host.
     #[arg(long)]
     pub monitor: bool,
@@ -191,7 +190,7 @@ fn clear_leftovers(cfg: &wire::iox::Config, st: StageId) {
 
 /// Runs the remote bridge; returns the process's exit status.
 pub fn run(a: ServeArgs) -> Result<u8> {
-    let stage = a.stage.map(StageName::id);
+    let stage = a.stage;
     if stage.is_none() && !a.monitor {
         bail!("nothing to serve: give --stage STAGE and/or --monitor");
     }

@@ -414,7 +414,7 @@ pub(crate) enum End {
 }
 
 /// This monitor's hold on a run: its ports, then its node (fields drop in this order).
-pub(crate) struct Attached {
+pub(crate) struct RunHold {
     pub(crate) ports: MonitorPorts,
     #[allow(dead_code)] // held, never read: the ports live on it
     pub(crate) node: wire::iox::Node,
@@ -510,7 +510,7 @@ fn run_monitor(mode: &Mode, want: Option<&str>, wait: Duration) -> Result<()> {
     let node = create_node(&cfg, wire::MONITOR_NODE)?;
     let ports = MonitorPorts::open(&node, run)
         .map_err(|e| anyhow::anyhow!("run {}: {e}", run.env_value()))?;
-    let attached = Attached { ports, node };
+    let attached = RunHold { ports, node };
     let mut view = View::new(run, *mode == Mode::Live);
     let result = match mode {
         Mode::Once => watch_once(&attached.ports, &mut view, &cfg, wait),

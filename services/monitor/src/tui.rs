@@ -13,7 +13,7 @@ use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType, Paragraph};
 use wire::{RunInfo, remove_run};
 
 use crate::scatter::{self, Extent};
-use crate::{Attached, End, View, supervisor_alive};
+use crate::{End, RunHold, View, supervisor_alive};
 
 /// How the three sets are drawn, bottom to top: a later set hides an earlier one in a cell.
 const TARGET: (char, Color) = ('+', Color::Blue);
@@ -31,7 +31,7 @@ struct ScatterState {
 /// Runs the live view until the user quits. When the run ends, the monitor lets go of it at
 /// once (drops its ports and node: the supervisor removes the run's shared memory only when no
 /// node of the run is left) and keeps showing the last tick until the user quits.
-pub fn run(attached: Attached, view: &mut View, cfg: &wire::iox::Config) -> anyhow::Result<End> {
+pub fn run(attached: RunHold, view: &mut View, cfg: &wire::iox::Config) -> anyhow::Result<End> {
     let mut term = ratatui::try_init().map_err(|e| {
         anyhow::anyhow!(
             "the live view needs a terminal ({e}); use --json (one line per tick) or --once --json"
@@ -44,7 +44,7 @@ pub fn run(attached: Attached, view: &mut View, cfg: &wire::iox::Config) -> anyh
 
 fn watch(
     term: &mut ratatui::DefaultTerminal,
-    attached: Attached,
+    attached: RunHold,
     view: &mut View,
     cfg: &wire::iox::Config,
 ) -> anyhow::Result<End> {

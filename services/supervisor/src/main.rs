@@ -100,7 +100,7 @@ enum Cmd {
         zenoh_config: Option<PathBuf>,
         /// Pipeline: run STAGE on another host (`bridge serve --stage STAGE` there); needs --zenoh.
         #[arg(long, value_name = "STAGE")]
-        remote: Option<StageName>,
+        remote: Option<wire::StageId>,
         /// Pipeline: with --remote, how long the stage's bridge here waits for the other host's
         /// `bridge serve` (at the start and after each restart) before the stage counts as failed.
         #[arg(long, value_name = "SECS", value_parser = clap::value_parser!(u64).range(1..=3600))]
@@ -171,30 +171,10 @@ enum Cmd {
     #[command(hide = true)]
     Stage {
         /// The stage to run.
-        stage: StageName,
+        stage: wire::StageId,
         #[command(flatten)]
         args: wire::stage::StageArgs,
     },
-}
-
-/// The stage processes `supervisor stage` runs, from this very executable.
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum StageName {
-    Plant,
-    Sensor,
-    Filter,
-    Controller,
-}
-
-impl StageName {
-    fn id(self) -> wire::StageId {
-        match self {
-            StageName::Plant => wire::StageId::Plant,
-            StageName::Sensor => wire::StageId::Sensor,
-            StageName::Filter => wire::StageId::Filter,
-            StageName::Controller => wire::StageId::Controller,
-        }
-    }
 }
 
 /// Logs, iceoryx2's among them (target `iceoryx2`, default `error`): `RUST_LOG` (default `info`,
@@ -305,10 +285,10 @@ fn main() -> std::process::ExitCode {
     rfs::stop::set_check(|| wire::signals::stop_signal().is_some());
     if let Cmd::Stage { stage, args } = cli.cmd {
         return match stage {
-            StageName::Plant => plant::run(args),
-            StageName::Sensor => sensor::run(args),
-            StageName::Filter => filter::run(args),
-            StageName::Controller => controller::run(args),
+            wire::StageId::Plant => plant::run(args),
+            wire::StageId::Sensor => sensor::run(args),
+            wire::StageId::Filter => filter::run(args),
+            wire::StageId::Controller => controller::run(args),
         };
     }
     let quiet = matches!(cli.cmd, Cmd::Run { quiet: true, .. });
@@ -408,7 +388,7 @@ fn real_main(cli: Cli) -> Result<()> {
                 }
             }
             let remote = relayed.then(|| pipeline::Remote {
-                stage: remote.map(StageName::id),
+                stage: remote,
                 listen: zenoh,
                 connect: zenoh_connect,
                 config: zenoh_config,

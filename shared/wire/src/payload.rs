@@ -207,15 +207,16 @@ impl StepCommand {
     }
 }
 
-/// The stages of one tick, in pipeline order. The numeric value is the stage id on the wire.
+/// The stages of one tick, in pipeline order. The numeric value is the stage id on the wire; the
+/// lower-case name is the stage on a command line (`supervisor stage plant`, `--remote filter`).
 #[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, clap::ValueEnum)]
 pub enum StageId {
     /// Propagates the truth, applies controls.
     Plant = 0,
     /// Turns the truth into a scan.
     Sensor = 1,
-    /// GM-PHD filter: scan to mixture.
+    /// The filter (GM-PHD, labeled, or perfect information): scan to mixture and estimates.
     Filter = 2,
     /// Controller: mixture to controls.
     Controller = 3,

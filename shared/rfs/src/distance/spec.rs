@@ -4,15 +4,18 @@
 use super::eval::Q_CUT;
 use crate::error::{Result, ensure_finite};
 
-/// Which distance.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which distance; also a scenario's `distance.kind` (`"l2"`, `"l2q"`, `"cs"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 pub enum DistanceKind {
-    /// Cauchy-Schwarz divergence (scale invariant: `f = c g` gives 0).
-    CauchySchwarz,
-    /// Weighted `L2^2` distance.
+    /// `"l2"`: weighted `L2^2` distance.
+    #[serde(rename = "l2")]
     L2,
-    /// Weighted `L2^2` plus the log ("quadratic") term.
+    /// `"l2q"`: weighted `L2^2` plus the log ("quadratic") term.
+    #[serde(rename = "l2q")]
     L2Quadratic,
+    /// `"cs"`: Cauchy-Schwarz divergence (scale invariant: `f = c g` gives 0).
+    #[serde(rename = "cs")]
+    CauchySchwarz,
 }
 
 /// The distance and its weights (see the module documentation for the formulas).

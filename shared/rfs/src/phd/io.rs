@@ -248,7 +248,8 @@ fn check_vectors(
     Ok(())
 }
 
-trait Record: Sized {
+/// A record of a JSON-lines file: a scan, a truth frame or an estimate frame.
+trait LineRecord: Sized {
     /// The keys a line may hold.
     const KEYS: &'static [&'static str];
     fn from_json(j: &Json) -> std::result::Result<Self, Problem>;
@@ -257,7 +258,7 @@ trait Record: Sized {
     fn check(&self, dim: &mut Option<usize>) -> std::result::Result<(), Problem>;
 }
 
-impl Record for Scan {
+impl LineRecord for Scan {
     const KEYS: &'static [&'static str] = &["k", "t", "z"];
     fn from_json(j: &Json) -> std::result::Result<Self, Problem> {
         j.check_keys(Self::KEYS)?;
@@ -278,7 +279,7 @@ impl Record for Scan {
     }
 }
 
-impl Record for TruthFrame {
+impl LineRecord for TruthFrame {
     const KEYS: &'static [&'static str] = &["k", "t", "x", "id"];
     fn from_json(j: &Json) -> std::result::Result<Self, Problem> {
         j.check_keys(Self::KEYS)?;
@@ -326,7 +327,7 @@ impl Record for TruthFrame {
     }
 }
 
-impl Record for EstimateFrame {
+impl LineRecord for EstimateFrame {
     const KEYS: &'static [&'static str] = &[
         "k",
         "t",
@@ -454,7 +455,11 @@ impl Record for EstimateFrame {
     }
 }
 
-fn parse<T: Record, R: BufRead>(name: &str, reader: R, dim: Option<usize>) -> Result<Recorded<T>> {
+fn parse<T: LineRecord, R: BufRead>(
+    name: &str,
+    reader: R,
+    dim: Option<usize>,
+) -> Result<Recorded<T>> {
     let mut dim = dim;
     let mut out: Vec<T> = Vec::new();
     let mut lines = Vec::new();
@@ -636,7 +641,7 @@ impl JsonlWriter {
         })
     }
 
-    fn write_record<T: Record + Serialize>(&mut self, rec: &T) -> Result<()> {
+    fn write_record<T: LineRecord + Serialize>(&mut self, rec: &T) -> Result<()> {
         self.line += 1;
         let name = self.path.display().to_string();
         if let Some(k0) = self.last_k

@@ -14,8 +14,8 @@ const MAX_MU: f64 = 0.5;
 /// `base`s (beyond it the search would reach too far; the pieces take over).
 const MAX_MEAN_KEY: f64 = 1.0;
 
-/// A pair's requirement: `need(i, j)`.
-pub type Need<'a> = &'a (dyn Fn(usize, usize) -> f64 + Sync);
+/// The separation a pair needs: `need(i, j)`.
+pub type PairNeed<'a> = &'a (dyn Fn(usize, usize) -> f64 + Sync);
 
 /// The pairs whose straight-between-instants distance comes below `need(e, f) + slack`, sorted.
 /// `path[s]` holds every agent's `d` positions at instant `s`; `own[i]` is agent `i`'s share of
@@ -28,7 +28,7 @@ pub fn near_pairs(
     own: &[f64],
     base: f64,
     slack: f64,
-    need: Need,
+    need: PairNeed,
 ) -> Vec<(usize, usize)> {
     by_relative_motion(path, d, own, base, slack, need)
         .unwrap_or_else(|| by_pieces(path, d, own, base, slack, need))
@@ -86,7 +86,7 @@ pub fn by_relative_motion(
     own: &[f64],
     base: f64,
     slack: f64,
-    need: Need,
+    need: PairNeed,
 ) -> Option<Vec<(usize, usize)>> {
     let n = own.len();
     if n < 2 || path.len() < 2 {
@@ -214,7 +214,7 @@ pub fn by_pieces(
     own: &[f64],
     base: f64,
     slack: f64,
-    need: Need,
+    need: PairNeed,
 ) -> Vec<(usize, usize)> {
     let n = own.len();
     // (segment, piece, pieces) for every piece of every segment.

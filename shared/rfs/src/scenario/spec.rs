@@ -73,17 +73,8 @@ impl PatternKind {
     }
 }
 
-/// `distance.kind`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DistanceKind {
-    /// `"l2"`: L2^2.
-    L2,
-    /// `"l2q"`: L2^2 plus the quadratic log term.
-    L2q,
-    /// `"cs"`: Cauchy-Schwarz.
-    Cs,
-}
+/// `distance.kind`: the distance's own kind.
+pub use crate::distance::DistanceKind;
 
 /// `controller.kind`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]

@@ -317,18 +317,12 @@ pub fn phd_params(s: &Scenario) -> Result<PhdParams> {
 
 /// The distance of a `[distance]` section, as written (before `normalise_log`).
 pub fn distance_spec(d: &DistanceSection) -> DistanceSpec {
-    use crate::distance::DistanceKind as Formula;
-    let kind = match d.kind {
-        DistanceKind::L2 => Formula::L2,
-        DistanceKind::L2q => Formula::L2Quadratic,
-        DistanceKind::Cs => Formula::CauchySchwarz,
-    };
     DistanceSpec {
-        kind,
+        kind: d.kind,
         self_weight: d.self_weight,
         cross_weight: d.cross_weight.unwrap_or(d.self_weight),
         desired_weight: d.self_weight,
-        alpha: if kind == Formula::L2Quadratic {
+        alpha: if d.kind == DistanceKind::L2Quadratic {
             d.alpha
         } else {
             0.0
