@@ -1,4 +1,4 @@
-//! ExchangeFailure injection for tests and soak runs: `--kill-at`, `--stall-at` (SIGKILL or SIGSTOP a
+//! Fault injection for tests and soak runs: `--kill-at`, `--stall-at` (SIGKILL or SIGSTOP a
 //! stage right after its step is sent) and their `STAGE:TICK` syntax. (`--hang-at` is carried
 //! out by the stage itself, see `wire::stage::HANG_AT_ENV`.)
 

@@ -84,11 +84,11 @@ pub struct Options {
     pub stall_timeout: Duration,
     /// Run id (hexadecimal) instead of a fresh one: tests and tools that open the run's services.
     pub run_id: Option<RunId>,
-    /// ExchangeFailure injection (tests): SIGKILL `stage` right after sending step `tick`.
+    /// Fault injection (tests): SIGKILL `stage` right after sending step `tick`.
     pub kill_at: Vec<(StageId, u64)>,
-    /// ExchangeFailure injection (tests): SIGSTOP `stage` right after sending step `tick`.
+    /// Fault injection (tests): SIGSTOP `stage` right after sending step `tick`.
     pub stall_at: Vec<(StageId, u64)>,
-    /// ExchangeFailure injection (tests): `stage`'s main thread hangs inside `tick` (its first start only).
+    /// Fault injection (tests): `stage`'s main thread hangs inside `tick` (its first start only).
     pub hang_at: Vec<(StageId, u64)>,
     /// Test hook: sleep this long before every tick (so a test can act at a known point).
     pub tick_delay: Duration,

@@ -20,7 +20,7 @@ pub(super) struct Procs {
     pub(super) deterministic: [bool; StageId::COUNT],
     /// The last line each stage wrote to stderr (its error, when it failed).
     pub(super) last_line: [std::sync::Arc<std::sync::Mutex<String>>; StageId::COUNT],
-    /// ExchangeFailure injection: the tick each stage's first start hangs at.
+    /// Fault injection: the tick each stage's first start hangs at.
     pub(super) hang_at: [Option<u64>; StageId::COUNT],
     /// The run is relayed over Zenoh; a remote stage's place is taken by its bridge.
     pub(super) remote: Option<super::remote::Remote>,
